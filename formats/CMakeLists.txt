@@ -1,0 +1,28 @@
+# formats/: the bottom layer. Core types, geometry, cameras, geodesy and (later) every file format.
+# Each sub-area is its own small library so that link lines show the dependency graph.
+geoloc_add_library(NAME core
+  SRCS core/error.cc core/log.cc core/progress.cc core/atomic_file.cc
+  HDRS core/error.h core/log.h core/progress.h core/atomic_file.h)
+
+geoloc_add_library(NAME text
+  SRCS text/csv.cc
+  HDRS text/csv.h
+  PUBLIC_DEPS geoloc::core)
+
+geoloc_add_library(NAME geometry
+  SRCS geometry/rigid3.cc geometry/angles.cc
+  HDRS geometry/rigid3.h geometry/angles.h
+  PUBLIC_DEPS geoloc::core Eigen3::Eigen)
+
+geoloc_add_library(NAME camera
+  SRCS camera/camera_models.cc
+  HDRS camera/camera_models.h
+  PUBLIC_DEPS geoloc::core Eigen3::Eigen)
+
+# The only library that touches GeographicLib and PROJ (privately: neither appears in its headers).
+geoloc_add_library(NAME geodesy
+  SRCS geodesy/geodesy.cc geodesy/crs.cc geodesy/georeference.cc
+  HDRS geodesy/geodesy.h geodesy/crs.h geodesy/georeference.h
+  PUBLIC_DEPS geoloc::core geoloc::geometry Eigen3::Eigen
+  PRIVATE_DEPS PROJ::proj ${GeographicLib_LIBRARIES})
+target_include_directories(geoloc_geodesy SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})

@@ -1,0 +1,55 @@
+#include "tools/common/cli.h"
+
+#include <iostream>
+
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/version.h"
+
+namespace geoloc::cli {
+namespace {
+int g_exit_code = kExitOk;
+}  // namespace
+
+void SetRun(CLI::App* command, std::function<int()> run) {
+  command->callback([run = std::move(run)] { g_exit_code = run(); });
+}
+
+std::string ExitCodesHelp() {
+  return "Exit codes: 0 ok, 1 bad input (options, files, coordinates), 2 partial results, 3 internal error.";
+}
+
+void AddCommonOptions(CLI::App& app, const std::string& tool_name) {
+  app.set_version_flag("--version", std::string(tool_name) + " (geoloc) " + kVersionString);
+  app.add_option_function<std::string>(
+         "--log-level", [](const std::string& level) { SetLogLevel(ParseLogLevel(level)); },
+         "Log verbosity on stderr: debug, info, warning, error, off (default: info)")
+      ->check(CLI::IsMember({"debug", "info", "warning", "warn", "error", "off"}))
+      ->trigger_on_parse();
+  app.footer(ExitCodesHelp());
+  app.require_subcommand(1);
+}
+
+int RunApp(CLI::App& app, int argc, char** argv) {
+  try {
+    g_exit_code = kExitOk;
+    app.parse(argc, argv);
+    return g_exit_code;
+  } catch (const CLI::Success& e) {
+    return app.exit(e);  // --help, --version
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return kExitUserError;
+  } catch (const InputError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return kExitUserError;
+  } catch (const InternalError& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return kExitInternalError;
+  } catch (const std::exception& e) {
+    std::cerr << "internal error: " << e.what() << "\n";
+    return kExitInternalError;
+  }
+}
+
+}  // namespace geoloc::cli

@@ -1,0 +1,13 @@
+// geoloc-map: map building, georeferencing and inspection. A thin dispatcher: every subcommand is a Run*
+// function over the libraries (docs/cli.md).
+#include "tools/common/cli.h"
+#include "tools/map/crs_commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"geoloc-map: build, georeference and inspect geoloc map packages.\n"
+               "Available in this version: crs (coordinate conversion). Map building (build, build-sfm, "
+               "add-images), georef, info/validate/diff/export/render are not implemented yet."};
+  geoloc::cli::AddCommonOptions(app, "geoloc-map");
+  geoloc::tools::AddCrsCommands(app);
+  return geoloc::cli::RunApp(app, argc, argv);
+}
