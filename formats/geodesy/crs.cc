@@ -51,8 +51,8 @@ std::string Upper(std::string s) {
 bool InsideArea(const AreaOfUse& a, double lon, double lat, double extra_margin) {
   const double lon_extent = a.west_deg <= a.east_deg ? a.east_deg - a.west_deg : a.east_deg + 360 - a.west_deg;
   const double lat_extent = a.north_deg - a.south_deg;
-  const double mlon = std::max(0.5, 0.1 * lon_extent) + extra_margin;
-  const double mlat = std::max(0.5, 0.1 * lat_extent) + extra_margin;
+  const double mlon = (a.margin_deg >= 0 ? a.margin_deg : std::max(0.5, 0.1 * lon_extent)) + extra_margin;
+  const double mlat = (a.margin_deg >= 0 ? std::min(a.margin_deg, 0.5) : std::max(0.5, 0.1 * lat_extent)) + extra_margin;
   if (lat < a.south_deg - mlat || lat > a.north_deg + mlat) return false;
   if (lon_extent + 2 * mlon >= 360) return true;
   // Distance of lon east of (west - margin), modulo 360.
@@ -116,6 +116,7 @@ Crs Crs::Utm(int zone, bool north) {
     a.north_deg = north ? 84 : 0;
   }
   a.name = c.name_;
+  a.margin_deg = 3.0;
   c.area_ = a;
   return c;
 }

@@ -21,6 +21,9 @@ namespace geoloc {
 struct AreaOfUse {
   double west_deg = -180, south_deg = -90, east_deg = 180, north_deg = 90;
   std::string name;
+  // Tolerance beyond the bounds before a point counts as far outside, degrees; < 0: max(0.5, 10 % of the extent).
+  // UTM zones use 3 deg: projecting into a neighbouring zone is common practice near zone borders.
+  double margin_deg = -1;
 };
 
 class Crs {

@@ -1,0 +1,27 @@
+# Tests: GoogleTest unit tests (label `unit`), CLI tests of the real executables (label `cli`), and integration
+# tests (label `integration`). Run one group with `ctest -L unit`.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# geoloc_add_test(NAME <name> SRCS ... DEPS ... [LABELS ...]): one gtest executable, registered test by test.
+function(geoloc_add_test)
+  cmake_parse_arguments(ARG "" "NAME" "SRCS;DEPS;LABELS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SRCS})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  geoloc_set_warnings(${ARG_NAME})
+  if(NOT ARG_LABELS)
+    set(ARG_LABELS unit)
+  endif()
+  gtest_discover_tests(${ARG_NAME} PROPERTIES LABELS "${ARG_LABELS}" DISCOVERY_TIMEOUT 60)
+endfunction()
+
+geoloc_add_test(NAME core_test SRCS unit/core_test.cc DEPS geoloc::core geoloc::text)
+geoloc_add_test(NAME rigid3_test SRCS unit/rigid3_test.cc DEPS geoloc::geometry)
+geoloc_add_test(NAME angles_test SRCS unit/angles_test.cc DEPS geoloc::geometry)
+geoloc_add_test(NAME camera_models_test SRCS unit/camera_models_test.cc DEPS geoloc::camera)
+geoloc_add_test(NAME geodesy_test SRCS unit/geodesy_test.cc DEPS geoloc::geodesy PROJ::proj)
+geoloc_add_test(NAME crs_test SRCS unit/crs_test.cc DEPS geoloc::geodesy)
+geoloc_add_test(NAME georeference_test SRCS unit/georeference_test.cc DEPS geoloc::geodesy)
+
+add_subdirectory(cli)
+add_subdirectory(consumer)

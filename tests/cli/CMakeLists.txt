@@ -1,0 +1,46 @@
+# CLI tests of the real executables (label `cli`).
+set(EXPECT ${CMAKE_CURRENT_SOURCE_DIR}/expect.sh)
+set(MAP $<TARGET_FILE:geoloc-map>)
+set(LOC $<TARGET_FILE:geoloc-localize>)
+
+function(geoloc_cli_test name code regex)
+  add_test(NAME cli.${name} COMMAND bash ${EXPECT} ${code} ${regex} -- ${ARGN})
+  set_tests_properties(cli.${name} PROPERTIES LABELS "cli")
+endfunction()
+
+geoloc_cli_test(map_help 0 "Exit codes: 0 ok, 1 bad input" ${MAP} --help)
+geoloc_cli_test(map_version 0 "geoloc-map \\(geoloc\\) [0-9]+\\.[0-9]+\\.[0-9]+" ${MAP} --version)
+geoloc_cli_test(map_no_subcommand 1 "subcommand" ${MAP})
+geoloc_cli_test(map_unknown_option 1 "not expected: --bogus" ${MAP} crs info WGS84 --bogus)
+geoloc_cli_test(map_bad_log_level 1 "log-level" ${MAP} --log-level loud crs info WGS84)
+geoloc_cli_test(crs_convert_help 0 "--from.*Source CRS" ${MAP} crs convert --help)
+geoloc_cli_test(crs_convert_utm 0 "^38N 444140\\.5449 3684706\\.3555 0\\.0000"
+  ${MAP} crs convert --from WGS84 --to UTM --point 33.3,44.4)
+geoloc_cli_test(crs_convert_rd 0 "84280\\.716[0-9] 447527\\.665[0-9]"
+  ${MAP} crs convert --from EPSG:4326 --to EPSG:28992 --point 52.0116,4.3571,0)
+geoloc_cli_test(crs_convert_swapped 1 "swapped"
+  ${MAP} crs convert --from EPSG:4326 --to EPSG:28992 --point 4.3571,52.0116)
+geoloc_cli_test(crs_convert_degrees_as_metres 1 "look like degrees"
+  ${MAP} crs convert --from UTM:31N --to WGS84 --point 4.3571,52.0116)
+geoloc_cli_test(crs_convert_utm_as_degrees 1 "projected metres"
+  ${MAP} crs convert --from WGS84 --to UTM:31N --point 5763197.8,593139.5)
+geoloc_cli_test(crs_convert_wrong_zone 1 "wrong UTM zone"
+  ${MAP} crs convert --from WGS84 --to UTM:35N --point 52.0116,4.3571)
+geoloc_cli_test(crs_convert_unknown_epsg 1 "PROJ does not know EPSG:999999"
+  ${MAP} crs convert --from EPSG:999999 --to WGS84 --point 1,2)
+geoloc_cli_test(crs_convert_no_input 1 "either one or more --point"
+  ${MAP} crs convert --from WGS84 --to ECEF)
+geoloc_cli_test(crs_info_rd 0 "Amersfoort / RD New" ${MAP} crs info EPSG:28992)
+
+geoloc_cli_test(localize_help 0 "geopose" ${LOC} --help)
+geoloc_cli_test(localize_version 0 "geoloc-localize \\(geoloc\\)" ${LOC} --version)
+# A nadir camera 100 m above the map origin of a UTM 31N map, image top to grid north: omega=phi=kappa=0.
+geoloc_cli_test(localize_geopose 0 "\"pitch\": -(89\\.99999|90\\.0)"
+  ${LOC} geopose --crs UTM:31N --crs-from-map 1,1,0,0,0,593139.4689,5763197.8189,0
+  --cam-from-map 0,1,0,0,0,0,100)
+geoloc_cli_test(localize_geopose_geographic_crs 1 "must be Cartesian"
+  ${LOC} geopose --crs WGS84 --crs-from-map 1,1,0,0,0,0,0,0 --cam-from-map 1,0,0,0,0,0,0)
+
+add_test(NAME cli.crs_vs_cs2cs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/crs_vs_cs2cs.sh ${MAP})
+add_test(NAME cli.csv_convert COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/csv_convert.sh ${MAP})
+set_tests_properties(cli.crs_vs_cs2cs cli.csv_convert PROPERTIES LABELS "cli")

@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.25)
+project(geoloc_consumer CXX)
+find_package(geoloc 0.1 REQUIRED)
+add_executable(consumer main.cc)
+target_link_libraries(consumer PRIVATE geoloc::geodesy geoloc::camera)
