@@ -90,7 +90,8 @@ class PointConverter {
     return {u.easting_m, u.northing_m, u.h_m};
   }
   std::string Operation() const {
-    return auto_utm_ ? to_geodetic_->OperationDescription() + " + GeographicLib UTM" : transformer_->OperationDescription();
+    return auto_utm_ ? to_geodetic_->OperationDescription() + ", then the standard UTM zone (GeographicLib)"
+                     : transformer_->OperationDescription();
   }
 
  private:
