@@ -14,6 +14,8 @@ PACKAGES=(
   libpcl-dev libcgal-dev
   # images and features
   libopencv-dev libopencv-contrib-dev libexiv2-dev
+  # ray casting (synthetic scanner and renderer, keypoint ray casting)
+  libembree-dev
   # GIS and storage
   libgdal-dev gdal-bin libsqlite3-dev sqlite3 libcairo2-dev
   # SfM peer and its CLI
