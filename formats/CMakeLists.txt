@@ -26,3 +26,24 @@ geoloc_add_library(NAME geodesy
   PUBLIC_DEPS geoloc::core geoloc::geometry Eigen3::Eigen
   PRIVATE_DEPS PROJ::proj ${GeographicLib_LIBRARIES})
 target_include_directories(geoloc_geodesy SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
+
+# Ray casting against triangle meshes (Embree, private).
+find_package(embree 3 REQUIRED)
+geoloc_add_library(NAME raycast
+  SRCS geometry/mesh_raycaster.cc
+  HDRS geometry/mesh_raycaster.h
+  PUBLIC_DEPS geoloc::core Eigen3::Eigen
+  PRIVATE_DEPS embree)
+
+geoloc_add_library(NAME pointcloud
+  SRCS pointcloud/las.cc
+  HDRS pointcloud/las.h
+  PUBLIC_DEPS geoloc::core Eigen3::Eigen)
+
+# EXIF/XMP through Exiv2 (private).
+find_package(exiv2 REQUIRED CONFIG)
+geoloc_add_library(NAME image_meta
+  SRCS image/exif.cc
+  HDRS image/exif.h
+  PUBLIC_DEPS geoloc::core
+  PRIVATE_DEPS exiv2lib)

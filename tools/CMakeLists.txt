@@ -12,4 +12,16 @@ geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc
   DEPS geoloc::cli geoloc::geodesy nlohmann_json::nlohmann_json)
 
+# The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+geoloc_add_library(NAME synth
+  SRCS synth/scene.cc synth/campus.cc synth/scanner.cc synth/render.cc synth/generate.cc
+  HDRS synth/rng.h synth/scene.h synth/campus.h synth/scanner.h synth/render.h synth/generate.h
+  PUBLIC_DEPS geoloc::raycast geoloc::camera geoloc::geometry geoloc::geodesy opencv_core
+  PRIVATE_DEPS geoloc::pointcloud geoloc::image_meta geoloc::text opencv_imgproc opencv_imgcodecs
+               nlohmann_json::nlohmann_json)
+geoloc_add_executable(NAME geoloc-synth
+  SRCS synth/main.cc
+  DEPS geoloc::cli geoloc::synth)
+
 install(PROGRAMS install-deps.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/geoloc)

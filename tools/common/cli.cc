@@ -27,7 +27,7 @@ void AddCommonOptions(CLI::App& app, const std::string& tool_name) {
       ->check(CLI::IsMember({"debug", "info", "warning", "warn", "error", "off"}))
       ->trigger_on_parse();
   app.footer(ExitCodesHelp());
-  app.require_subcommand(1);
+  app.require_subcommand(1);  // tools without subcommands override this
 }
 
 int RunApp(CLI::App& app, int argc, char** argv) {

@@ -1,0 +1,398 @@
+#include "tools/synth/generate.h"
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+#include <unistd.h>
+
+#include "formats/core/atomic_file.h"
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/progress.h"
+#include "formats/core/version.h"
+#include "formats/geodesy/georeference.h"
+#include "formats/geometry/angles.h"
+#include "formats/image/exif.h"
+#include "formats/pointcloud/las.h"
+#include "formats/text/csv.h"
+#include "tools/synth/rng.h"
+
+namespace geoloc::synth {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+nlohmann::ordered_json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+nlohmann::ordered_json Vec(const Eigen::Vector2d& v) { return {v.x(), v.y()}; }
+
+nlohmann::ordered_json PoseJson(const Rigid3d& cam_from_world) {
+  const Eigen::Vector4d q = QuaternionToWxyz(cam_from_world.rotation);
+  return {{"qvec_wxyz", {q[0], q[1], q[2], q[3]}}, {"tvec", Vec(cam_from_world.translation)},
+          {"centre_in_map", Vec(cam_from_world.InverseTranslation())}};
+}
+
+nlohmann::ordered_json CameraJson(const Camera& c) {
+  return {{"model", CameraModelName(c.model_id)}, {"width", c.width}, {"height", c.height}, {"params", c.params}};
+}
+
+// Writes a JPEG with metadata atomically: encode, tag the temporary file with Exiv2, then rename.
+void WriteTaggedJpeg(const std::string& path, const cv::Mat& image, const ImageGeoTags& tags) {
+  std::vector<uchar> bytes;
+  if (!cv::imencode(".jpg", image, bytes, {cv::IMWRITE_JPEG_QUALITY, 92})) {
+    throw InternalError("OpenCV could not encode " + path);
+  }
+  const std::string temp = path + ".tmp-" + std::to_string(::getpid());
+  {
+    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
+    if (!out) throw InputError(path, "output file", temp, "cannot create");
+    out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+    if (!out) throw InputError(path, "output file", temp, "write failed (disk full?)");
+  }
+  try {
+    WriteImageGeoTags(temp, tags);
+  } catch (...) {
+    std::remove(temp.c_str());
+    throw;
+  }
+  if (std::rename(temp.c_str(), path.c_str()) != 0) {
+    std::remove(temp.c_str());
+    throw InputError(path, "output file", path, "cannot rename the temporary file onto it");
+  }
+}
+
+// GPS position with horizontal/vertical noise (metres, ENU at the true position).
+Geodetic NoisyPosition(const Geodetic& truth, double sigma_h, double sigma_v, Rng* rng) {
+  const LocalEnu enu(truth);
+  return enu.GeodeticFromEnu(Eigen::Vector3d(rng->Normal(0, sigma_h), rng->Normal(0, sigma_h), rng->Normal(0, sigma_v)));
+}
+
+Rigid3d CamFromWorld(const Eigen::Matrix3d& world_from_cam_r, const Eigen::Vector3d& centre) {
+  const Eigen::Matrix3d r = world_from_cam_r.transpose();
+  return Rigid3d(r, -(r * centre));
+}
+
+}  // namespace
+
+bool SceneOptions::Check() const {
+  campus.Check();
+  scanner.Check();
+  render.Check();
+  CheckGeodetic(origin, "scene origin");
+  if (drone.num_images < 0 || street.num_priors < 0 || street.num_queries < 0) throw InputError("scene options", "image counts", "negative", "expected >= 0");
+  if (!(drone.min_altitude_m > 0 && drone.min_altitude_m <= drone.max_altitude_m)) throw InputError("scene options", "drone altitude range", FormatValue(drone.min_altitude_m) + "-" + FormatValue(drone.max_altitude_m), "expected 0 < min <= max metres");
+  if (!(drone.max_tilt_deg >= 0 && drone.max_tilt_deg <= 30)) throw InputError("scene options", "drone max_tilt_deg", FormatValue(drone.max_tilt_deg), "expected 0-30 deg");
+  if (drone.width_px < 16 || drone.height_px < 16 || street.width_px < 16 || street.height_px < 16) throw InputError("scene options", "image size", "", "expected at least 16 x 16 pixels");
+  if (!(drone.focal_length_mm > 0 && drone.sensor_width_mm > 0 && street.focal_px > 0)) throw InputError("scene options", "focal length", "", "expected > 0");
+  if (!(street.min_distance_m > 1 && street.min_distance_m < street.max_distance_m)) throw InputError("scene options", "street distance range", "", "expected 1 < min < max metres");
+  if (num_control_points < 0) throw InputError("scene options", "num_control_points", std::to_string(num_control_points), "expected >= 0");
+  return true;
+}
+
+std::string SceneSummary::BriefReport() const {
+  std::ostringstream out;
+  out.setf(std::ios::fixed);
+  out.precision(2);
+  out << num_buildings << " buildings, " << num_walls << " walls, " << num_roofs << " roofs, " << num_levels
+      << " height levels, " << num_corners << " corners; " << num_scan_points << " scan points (" << roof_points
+      << " on roofs); " << num_drone_images << " drone, " << num_street_priors << " prior and " << num_street_queries
+      << " query street images. Time: geometry " << seconds_geometry << " s, scans " << seconds_scans
+      << " s, drone " << seconds_drone << " s, street " << seconds_street << " s, total " << seconds_total << " s";
+  return out.str();
+}
+
+SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
+  o.Check();
+  const auto t_start = Clock::now();
+  SceneSummary sum;
+  namespace fs = std::filesystem;
+  for (const char* sub : {"", "scans", "drone", "street"}) fs::create_directories(fs::path(out_dir) / sub);
+
+  // 1. Geometry and georeference.
+  auto t = Clock::now();
+  const SceneGeometry scene = GenerateCampus(o.campus, o.seed);
+  const MeshRaycaster raycaster(scene.mesh);
+  Rng geo_rng(o.seed, "georeference");
+  const double map_yaw = std::isnan(o.map_yaw_deg) ? geo_rng.Uniform(-180, 180) : o.map_yaw_deg;
+  const Crs crs = o.crs.empty() ? Crs::Utm(StandardUtmZone(o.origin.lat_deg, o.origin.lon_deg), o.origin.lat_deg >= 0)
+                                : Crs::Parse(o.crs, "--crs");
+  const Eigen::Vector3d origin_in_crs =
+      CrsTransformer(Crs::Geodetic(), crs).Transform(Eigen::Vector3d(o.origin.lat_deg, o.origin.lon_deg, o.origin.h_m));
+  const Sim3d crs_from_map(1.0, Eigen::Quaterniond(Eigen::AngleAxisd(DegToRad(map_yaw), Eigen::Vector3d::UnitZ())),
+                           origin_in_crs);
+  const Georeference georef(crs, crs_from_map, o.origin);
+  sum.seconds_geometry = Since(t);
+  double max_roof = -1e9;
+  for (const RoofTruth& r : scene.roofs) max_roof = std::max(max_roof, r.z_ridge);
+
+  nlohmann::ordered_json gt;
+  gt["format"] = "geoloc-synthetic-scene";
+  gt["version"] = "1.0";
+  gt["generator"] = std::string("geoloc-synth ") + kVersionString;
+  gt["seed"] = o.seed;
+  gt["source"] = scene.source;
+  gt["georeference"] = {{"crs", crs.ToString()},
+                        {"crs_name", crs.Name()},
+                        {"crs_from_map", {{"scale", 1.0},
+                                          {"qvec_wxyz", {QuaternionToWxyz(crs_from_map.rotation)[0], QuaternionToWxyz(crs_from_map.rotation)[1],
+                                                         QuaternionToWxyz(crs_from_map.rotation)[2], QuaternionToWxyz(crs_from_map.rotation)[3]}},
+                                          {"tvec", Vec(crs_from_map.translation)}}},
+                        {"map_yaw_deg", map_yaw},
+                        {"enu_origin", {{"lat_deg", o.origin.lat_deg}, {"lon_deg", o.origin.lon_deg}, {"h_m", o.origin.h_m}}}};
+  gt["ground_plane"] = {{"z_equals", "a*x + b*y + c"}, {"a", scene.ground_plane[0]}, {"b", scene.ground_plane[1]}, {"c", scene.ground_plane[2]}};
+  nlohmann::ordered_json walls = nlohmann::ordered_json::array();
+  for (const WallTruth& w : scene.walls) {
+    walls.push_back({{"id", w.id}, {"building", w.building}, {"part", w.part}, {"a", Vec(w.a)}, {"b", Vec(w.b)},
+                     {"z_bottom_a", w.z_bottom_a}, {"z_bottom_b", w.z_bottom_b}, {"z_top", w.z_top},
+                     {"normal", Vec(w.normal)}, {"offset", w.offset}});
+  }
+  gt["walls"] = walls;
+  nlohmann::ordered_json roofs = nlohmann::ordered_json::array();
+  for (const RoofTruth& r : scene.roofs) {
+    nlohmann::ordered_json outline = nlohmann::ordered_json::array();
+    for (const Eigen::Vector2d& p : r.outline) outline.push_back(Vec(p));
+    roofs.push_back({{"id", r.id}, {"building", r.building}, {"part", r.part}, {"outline", outline},
+                     {"z_eave", r.z_eave}, {"z_ridge", r.z_ridge}, {"pitched", r.pitched}});
+  }
+  gt["roofs"] = roofs;
+  nlohmann::ordered_json levels = nlohmann::ordered_json::array();
+  for (const HeightLevel& l : scene.levels) levels.push_back({{"z", l.z}, {"num_walls", l.num_walls}, {"wall_area_m2", l.wall_area}});
+  gt["height_levels"] = levels;
+  nlohmann::ordered_json corners = nlohmann::ordered_json::array();
+  for (const CornerTruth& c : scene.corners) corners.push_back({{"point", Vec(c.point)}, {"building", c.building}});
+  gt["corners"] = corners;
+
+  // 2. Laser scans.
+  t = Clock::now();
+  const std::vector<Eigen::Vector3d> stations = ChooseStations(scene, o.scanner, o.seed);
+  nlohmann::ordered_json stations_json = nlohmann::ordered_json::array();
+  {
+    ProgressReporter progress("scanning", stations.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "stations"});
+    for (size_t i = 0; i < stations.size(); ++i) {
+      const ScanStation st = SimulateScan(raycaster, scene, static_cast<int>(i), stations[i], o.scanner, o.seed);
+      LasPoints las;
+      las.xyz.reserve(st.points.size());
+      for (const ScanPoint& p : st.points) {
+        las.xyz.push_back(p.position);
+        las.intensity.push_back(p.intensity);
+        las.classification.push_back(p.kind == SurfaceKind::kGround ? 2 : 6);  // ASPRS: 2 ground, 6 building
+        las.user_data.push_back(static_cast<std::uint8_t>(p.kind));          // 0 ground, 1 wall, 2 roof
+        las.point_source_id.push_back(static_cast<std::uint16_t>(i));
+        if (p.kind == SurfaceKind::kRoof) ++sum.roof_points;
+      }
+      char name[64];
+      std::snprintf(name, sizeof(name), "scans/station_%03zu.las", i);
+      LasWriteOptions lo;
+      lo.offset = Eigen::Vector3d::Zero();
+      lo.generating_software = std::string("geoloc-synth ") + kVersionString;
+      lo.wkt = "LOCAL_CS[\"geoloc synthetic map frame (georeference in scene.json)\",LOCAL_DATUM[\"geoloc map\",0],"
+               "UNIT[\"metre\",1],AXIS[\"X\",OTHER],AXIS[\"Y\",OTHER]]";
+      lo.file_source_id = static_cast<std::uint16_t>(i);
+      WriteLas((fs::path(out_dir) / name).string(), las, lo);
+      sum.num_scan_points += st.points.size();
+      stations_json.push_back({{"id", st.id}, {"file", name}, {"position", Vec(st.position)}, {"points", st.points.size()},
+                               {"rays", st.rays}, {"misses", st.misses}, {"dropouts", st.dropouts}});
+      progress.Add();
+    }
+  }
+  gt["scanner"] = {{"range_noise_m", o.scanner.range_noise_m}, {"horizontal_step_deg", o.scanner.horizontal_step_deg},
+                   {"vertical_step_deg", o.scanner.vertical_step_deg}, {"max_range_m", o.scanner.max_range_m},
+                   {"las_user_data", "0 ground, 1 wall, 2 roof"}, {"stations", stations_json}};
+  sum.seconds_scans = Since(t);
+
+  // 3. Nadir drone images.
+  t = Clock::now();
+  Camera drone_cam = Camera::Create(o.drone.k1 != 0 ? CameraModelId::kSimpleRadial : CameraModelId::kSimplePinhole,
+                                    o.drone.focal_length_mm / o.drone.sensor_width_mm * o.drone.width_px,
+                                    o.drone.width_px, o.drone.height_px);
+  if (o.drone.k1 != 0) drone_cam.params[3] = o.drone.k1;
+  const double ground0 = scene.GroundZ(0, 0);
+  const double min_alt = std::max(o.drone.min_altitude_m, max_roof - ground0 + 10.0);
+  if (o.drone.num_images > 0 && min_alt > o.drone.max_altitude_m) {
+    throw InputError("scene options", "drone max_altitude_m", FormatValue(o.drone.max_altitude_m),
+                     "the highest roof is at " + FormatValue(max_roof - ground0) + " m: fly at least 10 m above it");
+  }
+  nlohmann::ordered_json images = nlohmann::ordered_json::array();
+  Rng drone_rng(o.seed, "drone");
+  {
+    ProgressReporter progress("drone images", static_cast<std::uint64_t>(o.drone.num_images), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images"});
+    for (int i = 0; i < o.drone.num_images; ++i) {
+      const Eigen::Vector2d xy(drone_rng.Uniform(scene.building_extent.min().x(), scene.building_extent.max().x()),
+                               drone_rng.Uniform(scene.building_extent.min().y(), scene.building_extent.max().y()));
+      const double alt = drone_rng.Uniform(min_alt, o.drone.max_altitude_m);
+      const double heading = drone_rng.Uniform(0, 360);
+      const double tilt = drone_rng.Uniform(0, o.drone.max_tilt_deg), tilt_dir = drone_rng.Uniform(0, 2 * kPi);
+      const Eigen::Matrix3d nadir = EnuFromCamRotation({heading, -90, 0});  // map axes as east/north/up
+      const Eigen::Matrix3d world_from_cam =
+          Eigen::AngleAxisd(DegToRad(tilt), Eigen::Vector3d(std::cos(tilt_dir), std::sin(tilt_dir), 0)).toRotationMatrix() * nadir;
+      const Eigen::Vector3d centre(xy.x(), xy.y(), ground0 + alt);
+      const Rigid3d cam_from_world = CamFromWorld(world_from_cam, centre);
+      const cv::Mat img = RenderImage(raycaster, scene, drone_cam, cam_from_world, o.render, Rng::Mix(o.seed, "drone-noise-" + std::to_string(i)));
+      const CameraGeoPose geo = georef.GeoPoseFromCamFromMap(cam_from_world);
+      ImageGeoTags tags;
+      const Geodetic gps = NoisyPosition(geo.position, o.drone.gps_sigma_m, 1.5 * o.drone.gps_sigma_m, &drone_rng);
+      tags.gps_lat_deg = gps.lat_deg;
+      tags.gps_lon_deg = gps.lon_deg;
+      tags.gps_altitude_m = gps.h_m;
+      tags.gps_horizontal_error_m = o.drone.gps_sigma_m;
+      tags.relative_altitude_m = alt + drone_rng.Normal(0, o.drone.altitude_sigma_m);
+      tags.absolute_altitude_m = gps.h_m;
+      tags.gimbal_yaw_deg = WrapDeg180(geo.hpr.heading_deg + drone_rng.Normal(0, o.drone.yaw_sigma_deg));
+      tags.gimbal_pitch_deg = geo.hpr.pitch_deg;
+      tags.gimbal_roll_deg = geo.hpr.roll_deg;
+      tags.flight_yaw_deg = tags.gimbal_yaw_deg;
+      tags.flight_pitch_deg = 0.0;
+      tags.flight_roll_deg = 0.0;
+      tags.focal_length_mm = o.drone.focal_length_mm;
+      tags.focal_length_35mm = o.drone.focal_length_mm * 36.0 / o.drone.sensor_width_mm;
+      tags.make = "geoloc-synth";
+      tags.model = "synthetic nadir camera";
+      tags.width_px = drone_cam.width;
+      tags.height_px = drone_cam.height;
+      char name[64];
+      std::snprintf(name, sizeof(name), "drone/drone_%03d.jpg", i);
+      WriteTaggedJpeg((fs::path(out_dir) / name).string(), img, tags);
+      images.push_back({{"file", name}, {"kind", "drone"}, {"camera", "drone"}, {"cam_from_map", PoseJson(cam_from_world)},
+                        {"altitude_above_takeoff_m", alt}, {"tilt_deg", tilt},
+                        {"geodetic", {{"lat_deg", geo.position.lat_deg}, {"lon_deg", geo.position.lon_deg}, {"h_m", geo.position.h_m}}},
+                        {"heading_pitch_roll_deg", {geo.hpr.heading_deg, geo.hpr.pitch_deg, geo.hpr.roll_deg}},
+                        {"exif", {{"gps_lat_deg", *tags.gps_lat_deg}, {"gps_lon_deg", *tags.gps_lon_deg}, {"gps_h_m", *tags.gps_altitude_m},
+                                  {"relative_altitude_m", *tags.relative_altitude_m}, {"gimbal_yaw_deg", *tags.gimbal_yaw_deg}}}});
+      ++sum.num_drone_images;
+      progress.Add();
+    }
+  }
+  sum.seconds_drone = Since(t);
+
+  // 4. Street-level images: priors looking at facades, and queries near them.
+  t = Clock::now();
+  const Camera street_cam = Camera::Create(CameraModelId::kPinhole, o.street.focal_px, o.street.width_px, o.street.height_px);
+  Rng street_rng(o.seed, "street");
+  struct StreetPose {
+    Eigen::Vector3d centre;
+    HeadingPitchRoll hpr;  // relative to the map axes
+  };
+  auto valid_position = [&](const Eigen::Vector3d& c) { return !scene.InsideBuilding(c.head<2>(), 1.5); };
+  auto sample_prior = [&]() -> StreetPose {
+    for (int tries = 0; tries < 10000; ++tries) {
+      const WallTruth& w = scene.walls[static_cast<size_t>(street_rng.UniformInt(0, static_cast<int>(scene.walls.size()) - 1))];
+      if (w.Length() < 6 || w.z_bottom_a > scene.GroundZ(w.a.x(), w.a.y()) + 0.5) continue;  // ground-level facades
+      const Eigen::Vector2d target = w.a + street_rng.Uniform(0.2, 0.8) * (w.b - w.a);
+      const double dist = street_rng.Uniform(o.street.min_distance_m, o.street.max_distance_m);
+      const double side = street_rng.Uniform(-0.5, 0.5);
+      const Eigen::Vector2d dir_along = (w.b - w.a).normalized();
+      const Eigen::Vector2d xy = target + dist * w.normal + side * dist * dir_along;
+      const Eigen::Vector3d c(xy.x(), xy.y(), scene.GroundZ(xy.x(), xy.y()) + o.street.camera_height_m);
+      if (!valid_position(c)) continue;
+      const Eigen::Vector3d target3(target.x(), target.y(), c.z() + 3.0);
+      const Eigen::Vector3d to_target = (target3 - c).normalized();
+      const auto hit = raycaster.Intersect(c, to_target);
+      if (!hit || scene.triangle_surface[hit->triangle] != w.id) continue;  // the facade must be visible
+      StreetPose p;
+      p.centre = c;
+      p.hpr.heading_deg = WrapDeg360(RadToDeg(std::atan2(to_target.x(), to_target.y())) + street_rng.Normal(0, 8));
+      p.hpr.pitch_deg = street_rng.Uniform(2, 12);
+      p.hpr.roll_deg = street_rng.Normal(0, 1);
+      return p;
+    }
+    throw InputError("street images", "facades", "", "no free position in front of a ground-level facade was found");
+  };
+  std::vector<StreetPose> priors;
+  for (int i = 0; i < o.street.num_priors; ++i) priors.push_back(sample_prior());
+  std::vector<StreetPose> queries;
+  for (int i = 0; i < o.street.num_queries; ++i) {
+    StreetPose q;
+    for (int tries = 0;; ++tries) {
+      if (priors.empty() || tries > 1000) {
+        q = sample_prior();
+        break;
+      }
+      const StreetPose& base = priors[static_cast<size_t>(street_rng.UniformInt(0, static_cast<int>(priors.size()) - 1))];
+      q = base;
+      q.centre += Eigen::Vector3d(street_rng.Normal(0, 1.5), street_rng.Normal(0, 1.5), 0);
+      q.centre.z() = scene.GroundZ(q.centre.x(), q.centre.y()) + o.street.camera_height_m;
+      q.hpr.heading_deg = WrapDeg360(q.hpr.heading_deg + street_rng.Normal(0, 8));
+      q.hpr.pitch_deg = std::clamp(q.hpr.pitch_deg + street_rng.Normal(0, 2), 0.0, 15.0);
+      if (valid_position(q.centre)) break;
+    }
+    queries.push_back(q);
+  }
+  {
+    ProgressReporter progress("street images", priors.size() + queries.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images"});
+    for (int set = 0; set < 2; ++set) {
+      const std::vector<StreetPose>& poses = set == 0 ? priors : queries;
+      for (size_t i = 0; i < poses.size(); ++i) {
+        const Rigid3d cam_from_world = CamFromWorld(EnuFromCamRotation(poses[i].hpr), poses[i].centre);
+        const std::string stream = (set == 0 ? "prior-noise-" : "query-noise-") + std::to_string(i);
+        const cv::Mat img = RenderImage(raycaster, scene, street_cam, cam_from_world, o.render, Rng::Mix(o.seed, stream));
+        const CameraGeoPose geo = georef.GeoPoseFromCamFromMap(cam_from_world);
+        ImageGeoTags tags;
+        const Geodetic gps = NoisyPosition(geo.position, o.street.gps_sigma_m, 2 * o.street.gps_sigma_m, &street_rng);
+        tags.gps_lat_deg = gps.lat_deg;
+        tags.gps_lon_deg = gps.lon_deg;
+        tags.gps_altitude_m = gps.h_m;
+        tags.gps_horizontal_error_m = o.street.gps_sigma_m;
+        tags.focal_length_35mm = o.street.focal_px * 36.0 / o.street.width_px;
+        tags.make = "geoloc-synth";
+        tags.model = "synthetic street camera";
+        tags.width_px = street_cam.width;
+        tags.height_px = street_cam.height;
+        char name[64];
+        std::snprintf(name, sizeof(name), "street/%s_%03zu.jpg", set == 0 ? "prior" : "query", i);
+        WriteTaggedJpeg((fs::path(out_dir) / name).string(), img, tags);
+        images.push_back({{"file", name}, {"kind", set == 0 ? "street-prior" : "street-query"}, {"camera", "street"},
+                          {"cam_from_map", PoseJson(cam_from_world)},
+                          {"geodetic", {{"lat_deg", geo.position.lat_deg}, {"lon_deg", geo.position.lon_deg}, {"h_m", geo.position.h_m}}},
+                          {"heading_pitch_roll_deg", {geo.hpr.heading_deg, geo.hpr.pitch_deg, geo.hpr.roll_deg}},
+                          {"exif", {{"gps_lat_deg", *tags.gps_lat_deg}, {"gps_lon_deg", *tags.gps_lon_deg}, {"gps_h_m", *tags.gps_altitude_m}}}});
+        (set == 0 ? sum.num_street_priors : sum.num_street_queries)++;
+        progress.Add();
+      }
+    }
+  }
+  sum.seconds_street = Since(t);
+  gt["cameras"] = {{"drone", CameraJson(drone_cam)}, {"street", CameraJson(street_cam)}};
+  gt["images"] = images;
+
+  // 5. Control points: building corners, surveyed in the CRS with noise.
+  Rng gcp_rng(o.seed, "control-points");
+  std::vector<size_t> idx(scene.corners.size());
+  for (size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+  for (size_t i = idx.size(); i > 1; --i) std::swap(idx[i - 1], idx[static_cast<size_t>(gcp_rng.UniformInt(0, static_cast<int>(i) - 1))]);
+  std::ostringstream csv;
+  csv << "# geoloc synthetic control points: map x,y,z (m) and surveyed E,N,h in " << crs.ToString()
+      << " (h ellipsoidal, m) and WGS84 lat,lon,h; surveyed values carry Gaussian noise of sigma_m per axis\n";
+  WriteCsvRow(csv, {"name", "x", "y", "z", "E", "N", "h", "lat", "lon", "h_ellipsoidal", "sigma_m"});
+  const CrsTransformer to_geo(crs, Crs::Geodetic());
+  const int n_gcp = std::min(o.num_control_points, static_cast<int>(idx.size()));
+  for (int k = 0; k < n_gcp; ++k) {
+    const Eigen::Vector3d p = scene.corners[idx[static_cast<size_t>(k)]].point;
+    const Eigen::Vector3d e = georef.CrsFromMap(p) + Eigen::Vector3d(gcp_rng.Normal(0, o.control_point_sigma_m), gcp_rng.Normal(0, o.control_point_sigma_m), gcp_rng.Normal(0, o.control_point_sigma_m));
+    const Eigen::Vector3d g = to_geo.Transform(e);
+    char buf[11][40];
+    const double vals[] = {p.x(), p.y(), p.z(), e.x(), e.y(), e.z()};
+    for (int j = 0; j < 6; ++j) std::snprintf(buf[j], 40, "%.4f", vals[j]);
+    std::snprintf(buf[6], 40, "%.10f", g.x());
+    std::snprintf(buf[7], 40, "%.10f", g.y());
+    std::snprintf(buf[8], 40, "%.4f", g.z());
+    std::snprintf(buf[9], 40, "%.4f", o.control_point_sigma_m);
+    WriteCsvRow(csv, {"gcp" + std::to_string(k), buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], buf[8], buf[9]});
+  }
+  WriteFileAtomically((fs::path(out_dir) / "control_points.csv").string(), csv.str());
+
+  sum.num_buildings = scene.num_buildings;
+  sum.num_walls = static_cast<int>(scene.walls.size());
+  sum.num_roofs = static_cast<int>(scene.roofs.size());
+  sum.num_corners = static_cast<int>(scene.corners.size());
+  sum.num_levels = static_cast<int>(scene.levels.size());
+  gt["summary"] = {{"scan_points", sum.num_scan_points}, {"roof_points", sum.roof_points}};
+  WriteFileAtomically((fs::path(out_dir) / "scene.json").string(), gt.dump(1) + "\n");
+  sum.seconds_total = Since(t_start);
+  return sum;
+}
+
+}  // namespace geoloc::synth

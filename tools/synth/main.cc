@@ -1,0 +1,81 @@
+// geoloc-synth: writes a deterministic synthetic campus scene with exact ground truth
+// (docs/formats/synthetic-scene.md). A thin CLI over tools/synth/generate.h.
+#include <iostream>
+#include <sstream>
+#include <thread>
+
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "tools/common/cli.h"
+#include "tools/synth/generate.h"
+
+namespace {
+
+std::vector<double> ParseList(const std::string& text, const std::string& option, size_t n) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    char* end = nullptr;
+    const double v = std::strtod(item.c_str(), &end);
+    if (item.empty() || end != item.c_str() + item.size()) throw geoloc::InputError(option, "value", item, "expected a number");
+    out.push_back(v);
+  }
+  if (n && out.size() != n) throw geoloc::InputError(option, "values", text, "expected " + std::to_string(n) + " comma-separated numbers");
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"geoloc-synth: generate a synthetic campus scene with exact ground truth: simulated ground laser "
+               "scans (LAS 1.4), nadir drone photos and street-level photos (JPEG with EXIF/XMP), control points "
+               "and scene.json. The same seed gives byte-identical files."};
+  geoloc::cli::AddCommonOptions(app, "geoloc-synth");
+  app.require_subcommand(0, 1);
+  geoloc::synth::SceneOptions o;
+  std::string out_dir, origin_text = "52.0,4.37,0", drone_alt = "30,150", levels_text = "6,10,14,18,24";
+  o.render.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  app.add_option("--out", out_dir, "Output directory (created; scene files in it are replaced atomically)")->required();
+  app.add_option("--seed", o.seed, "Random seed")->capture_default_str();
+  app.add_option("--buildings", o.campus.num_buildings, "Number of buildings (1-200)")->capture_default_str();
+  app.add_option("--levels", levels_text, "Roof heights above the campus base, metres, comma-separated")->capture_default_str();
+  app.add_option("--pitched-roofs", o.campus.pitched_roof_fraction, "Share of single-block buildings with low-pitched hip roofs (0-1)")->capture_default_str();
+  app.add_option("--ground-slope", o.campus.ground_slope, "Slope of the ground plane, rise per metre")->capture_default_str();
+  app.add_option("--stations", o.scanner.num_stations, "Laser scanner stations")->capture_default_str();
+  app.add_option("--scan-step", o.scanner.horizontal_step_deg, "Angular step of the scanner, degrees (horizontal and vertical)")->capture_default_str();
+  app.add_option("--range-noise", o.scanner.range_noise_m, "Range noise of the scanner, metres (1 sigma)")->capture_default_str();
+  app.add_option("--max-range", o.scanner.max_range_m, "Maximum range of the scanner, metres")->capture_default_str();
+  app.add_option("--dropout", o.scanner.dropout, "Probability that a laser return is lost")->capture_default_str();
+  app.add_option("--drone-images", o.drone.num_images, "Nadir drone images")->capture_default_str();
+  app.add_option("--drone-altitude", drone_alt, "Drone altitude range above take-off, metres: min,max")->capture_default_str();
+  app.add_option("--drone-tilt", o.drone.max_tilt_deg, "Maximum off-nadir tilt of the drone camera, degrees")->capture_default_str();
+  app.add_option("--drone-width", o.drone.width_px, "Drone image width, pixels")->capture_default_str();
+  app.add_option("--drone-height", o.drone.height_px, "Drone image height, pixels")->capture_default_str();
+  app.add_option("--drone-k1", o.drone.k1, "Radial distortion k1 of the drone camera (0: SIMPLE_PINHOLE)")->capture_default_str();
+  app.add_option("--drone-gps-sigma", o.drone.gps_sigma_m, "1-sigma horizontal error of the drone's EXIF GPS, metres")->capture_default_str();
+  app.add_option("--street-priors", o.street.num_priors, "Street-level prior images (known poses)")->capture_default_str();
+  app.add_option("--street-queries", o.street.num_queries, "Street-level query images")->capture_default_str();
+  app.add_option("--origin", origin_text, "Geodetic position of the map origin: lat,lon,h (degrees, degrees, metres)")->capture_default_str();
+  app.add_option("--crs", o.crs, "CRS of the georeference (default: the UTM zone of the origin)");
+  app.add_option("--control-points", o.num_control_points, "Number of control points (building corners)")->capture_default_str();
+  app.add_option("--noise", o.render.noise_sigma, "Image noise, grey levels (1 sigma)")->capture_default_str();
+  app.add_option("--blur", o.render.blur_sigma_px, "Image blur, pixels (Gaussian sigma, 0 = none)")->capture_default_str();
+  bool no_shadows = false;
+  app.add_flag("--no-shadows", no_shadows, "Render without cast shadows");
+  app.add_option("--threads", o.render.threads, "Render threads (output is identical for any count; default: all cores)");
+  geoloc::cli::SetRun(&app, [&]() {
+    o.campus.level_heights_m = ParseList(levels_text, "--levels", 0);
+    o.scanner.vertical_step_deg = o.scanner.horizontal_step_deg;
+    const std::vector<double> alt = ParseList(drone_alt, "--drone-altitude", 2);
+    o.drone.min_altitude_m = alt[0];
+    o.drone.max_altitude_m = alt[1];
+    const std::vector<double> g = ParseList(origin_text, "--origin", 3);
+    o.origin = geoloc::Geodetic{g[0], g[1], g[2]};
+    o.render.shadows = !no_shadows;
+    const geoloc::synth::SceneSummary s = geoloc::synth::GenerateScene(o, out_dir);
+    std::cout << "geoloc-synth: wrote " << out_dir << ": " << s.BriefReport() << "\n";
+    return geoloc::cli::kExitOk;
+  });
+  return geoloc::cli::RunApp(app, argc, argv);
+}
