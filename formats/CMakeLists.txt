@@ -28,7 +28,6 @@ geoloc_add_library(NAME geodesy
 target_include_directories(geoloc_geodesy SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 
 # Ray casting against triangle meshes (Embree, private).
-find_package(embree 3 REQUIRED)
 geoloc_add_library(NAME raycast
   SRCS geometry/mesh_raycaster.cc
   HDRS geometry/mesh_raycaster.h
@@ -41,7 +40,6 @@ geoloc_add_library(NAME pointcloud
   PUBLIC_DEPS geoloc::core Eigen3::Eigen)
 
 # EXIF/XMP through Exiv2 (private).
-find_package(exiv2 REQUIRED CONFIG)
 geoloc_add_library(NAME image_meta
   SRCS image/exif.cc
   HDRS image/exif.h

@@ -22,6 +22,11 @@ geoloc_add_test(NAME camera_models_test SRCS unit/camera_models_test.cc DEPS geo
 geoloc_add_test(NAME geodesy_test SRCS unit/geodesy_test.cc DEPS geoloc::geodesy PROJ::proj)
 geoloc_add_test(NAME crs_test SRCS unit/crs_test.cc DEPS geoloc::geodesy)
 geoloc_add_test(NAME georeference_test SRCS unit/georeference_test.cc DEPS geoloc::geodesy)
+geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)
+geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)
+geoloc_add_test(NAME raycast_test SRCS unit/raycast_test.cc DEPS geoloc::raycast)
+geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc
+  DEPS geoloc::synth geoloc::pointcloud geoloc::image_meta opencv_imgproc nlohmann_json::nlohmann_json)
 
 add_subdirectory(cli)
 add_subdirectory(consumer)

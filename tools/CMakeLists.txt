@@ -13,7 +13,6 @@ geoloc_add_executable(NAME geoloc-localize
   DEPS geoloc::cli geoloc::geodesy nlohmann_json::nlohmann_json)
 
 # The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 geoloc_add_library(NAME synth
   SRCS synth/scene.cc synth/campus.cc synth/scanner.cc synth/render.cc synth/generate.cc
   HDRS synth/rng.h synth/scene.h synth/campus.h synth/scanner.h synth/render.h synth/generate.h

@@ -165,4 +165,26 @@ cv::Mat RenderImage(const MeshRaycaster& rc, const SceneGeometry& scene, const C
   return image;
 }
 
+cv::Mat RenderLabels(const MeshRaycaster& rc, const SceneGeometry& scene, const Camera& camera,
+                     const Rigid3d& cam_from_world) {
+  camera.Check("render camera");
+  cv::Mat labels(camera.height, camera.width, CV_32S);
+  const Rigid3d world_from_cam = cam_from_world.Inverse();
+  const Eigen::Matrix3d r = world_from_cam.rotation.toRotationMatrix();
+  for (int y = 0; y < camera.height; ++y) {
+    int* row = labels.ptr<int>(y);
+    for (int x = 0; x < camera.width; ++x) {
+      row[x] = -1;
+      const std::optional<Eigen::Vector3d> ray = camera.RayFromImg(Eigen::Vector2d(x + 0.5, y + 0.5));
+      if (!ray) continue;
+      const std::optional<RayHit> hit = rc.Intersect(world_from_cam.translation, (r * *ray).normalized());
+      if (!hit) continue;
+      const SurfaceKind kind = scene.triangle_kind[hit->triangle];
+      const int surface = scene.triangle_surface[hit->triangle];
+      row[x] = kind == SurfaceKind::kGround ? 0 : (kind == SurfaceKind::kWall ? kWallLabelBase : kRoofLabelBase) + surface;
+    }
+  }
+  return labels;
+}
+
 }  // namespace geoloc::synth

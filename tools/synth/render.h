@@ -25,4 +25,11 @@ struct RenderOptions {
 cv::Mat RenderImage(const MeshRaycaster& raycaster, const SceneGeometry& scene, const Camera& camera,
                     const Rigid3d& cam_from_world, const RenderOptions& options, std::uint64_t noise_seed);
 
+// Renders what each pixel centre sees as a label (CV_32S): -1 sky, 0 ground, 1000000 + wall id, 2000000 + roof id.
+// The exact geometry behind RenderImage, for tests and for ground-truth masks.
+cv::Mat RenderLabels(const MeshRaycaster& raycaster, const SceneGeometry& scene, const Camera& camera,
+                     const Rigid3d& cam_from_world);
+inline constexpr int kWallLabelBase = 1000000;
+inline constexpr int kRoofLabelBase = 2000000;
+
 }  // namespace geoloc::synth
