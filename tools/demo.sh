@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # README command 1: installs the dependencies, builds geoloc and runs the main job on the embedded example.
-# What runs today (geoloc 0.1): the coordinate tools only. Map building and image localization are not
-# implemented yet, and this script says so instead of pretending.
+# What runs today (geoloc 0.1): the synthetic example scene and the coordinate tools. Map building and image
+# localization are not implemented yet, and this script says so instead of pretending.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install-deps.sh
@@ -12,20 +12,29 @@ map="$build/tools/geoloc-map"
 loc="$build/tools/geoloc-localize"
 out=${GEOLOC_DEMO_OUT:-$build/demo}
 mkdir -p "$out"
-
 "$map" --version
-"$loc" --version
+
 echo
-echo "== 1. Control points of the example campus (examples/campus-gcp.csv, WGS84) -> UTM and RD New"
-"$map" crs convert --from WGS84 --to UTM --input examples/campus-gcp.csv --output "$out/campus-gcp-utm.csv"
-"$map" crs convert --from WGS84 --to EPSG:28992 --input examples/campus-gcp.csv --output "$out/campus-gcp-rd.csv"
-cat "$out/campus-gcp-utm.csv"
+echo "== 1. The example scene: a synthetic campus with laser scans, drone and street photos, exact ground truth"
+bash examples/make-example-scene.sh "$build/tools/geoloc-synth" "$out/scene"
+ls -R "$out/scene" | head -30
+
 echo
-echo "== 2. Earth pose of a nadir drone camera 80 m above the map origin of a UTM 31N map (yaw 30 deg)"
-# cam_from_map of a nadir camera whose image top points 30 deg east of grid north, centre at (0, 0, 80) m.
+echo "== 2. Check the surveyed control points: their WGS84 lat/lon converted to UTM must give their E/N"
+"$map" crs convert --from WGS84 --to UTM:31N --columns lat,lon,h_ellipsoidal \
+  --input "$out/scene/control_points.csv" --output "$out/control_points_check.csv"
+awk -F, 'NR>1 { dE=$5-$12; dN=$6-$13; d=sqrt(dE*dE+dN*dN); if (d>m) m=d; n++ }
+         END { printf "%d control points, largest E/N difference %.4f m\n", n, m }' "$out/control_points_check.csv"
+echo "and in RD New (EPSG:28992) for a Dutch GIS:"
+"$map" crs convert --from WGS84 --to EPSG:28992 --columns lat,lon,h_ellipsoidal \
+  --input "$out/scene/control_points.csv" | cut -d, -f1,12-13 | head -5
+
+echo
+echo "== 3. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
 "$loc" geopose --crs UTM:31N --crs-from-map 1,1,0,0,0,593139.4689,5763197.8189,0 \
   --cam-from-map 0,0.965925826289068,-0.258819045102521,0,0,0,80 | tee "$out/geopose.json"
+
 echo
-echo "Not implemented yet in this version: map building from scans or images (geoloc-map build, build-sfm),"
-echo "the map package, and image localization (geoloc-localize image / batch). See docs/architecture.md."
-echo "Outputs: $out"
+echo "Not implemented yet in this version: map building from the scans or images (geoloc-map build,"
+echo "build-sfm), the map package, and image localization (geoloc-localize image / batch): the example scene"
+echo "above is their input. See docs/architecture.md. Outputs: $out"

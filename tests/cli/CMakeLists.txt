@@ -44,3 +44,11 @@ geoloc_cli_test(localize_geopose_geographic_crs 1 "must be Cartesian"
 add_test(NAME cli.crs_vs_cs2cs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/crs_vs_cs2cs.sh ${MAP})
 add_test(NAME cli.csv_convert COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/csv_convert.sh ${MAP})
 set_tests_properties(cli.crs_vs_cs2cs cli.csv_convert PROPERTIES LABELS "cli")
+
+set(SYNTH $<TARGET_FILE:geoloc-synth>)
+geoloc_cli_test(synth_help 0 "--stations.*Laser scanner stations" ${SYNTH} --help)
+geoloc_cli_test(synth_bad_buildings 1 "num_buildings.*expected 1-200" ${SYNTH} --out ${CMAKE_CURRENT_BINARY_DIR}/synth_bad --buildings 0)
+geoloc_cli_test(synth_drone_below_roofs 1 "fly at least 10 m above" ${SYNTH} --out ${CMAKE_CURRENT_BINARY_DIR}/synth_low
+  --buildings 2 --stations 1 --drone-altitude 10,20 --street-priors 0 --street-queries 0)
+add_test(NAME cli.synth_small_scene COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/synth_scene.sh ${SYNTH})
+set_tests_properties(cli.synth_small_scene PROPERTIES LABELS "cli")
