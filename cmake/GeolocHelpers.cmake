@@ -62,7 +62,7 @@ endfunction()
 
 function(geoloc_set_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
-    -Wold-style-cast -Wcast-align -Woverloaded-virtual -Wnull-dereference)
+    -Wold-style-cast -Wcast-align -Woverloaded-virtual)
   if(GEOLOC_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()

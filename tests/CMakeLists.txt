@@ -28,5 +28,10 @@ geoloc_add_test(NAME raycast_test SRCS unit/raycast_test.cc DEPS geoloc::raycast
 geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc
   DEPS geoloc::synth geoloc::pointcloud geoloc::image_meta opencv_imgproc nlohmann_json::nlohmann_json)
 
+# Real-data integration tests read ../shared/data beside the repository (never copied into it).
+get_filename_component(GEOLOC_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+geoloc_add_test(NAME cityjson_test SRCS integration/cityjson_test.cc DEPS geoloc::synth LABELS integration)
+target_compile_definitions(cityjson_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
+
 add_subdirectory(cli)
 add_subdirectory(consumer)

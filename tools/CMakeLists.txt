@@ -14,9 +14,9 @@ geoloc_add_executable(NAME geoloc-localize
 
 # The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.
 geoloc_add_library(NAME synth
-  SRCS synth/scene.cc synth/campus.cc synth/scanner.cc synth/render.cc synth/generate.cc
-  HDRS synth/rng.h synth/scene.h synth/campus.h synth/scanner.h synth/render.h synth/generate.h
-  PUBLIC_DEPS geoloc::raycast geoloc::camera geoloc::geometry geoloc::geodesy opencv_core
+  SRCS synth/scene.cc synth/campus.cc synth/cityjson.cc synth/scanner.cc synth/render.cc synth/generate.cc
+  HDRS synth/rng.h synth/scene.h synth/campus.h synth/cityjson.h synth/scanner.h synth/render.h synth/generate.h
+  PUBLIC_DEPS geoloc::raycast geoloc::camera geoloc::geometry geoloc::geodesy opencv_core nlohmann_json::nlohmann_json
   PRIVATE_DEPS geoloc::pointcloud geoloc::image_meta geoloc::text opencv_imgproc opencv_imgcodecs
                nlohmann_json::nlohmann_json)
 geoloc_add_executable(NAME geoloc-synth

@@ -149,9 +149,19 @@ Crs Crs::Epsg(int code) {
   if (!crs) throw InputError("CRS", "EPSG code", std::to_string(code), "PROJ does not know " + def);
   const PJ_TYPE type = proj_get_type(crs.get());
   PJ_TYPE horizontal = type;
+  int horizontal_epsg = 0;
   if (type == PJ_TYPE_COMPOUND_CRS) {
     PjPtr sub(proj_crs_get_sub_crs(ctx, crs.get(), 0));
-    if (sub) horizontal = proj_get_type(sub.get());
+    if (sub) {
+      horizontal = proj_get_type(sub.get());
+      const char* auth = proj_get_id_auth_name(sub.get(), 0);
+      const char* code_str = proj_get_id_code(sub.get(), 0);
+      if (auth && code_str && std::string(auth) == "EPSG") horizontal_epsg = std::atoi(code_str);
+    }
+    if (horizontal_epsg == 0) {
+      throw InputError("CRS", "EPSG code", std::to_string(code),
+                       def + " is a compound CRS whose horizontal part has no EPSG code; give the horizontal CRS instead");
+    }
   }
   if (horizontal != PJ_TYPE_PROJECTED_CRS && !IsGeographicType(horizontal) && horizontal != PJ_TYPE_GEOCENTRIC_CRS) {
     throw InputError("CRS", "EPSG code", std::to_string(code),
@@ -162,6 +172,7 @@ Crs Crs::Epsg(int code) {
   c.kind_ = Kind::kEpsg;
   c.epsg_ = code;
   c.epsg_geographic_ = IsGeographicType(horizontal);
+  c.horizontal_epsg_ = horizontal_epsg;
   const char* name = proj_get_name(crs.get());
   c.name_ = name ? name : def;
   double w, s, e, n;
@@ -237,7 +248,7 @@ std::string Crs::ProjString() const {
     case Kind::kGeodetic:
     case Kind::kEcef:
     case Kind::kUtm:
-    case Kind::kEpsg: return "EPSG:" + std::to_string(epsg_);
+    case Kind::kEpsg: return "EPSG:" + std::to_string(horizontal_epsg_ ? horizontal_epsg_ : epsg_);
     case Kind::kLocal:
     case Kind::kEnu: return "";
   }
@@ -324,6 +335,13 @@ CrsTransformer::CrsTransformer(const Crs& source, const Crs& target, CrsTransfor
     }
   }
   impl_->last_operation = impl_->use_proj ? "PROJ" : "GeographicLib";
+  for (const Crs* c : {&source_, &target_}) {
+    if (c->horizontal_epsg()) {
+      GEOLOC_LOG(kInfo) << c->ToString() << " (" << c->Name() << ") is a compound CRS: its horizontal part EPSG:"
+                        << c->horizontal_epsg() << " is transformed, heights pass through unchanged (no vertical "
+                        << "datum conversion)";
+    }
+  }
 }
 
 CrsTransformer::~CrsTransformer() = default;

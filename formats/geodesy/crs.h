@@ -64,8 +64,12 @@ class Crs {
   bool IsGeoreferenced() const { return kind_ != Kind::kLocal; }
   // Area of use (lon/lat bounds), when the CRS has one (UTM zones: their 6-deg band; EPSG: PROJ's area).
   std::optional<AreaOfUse> Area() const;
-  // The PROJ definition ("EPSG:28992"); empty for kinds without one (local, ENU).
+  // The PROJ definition used for transformations ("EPSG:28992"); empty for kinds without one (local, ENU).
+  // For a compound CRS (e.g. EPSG:7415 = RD New + NAP height) this is its horizontal part: geoloc does not convert
+  // between vertical datums (no geoid grids are installed), heights pass through unchanged.
   std::string ProjString() const;
+  // For a compound CRS: the EPSG code of its horizontal part (0 otherwise).
+  int horizontal_epsg() const { return horizontal_epsg_; }
 
   bool operator==(const Crs& other) const { return ToString() == other.ToString(); }
   bool operator!=(const Crs& other) const { return !(*this == other); }
@@ -77,6 +81,7 @@ class Crs {
   bool utm_north_ = true;
   geoloc::Geodetic enu_origin_;
   bool epsg_geographic_ = false;
+  int horizontal_epsg_ = 0;
   std::string name_;
   std::optional<AreaOfUse> area_;
 };

@@ -143,3 +143,19 @@ TEST(CrsTest, AntimeridianAndPoles) {
 
 }  // namespace
 }  // namespace geoloc
+
+namespace geoloc {
+namespace {
+TEST(CrsTest, CompoundCrsTransformsItsHorizontalPartAndKeepsHeights) {
+  const Crs rd_nap = Crs::Parse("EPSG:7415");
+  EXPECT_EQ(rd_nap.ToString(), "EPSG:7415");
+  EXPECT_EQ(rd_nap.horizontal_epsg(), 28992);
+  EXPECT_TRUE(rd_nap.IsProjected());
+  // Same horizontal result as RD New (cs2cs EPSG:28992 EPSG:4326), not PROJ's ballpark for the compound CRS.
+  const Eigen::Vector3d out = CrsTransformer(rd_nap, Crs::Geodetic()).Transform({84808, 447413, 2.5});
+  EXPECT_NEAR(out.x(), 52.0106364670, 1e-8);
+  EXPECT_NEAR(out.y(), 4.3648027957, 1e-8);
+  EXPECT_NEAR(out.z(), 2.5, 1e-9);
+}
+}  // namespace
+}  // namespace geoloc

@@ -114,17 +114,33 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
 
   // 1. Geometry and georeference.
   auto t = Clock::now();
-  const SceneGeometry scene = GenerateCampus(o.campus, o.seed);
+  SceneGeometry scene_storage;
+  Crs crs;
+  Sim3d crs_from_map;
+  Geodetic enu_origin = o.origin;
+  double map_yaw = 0;
+  if (!o.cityjson.empty()) {
+    CityJsonScene imported = ImportCityJson(o.cityjson, o.cityjson_options);
+    GEOLOC_LOG(kInfo) << o.cityjson << ": " << imported.BriefReport();
+    crs = imported.crs;
+    crs_from_map = Sim3d(1.0, Eigen::Quaterniond::Identity(), imported.crs_from_map_translation);
+    const Eigen::Vector3d g = CrsTransformer(crs, Crs::Geodetic()).Transform(imported.crs_from_map_translation);
+    enu_origin = Geodetic{g.x(), g.y(), g.z()};
+    scene_storage = std::move(imported.geometry);
+  } else {
+    scene_storage = GenerateCampus(o.campus, o.seed);
+    Rng geo_rng(o.seed, "georeference");
+    map_yaw = std::isnan(o.map_yaw_deg) ? geo_rng.Uniform(-180, 180) : o.map_yaw_deg;
+    crs = o.crs.empty() ? Crs::Utm(StandardUtmZone(o.origin.lat_deg, o.origin.lon_deg), o.origin.lat_deg >= 0)
+                        : Crs::Parse(o.crs, "--crs");
+    const Eigen::Vector3d origin_in_crs =
+        CrsTransformer(Crs::Geodetic(), crs).Transform(Eigen::Vector3d(o.origin.lat_deg, o.origin.lon_deg, o.origin.h_m));
+    crs_from_map = Sim3d(1.0, Eigen::Quaterniond(Eigen::AngleAxisd(DegToRad(map_yaw), Eigen::Vector3d::UnitZ())),
+                         origin_in_crs);
+  }
+  const SceneGeometry& scene = scene_storage;
   const MeshRaycaster raycaster(scene.mesh);
-  Rng geo_rng(o.seed, "georeference");
-  const double map_yaw = std::isnan(o.map_yaw_deg) ? geo_rng.Uniform(-180, 180) : o.map_yaw_deg;
-  const Crs crs = o.crs.empty() ? Crs::Utm(StandardUtmZone(o.origin.lat_deg, o.origin.lon_deg), o.origin.lat_deg >= 0)
-                                : Crs::Parse(o.crs, "--crs");
-  const Eigen::Vector3d origin_in_crs =
-      CrsTransformer(Crs::Geodetic(), crs).Transform(Eigen::Vector3d(o.origin.lat_deg, o.origin.lon_deg, o.origin.h_m));
-  const Sim3d crs_from_map(1.0, Eigen::Quaterniond(Eigen::AngleAxisd(DegToRad(map_yaw), Eigen::Vector3d::UnitZ())),
-                           origin_in_crs);
-  const Georeference georef(crs, crs_from_map, o.origin);
+  const Georeference georef(crs, crs_from_map, enu_origin);
   sum.seconds_geometry = Since(t);
   double max_roof = -1e9;
   for (const RoofTruth& r : scene.roofs) max_roof = std::max(max_roof, r.z_ridge);
@@ -142,7 +158,7 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
                                                          QuaternionToWxyz(crs_from_map.rotation)[2], QuaternionToWxyz(crs_from_map.rotation)[3]}},
                                           {"tvec", Vec(crs_from_map.translation)}}},
                         {"map_yaw_deg", map_yaw},
-                        {"enu_origin", {{"lat_deg", o.origin.lat_deg}, {"lon_deg", o.origin.lon_deg}, {"h_m", o.origin.h_m}}}};
+                        {"enu_origin", {{"lat_deg", enu_origin.lat_deg}, {"lon_deg", enu_origin.lon_deg}, {"h_m", enu_origin.h_m}}}};
   gt["ground_plane"] = {{"z_equals", "a*x + b*y + c"}, {"a", scene.ground_plane[0]}, {"b", scene.ground_plane[1]}, {"c", scene.ground_plane[2]}};
   nlohmann::ordered_json walls = nlohmann::ordered_json::array();
   for (const WallTruth& w : scene.walls) {
@@ -221,9 +237,15 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   {
     ProgressReporter progress("drone images", static_cast<std::uint64_t>(o.drone.num_images), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images"});
     for (int i = 0; i < o.drone.num_images; ++i) {
-      const Eigen::Vector2d xy(drone_rng.Uniform(scene.building_extent.min().x(), scene.building_extent.max().x()),
-                               drone_rng.Uniform(scene.building_extent.min().y(), scene.building_extent.max().y()));
+      // Above a random roof, offset by up to a quarter of the ground footprint of the image, so that every image
+      // sees buildings even where they are sparse.
       const double alt = drone_rng.Uniform(min_alt, o.drone.max_altitude_m);
+      const RoofTruth& roof = scene.roofs[static_cast<size_t>(drone_rng.UniformInt(0, static_cast<int>(scene.roofs.size()) - 1))];
+      Eigen::Vector2d roof_centre = Eigen::Vector2d::Zero();
+      for (const Eigen::Vector2d& c : roof.outline) roof_centre += c;
+      roof_centre /= static_cast<double>(roof.outline.size());
+      const double reach = 0.25 * alt * drone_cam.height / drone_cam.MeanFocalLength();
+      const Eigen::Vector2d xy = roof_centre + Eigen::Vector2d(drone_rng.Uniform(-reach, reach), drone_rng.Uniform(-reach, reach));
       const double heading = drone_rng.Uniform(0, 360);
       const double tilt = drone_rng.Uniform(0, o.drone.max_tilt_deg), tilt_dir = drone_rng.Uniform(0, 2 * kPi);
       const Eigen::Matrix3d nadir = EnuFromCamRotation({heading, -90, 0});  // map axes as east/north/up
@@ -280,7 +302,8 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   auto sample_prior = [&]() -> StreetPose {
     for (int tries = 0; tries < 10000; ++tries) {
       const WallTruth& w = scene.walls[static_cast<size_t>(street_rng.UniformInt(0, static_cast<int>(scene.walls.size()) - 1))];
-      if (w.Length() < 6 || w.z_bottom_a > scene.GroundZ(w.a.x(), w.a.y()) + 0.5) continue;  // ground-level facades
+      // Ground-level facades (real terrain: within 3 m of the fitted ground plane).
+      if (w.Length() < 6 || std::abs(w.z_bottom_a - scene.GroundZ(w.a.x(), w.a.y())) > 3.0) continue;
       const Eigen::Vector2d target = w.a + street_rng.Uniform(0.2, 0.8) * (w.b - w.a);
       const double dist = street_rng.Uniform(o.street.min_distance_m, o.street.max_distance_m);
       const double side = street_rng.Uniform(-0.5, 0.5);

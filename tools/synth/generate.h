@@ -8,6 +8,7 @@
 #include "formats/camera/camera_models.h"
 #include "formats/geodesy/geodesy.h"
 #include "tools/synth/campus.h"
+#include "tools/synth/cityjson.h"
 #include "tools/synth/render.h"
 #include "tools/synth/scanner.h"
 
@@ -43,11 +44,14 @@ struct StreetOptions {
 struct SceneOptions {
   std::uint64_t seed = 1;
   CampusOptions campus;
+  std::string cityjson;            // non-empty: real buildings from this CityJSON file instead of the campus
+  CityJsonOptions cityjson_options;
   ScannerOptions scanner;
   DroneOptions drone;
   StreetOptions street;
   RenderOptions render;
   // Georeference: where the scene's map origin lies on Earth, and the map frame's rotation from grid north.
+  // (For CityJSON input the file's CRS and coordinates decide instead: map axes = CRS axes.)
   Geodetic origin{52.0, 4.37, 0.0};
   std::string crs;                 // empty: the UTM zone of the origin
   double map_yaw_deg = std::nan("");  // NaN: drawn from the seed

@@ -57,6 +57,11 @@ int main(int argc, char** argv) {
   app.add_option("--street-priors", o.street.num_priors, "Street-level prior images (known poses)")->capture_default_str();
   app.add_option("--street-queries", o.street.num_queries, "Street-level query images")->capture_default_str();
   app.add_option("--origin", origin_text, "Geodetic position of the map origin: lat,lon,h (degrees, degrees, metres)")->capture_default_str();
+  app.add_option("--cityjson", o.cityjson, "Real buildings from a CityJSON file (1.0-2.0) instead of the procedural campus")
+      ->check(CLI::ExistingFile);
+  app.add_option("--cityjson-crs", o.cityjson_options.default_crs, "CRS of a CityJSON file that names none")->capture_default_str();
+  app.add_option("--cityjson-radius", o.cityjson_options.radius_m, "Keep only CityJSON buildings within this many metres of the first (0: all)")->capture_default_str();
+  app.add_option("--cityjson-lod", o.cityjson_options.lod, "CityJSON LoD to use (default: the highest of each object)");
   app.add_option("--crs", o.crs, "CRS of the georeference (default: the UTM zone of the origin)");
   app.add_option("--control-points", o.num_control_points, "Number of control points (building corners)")->capture_default_str();
   app.add_option("--noise", o.render.noise_sigma, "Image noise, grey levels (1 sigma)")->capture_default_str();
