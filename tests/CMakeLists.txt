@@ -23,6 +23,7 @@ geoloc_add_test(NAME geodesy_test SRCS unit/geodesy_test.cc DEPS geoloc::geodesy
 geoloc_add_test(NAME crs_test SRCS unit/crs_test.cc DEPS geoloc::geodesy)
 geoloc_add_test(NAME georeference_test SRCS unit/georeference_test.cc DEPS geoloc::geodesy)
 geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)
+geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)
 geoloc_add_test(NAME raycast_test SRCS unit/raycast_test.cc DEPS geoloc::raycast)
 geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc

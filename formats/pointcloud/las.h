@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "formats/pointcloud/point_cloud.h"
+
 namespace geoloc {
 
 struct LasHeader {
@@ -37,14 +39,10 @@ struct LasHeader {
 // Minimum record length of a point data record format, or -1 if the format is unknown.
 int LasPointFormatSize(int point_format);
 
-struct LasPoints {
+// The points of a LAS file (classification of formats 0-5: the low 5 bits; gps_time 0 for formats without time)
+// and its header.
+struct LasPoints : PointCloud {
   LasHeader header;
-  std::vector<Eigen::Vector3d> xyz;            // scaled and offset, metres (or the CRS's units)
-  std::vector<std::uint16_t> intensity;
-  std::vector<std::uint8_t> classification;    // ASPRS classes (formats 0-5: the low 5 bits)
-  std::vector<std::uint16_t> point_source_id;
-  std::vector<std::uint8_t> user_data;
-  std::vector<double> gps_time;                // 0 for formats without time
 };
 
 struct LasReadOptions {

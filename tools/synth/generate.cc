@@ -18,6 +18,7 @@
 #include "formats/geometry/angles.h"
 #include "formats/image/exif.h"
 #include "formats/pointcloud/las.h"
+#include "formats/pointcloud/ply.h"
 #include "formats/text/csv.h"
 #include "tools/synth/rng.h"
 
@@ -209,6 +210,11 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
                "UNIT[\"metre\",1],AXIS[\"X\",OTHER],AXIS[\"Y\",OTHER]]";
       lo.file_source_id = static_cast<std::uint16_t>(i);
       WriteLas((fs::path(out_dir) / name).string(), las, lo);
+      if (o.write_ply) {
+        std::string ply_name = name;
+        ply_name.replace(ply_name.size() - 4, 4, ".ply");
+        WritePly((fs::path(out_dir) / ply_name).string(), las, "geoloc synthetic scan, map frame (georeference in scene.json)");
+      }
       sum.num_scan_points += st.points.size();
       stations_json.push_back({{"id", st.id}, {"file", name}, {"position", Vec(st.position)}, {"points", st.points.size()},
                                {"rays", st.rays}, {"misses", st.misses}, {"dropouts", st.dropouts}});

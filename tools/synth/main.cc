@@ -66,6 +66,7 @@ int main(int argc, char** argv) {
   app.add_option("--control-points", o.num_control_points, "Number of control points (building corners)")->capture_default_str();
   app.add_option("--noise", o.render.noise_sigma, "Image noise, grey levels (1 sigma)")->capture_default_str();
   app.add_option("--blur", o.render.blur_sigma_px, "Image blur, pixels (Gaussian sigma, 0 = none)")->capture_default_str();
+  app.add_flag("--ply", o.write_ply, "Also write every station as binary PLY beside its LAS file");
   bool no_shadows = false;
   app.add_flag("--no-shadows", no_shadows, "Render without cast shadows");
   app.add_option("--threads", o.render.threads, "Render threads (output is identical for any count; default: all cores)");
