@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# A small scene through the real geoloc-synth: every file is there, the LAS files are valid (gdal's pdal-less
-# ogr cannot read LAS, so the header is checked by hand), the JPEGs carry the DJI XMP tags (exiftool).
+# A small scene through the real geoloc-synth: every file is there, the LAS signature is right (no LAS tool is
+# packaged; the LAS reader has its own tests), the JPEGs carry the DJI XMP tags (exiftool).
 set -euo pipefail
 synth=$1
 dir=$(mktemp -d); trap 'rm -rf "$dir"' EXIT
