@@ -21,8 +21,8 @@ geoloc_add_library(NAME camera
 
 # The only library that touches GeographicLib and PROJ (privately: neither appears in its headers).
 geoloc_add_library(NAME geodesy
-  SRCS geodesy/geodesy.cc geodesy/crs.cc geodesy/georeference.cc
-  HDRS geodesy/geodesy.h geodesy/crs.h geodesy/georeference.h
+  SRCS geodesy/geodesy.cc geodesy/crs.cc geodesy/georeference.cc geodesy/similarity_fit.cc
+  HDRS geodesy/geodesy.h geodesy/crs.h geodesy/georeference.h geodesy/similarity_fit.h
   PUBLIC_DEPS geoloc::core geoloc::geometry Eigen3::Eigen
   PRIVATE_DEPS PROJ::proj ${GeographicLib_LIBRARIES})
 target_include_directories(geoloc_geodesy SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
@@ -45,3 +45,10 @@ geoloc_add_library(NAME image_meta
   HDRS image/exif.h
   PUBLIC_DEPS geoloc::core
   PRIVATE_DEPS exiv2lib)
+
+# The map package: GeoPackage written through GDAL/OGR, read through SQLite; SHA-256 from OpenSSL.
+geoloc_add_library(NAME map_package
+  SRCS map_package/map_package.cc map_package/map_package_io.cc
+  HDRS map_package/map_package.h map_package/map_package_io.h
+  PUBLIC_DEPS geoloc::core geoloc::camera geoloc::geometry geoloc::geodesy
+  PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto)

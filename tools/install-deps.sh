@@ -17,7 +17,7 @@ PACKAGES=(
   # ray casting (synthetic scanner and renderer, keypoint ray casting)
   libembree-dev
   # GIS and storage
-  libgdal-dev gdal-bin libsqlite3-dev sqlite3 libcairo2-dev
+  libgdal-dev gdal-bin libsqlite3-dev sqlite3 libcairo2-dev libssl-dev
   # SfM peer and its CLI
   colmap
   # command line, JSON

@@ -2,12 +2,15 @@
 // function over the libraries (docs/cli.md).
 #include "tools/common/cli.h"
 #include "tools/map/crs_commands.h"
+#include "tools/map/package_commands.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-map: build, georeference and inspect geoloc map packages.\n"
-               "Available in this version: crs (coordinate conversion). Map building (build, build-sfm, "
-               "add-images), georef, info/validate/diff/export/render are not implemented yet."};
+               "Available in this version: crs (coordinate conversion), import-synthetic, info, validate, upgrade, "
+               "export, georef. Map building from sensor data (build, build-sfm, add-images), diff and render are "
+               "not implemented yet."};
   geoloc::cli::AddCommonOptions(app, "geoloc-map");
   geoloc::tools::AddCrsCommands(app);
+  geoloc::tools::AddPackageCommands(app, argc, argv);
   return geoloc::cli::RunApp(app, argc, argv);
 }

@@ -1,0 +1,459 @@
+#include "tools/map/package_commands.h"
+
+#include <gdal_utils.h>
+#include <gdal_priv.h>
+#include <openssl/evp.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/version.h"
+#include "formats/geodesy/similarity_fit.h"
+#include "formats/map_package/map_package_io.h"
+#include "formats/text/csv.h"
+#include "tools/common/cli.h"
+
+namespace geoloc::tools {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string g_command_line;
+
+std::string NowUtc() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+std::string FileSha256(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, "file", path, "cannot open for reading");
+  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
+  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
+  std::vector<char> buf(1 << 16);
+  while (in) {
+    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    EVP_DigestUpdate(ctx, buf.data(), static_cast<size_t>(in.gcount()));
+  }
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  EVP_DigestFinal_ex(ctx, md, &n);
+  EVP_MD_CTX_free(ctx);
+  std::ostringstream out;
+  for (unsigned int i = 0; i < n; ++i) out << std::hex << std::setw(2) << std::setfill('0') << static_cast<int>(md[i]);
+  return out.str();
+}
+
+LayerProvenance Provenance(const std::string& layer, const nlohmann::ordered_json& params,
+                           const std::vector<std::string>& inputs) {
+  LayerProvenance p;
+  p.layer = layer;
+  p.tool = std::string("geoloc-map ") + kVersionString;
+  p.command_line = g_command_line;
+  p.parameters_json = params.dump();
+  nlohmann::ordered_json in = nlohmann::ordered_json::array();
+  for (const std::string& f : inputs) in.push_back({{"file", f}, {"sha256", FileSha256(f)}});
+  p.inputs_json = in.dump();
+  p.time_utc = NowUtc();
+  return p;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// import-synthetic: the exact map of a synthetic scene, from its ground truth.
+
+MapPackage MapFromSyntheticScene(const std::string& scene_dir) {
+  const std::string path = (fs::path(scene_dir) / "scene.json").string();
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "file", path, "cannot open for reading (is this a geoloc-synth output directory?)");
+  nlohmann::json gt;
+  try {
+    gt = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path, "JSON", "", std::string("not valid JSON: ") + e.what());
+  }
+  if (gt.value("format", "") != "geoloc-synthetic-scene") throw InputError(path, "format", gt.value("format", "(missing)"), "expected geoloc-synthetic-scene");
+  if (gt.value("version", "").rfind("1.", 0) != 0) throw InputError(path, "version", gt.value("version", ""), "expected 1.x");
+  MapPackage m;
+  try {
+    m.title = "ground truth of synthetic scene " + scene_dir;
+    const auto& g = gt.at("georeference");
+    const auto& q = g.at("crs_from_map").at("qvec_wxyz");
+    const auto& t = g.at("crs_from_map").at("tvec");
+    m.georeference = Georeference(Crs::Parse(g.at("crs").get<std::string>()),
+                                  Sim3d(g.at("crs_from_map").at("scale").get<double>(),
+                                        QuaternionFromWxyz({q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>()}),
+                                        {t[0].get<double>(), t[1].get<double>(), t[2].get<double>()}),
+                                  Geodetic{g.at("enu_origin").at("lat_deg").get<double>(), g.at("enu_origin").at("lon_deg").get<double>(),
+                                           g.at("enu_origin").at("h_m").get<double>()});
+    m.georeference_quality.method = "ground-truth";
+    for (const auto& w : gt.at("walls")) {
+      VerticalPlane p;
+      p.id = w.at("id").get<int>();
+      p.normal = {w.at("normal")[0].get<double>(), w.at("normal")[1].get<double>()};
+      p.offset_m = w.at("offset").get<double>();
+      p.a = {w.at("a")[0].get<double>(), w.at("a")[1].get<double>()};
+      p.b = {w.at("b")[0].get<double>(), w.at("b")[1].get<double>()};
+      const double za = w.at("z_bottom_a").get<double>(), zb = w.at("z_bottom_b").get<double>();
+      p.z_min_m = std::min(za, zb);
+      p.z_max_m = w.at("z_top").get<double>();
+      p.source = "ground-truth";
+      m.planes.push_back(p);
+      PlaneOutline o;
+      o.plane_id = p.id;
+      o.ring = {{p.a.x(), p.a.y(), za}, {p.b.x(), p.b.y(), zb}, {p.b.x(), p.b.y(), p.z_max_m}, {p.a.x(), p.a.y(), p.z_max_m}};
+      m.outlines.push_back(o);
+    }
+    double total_area = 0;
+    for (const auto& l : gt.at("height_levels")) total_area += l.at("wall_area_m2").get<double>();
+    int lid = 0;
+    for (const auto& l : gt.at("height_levels")) {
+      m.levels.push_back(HeightLevel{lid++, l.at("z").get<double>(), total_area > 0 ? l.at("wall_area_m2").get<double>() / total_area : 0.0});
+    }
+    // Segments: every wall whose height range reaches the level (seed 000, section 4.1).
+    int sid = 0;
+    for (const HeightLevel& l : m.levels) {
+      for (const VerticalPlane& p : m.planes) {
+        if (p.z_min_m <= l.z_m + 1e-6 && p.z_max_m >= l.z_m - 1e-6) m.segments.push_back(LevelSegment{sid++, l.id, p.id, p.a, p.b});
+      }
+    }
+    int cid = 0;
+    for (const auto& c : gt.at("corners")) {
+      const Eigen::Vector3d pt(c.at("point")[0].get<double>(), c.at("point")[1].get<double>(), c.at("point")[2].get<double>());
+      LevelCorner corner;
+      corner.id = cid++;
+      corner.point = pt;
+      for (const HeightLevel& l : m.levels) {
+        if (std::abs(l.z_m - pt.z()) < 1e-3) corner.level_id = l.id;
+      }
+      for (const LevelSegment& s : m.segments) {
+        if (s.level_id != corner.level_id) continue;
+        if ((s.a - pt.head<2>()).norm() < 1e-3 || (s.b - pt.head<2>()).norm() < 1e-3) {
+          (corner.segment_a < 0 ? corner.segment_a : corner.segment_b) = s.id;
+        }
+      }
+      m.corners.push_back(corner);
+    }
+    std::map<std::string, Camera> cameras;
+    for (const auto& [name, c] : gt.at("cameras").items()) {
+      Camera cam;
+      cam.model_id = CameraModelFromName(c.at("model").get<std::string>());
+      cam.width = c.at("width").get<int>();
+      cam.height = c.at("height").get<int>();
+      cam.params = c.at("params").get<std::vector<double>>();
+      cameras[name] = cam;
+    }
+    int iid = 0;
+    for (const auto& im : gt.at("images")) {
+      if (im.at("kind").get<std::string>() != "street-prior") continue;
+      PriorImage p;
+      p.id = iid++;
+      p.name = im.at("file").get<std::string>();
+      p.camera = cameras.at(im.at("camera").get<std::string>());
+      const auto& pq = im.at("cam_from_map").at("qvec_wxyz");
+      const auto& pt = im.at("cam_from_map").at("tvec");
+      p.cam_from_map = Rigid3d(QuaternionFromWxyz({pq[0].get<double>(), pq[1].get<double>(), pq[2].get<double>(), pq[3].get<double>()}),
+                               {pt[0].get<double>(), pt[1].get<double>(), pt[2].get<double>()});
+      const std::string file = (fs::path(scene_dir) / p.name).string();
+      if (fs::exists(file)) p.image_sha256 = FileSha256(file);
+      m.images.push_back(p);
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(path, "ground truth", "", std::string("unexpected structure: ") + e.what());
+  }
+  m.provenance.push_back(Provenance("all layers (synthetic ground truth, not built from sensor data)",
+                                    {{"scene", scene_dir}}, {path}));
+  return m;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// info
+
+void PrintInfo(const std::string& path, const MapPackage& m, std::ostream& out) {
+  out << "map package: " << path << "\n";
+  out << "  format: " << m.format_major << "." << m.format_minor << "\n";
+  out << "  revision: " << m.revision << (m.parent_revision.empty() ? "" : "\n  parent revision: " + m.parent_revision) << "\n";
+  if (!m.title.empty()) out << "  title: " << m.title << "\n";
+  const Georeference& g = m.georeference;
+  out << "  CRS: " << g.crs().ToString() << " (" << g.crs().Name() << ")\n";
+  Eigen::AlignedBox3d box;
+  for (const VerticalPlane& p : m.planes) {
+    box.extend(Eigen::Vector3d(p.a.x(), p.a.y(), p.z_min_m));
+    box.extend(Eigen::Vector3d(p.b.x(), p.b.y(), p.z_max_m));
+  }
+  for (const PriorImage& im : m.images) box.extend(im.cam_from_map.InverseTranslation());
+  out << std::fixed << std::setprecision(3);
+  if (!box.isEmpty()) {
+    out << "  extent (map, m): x " << box.min().x() << " .. " << box.max().x() << ", y " << box.min().y() << " .. "
+        << box.max().y() << ", z " << box.min().z() << " .. " << box.max().z() << "\n";
+    if (g.IsGeoreferenced()) {
+      const Geodetic lo = g.GeodeticFromMap(box.min()), hi = g.GeodeticFromMap(box.max());
+      out << std::setprecision(7) << "  extent (WGS84): lat " << std::min(lo.lat_deg, hi.lat_deg) << " .. "
+          << std::max(lo.lat_deg, hi.lat_deg) << ", lon " << std::min(lo.lon_deg, hi.lon_deg) << " .. "
+          << std::max(lo.lon_deg, hi.lon_deg) << std::setprecision(3) << "\n";
+    }
+  }
+  const GeoreferenceQuality& q = m.georeference_quality;
+  out << "  georeference: " << q.method;
+  if (q.num_points > 0) out << ", " << q.num_inliers << "/" << q.num_points << " points, RMS " << q.rms_m << " m";
+  out << "\n";
+  size_t kp = 0, kp3 = 0;
+  for (const ImageKeypoints& k : m.keypoints) {
+    kp += k.keypoints.size();
+    kp3 += k.NumWithPoint();
+  }
+  out << "  layers: " << m.planes.size() << " vertical planes, " << m.outlines.size() << " outlines, " << m.levels.size()
+      << " height levels, " << m.segments.size() << " segments, " << m.corners.size() << " corners, " << m.images.size()
+      << " prior images, " << kp << " keypoints (" << kp3 << " with 3D points)\n";
+  for (const HeightLevel& l : m.levels) out << "    level " << l.id << ": z " << l.z_m << " m, weight " << l.weight << "\n";
+  out << "  provenance:\n";
+  for (const LayerProvenance& p : m.provenance) out << "    " << p.layer << ": " << p.tool << " at " << p.time_utc << ": " << p.command_line << "\n";
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// export through GDALVectorTranslate (the library behind ogr2ogr).
+
+const std::set<std::string> kGisLayers = {"vertical_planes", "outlines", "segments", "corners", "prior_images", "keypoint_points"};
+
+int RunExport(const std::string& map_path, const std::string& layer, const std::string& format, const std::string& out_path,
+              const std::string& crs_text) {
+  ReadMapPackage(map_path, MapReadOptions{false, true});  // validate first
+  if (!kGisLayers.count(layer)) {
+    std::string names;
+    for (const std::string& l : kGisLayers) names += (names.empty() ? "" : ", ") + l;
+    throw InputError("--layer", "layer", layer, "expected one of " + names);
+  }
+  static const std::map<std::string, std::string> kDrivers = {{"GeoJSON", "GeoJSON"}, {"KML", "KML"}, {"GPKG", "GPKG"},
+                                                              {"Shapefile", "ESRI Shapefile"}, {"CSV", "CSV"}};
+  const auto drv = kDrivers.find(format);
+  if (drv == kDrivers.end()) throw InputError("--format", "format", format, "expected GeoJSON, KML, GPKG, Shapefile or CSV");
+  std::string t_srs;
+  if (!crs_text.empty()) {
+    const Crs target = Crs::Parse(crs_text, "--crs");
+    if (target.ProjString().empty()) throw InputError("--crs", "CRS", crs_text, "expected a CRS with an EPSG code");
+    t_srs = target.ProjString();
+    if (target.kind() == Crs::Kind::kGeodetic) t_srs = "EPSG:4326";
+  } else if (format == "KML") {
+    t_srs = "EPSG:4326";  // KML is always WGS84
+  }
+  GDALAllRegister();
+  GDALDatasetH src = GDALOpenEx(map_path.c_str(), GDAL_OF_VECTOR | GDAL_OF_READONLY, nullptr, nullptr, nullptr);
+  if (!src) throw InputError(map_path, "file", map_path, std::string("GDAL cannot open it: ") + CPLGetLastErrorMsg());
+  std::vector<std::string> args = {"-f", drv->second};
+  if (!t_srs.empty()) args.insert(args.end(), {"-t_srs", t_srs});
+  if (format == "CSV") args.insert(args.end(), {"-lco", "GEOMETRY=AS_WKT"});
+  args.push_back(layer);
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  GDALVectorTranslateOptions* opts = GDALVectorTranslateOptionsNew(argv.data(), nullptr);
+  const std::string ext = fs::path(out_path).extension().string();
+  const std::string temp = (fs::path(out_path).parent_path() / (".tmp-" + std::to_string(::getpid()) + "-" + fs::path(out_path).filename().string())).string();
+  fs::remove_all(temp);
+  int usage_error = 0;
+  CPLErrorReset();
+  GDALDatasetH dst = GDALVectorTranslate(temp.c_str(), nullptr, 1, &src, opts, &usage_error);
+  GDALVectorTranslateOptionsFree(opts);
+  const std::string err = CPLGetLastErrorMsg();
+  if (dst) GDALClose(dst);
+  GDALClose(src);
+  if (!dst || usage_error) {
+    fs::remove_all(temp);
+    throw InputError(out_path, "export", format, "GDAL could not write it: " + err);
+  }
+  std::error_code ec;
+  if (fs::is_directory(out_path)) fs::remove_all(out_path, ec);
+  fs::rename(temp, out_path, ec);
+  if (ec) throw InputError(out_path, "output", out_path, "cannot move the export into place: " + ec.message());
+  GEOLOC_LOG(kInfo) << "exported " << layer << " of " << map_path << " to " << out_path << " (" << format
+                    << (t_srs.empty() ? "" : ", " + t_srs) << ")";
+  return cli::kExitOk;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// georef from ground control points
+
+struct GeorefOptions {
+  std::string map, out, gcp, gcp_crs = "WGS84", map_crs, columns;
+  double threshold_m = 0.5;
+  double max_rms_m = 0.25;
+};
+
+int RunGeoref(const GeorefOptions& o) {
+  MapPackage m = ReadMapPackage(o.map);
+  const CsvTable t = ReadCsvFile(o.gcp);
+  const Crs gcp_crs = Crs::Parse(o.gcp_crs, "--gcp-crs");
+  const int cx = t.RequireColumn({"x", "map_x"}), cy = t.RequireColumn({"y", "map_y"}), cz = t.RequireColumn({"z", "map_z"});
+  std::vector<int> sc;
+  if (!o.columns.empty()) {
+    std::stringstream ss(o.columns);
+    std::string name;
+    while (std::getline(ss, name, ',')) sc.push_back(t.RequireColumn({name}));
+    if (sc.size() != 3) throw InputError("--columns", "columns", o.columns, "expected 3 column names");
+  } else if (gcp_crs.IsGeographic()) {
+    sc = {t.RequireColumn({"lat", "latitude"}), t.RequireColumn({"lon", "longitude", "lng"}), t.RequireColumn({"h_ellipsoidal", "h", "height", "alt"})};
+  } else {
+    sc = {t.RequireColumn({"E", "easting"}), t.RequireColumn({"N", "northing"}), t.RequireColumn({"h", "height", "elevation"})};
+  }
+  const int cn = t.FindColumn("name");
+  // The map's CRS: given, the GCPs' own projected CRS, or the UTM zone of the first GCP.
+  Crs map_crs;
+  if (!o.map_crs.empty()) {
+    map_crs = Crs::Parse(o.map_crs, "--map-crs");
+  } else if (!gcp_crs.IsGeographic()) {
+    map_crs = gcp_crs;
+  } else {
+    const double lat = t.rows.empty() ? 0 : t.GetDouble(0, sc[0]), lon = t.rows.empty() ? 0 : t.GetDouble(0, sc[1]);
+    CheckGeodetic(Geodetic{lat, lon, 0}, o.gcp + ":" + std::to_string(t.line_numbers.empty() ? 0 : t.line_numbers[0]));
+    map_crs = Crs::Utm(StandardUtmZone(lat, lon), lat >= 0);
+  }
+  const CrsTransformer to_map_crs(gcp_crs, map_crs);
+  std::vector<Eigen::Vector3d> src, dst;
+  std::vector<std::string> names;
+  ErrorCollector errors(o.gcp);
+  for (size_t r = 0; r < t.rows.size(); ++r) {
+    try {
+      src.emplace_back(t.GetDouble(r, cx), t.GetDouble(r, cy), t.GetDouble(r, cz));
+      dst.push_back(to_map_crs.Transform({t.GetDouble(r, sc[0]), t.GetDouble(r, sc[1]), t.GetDouble(r, sc[2])}));
+      names.push_back(cn >= 0 ? t.rows[r][static_cast<size_t>(cn)] : "line " + std::to_string(t.line_numbers[r]));
+    } catch (const InputError& e) {
+      errors.Add("line " + std::to_string(t.line_numbers[r]), "", e.what());
+    }
+  }
+  errors.ThrowIfAny();
+  SimilarityFitOptions fo;
+  fo.inlier_threshold_m = o.threshold_m;
+  const SimilarityFitResult fit = FitSimilarityRansac(src, dst, {}, fo);
+  std::cout << "control points: " << src.size() << ", map CRS " << map_crs.ToString() << " (" << map_crs.Name() << ")\n";
+  std::cout << std::fixed << std::setprecision(4);
+  nlohmann::ordered_json residuals = nlohmann::ordered_json::array();
+  for (size_t i = 0; i < src.size(); ++i) {
+    std::cout << "  " << std::setw(12) << std::left << names[i] << std::right << " residual " << std::setw(10)
+              << fit.residuals_m[i] << " m" << (fit.success && !fit.inliers[i] ? "  REJECTED" : "") << "\n";
+    residuals.push_back({{"name", names[i]}, {"residual_m", fit.residuals_m[i]}, {"inlier", static_cast<bool>(fit.inliers[i])}});
+  }
+  if (!fit.success) throw InputError(o.gcp, "control points", std::to_string(src.size()) + " points", "no consistent similarity: " + fit.reason);
+  const double s = fit.target_from_source.scale;
+  std::cout << "fit: " << fit.num_inliers << "/" << src.size() << " inliers, RMS " << fit.rms_m << " m, scale "
+            << std::setprecision(8) << s << std::setprecision(4) << "\n";
+  // Sanity checks: a map in metres maps to a CRS in metres with a scale near 1.
+  if (s < 0.5 || s > 2.0) {
+    throw InputError(o.gcp, "scale", FormatValue(s),
+                     "implausible for a map in metres (expected about 1): are the control points in the CRS given by "
+                     "--gcp-crs, with latitude before longitude, and the map coordinates in x,y,z?");
+  }
+  if (fit.rms_m > o.max_rms_m) {
+    throw InputError(o.gcp, "RMS residual", FormatValue(fit.rms_m) + " m",
+                     "above --max-rms " + FormatValue(o.max_rms_m) + " m: the control points do not agree with the map");
+  }
+  m.parent_revision = m.revision;
+  m.georeference = Georeference(map_crs, fit.target_from_source);
+  m.georeference_quality.method = "gcp";
+  m.georeference_quality.num_points = static_cast<int>(src.size());
+  m.georeference_quality.num_inliers = fit.num_inliers;
+  m.georeference_quality.rms_m = fit.rms_m;
+  m.georeference_quality.residuals_json = residuals.dump();
+  m.provenance.push_back(Provenance("georeference", {{"gcp_crs", o.gcp_crs}, {"map_crs", map_crs.ToString()}, {"threshold_m", o.threshold_m}, {"max_rms_m", o.max_rms_m}}, {o.gcp}));
+  const std::string out = o.out.empty() ? o.map : o.out;
+  WriteMapPackage(out, &m);
+  std::cout << "wrote " << out << " revision " << m.revision << "\n";
+  return cli::kExitOk;
+}
+
+}  // namespace
+
+void AddPackageCommands(CLI::App& app, int argc, char** argv) {
+  for (int i = 0; i < argc; ++i) g_command_line += (i ? " " : "") + std::string(argv[i]);
+
+  auto scene = std::make_shared<std::string>(), out = std::make_shared<std::string>();
+  CLI::App* imp = app.add_subcommand("import-synthetic", "Write the exact map of a geoloc-synth scene from its ground truth "
+                                                         "(planes, outlines, levels, segments, corners, prior street images "
+                                                         "with true poses; no keypoints). An oracle map for testing localizers: "
+                                                         "it is not built from the scans");
+  imp->add_option("--scene", *scene, "geoloc-synth output directory")->required()->check(CLI::ExistingDirectory);
+  imp->add_option("--out", *out, "Map package to write (.gpkg)")->required();
+  cli::SetRun(imp, [scene, out] {
+    MapPackage m = MapFromSyntheticScene(*scene);
+    WriteMapPackage(*out, &m);
+    std::cout << "wrote " << *out << " revision " << m.revision << ": " << m.planes.size() << " planes, " << m.levels.size()
+              << " levels, " << m.segments.size() << " segments, " << m.corners.size() << " corners, " << m.images.size()
+              << " prior images\n";
+    return cli::kExitOk;
+  });
+
+  auto info_path = std::make_shared<std::string>();
+  CLI::App* info = app.add_subcommand("info", "Describe a map package: version, revision, CRS, extent, layers, georeference, provenance");
+  info->add_option("map", *info_path, "Map package (.gpkg)")->required()->check(CLI::ExistingFile);
+  cli::SetRun(info, [info_path] {
+    PrintInfo(*info_path, ReadMapPackage(*info_path), std::cout);
+    return cli::kExitOk;
+  });
+
+  auto val_path = std::make_shared<std::string>();
+  CLI::App* val = app.add_subcommand("validate", "Check a map package: SQLite integrity, schema, version, checksums, references");
+  val->add_option("map", *val_path, "Map package (.gpkg)")->required()->check(CLI::ExistingFile);
+  cli::SetRun(val, [val_path] {
+    const MapPackage m = ReadMapPackage(*val_path);
+    std::cout << *val_path << ": valid geoloc map package " << m.format_major << "." << m.format_minor << ", revision " << m.revision << "\n";
+    return cli::kExitOk;
+  });
+
+  auto up_path = std::make_shared<std::string>();
+  CLI::App* up = app.add_subcommand("upgrade", "Migrate a map package to the format version this geoloc writes");
+  up->add_option("map", *up_path, "Map package (.gpkg), rewritten in place atomically")->required()->check(CLI::ExistingFile);
+  cli::SetRun(up, [up_path] {
+    const std::string version = ReadMapFormatVersion(*up_path);
+    const std::string ours = std::to_string(kMapFormatMajor) + "." + std::to_string(kMapFormatMinor);
+    MapPackage m = ReadMapPackage(*up_path);  // refuses newer majors with a clear error
+    if (version == ours) {
+      std::cout << *up_path << ": already at format " << ours << ", nothing to do\n";
+      return cli::kExitOk;
+    }
+    m.parent_revision = m.revision;
+    WriteMapPackage(*up_path, &m);
+    std::cout << *up_path << ": upgraded from format " << version << " to " << ours << ", revision " << m.revision << "\n";
+    return cli::kExitOk;
+  });
+
+  struct ExportArgs {
+    std::string map, layer, format, out, crs;
+  };
+  auto ex = std::make_shared<ExportArgs>();
+  CLI::App* exp = app.add_subcommand("export", "Export a GIS layer of a map package to GeoJSON, KML, GPKG, Shapefile or CSV (through GDAL)");
+  exp->add_option("map", ex->map, "Map package (.gpkg)")->required()->check(CLI::ExistingFile);
+  exp->add_option("--layer", ex->layer, "vertical_planes, outlines, segments, corners, prior_images or keypoint_points")->required();
+  exp->add_option("--format", ex->format, "GeoJSON, KML, GPKG, Shapefile or CSV")->required();
+  exp->add_option("--out", ex->out, "Output file (a directory for Shapefile), written atomically")->required();
+  exp->add_option("--crs", ex->crs, "Target CRS (EPSG:<code>, UTM:<zone><N|S>, WGS84); default: the map's (KML: WGS84)");
+  cli::SetRun(exp, [ex] { return RunExport(ex->map, ex->layer, ex->format, ex->out, ex->crs); });
+
+  auto go = std::make_shared<GeorefOptions>();
+  CLI::App* geo = app.add_subcommand("georef", "Georeference a map from ground control points: a robust 7-DoF similarity "
+                                               "(RANSAC + Umeyama) with per-point residuals");
+  geo->add_option("--map", go->map, "Map package (.gpkg)")->required()->check(CLI::ExistingFile);
+  geo->add_option("--gcp", go->gcp, "CSV with map coordinates x,y,z (m) and surveyed coordinates (lat,lon,h or E,N,h)")->required()->check(CLI::ExistingFile);
+  geo->add_option("--gcp-crs", go->gcp_crs, "CRS of the surveyed coordinates")->capture_default_str();
+  geo->add_option("--map-crs", go->map_crs, "CRS to georeference the map in (default: the GCPs' projected CRS, or the UTM zone of the first GCP)");
+  geo->add_option("--columns", go->columns, "Surveyed coordinate columns a,b,c (default by CRS kind)");
+  geo->add_option("--threshold", go->threshold_m, "Inlier threshold, metres")->capture_default_str();
+  geo->add_option("--max-rms", go->max_rms_m, "Refuse a fit whose inlier RMS exceeds this, metres")->capture_default_str();
+  geo->add_option("--out", go->out, "Output package (default: rewrite --map atomically, with the old revision as parent)");
+  cli::SetRun(geo, [go] { return RunGeoref(*go); });
+}
+
+}  // namespace geoloc::tools

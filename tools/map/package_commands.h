@@ -1,0 +1,9 @@
+#pragma once
+// `geoloc-map info | validate | export | upgrade | georef | import-synthetic`: the map-package commands.
+#include <CLI/CLI.hpp>
+
+namespace geoloc::tools {
+
+void AddPackageCommands(CLI::App& app, int argc, char** argv);
+
+}  // namespace geoloc::tools
