@@ -22,6 +22,8 @@ geoloc_add_test(NAME camera_models_test SRCS unit/camera_models_test.cc DEPS geo
 geoloc_add_test(NAME geodesy_test SRCS unit/geodesy_test.cc DEPS geoloc::geodesy PROJ::proj)
 geoloc_add_test(NAME crs_test SRCS unit/crs_test.cc DEPS geoloc::geodesy)
 geoloc_add_test(NAME georeference_test SRCS unit/georeference_test.cc DEPS geoloc::geodesy)
+geoloc_add_test(NAME similarity_fit_test SRCS unit/similarity_fit_test.cc DEPS geoloc::geodesy)
+geoloc_add_test(NAME map_package_test SRCS unit/map_package_test.cc DEPS geoloc::map_package SQLite::SQLite3)
 geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)
@@ -33,6 +35,8 @@ geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc
 get_filename_component(GEOLOC_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
 geoloc_add_test(NAME cityjson_test SRCS integration/cityjson_test.cc DEPS geoloc::synth LABELS integration)
 target_compile_definitions(cityjson_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
+geoloc_add_test(NAME delft_georef_test SRCS integration/delft_georef_test.cc DEPS geoloc::geodesy nlohmann_json::nlohmann_json LABELS integration)
+target_compile_definitions(delft_georef_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
 
 add_subdirectory(cli)
 add_subdirectory(consumer)

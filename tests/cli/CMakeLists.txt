@@ -52,3 +52,7 @@ geoloc_cli_test(synth_drone_below_roofs 1 "fly at least 10 m above" ${SYNTH} --o
   --buildings 2 --stations 1 --drone-altitude 10,20 --street-priors 0 --street-queries 0)
 add_test(NAME cli.synth_small_scene COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/synth_scene.sh ${SYNTH})
 set_tests_properties(cli.synth_small_scene PROPERTIES LABELS "cli")
+
+add_test(NAME cli.map_package COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/map_package.sh ${SYNTH} ${MAP})
+set_tests_properties(cli.map_package PROPERTIES LABELS "cli")
+geoloc_cli_test(map_validate_not_a_package 1 "not a GeoPackage" ${MAP} validate ${CMAKE_CURRENT_SOURCE_DIR}/expect.sh)

@@ -322,49 +322,78 @@ int RunGeoref(const GeorefOptions& o) {
     CheckGeodetic(Geodetic{lat, lon, 0}, o.gcp + ":" + std::to_string(t.line_numbers.empty() ? 0 : t.line_numbers[0]));
     map_crs = Crs::Utm(StandardUtmZone(lat, lon), lat >= 0);
   }
-  const CrsTransformer to_map_crs(gcp_crs, map_crs);
-  std::vector<Eigen::Vector3d> src, dst;
-  std::vector<std::string> names;
-  ErrorCollector errors(o.gcp);
-  for (size_t r = 0; r < t.rows.size(); ++r) {
-    try {
-      src.emplace_back(t.GetDouble(r, cx), t.GetDouble(r, cy), t.GetDouble(r, cz));
-      dst.push_back(to_map_crs.Transform({t.GetDouble(r, sc[0]), t.GetDouble(r, sc[1]), t.GetDouble(r, sc[2])}));
-      names.push_back(cn >= 0 ? t.rows[r][static_cast<size_t>(cn)] : "line " + std::to_string(t.line_numbers[r]));
-    } catch (const InputError& e) {
-      errors.Add("line " + std::to_string(t.line_numbers[r]), "", e.what());
+  // Reads the control points with the surveyed columns in the given order (a, b) and fits; `why` says which sanity
+  // check failed, empty when the fit is good.
+  struct Attempt {
+    std::vector<Eigen::Vector3d> src, dst;
+    std::vector<std::string> names;
+    SimilarityFitResult fit;
+    std::string why;
+  };
+  auto attempt = [&](int ca, int cb, const Crs& target) {
+    Attempt a;
+    const CrsTransformer to_map_crs(gcp_crs, target);
+    ErrorCollector errors(o.gcp);
+    for (size_t r = 0; r < t.rows.size(); ++r) {
+      try {
+        a.src.emplace_back(t.GetDouble(r, cx), t.GetDouble(r, cy), t.GetDouble(r, cz));
+        a.dst.push_back(to_map_crs.Transform({t.GetDouble(r, ca), t.GetDouble(r, cb), t.GetDouble(r, sc[2])}));
+        a.names.push_back(cn >= 0 ? t.rows[r][static_cast<size_t>(cn)] : "line " + std::to_string(t.line_numbers[r]));
+      } catch (const InputError& e) {
+        errors.Add("line " + std::to_string(t.line_numbers[r]), "", e.what());
+      }
     }
-  }
-  errors.ThrowIfAny();
-  SimilarityFitOptions fo;
-  fo.inlier_threshold_m = o.threshold_m;
-  const SimilarityFitResult fit = FitSimilarityRansac(src, dst, {}, fo);
-  std::cout << "control points: " << src.size() << ", map CRS " << map_crs.ToString() << " (" << map_crs.Name() << ")\n";
+    errors.ThrowIfAny();
+    SimilarityFitOptions fo;
+    fo.inlier_threshold_m = o.threshold_m;
+    a.fit = FitSimilarityRansac(a.src, a.dst, {}, fo);
+    const double s = a.fit.target_from_source.scale;
+    if (!a.fit.success) {
+      a.why = "no consistent similarity: " + a.fit.reason;
+    } else if (s < 0.5 || s > 2.0) {  // a map in metres maps to a CRS in metres with a scale near 1
+      a.why = "scale " + FormatValue(s) + " is implausible for a map in metres (expected about 1)";
+    } else if (a.fit.rms_m > o.max_rms_m) {
+      a.why = "RMS residual " + FormatValue(a.fit.rms_m) + " m is above --max-rms " + FormatValue(o.max_rms_m) + " m";
+    } else if (a.fit.num_inliers < std::max(3, static_cast<int>(0.5 * static_cast<double>(a.src.size()) + 0.5))) {
+      a.why = "only " + std::to_string(a.fit.num_inliers) + " of " + std::to_string(a.src.size()) + " control points agree";
+    }
+    return a;
+  };
+  const Attempt a = attempt(sc[0], sc[1], map_crs);
+  const SimilarityFitResult& fit = a.fit;
+  std::cout << "control points: " << a.src.size() << ", map CRS " << map_crs.ToString() << " (" << map_crs.Name() << ")\n";
   std::cout << std::fixed << std::setprecision(4);
   nlohmann::ordered_json residuals = nlohmann::ordered_json::array();
-  for (size_t i = 0; i < src.size(); ++i) {
-    std::cout << "  " << std::setw(12) << std::left << names[i] << std::right << " residual " << std::setw(10)
+  for (size_t i = 0; i < a.src.size(); ++i) {
+    std::cout << "  " << std::setw(12) << std::left << a.names[i] << std::right << " residual " << std::setw(10)
               << fit.residuals_m[i] << " m" << (fit.success && !fit.inliers[i] ? "  REJECTED" : "") << "\n";
-    residuals.push_back({{"name", names[i]}, {"residual_m", fit.residuals_m[i]}, {"inlier", static_cast<bool>(fit.inliers[i])}});
+    residuals.push_back({{"name", a.names[i]}, {"residual_m", fit.residuals_m[i]}, {"inlier", static_cast<bool>(fit.inliers[i])}});
   }
-  if (!fit.success) throw InputError(o.gcp, "control points", std::to_string(src.size()) + " points", "no consistent similarity: " + fit.reason);
-  const double s = fit.target_from_source.scale;
-  std::cout << "fit: " << fit.num_inliers << "/" << src.size() << " inliers, RMS " << fit.rms_m << " m, scale "
-            << std::setprecision(8) << s << std::setprecision(4) << "\n";
-  // Sanity checks: a map in metres maps to a CRS in metres with a scale near 1.
-  if (s < 0.5 || s > 2.0) {
-    throw InputError(o.gcp, "scale", FormatValue(s),
-                     "implausible for a map in metres (expected about 1): are the control points in the CRS given by "
-                     "--gcp-crs, with latitude before longitude, and the map coordinates in x,y,z?");
+  if (fit.success) {
+    std::cout << "fit: " << fit.num_inliers << "/" << a.src.size() << " inliers, RMS " << fit.rms_m << " m, scale "
+              << std::setprecision(8) << fit.target_from_source.scale << std::setprecision(4) << "\n";
   }
-  if (fit.rms_m > o.max_rms_m) {
-    throw InputError(o.gcp, "RMS residual", FormatValue(fit.rms_m) + " m",
-                     "above --max-rms " + FormatValue(o.max_rms_m) + " m: the control points do not agree with the map");
+  if (!a.why.empty()) {
+    std::string hint;
+    if (gcp_crs.IsGeographic()) {
+      // The classic mistake: latitude and longitude swapped. If the swapped reading fits, say so.
+      try {
+        Crs swapped_crs = map_crs;
+        if (o.map_crs.empty() && !t.rows.empty()) {
+          const double lat = t.GetDouble(0, sc[1]), lon = t.GetDouble(0, sc[0]);
+          swapped_crs = Crs::Utm(StandardUtmZone(lat, lon), lat >= 0);
+        }
+        if (attempt(sc[1], sc[0], swapped_crs).why.empty()) hint = "; latitude and longitude look swapped: read as (lon, lat) the points fit";
+      } catch (const InputError&) {
+      }
+    }
+    if (hint.empty()) hint = "; are the control points in the CRS given by --gcp-crs (" + gcp_crs.ToString() + "), and the map coordinates in x,y,z?";
+    throw InputError(o.gcp, "control points", std::to_string(a.src.size()) + " points", a.why + hint);
   }
   m.parent_revision = m.revision;
   m.georeference = Georeference(map_crs, fit.target_from_source);
   m.georeference_quality.method = "gcp";
-  m.georeference_quality.num_points = static_cast<int>(src.size());
+  m.georeference_quality.num_points = static_cast<int>(a.src.size());
   m.georeference_quality.num_inliers = fit.num_inliers;
   m.georeference_quality.rms_m = fit.rms_m;
   m.georeference_quality.residuals_json = residuals.dump();
