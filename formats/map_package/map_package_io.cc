@@ -36,7 +36,11 @@ class Sha256 {
   Sha256& operator=(const Sha256&) = delete;
   void Bytes(const void* p, size_t n) { EVP_DigestUpdate(ctx_, p, n); }
   void Int(long long v) { Bytes(&v, sizeof(v)); }
-  void Real(double v) { Bytes(&v, sizeof(v)); }
+  // -0.0 is hashed as 0.0: SQLite stores REAL -0.0 as the integer 0, so it reads back as +0.0.
+  void Real(double v) {
+    if (v == 0.0) v = 0.0;
+    Bytes(&v, sizeof(v));
+  }
   void Text(const std::string& s) {
     Int(static_cast<long long>(s.size()));
     Bytes(s.data(), s.size());
@@ -434,7 +438,7 @@ void WriteMapPackage(const std::string& path, MapPackage* m) {
   });
   OGRLayer* cams = CreateLayer(ds, "prior_images", srs.get(), wkbPoint25D,
                                {{"image_id", OFTInteger}, {"name", OFTString}, {"camera_model", OFTString},
-                                {"width", OFTInteger}, {"height", OFTInteger}, {"params", OFTRealList}, {"qw", OFTReal},
+                                {"width", OFTInteger}, {"height", OFTInteger}, {"params_f64", OFTBinary}, {"qw", OFTReal},
                                 {"qx", OFTReal}, {"qy", OFTReal}, {"qz", OFTReal}, {"tx", OFTReal}, {"ty", OFTReal},
                                 {"tz", OFTReal}, {"image_sha256", OFTString}},
                                path);
@@ -448,7 +452,8 @@ void WriteMapPackage(const std::string& path, MapPackage* m) {
       f->SetField("camera_model", CameraModelName(im.camera.model_id));
       f->SetField("width", im.camera.width);
       f->SetField("height", im.camera.height);
-      f->SetField(f->GetFieldIndex("params"), static_cast<int>(im.camera.params.size()), im.camera.params.data());
+      f->SetField(f->GetFieldIndex("params_f64"), static_cast<int>(im.camera.params.size() * sizeof(double)),
+                  reinterpret_cast<const GByte*>(im.camera.params.data()));
       f->SetField("qw", q[0]);
       f->SetField("qx", q[1]);
       f->SetField("qy", q[2]);
@@ -632,6 +637,17 @@ std::map<std::string, std::string> ReadMetadata(Db& db) {
   return meta;
 }
 
+// The quaternion exactly as stored (no renormalization, so that checksums over the read values match the written
+// ones); refuses values that are not a unit quaternion.
+Eigen::Quaterniond StoredQuaternion(const std::string& path, const std::string& where, double w, double x, double y, double z) {
+  const double n = std::sqrt(w * w + x * x + y * y + z * z);
+  if (!std::isfinite(n) || std::abs(n - 1.0) > 1e-9) {
+    throw InputError(path, where + " qw qx qy qz", FormatValue(w) + " " + FormatValue(x) + " " + FormatValue(y) + " " + FormatValue(z),
+                     "expected a unit quaternion");
+  }
+  return Eigen::Quaterniond(w, x, y, z);
+}
+
 void ParseVersion(const std::string& path, const std::string& v, int* major, int* minor) {
   if (std::sscanf(v.c_str(), "%d.%d", major, minor) != 2) {
     throw InputError(path, "geoloc_metadata.format_version", v, "expected <major>.<minor>");
@@ -694,7 +710,10 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
     if (!s.Step()) throw InputError(path, "table georeference", "empty", "expected one row");
     const Crs crs = Crs::Parse(s.Text(0), path + ": georeference.crs");
     if (crs.IsGeoreferenced()) {
-      const Sim3d sim(s.Real(1), QuaternionFromWxyz({s.Real(2), s.Real(3), s.Real(4), s.Real(5)}), {s.Real(6), s.Real(7), s.Real(8)});
+      Sim3d sim;
+      sim.scale = s.Real(1);
+      sim.rotation = StoredQuaternion(path, "georeference", s.Real(2), s.Real(3), s.Real(4), s.Real(5));
+      sim.translation = Eigen::Vector3d(s.Real(6), s.Real(7), s.Real(8));
       m.georeference = Georeference(crs, sim, Geodetic{s.Real(9), s.Real(10), s.Real(11)});
     }
     m.georeference_quality.method = s.Text(12);
@@ -746,7 +765,7 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
     while (s.Step()) m.corners.push_back(LevelCorner{s.Int(0), s.Int(1), {s.Real(2), s.Real(3), s.Real(4)}, s.Int(5), s.Int(6)});
   }
   {
-    Db::Stmt s(db, "SELECT image_id, name, camera_model, width, height, params, qw, qx, qy, qz, tx, ty, tz, image_sha256 FROM prior_images ORDER BY fid");
+    Db::Stmt s(db, "SELECT image_id, name, camera_model, width, height, params_f64, qw, qx, qy, qz, tx, ty, tz, image_sha256 FROM prior_images ORDER BY fid");
     while (s.Step()) {
       PriorImage im;
       im.id = s.Int(0);
@@ -754,19 +773,12 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
       im.camera.model_id = CameraModelFromName(s.Text(2));
       im.camera.width = s.Int(3);
       im.camera.height = s.Int(4);
-      // OGR stores real lists as "(n:v1,v2,...)" text in GeoPackage; values are written with full precision.
-      const std::string list = s.Text(5);
-      const size_t colon = list.find(':');
-      std::string body = colon == std::string::npos ? "" : list.substr(colon + 1);
-      if (!body.empty() && body.back() == ')') body.pop_back();
-      size_t pos = 0;
-      while (pos < body.size()) {
-        size_t next = body.find(',', pos);
-        if (next == std::string::npos) next = body.size();
-        im.camera.params.push_back(std::strtod(body.substr(pos, next - pos).c_str(), nullptr));
-        pos = next + 1;
-      }
-      im.cam_from_map = Rigid3d(QuaternionFromWxyz({s.Real(6), s.Real(7), s.Real(8), s.Real(9)}), {s.Real(10), s.Real(11), s.Real(12)});
+      const std::string params = s.Blob(5);
+      if (params.size() % sizeof(double)) throw InputError(path, "prior_images.params_f64", std::to_string(params.size()) + " bytes", "expected a multiple of 8");
+      im.camera.params.resize(params.size() / sizeof(double));
+      std::memcpy(im.camera.params.data(), params.data(), params.size());
+      im.cam_from_map.rotation = StoredQuaternion(path, "prior_images[" + std::to_string(im.id) + "]", s.Real(6), s.Real(7), s.Real(8), s.Real(9));
+      im.cam_from_map.translation = Eigen::Vector3d(s.Real(10), s.Real(11), s.Real(12));
       im.image_sha256 = s.Text(13);
       m.images.push_back(std::move(im));
     }

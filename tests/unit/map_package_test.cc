@@ -231,3 +231,35 @@ TEST(MapPackageTest, NewerMajorVersionsAndMissingTablesAreNamed) {
 
 }  // namespace
 }  // namespace geoloc
+
+namespace geoloc {
+namespace {
+
+TEST(MapPackageTest, Format10FixtureStillOpens) {
+  const MapPackage m = ReadMapPackage(std::string(GEOLOC_TEST_DATA_DIR) + "/map-format-1.0.gpkg");
+  EXPECT_EQ(m.format_major, 1);
+  EXPECT_EQ(m.format_minor, 0);
+  EXPECT_EQ(m.revision, "4cae0269289e837f03da09f852a69a5787941910cb3e3d22ee3c6778d5f37e15");
+  EXPECT_EQ(m.planes.size(), 18u);
+  EXPECT_EQ(m.levels.size(), 3u);
+  EXPECT_EQ(m.segments.size(), 39u);
+  EXPECT_EQ(m.corners.size(), 14u);
+  EXPECT_EQ(m.images.size(), 2u);
+  EXPECT_EQ(m.georeference.crs().ToString(), "UTM:31N");
+}
+
+TEST(MapPackageTest, NegativeZerosAndAwkwardDoublesKeepTheChecksum) {
+  // SQLite stores REAL -0.0 as 0; doubles needing 17 digits must survive too.
+  const std::string path = (std::filesystem::path(::testing::TempDir()) / "zeros.gpkg").string();
+  MapPackage m = MakeMap();
+  Sim3d s = m.georeference.crs_from_map();
+  s.rotation = Eigen::Quaterniond(0.46448456891092516, -0.0, -0.0, -0.8855812132400009);
+  m.georeference = Georeference(Crs::Utm(31, true), s);
+  m.images[0].camera.params[0] = 0.1 + 0.2;  // 0.30000000000000004
+  m.planes[0].offset_m = -0.0;
+  WriteMapPackage(path, &m);
+  EXPECT_EQ(ReadMapPackage(path).revision, m.revision);
+}
+
+}  // namespace
+}  // namespace geoloc
