@@ -12,6 +12,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(GEOLOC_BUILD_TESTS "Build the unit, CLI and integration tests" ON)
+option(GEOLOC_BUILD_BENCHMARKS "Build the Google Benchmark kernels in benchmarks/" ON)
 option(GEOLOC_WERROR "Treat warnings in geoloc's own code as errors" OFF)
 set(GEOLOC_SANITIZE "" CACHE STRING "Comma-separated sanitizers for the whole build, e.g. address,undefined")
 
@@ -51,6 +52,10 @@ add_subdirectory(mapping)
 add_subdirectory(localization)
 add_subdirectory(tools)
 geoloc_check_layering()
+
+if(GEOLOC_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
 
 if(GEOLOC_BUILD_TESTS)
   enable_testing()
