@@ -6,7 +6,7 @@ geoloc_add_library(NAME cli
 
 geoloc_add_executable(NAME geoloc-map
   SRCS map/main.cc map/crs_commands.cc map/package_commands.cc
-  DEPS geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package GDAL::GDAL OpenSSL::Crypto nlohmann_json::nlohmann_json)
+  DEPS geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL OpenSSL::Crypto nlohmann_json::nlohmann_json)
 
 geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc

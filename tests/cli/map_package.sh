@@ -43,6 +43,9 @@ msg=$("$map" georef --map "$dir/m.gpkg" --gcp "$dir/s/control_points.csv" --colu
 set -e
 [ "$code" -eq 1 ] && grep -q "projected metres" <<<"$msg" || fail "UTM-as-degrees not caught ($code): $msg"
 [ ! -e "$dir/x.gpkg" ] || fail "a failed georef wrote output"
+# GPS positions of the prior images, from their EXIF (metre-grade: a loose fit, weighted by GPSHPositioningError).
+"$map" georef --map "$dir/m.gpkg" --gps-from-exif "$dir/s" --out "$dir/gps.gpkg" | grep -q "fit: " || fail "GPS georef"
+"$map" info "$dir/gps.gpkg" | grep -q "georeference: gps, " || fail "GPS georef not recorded"
 # A package of a future major version.
 cp "$dir/m.gpkg" "$dir/future.gpkg"
 sqlite3 "$dir/future.gpkg" "UPDATE geoloc_metadata SET value='2.0' WHERE key='format_version'"

@@ -14,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -21,6 +22,7 @@
 #include "formats/core/log.h"
 #include "formats/core/version.h"
 #include "formats/geodesy/similarity_fit.h"
+#include "formats/image/exif.h"
 #include "formats/map_package/map_package_io.h"
 #include "formats/text/csv.h"
 #include "tools/common/cli.h"
@@ -290,14 +292,22 @@ int RunExport(const std::string& map_path, const std::string& layer, const std::
 
 struct GeorefOptions {
   std::string map, out, gcp, gcp_crs = "WGS84", map_crs, columns;
-  double threshold_m = 0.5;
-  double max_rms_m = 0.25;
+  std::string gps_csv;     // name,lat,lon,h[,sigma_m] of prior images
+  std::string gps_images;  // directory of the prior images: their EXIF GPS
+  std::optional<double> threshold_m, max_rms_m;
 };
 
-int RunGeoref(const GeorefOptions& o) {
-  MapPackage m = ReadMapPackage(o.map);
+// Corresponding points for the fit: map coordinates and surveyed coordinates in the surveyed CRS's order.
+struct Correspondences {
+  std::string source;  // file or directory, for messages
+  std::vector<std::string> names;
+  std::vector<Eigen::Vector3d> map;
+  std::vector<Eigen::Vector3d> surveyed;  // (lat, lon, h) or (E, N, h)
+  std::vector<double> weights;            // empty: all 1
+};
+
+Correspondences FromControlPoints(const GeorefOptions& o, const Crs& gcp_crs) {
   const CsvTable t = ReadCsvFile(o.gcp);
-  const Crs gcp_crs = Crs::Parse(o.gcp_crs, "--gcp-crs");
   const int cx = t.RequireColumn({"x", "map_x"}), cy = t.RequireColumn({"y", "map_y"}), cz = t.RequireColumn({"z", "map_z"});
   std::vector<int> sc;
   if (!o.columns.empty()) {
@@ -311,66 +321,139 @@ int RunGeoref(const GeorefOptions& o) {
     sc = {t.RequireColumn({"E", "easting"}), t.RequireColumn({"N", "northing"}), t.RequireColumn({"h", "height", "elevation"})};
   }
   const int cn = t.FindColumn("name");
-  // The map's CRS: given, the GCPs' own projected CRS, or the UTM zone of the first GCP.
-  Crs map_crs;
-  if (!o.map_crs.empty()) {
-    map_crs = Crs::Parse(o.map_crs, "--map-crs");
-  } else if (!gcp_crs.IsGeographic()) {
-    map_crs = gcp_crs;
-  } else {
-    const double lat = t.rows.empty() ? 0 : t.GetDouble(0, sc[0]), lon = t.rows.empty() ? 0 : t.GetDouble(0, sc[1]);
-    CheckGeodetic(Geodetic{lat, lon, 0}, o.gcp + ":" + std::to_string(t.line_numbers.empty() ? 0 : t.line_numbers[0]));
-    map_crs = Crs::Utm(StandardUtmZone(lat, lon), lat >= 0);
+  Correspondences c;
+  c.source = o.gcp;
+  ErrorCollector errors(o.gcp);
+  for (size_t r = 0; r < t.rows.size(); ++r) {
+    try {
+      c.map.emplace_back(t.GetDouble(r, cx), t.GetDouble(r, cy), t.GetDouble(r, cz));
+      c.surveyed.emplace_back(t.GetDouble(r, sc[0]), t.GetDouble(r, sc[1]), t.GetDouble(r, sc[2]));
+      c.names.push_back(cn >= 0 ? t.rows[r][static_cast<size_t>(cn)] : "line " + std::to_string(t.line_numbers[r]));
+    } catch (const InputError& e) {
+      errors.Add("line " + std::to_string(t.line_numbers[r]), "", e.what());
+    }
   }
-  // Reads the control points with the surveyed columns in the given order (a, b) and fits; `why` says which sanity
-  // check failed, empty when the fit is good.
+  errors.ThrowIfAny();
+  return c;
+}
+
+// GPS positions of the map's prior images (camera centres), like COLMAP's model_aligner, weighted by 1/sigma^2.
+Correspondences FromGps(const GeorefOptions& o, const MapPackage& m) {
+  Correspondences c;
+  std::map<std::string, const PriorImage*> by_name;
+  for (const PriorImage& im : m.images) by_name[im.name] = &im;
+  auto add = [&](const std::string& name, double lat, double lon, double h, double sigma) {
+    const auto it = by_name.find(name);
+    if (it == by_name.end()) return false;
+    c.names.push_back(name);
+    c.map.push_back(it->second->cam_from_map.InverseTranslation());
+    c.surveyed.emplace_back(lat, lon, h);
+    c.weights.push_back(1.0 / (sigma * sigma));
+    return true;
+  };
+  if (!o.gps_csv.empty()) {
+    c.source = o.gps_csv;
+    const CsvTable t = ReadCsvFile(o.gps_csv);
+    const int cn = t.RequireColumn({"name", "image"}), ca = t.RequireColumn({"lat", "latitude"}), cb = t.RequireColumn({"lon", "longitude"});
+    const int ch = t.RequireColumn({"h", "height", "alt", "altitude"}), cs = t.FindColumn("sigma_m");
+    int unknown = 0;
+    for (size_t r = 0; r < t.rows.size(); ++r) {
+      const double sigma = cs >= 0 ? t.GetDouble(r, cs) : 5.0;
+      if (!(sigma > 0)) throw InputError(o.gps_csv + ":" + std::to_string(t.line_numbers[r]), "sigma_m", FormatValue(sigma), "expected > 0 metres");
+      if (!add(t.rows[r][static_cast<size_t>(cn)], t.GetDouble(r, ca), t.GetDouble(r, cb), t.GetDouble(r, ch), sigma)) ++unknown;
+    }
+    if (unknown) GEOLOC_LOG(kWarning) << o.gps_csv << ": " << unknown << " rows name no prior image of the map (ignored)";
+  } else {
+    c.source = o.gps_images;
+    int missing = 0;
+    for (const PriorImage& im : m.images) {
+      const std::string file = (fs::path(o.gps_images) / im.name).string();
+      if (!fs::exists(file)) {
+        ++missing;
+        continue;
+      }
+      const ImageGeoTags tags = ReadImageGeoTags(file);
+      if (!tags.gps_lat_deg || !tags.gps_lon_deg) {
+        ++missing;
+        continue;
+      }
+      add(im.name, *tags.gps_lat_deg, *tags.gps_lon_deg, tags.gps_altitude_m.value_or(0.0), tags.gps_horizontal_error_m.value_or(5.0));
+    }
+    if (missing) GEOLOC_LOG(kWarning) << o.gps_images << ": " << missing << " of " << m.images.size() << " prior images have no file or no EXIF GPS (ignored)";
+  }
+  return c;
+}
+
+int RunGeoref(const GeorefOptions& o) {
+  const bool gps = !o.gps_csv.empty() || !o.gps_images.empty();
+  if (gps == !o.gcp.empty() || (!o.gps_csv.empty() && !o.gps_images.empty())) {
+    throw InputError("georef", "--gcp / --gps / --gps-from-exif", "", "give exactly one of --gcp, --gps and --gps-from-exif");
+  }
+  MapPackage m = ReadMapPackage(o.map);
+  const Crs gcp_crs = gps ? Crs::Geodetic() : Crs::Parse(o.gcp_crs, "--gcp-crs");
+  const Correspondences c = gps ? FromGps(o, m) : FromControlPoints(o, gcp_crs);
+  // GPS is good to metres, surveyed control points to centimetres.
+  const double threshold = o.threshold_m.value_or(gps ? 15.0 : 0.5);
+  const double max_rms = o.max_rms_m.value_or(gps ? 10.0 : 0.25);
+  // The map's CRS: given, the surveyed projected CRS, or the UTM zone of the first point.
+  auto default_crs = [&](bool swapped) {
+    if (!o.map_crs.empty()) return Crs::Parse(o.map_crs, "--map-crs");
+    if (!gcp_crs.IsGeographic()) return gcp_crs;
+    if (c.surveyed.empty()) throw InputError(c.source, "points", "0", "no usable points");
+    const double lat = swapped ? c.surveyed[0].y() : c.surveyed[0].x(), lon = swapped ? c.surveyed[0].x() : c.surveyed[0].y();
+    CheckGeodetic(Geodetic{lat, lon, 0}, c.source + ": " + c.names[0]);
+    return Crs::Utm(StandardUtmZone(lat, lon), lat >= 0);
+  };
   struct Attempt {
-    std::vector<Eigen::Vector3d> src, dst;
-    std::vector<std::string> names;
+    Crs crs;
+    std::vector<Eigen::Vector3d> dst;
     SimilarityFitResult fit;
     std::string why;
   };
-  auto attempt = [&](int ca, int cb, const Crs& target) {
+  // Fits with the surveyed coordinates read in the given order; `why` says which sanity check failed.
+  auto attempt = [&](bool swapped) {
     Attempt a;
-    const CrsTransformer to_map_crs(gcp_crs, target);
-    ErrorCollector errors(o.gcp);
-    for (size_t r = 0; r < t.rows.size(); ++r) {
+    a.crs = default_crs(swapped);
+    const CrsTransformer to_map_crs(gcp_crs, a.crs);
+    ErrorCollector errors(c.source);
+    for (size_t i = 0; i < c.surveyed.size(); ++i) {
+      Eigen::Vector3d p = c.surveyed[i];
+      if (swapped) std::swap(p.x(), p.y());
       try {
-        a.src.emplace_back(t.GetDouble(r, cx), t.GetDouble(r, cy), t.GetDouble(r, cz));
-        a.dst.push_back(to_map_crs.Transform({t.GetDouble(r, ca), t.GetDouble(r, cb), t.GetDouble(r, sc[2])}));
-        a.names.push_back(cn >= 0 ? t.rows[r][static_cast<size_t>(cn)] : "line " + std::to_string(t.line_numbers[r]));
+        a.dst.push_back(to_map_crs.Transform(p));
       } catch (const InputError& e) {
-        errors.Add("line " + std::to_string(t.line_numbers[r]), "", e.what());
+        errors.Add(c.names[i], "", e.what());
       }
     }
     errors.ThrowIfAny();
     SimilarityFitOptions fo;
-    fo.inlier_threshold_m = o.threshold_m;
-    a.fit = FitSimilarityRansac(a.src, a.dst, {}, fo);
+    fo.inlier_threshold_m = threshold;
+    a.fit = FitSimilarityRansac(c.map, a.dst, c.weights, fo);
     const double s = a.fit.target_from_source.scale;
     if (!a.fit.success) {
       a.why = "no consistent similarity: " + a.fit.reason;
     } else if (s < 0.5 || s > 2.0) {  // a map in metres maps to a CRS in metres with a scale near 1
       a.why = "scale " + FormatValue(s) + " is implausible for a map in metres (expected about 1)";
-    } else if (a.fit.rms_m > o.max_rms_m) {
-      a.why = "RMS residual " + FormatValue(a.fit.rms_m) + " m is above --max-rms " + FormatValue(o.max_rms_m) + " m";
-    } else if (a.fit.num_inliers < std::max(3, static_cast<int>(0.5 * static_cast<double>(a.src.size()) + 0.5))) {
-      a.why = "only " + std::to_string(a.fit.num_inliers) + " of " + std::to_string(a.src.size()) + " control points agree";
+    } else if (a.fit.rms_m > max_rms) {
+      a.why = "RMS residual " + FormatValue(a.fit.rms_m) + " m is above --max-rms " + FormatValue(max_rms) + " m";
+    } else if (a.fit.num_inliers < std::max(3, static_cast<int>(0.5 * static_cast<double>(c.map.size()) + 0.5))) {
+      a.why = "only " + std::to_string(a.fit.num_inliers) + " of " + std::to_string(c.map.size()) + " points agree";
     }
     return a;
   };
-  const Attempt a = attempt(sc[0], sc[1], map_crs);
+  const Attempt a = attempt(false);
   const SimilarityFitResult& fit = a.fit;
-  std::cout << "control points: " << a.src.size() << ", map CRS " << map_crs.ToString() << " (" << map_crs.Name() << ")\n";
+  std::cout << (gps ? "GPS positions: " : "control points: ") << c.map.size() << ", map CRS " << a.crs.ToString() << " ("
+            << a.crs.Name() << ")\n";
   std::cout << std::fixed << std::setprecision(4);
   nlohmann::ordered_json residuals = nlohmann::ordered_json::array();
-  for (size_t i = 0; i < a.src.size(); ++i) {
-    std::cout << "  " << std::setw(12) << std::left << a.names[i] << std::right << " residual " << std::setw(10)
+  for (size_t i = 0; i < c.map.size(); ++i) {
+    std::cout << "  " << std::setw(12) << std::left << c.names[i] << std::right << " residual " << std::setw(10)
               << fit.residuals_m[i] << " m" << (fit.success && !fit.inliers[i] ? "  REJECTED" : "") << "\n";
-    residuals.push_back({{"name", a.names[i]}, {"residual_m", fit.residuals_m[i]}, {"inlier", static_cast<bool>(fit.inliers[i])}});
+    residuals.push_back({{"name", c.names[i]}, {"residual_m", fit.residuals_m[i]}, {"inlier", static_cast<bool>(fit.inliers[i])}});
   }
   if (fit.success) {
-    std::cout << "fit: " << fit.num_inliers << "/" << a.src.size() << " inliers, RMS " << fit.rms_m << " m, scale "
+    std::cout << "fit: " << fit.num_inliers << "/" << c.map.size() << " inliers, RMS " << fit.rms_m << " m, scale "
               << std::setprecision(8) << fit.target_from_source.scale << std::setprecision(4) << "\n";
   }
   if (!a.why.empty()) {
@@ -378,26 +461,24 @@ int RunGeoref(const GeorefOptions& o) {
     if (gcp_crs.IsGeographic()) {
       // The classic mistake: latitude and longitude swapped. If the swapped reading fits, say so.
       try {
-        Crs swapped_crs = map_crs;
-        if (o.map_crs.empty() && !t.rows.empty()) {
-          const double lat = t.GetDouble(0, sc[1]), lon = t.GetDouble(0, sc[0]);
-          swapped_crs = Crs::Utm(StandardUtmZone(lat, lon), lat >= 0);
-        }
-        if (attempt(sc[1], sc[0], swapped_crs).why.empty()) hint = "; latitude and longitude look swapped: read as (lon, lat) the points fit";
+        if (attempt(true).why.empty()) hint = "; latitude and longitude look swapped: read as (lon, lat) the points fit";
       } catch (const InputError&) {
       }
     }
-    if (hint.empty()) hint = "; are the control points in the CRS given by --gcp-crs (" + gcp_crs.ToString() + "), and the map coordinates in x,y,z?";
-    throw InputError(o.gcp, "control points", std::to_string(a.src.size()) + " points", a.why + hint);
+    if (hint.empty()) hint = "; are the points in " + gcp_crs.ToString() + " and the map coordinates right?";
+    throw InputError(c.source, gps ? "GPS positions" : "control points", std::to_string(c.map.size()) + " points", a.why + hint);
   }
   m.parent_revision = m.revision;
-  m.georeference = Georeference(map_crs, fit.target_from_source);
-  m.georeference_quality.method = "gcp";
-  m.georeference_quality.num_points = static_cast<int>(a.src.size());
+  m.georeference = Georeference(a.crs, fit.target_from_source);
+  m.georeference_quality.method = gps ? "gps" : "gcp";
+  m.georeference_quality.num_points = static_cast<int>(c.map.size());
   m.georeference_quality.num_inliers = fit.num_inliers;
   m.georeference_quality.rms_m = fit.rms_m;
   m.georeference_quality.residuals_json = residuals.dump();
-  m.provenance.push_back(Provenance("georeference", {{"gcp_crs", o.gcp_crs}, {"map_crs", map_crs.ToString()}, {"threshold_m", o.threshold_m}, {"max_rms_m", o.max_rms_m}}, {o.gcp}));
+  m.provenance.push_back(Provenance("georeference",
+                                    {{"method", m.georeference_quality.method}, {"surveyed_crs", gcp_crs.ToString()},
+                                     {"map_crs", a.crs.ToString()}, {"threshold_m", threshold}, {"max_rms_m", max_rms}},
+                                    fs::is_regular_file(c.source) ? std::vector<std::string>{c.source} : std::vector<std::string>{}));
   const std::string out = o.out.empty() ? o.map : o.out;
   WriteMapPackage(out, &m);
   std::cout << "wrote " << out << " revision " << m.revision << "\n";
@@ -472,15 +553,18 @@ void AddPackageCommands(CLI::App& app, int argc, char** argv) {
   cli::SetRun(exp, [ex] { return RunExport(ex->map, ex->layer, ex->format, ex->out, ex->crs); });
 
   auto go = std::make_shared<GeorefOptions>();
-  CLI::App* geo = app.add_subcommand("georef", "Georeference a map from ground control points: a robust 7-DoF similarity "
-                                               "(RANSAC + Umeyama) with per-point residuals");
+  CLI::App* geo = app.add_subcommand("georef", "Georeference a map from ground control points or GPS positions of its prior "
+                                               "images: a robust 7-DoF similarity (RANSAC + Umeyama, weighted) with per-point "
+                                               "residuals and sanity checks");
   geo->add_option("--map", go->map, "Map package (.gpkg)")->required()->check(CLI::ExistingFile);
-  geo->add_option("--gcp", go->gcp, "CSV with map coordinates x,y,z (m) and surveyed coordinates (lat,lon,h or E,N,h)")->required()->check(CLI::ExistingFile);
+  geo->add_option("--gcp", go->gcp, "CSV with map coordinates x,y,z (m) and surveyed coordinates (lat,lon,h or E,N,h)")->check(CLI::ExistingFile);
+  geo->add_option("--gps", go->gps_csv, "CSV of GPS positions of prior images: name,lat,lon,h[,sigma_m] (WGS84; sigma default 5 m)")->check(CLI::ExistingFile);
+  geo->add_option("--gps-from-exif", go->gps_images, "Directory of the prior images: use their EXIF GPS (GPSHPositioningError as sigma, default 5 m)")->check(CLI::ExistingDirectory);
   geo->add_option("--gcp-crs", go->gcp_crs, "CRS of the surveyed coordinates")->capture_default_str();
   geo->add_option("--map-crs", go->map_crs, "CRS to georeference the map in (default: the GCPs' projected CRS, or the UTM zone of the first GCP)");
   geo->add_option("--columns", go->columns, "Surveyed coordinate columns a,b,c (default by CRS kind)");
-  geo->add_option("--threshold", go->threshold_m, "Inlier threshold, metres")->capture_default_str();
-  geo->add_option("--max-rms", go->max_rms_m, "Refuse a fit whose inlier RMS exceeds this, metres")->capture_default_str();
+  geo->add_option("--threshold", go->threshold_m, "Inlier threshold, metres (default 0.5 for control points, 15 for GPS)");
+  geo->add_option("--max-rms", go->max_rms_m, "Refuse a fit whose inlier RMS exceeds this, metres (default 0.25 for control points, 10 for GPS)");
   geo->add_option("--out", go->out, "Output package (default: rewrite --map atomically, with the old revision as parent)");
   cli::SetRun(geo, [go] { return RunGeoref(*go); });
 }
