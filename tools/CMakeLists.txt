@@ -4,9 +4,11 @@ geoloc_add_library(NAME cli
   HDRS common/cli.h
   PUBLIC_DEPS geoloc::core CLI11::CLI11)
 
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(Cairo REQUIRED IMPORTED_TARGET cairo>=1.16 cairo-svg cairo-png)
 geoloc_add_executable(NAME geoloc-map
-  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc
-  DEPS geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL OpenSSL::Crypto nlohmann_json::nlohmann_json)
+  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc
+  DEPS PkgConfig::Cairo geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL OpenSSL::Crypto nlohmann_json::nlohmann_json)
 
 geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc

@@ -30,11 +30,21 @@ echo "and in RD New (EPSG:28992) for a Dutch GIS:"
   --input "$out/scene/control_points.csv" | cut -d, -f1,12-13 | head -5
 
 echo
-echo "== 3. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
+echo "== 3. The scene's exact map as a map package (ground truth, not built from the scans), georeferenced from"
+echo "      its control points, inspected, drawn and exported for GIS"
+"$map" import-synthetic --scene "$out/scene" --out "$out/scene.gpkg"
+"$map" georef --map "$out/scene.gpkg" --gcp "$out/scene/control_points.csv"
+"$map" info "$out/scene.gpkg"
+"$map" render "$out/scene.gpkg" --out "$out/plan.png"
+"$map" export "$out/scene.gpkg" --layer segments --format GeoJSON --out "$out/segments.geojson"
+"$map" export "$out/scene.gpkg" --layer prior_images --format KML --out "$out/prior_cameras.kml"
+
+echo
+echo "== 4. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
 "$loc" geopose --crs UTM:31N --crs-from-map 1,1,0,0,0,593139.4689,5763197.8189,0 \
   --cam-from-map 0,0.965925826289068,-0.258819045102521,0,0,0,80 | tee "$out/geopose.json"
 
 echo
 echo "Not implemented yet in this version: map building from the scans or images (geoloc-map build,"
-echo "build-sfm), the map package, and image localization (geoloc-localize image / batch): the example scene"
-echo "above is their input. See docs/architecture.md. Outputs: $out"
+echo "build-sfm) and image localization (geoloc-localize image / batch): the example scene above is their input."
+echo "See docs/architecture.md. Outputs: $out"

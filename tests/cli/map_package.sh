@@ -46,6 +46,12 @@ set -e
 # GPS positions of the prior images, from their EXIF (metre-grade: a loose fit, weighted by GPSHPositioningError).
 "$map" georef --map "$dir/m.gpkg" --gps-from-exif "$dir/s" --out "$dir/gps.gpkg" | grep -q "fit: " || fail "GPS georef"
 "$map" info "$dir/gps.gpkg" | grep -q "georeference: gps, " || fail "GPS georef not recorded"
+# Plan view and diff.
+"$map" render "$dir/m.gpkg" --out "$dir/plan.png" --width 800 | grep -q "800 x" || fail render
+[ "$(head -c 8 "$dir/plan.png" | od -An -c | tr -d ' ')" = '211PNG\r\n032\n' ] || fail "not a PNG"
+"$map" render "$dir/m.gpkg" --out "$dir/plan.svg" --no-cameras >/dev/null && grep -q "<svg" "$dir/plan.svg" || fail "svg"
+"$map" diff "$dir/m.gpkg" "$dir/g.gpkg" | grep -q "b was derived from a" || fail diff
+"$map" diff "$dir/m.gpkg" "$dir/m.gpkg" | grep -q "identical content" || fail "diff identical"
 # A package of a future major version.
 cp "$dir/m.gpkg" "$dir/future.gpkg"
 sqlite3 "$dir/future.gpkg" "UPDATE geoloc_metadata SET value='2.0' WHERE key='format_version'"

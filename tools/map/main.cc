@@ -3,14 +3,16 @@
 #include "tools/common/cli.h"
 #include "tools/map/crs_commands.h"
 #include "tools/map/package_commands.h"
+#include "tools/map/render_diff.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-map: build, georeference and inspect geoloc map packages.\n"
                "Available in this version: crs (coordinate conversion), import-synthetic, info, validate, upgrade, "
-               "export, georef. Map building from sensor data (build, build-sfm, add-images), diff and render are "
-               "not implemented yet."};
+               "export, georef, diff, render. Map building from sensor data (build, build-sfm, add-images) is not "
+               "implemented yet."};
   geoloc::cli::AddCommonOptions(app, "geoloc-map");
   geoloc::tools::AddCrsCommands(app);
   geoloc::tools::AddPackageCommands(app, argc, argv);
+  geoloc::tools::AddRenderDiffCommands(app);
   return geoloc::cli::RunApp(app, argc, argv);
 }

@@ -2,6 +2,7 @@
 
 #include <gdal_utils.h>
 #include <gdal_priv.h>
+#include <ogr_api.h>
 #include <openssl/evp.h>
 #include <unistd.h>
 
@@ -204,10 +205,15 @@ void PrintInfo(const std::string& path, const MapPackage& m, std::ostream& out) 
     out << "  extent (map, m): x " << box.min().x() << " .. " << box.max().x() << ", y " << box.min().y() << " .. "
         << box.max().y() << ", z " << box.min().z() << " .. " << box.max().z() << "\n";
     if (g.IsGeoreferenced()) {
-      const Geodetic lo = g.GeodeticFromMap(box.min()), hi = g.GeodeticFromMap(box.max());
-      out << std::setprecision(7) << "  extent (WGS84): lat " << std::min(lo.lat_deg, hi.lat_deg) << " .. "
-          << std::max(lo.lat_deg, hi.lat_deg) << ", lon " << std::min(lo.lon_deg, hi.lon_deg) << " .. "
-          << std::max(lo.lon_deg, hi.lon_deg) << std::setprecision(3) << "\n";
+      // The map frame may be turned against north: take the extremes over the box's eight corners.
+      double lat0 = 90, lat1 = -90, lon0 = 540, lon1 = -540;
+      for (int k = 0; k < 8; ++k) {
+        const Geodetic c = g.GeodeticFromMap(box.corner(static_cast<Eigen::AlignedBox3d::CornerType>(k)));
+        lat0 = std::min(lat0, c.lat_deg), lat1 = std::max(lat1, c.lat_deg);
+        lon0 = std::min(lon0, c.lon_deg), lon1 = std::max(lon1, c.lon_deg);
+      }
+      out << std::setprecision(7) << "  extent (WGS84): lat " << lat0 << " .. " << lat1 << ", lon " << lon0 << " .. " << lon1
+          << std::setprecision(3) << "\n";
     }
   }
   const GeoreferenceQuality& q = m.georeference_quality;
@@ -257,6 +263,17 @@ int RunExport(const std::string& map_path, const std::string& layer, const std::
   GDALDatasetH src = GDALOpenEx(map_path.c_str(), GDAL_OF_VECTOR | GDAL_OF_READONLY, nullptr, nullptr, nullptr);
   if (!src) throw InputError(map_path, "file", map_path, std::string("GDAL cannot open it: ") + CPLGetLastErrorMsg());
   std::vector<std::string> args = {"-f", drv->second};
+  // Binary columns (map-frame BLOBs) have no place in GIS exports: select the other fields.
+  if (OGRLayerH lyr = GDALDatasetGetLayerByName(src, layer.c_str())) {
+    OGRFeatureDefnH defn = OGR_L_GetLayerDefn(lyr);
+    std::string select;
+    for (int i = 0; i < OGR_FD_GetFieldCount(defn); ++i) {
+      OGRFieldDefnH f = OGR_FD_GetFieldDefn(defn, i);
+      if (OGR_Fld_GetType(f) == OFTBinary) continue;
+      select += (select.empty() ? "" : ",") + std::string(OGR_Fld_GetNameRef(f));
+    }
+    args.insert(args.end(), {"-select", select});
+  }
   if (!t_srs.empty()) args.insert(args.end(), {"-t_srs", t_srs});
   if (format == "CSV") args.insert(args.end(), {"-lco", "GEOMETRY=AS_WKT"});
   args.push_back(layer);
