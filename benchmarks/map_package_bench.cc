@@ -7,6 +7,7 @@
 #include <random>
 
 #include "formats/map_package/map_package_io.h"
+#include "localization/retrieval/descriptor_index.h"
 
 namespace geoloc {
 namespace {
@@ -61,6 +62,24 @@ void BM_ReadMapPackage(benchmark::State& state) {
   state.counters["file_MB"] = static_cast<double>(std::filesystem::file_size(BenchPath())) / 1e6;
 }
 BENCHMARK(BM_ReadMapPackage)->Args({200, 5000})->Args({20, 5000})->Unit(benchmark::kMillisecond);
+
+// The issue-5 target: open the package (full validation) and build the descriptor index of its keypoints with 3D
+// points, end to end.
+void BM_OpenAndIndex(benchmark::State& state) {
+  MapPackage m = BigMap(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  WriteMapPackage(BenchPath(), &m);
+  DescriptorIndexOptions o;
+  o.num_trees = static_cast<int>(state.range(2));
+  size_t indexed = 0;
+  for (auto _ : state) {
+    const MapPackage r = ReadMapPackage(BenchPath());
+    const DescriptorIndex index(r.keypoints, o);
+    indexed = index.size();
+    benchmark::DoNotOptimize(indexed);
+  }
+  state.counters["indexed"] = static_cast<double>(indexed);
+}
+BENCHMARK(BM_OpenAndIndex)->Args({200, 5000, 4})->Args({200, 5000, 1})->Unit(benchmark::kMillisecond)->Iterations(2);
 
 }  // namespace
 }  // namespace geoloc

@@ -1,3 +1,9 @@
 # localization/: computes image poses against a frozen map package. Builds on formats/ only and must never link
-# PCL or CGAL (checked at configure time by geoloc_forbid_dependency in the top-level CMakeLists.txt).
-# No library here yet: see docs/architecture.md.
+# PCL or CGAL (checked at configure time by geoloc_check_layering in the top-level CMakeLists.txt).
+find_package(flann 1.9 REQUIRED CONFIG)
+
+geoloc_add_library(NAME descriptor_index
+  SRCS retrieval/descriptor_index.cc
+  HDRS retrieval/descriptor_index.h
+  PUBLIC_DEPS geoloc::map_package
+  PRIVATE_DEPS flann::flann_cpp)
