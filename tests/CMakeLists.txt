@@ -26,6 +26,7 @@ geoloc_add_test(NAME similarity_fit_test SRCS unit/similarity_fit_test.cc DEPS g
 geoloc_add_test(NAME map_package_test SRCS unit/map_package_test.cc DEPS geoloc::map_package SQLite::SQLite3)
 target_compile_definitions(map_package_test PRIVATE GEOLOC_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)
+geoloc_add_test(NAME scan_mapping_test SRCS unit/scan_mapping_test.cc DEPS geoloc::scan_mapping)
 geoloc_add_test(NAME descriptor_index_test SRCS unit/descriptor_index_test.cc DEPS geoloc::descriptor_index)
 geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)

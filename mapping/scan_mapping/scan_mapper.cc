@@ -1,0 +1,464 @@
+#include "mapping/scan_mapping/scan_mapper.h"
+
+#include <CGAL/Alpha_shape_2.h>
+#include <CGAL/Alpha_shape_face_base_2.h>
+#include <CGAL/Alpha_shape_vertex_base_2.h>
+#include <CGAL/Delaunay_triangulation_2.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <pcl/features/normal_3d_omp.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/search/kdtree.h>
+#include <pcl/segmentation/region_growing.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <set>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <random>
+#include <sstream>
+#include <unordered_map>
+
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+
+namespace geoloc {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+// Voxel-grid downsampling to the centroid of each occupied voxel (64-bit keys: no overflow on large extents, unlike
+// pcl::VoxelGrid's 32-bit indices).
+std::vector<Eigen::Vector3d> Downsample(const std::vector<Eigen::Vector3d>& pts, double voxel) {
+  struct Acc {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int n = 0;
+  };
+  std::unordered_map<std::uint64_t, Acc> cells;
+  cells.reserve(pts.size() / 2);
+  for (const Eigen::Vector3d& p : pts) {
+    const auto ix = static_cast<std::int64_t>(std::floor(p.x() / voxel)), iy = static_cast<std::int64_t>(std::floor(p.y() / voxel)),
+               iz = static_cast<std::int64_t>(std::floor(p.z() / voxel));
+    const std::uint64_t key = (static_cast<std::uint64_t>(ix & 0x1FFFFF) << 42) | (static_cast<std::uint64_t>(iy & 0x1FFFFF) << 21) |
+                              static_cast<std::uint64_t>(iz & 0x1FFFFF);
+    Acc& a = cells[key];
+    a.sum += p;
+    ++a.n;
+  }
+  std::vector<std::pair<std::uint64_t, Eigen::Vector3d>> out;
+  out.reserve(cells.size());
+  for (const auto& [key, a] : cells) out.emplace_back(key, a.sum / a.n);
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.first < b.first; });  // deterministic order
+  std::vector<Eigen::Vector3d> result;
+  result.reserve(out.size());
+  for (const auto& kv : out) result.push_back(kv.second);
+  return result;
+}
+
+struct Plane2 {
+  Eigen::Vector2d normal;
+  double offset;
+  std::vector<int> inliers;
+};
+
+// Least-squares line through the xy of the points (total least squares: PCA).
+bool FitLine(const std::vector<Eigen::Vector3d>& pts, const std::vector<int>& idx, Eigen::Vector2d* normal, double* offset) {
+  if (idx.size() < 2) return false;
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (int i : idx) mean += pts[static_cast<size_t>(i)].head<2>();
+  mean /= static_cast<double>(idx.size());
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (int i : idx) {
+    const Eigen::Vector2d d = pts[static_cast<size_t>(i)].head<2>() - mean;
+    cov += d * d.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
+  *normal = es.eigenvectors().col(0).normalized();
+  *offset = normal->dot(mean);
+  return true;
+}
+
+// RANSAC for vertical planes (lines in xy) in one cluster, then least-squares refits; repeated on the rest.
+std::vector<Plane2> VerticalPlanes(const std::vector<Eigen::Vector3d>& pts, std::vector<int> idx, const ScanMapperOptions& o,
+                                   std::mt19937_64* rng) {
+  std::vector<Plane2> planes;
+  while (static_cast<int>(idx.size()) >= o.min_plane_points) {
+    Plane2 best;
+    best.offset = 0;
+    size_t best_count = 0;
+    for (int it = 0; it < o.ransac_iterations; ++it) {
+      const Eigen::Vector2d a = pts[static_cast<size_t>(idx[(*rng)() % idx.size()])].head<2>();
+      const Eigen::Vector2d b = pts[static_cast<size_t>(idx[(*rng)() % idx.size()])].head<2>();
+      if ((b - a).norm() < 0.3) continue;
+      const Eigen::Vector2d d = (b - a).normalized();
+      const Eigen::Vector2d n(-d.y(), d.x());
+      const double off = n.dot(a);
+      size_t count = 0;
+      for (int i : idx) count += std::abs(n.dot(pts[static_cast<size_t>(i)].head<2>()) - off) < o.ransac_threshold_m;
+      if (count > best_count) {
+        best_count = count;
+        best.normal = n;
+        best.offset = off;
+      }
+    }
+    if (static_cast<int>(best_count) < o.min_plane_points) break;
+    // Refit on the inliers twice (the second pass with the refined line).
+    for (int pass = 0; pass < 2; ++pass) {
+      best.inliers.clear();
+      for (int i : idx) {
+        if (std::abs(best.normal.dot(pts[static_cast<size_t>(i)].head<2>()) - best.offset) < o.ransac_threshold_m) best.inliers.push_back(i);
+      }
+      FitLine(pts, best.inliers, &best.normal, &best.offset);
+    }
+    best.inliers.clear();
+    std::vector<int> rest;
+    for (int i : idx) {
+      (std::abs(best.normal.dot(pts[static_cast<size_t>(i)].head<2>()) - best.offset) < o.ransac_threshold_m ? best.inliers : rest).push_back(i);
+    }
+    if (static_cast<int>(best.inliers.size()) < o.min_plane_points) break;
+    planes.push_back(std::move(best));
+    idx.swap(rest);
+  }
+  return planes;
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
+  return v[k];
+}
+
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Tds = CGAL::Triangulation_data_structure_2<CGAL::Alpha_shape_vertex_base_2<K>, CGAL::Alpha_shape_face_base_2<K>>;
+using AlphaShape = CGAL::Alpha_shape_2<CGAL::Delaunay_triangulation_2<K, Tds>>;
+
+// The longest closed boundary ring of the alpha shape of 2D points (CGAL Alpha_shape_2, regularized).
+std::vector<Eigen::Vector2d> AlphaOutline(const std::vector<Eigen::Vector2d>& uv, double alpha_m) {
+  std::vector<K::Point_2> points;
+  points.reserve(uv.size());
+  for (const Eigen::Vector2d& p : uv) points.emplace_back(p.x(), p.y());
+  AlphaShape shape(points.begin(), points.end(), K::FT(alpha_m * alpha_m), AlphaShape::REGULARIZED);
+  // Alpha from the point spacing: at least the smallest alpha that keeps all points in one solid component
+  // (CGAL's optimal alpha), so that sparse far walls do not break into fragments.
+  const auto optimal = shape.find_optimal_alpha(1);
+  if (optimal != shape.alpha_end() && *optimal > K::FT(alpha_m * alpha_m)) shape.set_alpha(*optimal);
+  std::map<std::pair<double, double>, std::vector<std::pair<double, double>>> adj;
+  for (auto it = shape.alpha_shape_edges_begin(); it != shape.alpha_shape_edges_end(); ++it) {
+    const K::Segment_2 s = shape.segment(*it);
+    const std::pair<double, double> a(s.source().x(), s.source().y()), b(s.target().x(), s.target().y());
+    adj[a].push_back(b);
+    adj[b].push_back(a);
+  }
+  std::vector<Eigen::Vector2d> best;
+  std::set<std::pair<double, double>> used;
+  for (const auto& [start, next] : adj) {
+    if (used.count(start)) continue;
+    std::vector<Eigen::Vector2d> ring;
+    std::pair<double, double> prev = start, cur = start;
+    for (size_t guard = 0; guard < adj.size() + 1; ++guard) {
+      used.insert(cur);
+      ring.emplace_back(cur.first, cur.second);
+      const auto& nb = adj[cur];
+      std::pair<double, double> step = nb[0];
+      for (const auto& c : nb) {
+        if (c != prev && !used.count(c)) {
+          step = c;
+          break;
+        }
+      }
+      if (used.count(step)) break;  // closed (or a junction: keep what was walked)
+      prev = cur;
+      cur = step;
+    }
+    if (ring.size() > best.size()) best = ring;
+  }
+  return best;
+}
+
+}  // namespace
+
+bool ScanMapperOptions::Check() const {
+  auto bad = [](const char* field, double v, const char* expected) { throw InputError("scan mapper options", field, FormatValue(v), expected); };
+  if (!(voxel_m > 0.001 && voxel_m < 5)) bad("voxel_m", voxel_m, "expected 0.001-5 m");
+  if (normal_neighbours < 5 || region_neighbours < 5) bad("neighbours", std::min(normal_neighbours, region_neighbours), "expected >= 5");
+  if (!(region_angle_deg > 0 && region_angle_deg < 45)) bad("region_angle_deg", region_angle_deg, "expected 0-45 deg");
+  if (!(ransac_threshold_m > 0)) bad("ransac_threshold_m", ransac_threshold_m, "expected > 0 m");
+  if (min_plane_points < 3 || min_cluster_points < 3) bad("min points", std::min(min_plane_points, min_cluster_points), "expected >= 3");
+  if (num_levels < 1 || num_levels > 20) bad("num_levels", num_levels, "expected 1-20");
+  if (!(level_bin_m > 0)) bad("level_bin_m", level_bin_m, "expected > 0 m");
+  if (!(alpha_m >= 0)) bad("alpha_m", alpha_m, "expected >= 0 m (0: automatic)");
+  return true;
+}
+
+std::string ScanMapperSummary::BriefReport() const {
+  std::ostringstream out;
+  out.setf(std::ios::fixed);
+  out.precision(3);
+  out << input_points << " points -> " << downsampled_points << " after downsampling; " << clusters << " regions ("
+      << vertical_clusters << " vertical); " << planes_before_merge << " planes, " << planes << " after merging; vertical: "
+      << "normals " << vertical_normals.tilt_deg << " deg from z, PCA " << (vertical_pca.success ? std::to_string(vertical_pca.tilt_deg) + " deg" : "failed (" + vertical_pca.reason + ")")
+      << "; time " << seconds_total << " s (downsample " << seconds_downsample << ", normals " << seconds_normals << ", regions "
+      << seconds_regions << ", planes " << seconds_planes << ", outlines " << seconds_outlines << ", levels " << seconds_levels << ")";
+  for (const std::string& w : warnings) out << "\n  warning: " << w;
+  return out.str();
+}
+
+ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions& o, MapPackage* map) {
+  o.Check();
+  const auto t0 = Clock::now();
+  ScanMapperSummary sum;
+  sum.input_points = cloud.size();
+  if (cloud.size() == 0) throw InputError("scan", "points", "0", "the scan is empty: no map can be built");
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    if (!cloud.xyz[i].allFinite()) throw InputError("scan", "point " + std::to_string(i), "non-finite", "expected finite coordinates");
+    if (cloud.xyz[i].cwiseAbs().maxCoeff() > 1e5) {
+      throw InputError("scan", "point " + std::to_string(i), FormatValue(cloud.xyz[i].cwiseAbs().maxCoeff()),
+                       "coordinates beyond 100 km of the origin: shift the scan to a local frame first");
+    }
+  }
+  // 1. Downsampling.
+  auto t = Clock::now();
+  std::vector<Eigen::Vector3d> pts = Downsample(cloud.xyz, o.voxel_m);
+  sum.downsampled_points = pts.size();
+  sum.seconds_downsample = Since(t);
+  if (pts.size() < static_cast<size_t>(o.min_plane_points)) {
+    throw InputError("scan", "points", std::to_string(pts.size()) + " after downsampling",
+                     "too few points to find a wall of --min-plane-points " + std::to_string(o.min_plane_points));
+  }
+  // 2. Normals (PCL, PCA over k neighbours).
+  t = Clock::now();
+  pcl::PointCloud<pcl::PointXYZ>::Ptr pc(new pcl::PointCloud<pcl::PointXYZ>);
+  pc->resize(pts.size());
+  for (size_t i = 0; i < pts.size(); ++i) (*pc)[i] = pcl::PointXYZ(static_cast<float>(pts[i].x()), static_cast<float>(pts[i].y()), static_cast<float>(pts[i].z()));
+  pcl::search::KdTree<pcl::PointXYZ>::Ptr tree(new pcl::search::KdTree<pcl::PointXYZ>);
+  tree->setInputCloud(pc);
+  pcl::PointCloud<pcl::Normal>::Ptr normals(new pcl::PointCloud<pcl::Normal>);
+  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne;
+  ne.setNumberOfThreads(2);
+  ne.setInputCloud(pc);
+  ne.setSearchMethod(tree);
+  ne.setKSearch(o.normal_neighbours);
+  ne.compute(*normals);
+  std::vector<Eigen::Vector3d> nrm(pts.size());
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const pcl::Normal& n = (*normals)[i];
+    nrm[i] = std::isfinite(n.normal_x) ? Eigen::Vector3d(n.normal_x, n.normal_y, n.normal_z) : Eigen::Vector3d::Zero();
+  }
+  sum.seconds_normals = Since(t);
+  // 3. The vertical direction; rotate points and normals so that it is +z.
+  sum.vertical_pca = VerticalFromPca(pts);
+  sum.vertical_normals = VerticalFromNormals(nrm);
+  if (!sum.vertical_normals.success) throw InputError("scan", "vertical direction", "", sum.vertical_normals.reason);
+  if (sum.vertical_pca.success && std::acos(std::min(1.0, std::abs(sum.vertical_pca.up.dot(sum.vertical_normals.up)))) > 2 * kDeg) {
+    sum.warnings.push_back("the PCA vertical differs from the normal-based one by more than 2 deg (the normal-based one is used)");
+  }
+  const Eigen::Matrix3d r = RotationToZUp(sum.vertical_normals.up);
+  sum.map_from_scan_rotation = r;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    pts[i] = r * pts[i];
+    nrm[i] = r * nrm[i];
+    (*pc)[i] = pcl::PointXYZ(static_cast<float>(pts[i].x()), static_cast<float>(pts[i].y()), static_cast<float>(pts[i].z()));
+    (*normals)[i].normal_x = static_cast<float>(nrm[i].x());
+    (*normals)[i].normal_y = static_cast<float>(nrm[i].y());
+    (*normals)[i].normal_z = static_cast<float>(nrm[i].z());
+  }
+  tree->setInputCloud(pc);
+  // 4. Region growing.
+  t = Clock::now();
+  pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> reg;
+  reg.setMinClusterSize(o.min_cluster_points);
+  reg.setMaxClusterSize(static_cast<int>(pts.size()));
+  reg.setSearchMethod(tree);
+  reg.setNumberOfNeighbours(o.region_neighbours);
+  reg.setInputCloud(pc);
+  reg.setInputNormals(normals);
+  reg.setSmoothnessThreshold(static_cast<float>(o.region_angle_deg * kDeg));
+  reg.setCurvatureThreshold(static_cast<float>(o.region_curvature));
+  std::vector<pcl::PointIndices> clusters;
+  reg.extract(clusters);
+  sum.clusters = clusters.size();
+  sum.seconds_regions = Since(t);
+  // 5. Vertical planes per vertical cluster.
+  t = Clock::now();
+  std::mt19937_64 rng(o.seed);
+  const double max_nz = std::sin(o.wall_normal_tolerance_deg * kDeg);
+  struct Found {
+    Plane2 plane;
+    double cluster_top;  // unused: levels come from the planes' tops
+    int cluster_size;
+  };
+  std::vector<Found> found;
+  struct ClusterHeight {
+    double top;
+    int size;
+  };
+  std::vector<ClusterHeight> cluster_heights;
+  for (const pcl::PointIndices& c : clusters) {
+    // The wall-like points of every region: a region may hold a wall and the ground it meets.
+    std::vector<int> wall_points;
+    for (int i : c.indices) {
+      if (std::abs(nrm[static_cast<size_t>(i)].z()) < max_nz) wall_points.push_back(i);
+    }
+    if (static_cast<int>(wall_points.size()) < o.min_plane_points) continue;
+    ++sum.vertical_clusters;
+    for (Plane2& p : VerticalPlanes(pts, wall_points, o, &rng)) found.push_back({std::move(p), 0.0, 0});
+  }
+  sum.planes_before_merge = found.size();
+  // 6. Merge coplanar neighbours (same line within the angle/offset tolerances, footprints touching).
+  auto extent = [&](const Plane2& p, double* lo, double* hi) {
+    const Eigen::Vector2d d(-p.normal.y(), p.normal.x());
+    std::vector<double> s;
+    for (int i : p.inliers) s.push_back(d.dot(pts[static_cast<size_t>(i)].head<2>()));
+    *lo = Quantile(s, 0.005);
+    *hi = Quantile(s, 0.995);
+  };
+  bool merged = true;
+  while (merged) {
+    merged = false;
+    for (size_t i = 0; i < found.size() && !merged; ++i) {
+      for (size_t j = i + 1; j < found.size() && !merged; ++j) {
+        Plane2& a = found[i].plane;
+        const Plane2& b = found[j].plane;
+        const double dot = a.normal.dot(b.normal);
+        if (std::abs(dot) < std::cos(o.merge_angle_deg * kDeg)) continue;
+        const double b_off = dot > 0 ? b.offset : -b.offset;
+        if (std::abs(a.offset - b_off) > o.merge_offset_m) continue;
+        double alo, ahi, blo, bhi;
+        extent(a, &alo, &ahi);
+        Plane2 bb = b;
+        if (dot < 0) bb.normal = -bb.normal, bb.offset = -bb.offset;
+        extent(bb, &blo, &bhi);
+        if (std::max(alo, blo) - std::min(ahi, bhi) > o.merge_gap_m) continue;
+        a.inliers.insert(a.inliers.end(), b.inliers.begin(), b.inliers.end());
+        FitLine(pts, a.inliers, &a.normal, &a.offset);
+        found[i].cluster_top = std::max(found[i].cluster_top, found[j].cluster_top);
+        found[i].cluster_size += found[j].cluster_size;
+        found.erase(found.begin() + static_cast<long>(j));
+        merged = true;
+      }
+    }
+  }
+  sum.planes = found.size();
+  sum.seconds_planes = Since(t);
+  if (found.empty()) throw InputError("scan", "vertical planes", "0", "no wall with at least " + std::to_string(o.min_plane_points) + " points: the scan has no vertical structure");
+  // Planes with their footprints and outlines.
+  t = Clock::now();
+  map->planes.clear();
+  map->outlines.clear();
+  const double alpha = o.alpha_m > 0 ? o.alpha_m : 4.0 * o.voxel_m;
+  for (size_t k = 0; k < found.size(); ++k) {
+    const Plane2& p = found[k].plane;
+    VerticalPlane vp;
+    vp.id = static_cast<int>(k);
+    vp.normal = p.normal;
+    vp.offset_m = p.offset;
+    double lo, hi;
+    extent(p, &lo, &hi);
+    const Eigen::Vector2d d(-p.normal.y(), p.normal.x());
+    vp.a = lo * d + p.offset * p.normal;
+    vp.b = hi * d + p.offset * p.normal;
+    std::vector<double> z;
+    double ss = 0;
+    std::vector<Eigen::Vector2d> uv;
+    for (int i : p.inliers) {
+      const Eigen::Vector3d& q = pts[static_cast<size_t>(i)];
+      z.push_back(q.z());
+      const double r2 = p.normal.dot(q.head<2>()) - p.offset;
+      ss += r2 * r2;
+      uv.emplace_back(d.dot(q.head<2>()), q.z());
+    }
+    // Near-extremes: scan density falls with height, the top samples lie within a beam spacing of the true top.
+    vp.z_min_m = Quantile(z, 0.001);
+    vp.z_max_m = Quantile(z, 0.999);
+    cluster_heights.push_back({vp.z_max_m, static_cast<int>(p.inliers.size())});
+    vp.num_points = static_cast<int>(p.inliers.size());
+    vp.rms_m = std::sqrt(ss / static_cast<double>(p.inliers.size()));
+    vp.source = "scan";
+    map->planes.push_back(vp);
+    PlaneOutline outline;
+    outline.plane_id = vp.id;
+    outline.alpha_m = alpha;
+    for (const Eigen::Vector2d& w : AlphaOutline(uv, alpha)) {
+      const Eigen::Vector2d xy = w.x() * d + p.offset * p.normal;
+      outline.ring.emplace_back(xy.x(), xy.y(), w.y());
+    }
+    map->outlines.push_back(std::move(outline));
+  }
+  sum.seconds_outlines = Since(t);
+  // 7. Height levels: histogram of the vertical clusters' (here: planes') top heights weighted by their sizes; the
+  // top n_s bins; each level the size-weighted mean height of its clusters (seed 000, eq. 5).
+  t = Clock::now();
+  std::map<long long, double> hist;
+  for (const ClusterHeight& c : cluster_heights) hist[static_cast<long long>(std::floor(c.top / o.level_bin_m))] += c.size;
+  std::vector<std::pair<double, long long>> bins;
+  for (const auto& [bin, w] : hist) bins.emplace_back(w, bin);
+  std::sort(bins.rbegin(), bins.rend());
+  std::vector<long long> chosen;
+  for (const auto& [w, bin] : bins) {
+    if (static_cast<int>(chosen.size()) >= o.num_levels) break;
+    // Neighbouring bins belong to the same level: skip a bin next to a chosen one.
+    bool near = false;
+    for (long long c : chosen) near = near || std::abs(c - bin) <= 1;
+    if (!near) chosen.push_back(bin);
+  }
+  std::sort(chosen.begin(), chosen.end());
+  map->levels.clear();
+  double total = 0;
+  for (const ClusterHeight& c : cluster_heights) total += c.size;
+  for (long long bin : chosen) {
+    double wsum = 0, hsum = 0;
+    for (const ClusterHeight& c : cluster_heights) {
+      const long long b = static_cast<long long>(std::floor(c.top / o.level_bin_m));
+      if (std::abs(b - bin) <= 1) {
+        wsum += c.size;
+        hsum += c.size * c.top;
+      }
+    }
+    if (wsum > 0) map->levels.push_back(HeightLevel{static_cast<int>(map->levels.size()), hsum / wsum, wsum / total});
+  }
+  // 8. Segments per level: every wall whose height range reaches the level; corners where two meet.
+  map->segments.clear();
+  map->corners.clear();
+  for (const HeightLevel& l : map->levels) {
+    std::vector<int> level_segments;
+    for (const VerticalPlane& p : map->planes) {
+      if (p.z_max_m >= l.z_m - o.level_tolerance_m && p.z_min_m <= l.z_m + o.level_tolerance_m) {
+        level_segments.push_back(static_cast<int>(map->segments.size()));
+        map->segments.push_back(LevelSegment{static_cast<int>(map->segments.size()), l.id, p.id, p.a, p.b});
+      }
+    }
+    for (size_t i = 0; i < level_segments.size(); ++i) {
+      for (size_t j = i + 1; j < level_segments.size(); ++j) {
+        const LevelSegment& s1 = map->segments[static_cast<size_t>(level_segments[i])];
+        const LevelSegment& s2 = map->segments[static_cast<size_t>(level_segments[j])];
+        const Eigen::Vector2d d1 = s1.b - s1.a, d2 = s2.b - s2.a;
+        const double cross = d1.x() * d2.y() - d1.y() * d2.x();
+        if (std::abs(cross) < std::sin(30 * kDeg) * d1.norm() * d2.norm()) continue;
+        const Eigen::Vector2d w = s2.a - s1.a;
+        const double t1 = (w.x() * d2.y() - w.y() * d2.x()) / cross;
+        const Eigen::Vector2d x = s1.a + t1 * d1;
+        auto gap = [&](const LevelSegment& s) { return std::min((x - s.a).norm(), (x - s.b).norm()); };
+        auto on = [&](const LevelSegment& s) {
+          const Eigen::Vector2d d = s.b - s.a;
+          const double u = (x - s.a).dot(d) / d.squaredNorm();
+          return u >= -1e-9 && u <= 1 + 1e-9;
+        };
+        // A corner: the intersection lies at (or just beyond) an end of both segments.
+        if ((gap(s1) <= o.corner_max_gap_m || on(s1)) && (gap(s2) <= o.corner_max_gap_m || on(s2)) &&
+            std::min(gap(s1), gap(s2)) <= o.corner_max_gap_m) {
+          map->corners.push_back(LevelCorner{static_cast<int>(map->corners.size()), l.id, {x.x(), x.y(), l.z_m}, s1.id, s2.id});
+        }
+      }
+    }
+  }
+  sum.seconds_levels = Since(t);
+  sum.seconds_total = Since(t0);
+  return sum;
+}
+
+}  // namespace geoloc

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# `geoloc-map build --scans` on a small synthetic scene, its evaluation table against the ground truth, the map it
+# writes (valid, with provenance), and the clear refusals: LAZ, an empty scan, a scan without walls.
+set -euo pipefail
+synth=$1; map=$2
+dir=$(mktemp -d); trap 'rm -rf "$dir"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+"$synth" --log-level warning --out "$dir/s" --seed 8 --buildings 2 --stations 3 --scan-step 0.5 --pitched-roofs 0 \
+  --drone-images 0 --street-priors 0 --street-queries 0 >/dev/null
+"$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/m.gpkg" --voxel 0.08 > "$dir/build.txt"
+grep -q "wrote $dir/m.gpkg" "$dir/build.txt" || fail "build: $(cat "$dir/build.txt")"
+"$map" validate "$dir/m.gpkg" >/dev/null || fail validate
+"$map" info "$dir/m.gpkg" | grep -q "build --scans" || fail "no provenance"
+"$map" eval-scan-map --map "$dir/m.gpkg" --scene "$dir/s" > "$dir/eval.txt"
+grep -q "walls with >= 200 points recovered" "$dir/eval.txt" || fail "eval: $(cat "$dir/eval.txt")"
+# Most walls found, with exact normals.
+awk -F'|' '/walls with >= 200/ { split($3, a, "/"); if (a[1] + 0 < 0.6 * a[2]) exit 1 }' "$dir/eval.txt" || fail "recall: $(cat "$dir/eval.txt")"
+awk -F'|' '/mean normal error/ { if ($3 + 0 > 0.5) exit 1 }' "$dir/eval.txt" || fail "normals: $(cat "$dir/eval.txt")"
+cp "$dir/s/scans/station_000.las" "$dir/scan.laz"
+set +e
+msg=$("$map" build --scans "$dir/scan.laz" --out "$dir/x.gpkg" 2>&1); code=$?
+set -e
+[ "$code" -eq 1 ] && grep -q "decompress it first" <<<"$msg" || fail "LAZ ($code): $msg"
+printf 'ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n' > "$dir/empty.ply"
+set +e
+msg=$("$map" build --scans "$dir/empty.ply" --out "$dir/x.gpkg" 2>&1); code=$?
+set -e
+[ "$code" -eq 1 ] && grep -q "empty" <<<"$msg" || fail "empty scan ($code): $msg"
+[ ! -e "$dir/x.gpkg" ] || fail "a failed build wrote a map"
+echo ok

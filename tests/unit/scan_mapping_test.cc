@@ -1,0 +1,136 @@
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "formats/core/error.h"
+#include "mapping/scan_mapping/scan_mapper.h"
+#include "mapping/scan_mapping/vertical.h"
+
+namespace geoloc {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+Eigen::Matrix3d Tilt(double deg) { return Eigen::AngleAxisd(deg * kDeg, Eigen::Vector3d(1, 2, 0).normalized()).toRotationMatrix(); }
+
+TEST(VerticalTest, NormalsRecoverATenDegreeTiltToATenthOfADegree) {
+  std::mt19937 rng(1);
+  std::normal_distribution<double> noise(0, 1.0 * kDeg);
+  std::uniform_real_distribution<double> u(0, 2 * M_PI);
+  std::vector<Eigen::Vector3d> normals;
+  const double wall_dirs[] = {0.3, 0.3 + M_PI / 2, 1.1};
+  for (int i = 0; i < 3000; ++i) {
+    const double a = wall_dirs[i % 3] + noise(rng);
+    normals.emplace_back(std::cos(a), std::sin(a), noise(rng));  // facade normals
+  }
+  for (int i = 0; i < 6000; ++i) normals.emplace_back(noise(rng), noise(rng), 1.0);  // ground: twice as many
+  const Eigen::Matrix3d tilt = Tilt(10);
+  for (Eigen::Vector3d& n : normals) n = (tilt * n).normalized();
+  const VerticalEstimate e = VerticalFromNormals(normals);
+  ASSERT_TRUE(e.success) << e.reason;
+  const double err = std::acos(std::min(1.0, e.up.dot(tilt * Eigen::Vector3d::UnitZ()))) / kDeg;
+  EXPECT_LT(err, 0.1) << "degrees";
+  EXPECT_NEAR(e.tilt_deg, 10.0, 0.1);
+  EXPECT_LT((RotationToZUp(e.up) * e.up - Eigen::Vector3d::UnitZ()).norm(), 1e-12);
+}
+
+TEST(VerticalTest, PcaOfAWideFlatSceneAndItsFailures) {
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<double> x(-100, 100), z(0, 10);
+  std::vector<Eigen::Vector3d> pts;
+  const Eigen::Matrix3d tilt = Tilt(10);
+  for (int i = 0; i < 20000; ++i) pts.push_back(tilt * Eigen::Vector3d(x(rng), 0.7 * x(rng), z(rng)));
+  const VerticalEstimate e = VerticalFromPca(pts);
+  ASSERT_TRUE(e.success);
+  EXPECT_LT(std::acos(std::min(1.0, e.up.dot(tilt * Eigen::Vector3d::UnitZ()))) / kDeg, 0.2);
+  std::vector<Eigen::Vector3d> line;
+  for (int i = 0; i < 100; ++i) line.emplace_back(i, 2 * i, 3 * i);
+  EXPECT_FALSE(VerticalFromPca(line).success);
+  // One wall only: its normals cannot fix the vertical.
+  EXPECT_FALSE(VerticalFromNormals(std::vector<Eigen::Vector3d>(100, Eigen::Vector3d::UnitX())).success);
+  EXPECT_FALSE(VerticalFromNormals(std::vector<Eigen::Vector3d>(100, Eigen::Vector3d::UnitZ())).success);
+}
+
+// A 20 x 12 x 9 m box (walls only, as a ground scanner sees it) on ground, sampled every 8 cm with 1 cm noise,
+// tilted by 5 deg.
+PointCloud TiltedBox(const Eigen::Matrix3d& tilt) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0, 0.01);
+  PointCloud c;
+  const Eigen::Vector2d corners[] = {{0, 0}, {20, 0}, {20, 12}, {0, 12}};
+  for (int w = 0; w < 4; ++w) {
+    const Eigen::Vector2d a = corners[w], b = corners[(w + 1) % 4];
+    const double len = (b - a).norm();
+    for (double s = 0; s <= len; s += 0.08) {
+      for (double z = 0; z <= 9.0; z += 0.08) {
+        const Eigen::Vector2d p = a + (b - a) * (s / len);
+        c.xyz.push_back(tilt * Eigen::Vector3d(p.x() + noise(rng), p.y() + noise(rng), z));
+      }
+    }
+  }
+  for (double x = -15; x <= 35; x += 0.25) {
+    for (double y = -15; y <= 27; y += 0.25) {
+      if (x > -0.5 && x < 20.5 && y > -0.5 && y < 12.5) continue;
+      c.xyz.push_back(tilt * Eigen::Vector3d(x, y, noise(rng)));
+    }
+  }
+  return c;
+}
+
+TEST(ScanMapperTest, TiltedBoxGivesFourWallsOneLevelAndFourCorners) {
+  const Eigen::Matrix3d tilt = Tilt(5);
+  ScanMapperOptions o;
+  o.voxel_m = 0.1;
+  MapPackage m;
+  const ScanMapperSummary s = BuildScanMap(TiltedBox(tilt), o, &m);
+  EXPECT_NEAR(s.vertical_normals.tilt_deg, 5.0, 0.1);
+  ASSERT_EQ(m.planes.size(), 4u) << s.BriefReport();
+  // Back in the box frame: map = R scan, box = tilt^-1 scan.
+  const Eigen::Matrix3d box_from_map = tilt.transpose() * s.map_from_scan_rotation.transpose();
+  const Eigen::Vector2d expected_normals[] = {{0, 1}, {1, 0}};
+  for (const VerticalPlane& p : m.planes) {
+    const Eigen::Vector3d n = box_from_map * Eigen::Vector3d(p.normal.x(), p.normal.y(), 0);
+    double best = 90;
+    for (const Eigen::Vector2d& e : expected_normals) best = std::min(best, std::acos(std::min(1.0, std::abs(n.head<2>().dot(e)))) / kDeg);
+    EXPECT_LT(best, 0.5) << "plane " << p.id;
+    EXPECT_NEAR(p.z_max_m - p.z_min_m, 9.0, 0.3);
+    EXPECT_LT(p.rms_m, 0.02);
+    EXPECT_EQ(m.outlines[static_cast<size_t>(p.id)].plane_id, p.id);
+    EXPECT_GE(m.outlines[static_cast<size_t>(p.id)].ring.size(), 4u);
+  }
+  // One roof height: one level at the walls' top (the vertical correction turns about the origin, a box corner,
+  // so heights keep their origin up to the tilt's effect on the far corners: < 20 m * (1 - cos 5 deg) = 8 cm).
+  ASSERT_EQ(m.levels.size(), 1u);
+  EXPECT_NEAR(m.levels[0].z_m, 9.0, 0.15);
+  // Four segments at that level, meeting in four corners.
+  EXPECT_EQ(m.segments.size(), 4u);
+  EXPECT_EQ(m.corners.size(), 4u);
+  EXPECT_NO_THROW(m.Check("scan map"));
+}
+
+TEST(ScanMapperTest, BadScansAreClearErrors) {
+  MapPackage m;
+  ScanMapperOptions o;
+  EXPECT_THROW(BuildScanMap(PointCloud(), o, &m), InputError);
+  PointCloud line;
+  for (int i = 0; i < 5000; ++i) line.xyz.emplace_back(0.01 * i, 0.02 * i, 0.0);
+  EXPECT_THROW(BuildScanMap(line, o, &m), InputError);
+  PointCloud ground;
+  for (int i = 0; i < 200; ++i)
+    for (int j = 0; j < 200; ++j) ground.xyz.emplace_back(0.1 * i, 0.1 * j, 0.0);
+  try {
+    BuildScanMap(ground, o, &m);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("vertical"), std::string::npos) << e.what();
+  }
+  PointCloud nan = ground;
+  nan.xyz[7].x() = NAN;
+  EXPECT_THROW(BuildScanMap(nan, o, &m), InputError);
+  PointCloud far = ground;
+  far.xyz[0].x() = 593000;  // UTM coordinates not shifted
+  EXPECT_THROW(BuildScanMap(far, o, &m), InputError);
+}
+
+}  // namespace
+}  // namespace geoloc

@@ -1,0 +1,326 @@
+#include "tools/map/scan_commands.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <set>
+#include <nlohmann/json.hpp>
+
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/progress.h"
+#include "formats/core/version.h"
+#include "formats/map_package/map_package_io.h"
+#include "formats/pointcloud/las.h"
+#include "formats/pointcloud/ply.h"
+#include "mapping/scan_mapping/scan_mapper.h"
+#include "tools/common/cli.h"
+
+namespace geoloc::tools {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string g_command_line;
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+PointCloud ReadScan(const std::string& path) {
+  const std::string ext = Lower(fs::path(path).extension().string());
+  if (ext == ".laz") throw InputError(path, "file type", ".laz", "compressed LAS is not supported; decompress it first (e.g. laszip -i in.laz -o out.las)");
+  if (ext == ".las") {
+    LasReadOptions o;
+    return ReadLas(path, o);
+  }
+  if (ext == ".ply") return ReadPly(path);
+  throw InputError(path, "file type", ext, "expected .las or .ply");
+}
+
+struct BuildOptions {
+  std::vector<std::string> scans;
+  std::string out, scan_crs;
+  ScanMapperOptions mapper;
+};
+
+int RunBuild(const BuildOptions& o) {
+  PointCloud all;
+  {
+    ProgressReporter progress("reading scans", o.scans.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "files"});
+    for (const std::string& f : o.scans) {
+      PointCloud c = ReadScan(f);
+      if (c.size() == 0) GEOLOC_LOG(kWarning) << f << ": the scan is empty";
+      all.xyz.insert(all.xyz.end(), c.xyz.begin(), c.xyz.end());
+      progress.Add();
+    }
+  }
+  // Real scans carry UTM/RD coordinates: shift them to a local origin, kept in the georeference.
+  Eigen::Vector3d shift = Eigen::Vector3d::Zero();
+  double max_abs = 0;
+  for (const Eigen::Vector3d& p : all.xyz) max_abs = std::max(max_abs, p.cwiseAbs().maxCoeff());
+  if (max_abs > 2000 && !all.xyz.empty()) {
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const Eigen::Vector3d& p : all.xyz) mean += p;
+    mean /= static_cast<double>(all.xyz.size());
+    shift = Eigen::Vector3d(std::floor(mean.x()), std::floor(mean.y()), std::floor(mean.z()));
+    for (Eigen::Vector3d& p : all.xyz) p -= shift;
+  }
+  MapPackage m;
+  const ScanMapperSummary sum = BuildScanMap(all, o.mapper, &m);
+  std::cout << sum.BriefReport() << "\n";
+  const Eigen::Matrix3d r = sum.map_from_scan_rotation;
+  if (!o.scan_crs.empty()) {
+    // map = R (scan - shift)  =>  scan (CRS) = R^T map + shift
+    m.georeference = Georeference(Crs::Parse(o.scan_crs, "--scan-crs"), Sim3d(1.0, Eigen::Quaterniond(Eigen::Matrix3d(r.transpose())), shift));
+    m.georeference_quality.method = "scan-crs";
+  } else if (shift.norm() > 0) {
+    GEOLOC_LOG(kWarning) << "the scan coordinates were shifted by " << shift.transpose() << " m; without --scan-crs the map is not georeferenced";
+  }
+  const Eigen::Quaterniond q(r);
+  nlohmann::ordered_json params = {
+      {"voxel_m", o.mapper.voxel_m}, {"normal_neighbours", o.mapper.normal_neighbours}, {"region_angle_deg", o.mapper.region_angle_deg},
+      {"region_curvature", o.mapper.region_curvature}, {"region_neighbours", o.mapper.region_neighbours},
+      {"min_cluster_points", o.mapper.min_cluster_points}, {"wall_normal_tolerance_deg", o.mapper.wall_normal_tolerance_deg},
+      {"ransac_threshold_m", o.mapper.ransac_threshold_m}, {"ransac_iterations", o.mapper.ransac_iterations},
+      {"min_plane_points", o.mapper.min_plane_points}, {"merge_angle_deg", o.mapper.merge_angle_deg}, {"merge_offset_m", o.mapper.merge_offset_m},
+      {"merge_gap_m", o.mapper.merge_gap_m}, {"alpha_m", o.mapper.alpha_m}, {"num_levels", o.mapper.num_levels},
+      {"level_bin_m", o.mapper.level_bin_m}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
+      {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs},
+      {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
+      {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}};
+  nlohmann::ordered_json inputs = nlohmann::ordered_json::array();
+  for (const std::string& f : o.scans) inputs.push_back({{"file", f}, {"bytes", fs::file_size(f)}});
+  LayerProvenance p;
+  p.layer = "vertical_planes, outlines, height_levels, segments, corners";
+  p.tool = std::string("geoloc-map ") + kVersionString;
+  p.command_line = g_command_line;
+  p.parameters_json = params.dump();
+  p.inputs_json = inputs.dump();
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  p.time_utc = buf;
+  m.provenance.push_back(p);
+  m.title = "map from " + std::to_string(o.scans.size()) + " laser scans";
+  WriteMapPackage(o.out, &m);
+  std::cout << "wrote " << o.out << " revision " << m.revision << ": " << m.planes.size() << " planes, " << m.levels.size()
+            << " levels, " << m.segments.size() << " segments, " << m.corners.size() << " corners\n";
+  return cli::kExitOk;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+// Evaluation against a synthetic scene's ground truth (the scans must be that scene's, unshifted).
+
+double Angle(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return std::acos(std::min(1.0, std::abs(a.dot(b)))) * 180.0 / M_PI; }
+
+int RunEval(const std::string& map_path, const std::string& scene_dir) {
+  const MapPackage m = ReadMapPackage(map_path, MapReadOptions{false, true});
+  std::ifstream in((fs::path(scene_dir) / "scene.json").string());
+  if (!in) throw InputError(scene_dir, "scene.json", "", "cannot open the ground truth");
+  const nlohmann::json gt = nlohmann::json::parse(in);
+  // The map frame is the scan frame turned by the vertical correction (recorded in the provenance).
+  Eigen::Matrix3d r = Eigen::Matrix3d::Identity();
+  for (const LayerProvenance& p : m.provenance) {
+    const nlohmann::json j = nlohmann::json::parse(p.parameters_json, nullptr, false);
+    if (j.is_object() && j.contains("map_from_scan")) {
+      const auto& q = j["map_from_scan"]["qvec_wxyz"];
+      r = Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>()).toRotationMatrix();
+      const auto& s = j["map_from_scan"]["shift_subtracted_first"];
+      if (s[0].get<double>() != 0 || s[1].get<double>() != 0 || s[2].get<double>() != 0) {
+        throw InputError(map_path, "map_from_scan", "shifted", "the evaluation needs a map built from the scene's own (unshifted) scans");
+      }
+    }
+  }
+  // Ground-truth points per wall, from the scene's scans.
+  struct Wall {
+    Eigen::Vector2d a, b, n;
+    double offset, zb, zt;
+    int points = 0;
+    std::set<std::pair<int, int>> cells;  // observed 20 cm cells (u along the wall, z)
+  };
+  std::vector<Wall> walls;
+  for (const auto& w : gt.at("walls")) {
+    Wall x;
+    x.a = {w["a"][0].get<double>(), w["a"][1].get<double>()};
+    x.b = {w["b"][0].get<double>(), w["b"][1].get<double>()};
+    x.n = {w["normal"][0].get<double>(), w["normal"][1].get<double>()};
+    x.offset = w["offset"].get<double>();
+    x.zb = std::min(w["z_bottom_a"].get<double>(), w["z_bottom_b"].get<double>());
+    x.zt = w["z_top"].get<double>();
+    walls.push_back(x);
+  }
+  size_t total_points = 0;
+  for (const auto& st : gt.at("scanner").at("stations")) {
+    const LasPoints las = ReadLas((fs::path(scene_dir) / st["file"].get<std::string>()).string());
+    total_points += las.size();
+    for (size_t i = 0; i < las.size(); ++i) {
+      if (las.user_data[i] != 1) continue;
+      const Eigen::Vector3d& p = las.xyz[i];
+      for (Wall& w : walls) {
+        const Eigen::Vector2d d = (w.b - w.a).normalized();
+        const double u = (p.head<2>() - w.a).dot(d);
+        if (std::abs(w.n.dot(p.head<2>()) - w.offset) < 0.05 && u >= 0 && u <= (w.b - w.a).norm() && p.z() >= w.zb - 0.05 && p.z() <= w.zt + 0.05) {
+          ++w.points;
+          w.cells.emplace(static_cast<int>(std::floor(u / 0.2)), static_cast<int>(std::floor(p.z() / 0.2)));
+          break;
+        }
+      }
+    }
+  }
+  // Map planes in the scene frame (scan = R^T map) and their outlines in (u along the wall, z).
+  const Eigen::Matrix2d r2 = r.topLeftCorner<2, 2>().transpose();
+  auto inside = [](const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& p) {
+    bool in_poly = false;
+    for (size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+      if ((poly[i].y() > p.y()) != (poly[j].y() > p.y()) &&
+          p.x() < (poly[j].x() - poly[i].x()) * (p.y() - poly[i].y()) / (poly[j].y() - poly[i].y()) + poly[i].x()) {
+        in_poly = !in_poly;
+      }
+    }
+    return in_poly;
+  };
+  std::map<int, const PlaneOutline*> outline_of;
+  for (const PlaneOutline& ol : m.outlines) outline_of[ol.plane_id] = &ol;
+  auto outline_uv = [&](const VerticalPlane& p, const Eigen::Vector2d& origin, const Eigen::Vector2d& d) {
+    std::vector<Eigen::Vector2d> uv;
+    const auto it = outline_of.find(p.id);
+    if (it == outline_of.end()) return uv;
+    for (const Eigen::Vector3d& v : it->second->ring) {
+      const Eigen::Vector3d s = r.transpose() * v;
+      uv.emplace_back(d.dot(s.head<2>() - origin), s.z());
+    }
+    return uv;
+  };
+  int observable = 0, recovered = 0;
+  double sum_angle = 0, sum_offset = 0;
+  std::vector<bool> used(m.planes.size(), false);
+  std::map<int, std::vector<size_t>> walls_of_plane;  // map plane -> recovered true walls
+  for (size_t wi = 0; wi < walls.size(); ++wi) {
+    const Wall& w = walls[wi];
+    if (w.points < 200) continue;
+    ++observable;
+    const Eigen::Vector2d d = (w.b - w.a).normalized();
+    int best = -1;
+    double best_cov = 0, best_angle = 0, best_off = 0;
+    for (size_t k = 0; k < m.planes.size(); ++k) {
+      const VerticalPlane& p = m.planes[k];
+      const Eigen::Vector2d n = (r2 * p.normal).normalized();
+      const double angle = Angle(n, w.n);
+      const Eigen::Vector2d pa = r2 * p.a, pb = r2 * p.b;
+      const double off = std::abs(w.n.dot(0.5 * (pa + pb)) - w.offset);
+      if (angle > 2.0 || off > 0.2) continue;
+      // Coverage of the observed part of the true wall (its 20 cm cells holding scan points) by the plane's
+      // alpha-shape outline: occluded parts of a wall are not the mapper's to find.
+      const std::vector<Eigen::Vector2d> uv = outline_uv(p, w.a, d);
+      if (uv.size() < 3) continue;
+      int covered = 0;
+      for (const auto& [cu, cz] : w.cells) covered += inside(uv, {0.2 * cu + 0.1, 0.2 * cz + 0.1});
+      const double cov = w.cells.empty() ? 0 : static_cast<double>(covered) / static_cast<double>(w.cells.size());
+      if (cov > best_cov) best = static_cast<int>(k), best_cov = cov, best_angle = angle, best_off = off;
+    }
+    if (best >= 0 && best_cov >= 0.5) {
+      ++recovered;
+      used[static_cast<size_t>(best)] = true;
+      walls_of_plane[best].push_back(wi);
+      sum_angle += best_angle;
+      sum_offset += best_off;
+    } else {
+      GEOLOC_LOG(kDebug) << "missed wall (" << w.a.transpose() << ") -> (" << w.b.transpose() << "), " << w.points
+                         << " points, z " << w.zb << " .. " << w.zt << (best >= 0 ? ", best coverage " + std::to_string(best_cov) : ", no plane nearby");
+    }
+  }
+  // Outline IoU per map plane: its outline against the union of the true wall rectangles it recovered.
+  double sum_iou = 0;
+  for (const auto& [k, wis] : walls_of_plane) {
+    const Wall& w0 = walls[wis[0]];
+    const Eigen::Vector2d d = (w0.b - w0.a).normalized();
+    const std::vector<Eigen::Vector2d> uv = outline_uv(m.planes[static_cast<size_t>(k)], w0.a, d);
+    Eigen::AlignedBox2d box;
+    for (const Eigen::Vector2d& q : uv) box.extend(q);
+    std::vector<Eigen::AlignedBox2d> rects;
+    for (size_t wi : wis) {
+      const Wall& w = walls[wi];
+      const double u0 = d.dot(w.a - w0.a), u1 = d.dot(w.b - w0.a);
+      rects.emplace_back(Eigen::Vector2d(std::min(u0, u1), w.zb), Eigen::Vector2d(std::max(u0, u1), w.zt));
+      box.extend(rects.back());
+    }
+    int inter = 0, uni = 0;
+    for (double u = box.min().x() + 0.05; u < box.max().x(); u += 0.1) {
+      for (double z = box.min().y() + 0.05; z < box.max().y(); z += 0.1) {
+        const bool a = inside(uv, {u, z});
+        bool b = false;
+        for (const auto& rc : rects) b = b || rc.contains(Eigen::Vector2d(u, z));
+        inter += a && b;
+        uni += a || b;
+      }
+    }
+    sum_iou += uni ? static_cast<double>(inter) / uni : 0;
+  }
+  int spurious = 0;
+  for (size_t k = 0; k < m.planes.size(); ++k) {
+    if (!used[k] && m.planes[k].num_points > 0.01 * static_cast<double>(total_points)) ++spurious;
+  }
+  const size_t matched_planes = walls_of_plane.size();
+  std::cout << std::fixed << std::setprecision(3);
+  std::cout << "| measure | value | target |\n|---|---|---|\n";
+  std::cout << "| walls with >= 200 points recovered (outline covers >= 50 % of the observed wall) | " << recovered << "/" << observable << " ("
+            << (observable ? 100.0 * recovered / observable : 0.0) << " %) | >= 98 % |\n";
+  std::cout << "| mean normal error of recovered walls | " << (recovered ? sum_angle / recovered : 0.0) << " deg | < 0.5 deg |\n";
+  std::cout << "| mean offset error | " << (recovered ? 100.0 * sum_offset / recovered : 0.0) << " cm | < 2 cm |\n";
+  std::cout << "| mean outline IoU (alpha shape vs the true wall rectangles of its plane) | " << (matched_planes ? sum_iou / matched_planes : 0.0) << " | >= 0.9 |\n";
+  std::cout << "| spurious planes with > 1 % of the points | " << spurious << " | 0 |\n";
+  int levels_total = 0, levels_found = 0;
+  double total_walls = 0;
+  for (const auto& l : gt.at("height_levels")) total_walls += l["num_walls"].get<double>();
+  for (const auto& l : gt.at("height_levels")) {
+    if (l["num_walls"].get<double>() < 0.1 * total_walls) continue;
+    ++levels_total;
+    double best = 1e9;
+    for (const HeightLevel& h : m.levels) best = std::min(best, std::abs(h.z_m - l["z"].get<double>()));
+    levels_found += best <= 0.15;
+    std::cout << "| level " << l["z"].get<double>() << " m | nearest map level " << (best < 1e8 ? best : -1.0) << " m away | <= 0.15 m |\n";
+  }
+  std::cout << "| true levels (>= 10 % of walls) found within 0.15 m | " << levels_found << "/" << levels_total << " | all |\n";
+  return cli::kExitOk;
+}
+
+}  // namespace
+
+void AddScanCommands(CLI::App& app, int argc, char** argv) {
+  for (int i = 0; i < argc; ++i) g_command_line += (i ? " " : "") + std::string(argv[i]);
+  auto o = std::make_shared<BuildOptions>();
+  CLI::App* build = app.add_subcommand("build", "Build map layers from laser scans (LAS 1.0-1.4 or PLY, already registered in one "
+                                                "frame): vertical planes, alpha-shape outlines, height levels, segments, corners");
+  build->add_option("--scans", o->scans, "Scan files (.las, .ply); LAZ must be decompressed first")->required()->check(CLI::ExistingFile);
+  build->add_option("--out", o->out, "Map package to write (.gpkg)")->required();
+  build->add_option("--scan-crs", o->scan_crs, "CRS of the scan coordinates (EPSG:<code>, UTM:<zone><N|S>); georeferences the map");
+  ScanMapperOptions& mo = o->mapper;
+  build->add_option("--voxel", mo.voxel_m, "Voxel size of the downsampling, metres")->capture_default_str();
+  build->add_option("--normal-k", mo.normal_neighbours, "Neighbours of the PCA normals")->capture_default_str();
+  build->add_option("--region-angle", mo.region_angle_deg, "tau: normal angle for region growing, degrees")->capture_default_str();
+  build->add_option("--min-cluster-points", mo.min_cluster_points, "Smallest region kept (downsampled points)")->capture_default_str();
+  build->add_option("--ransac-threshold", mo.ransac_threshold_m, "Point-to-plane inlier distance, metres")->capture_default_str();
+  build->add_option("--min-plane-points", mo.min_plane_points, "Smallest plane kept (downsampled points)")->capture_default_str();
+  build->add_option("--alpha", mo.alpha_m, "Alpha-shape radius, metres (0: 4 x voxel)")->capture_default_str();
+  build->add_option("--levels", mo.num_levels, "n_s: number of height levels")->capture_default_str();
+  build->add_option("--level-bin", mo.level_bin_m, "Bin width of the height histogram, metres")->capture_default_str();
+  build->add_option("--seed", mo.seed, "RANSAC seed")->capture_default_str();
+  cli::SetRun(build, [o] { return RunBuild(*o); });
+
+  auto map = std::make_shared<std::string>(), scene = std::make_shared<std::string>();
+  CLI::App* ev = app.add_subcommand("eval-scan-map", "Compare a map built from a synthetic scene's scans with the scene's ground "
+                                                     "truth: wall recall, normal and offset errors, outline IoU, spurious planes, levels");
+  ev->add_option("--map", *map, "Map package built by `geoloc-map build` from the scene's scans")->required()->check(CLI::ExistingFile);
+  ev->add_option("--scene", *scene, "geoloc-synth output directory")->required()->check(CLI::ExistingDirectory);
+  cli::SetRun(ev, [map, scene] { return RunEval(*map, *scene); });
+}
+
+}  // namespace geoloc::tools
