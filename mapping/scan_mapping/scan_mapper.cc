@@ -191,6 +191,7 @@ bool ScanMapperOptions::Check() const {
   if (min_plane_points < 3 || min_cluster_points < 3) bad("min points", std::min(min_plane_points, min_cluster_points), "expected >= 3");
   if (num_levels < 1 || num_levels > 20) bad("num_levels", num_levels, "expected 1-20");
   if (!(level_bin_m > 0)) bad("level_bin_m", level_bin_m, "expected > 0 m");
+  if (!(min_level_weight >= 0 && min_level_weight < 1)) bad("min_level_weight", min_level_weight, "expected 0 <= w < 1");
   if (!(alpha_m >= 0)) bad("alpha_m", alpha_m, "expected >= 0 m (0: automatic)");
   return true;
 }
@@ -399,8 +400,11 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   for (const auto& [bin, w] : hist) bins.emplace_back(w, bin);
   std::sort(bins.rbegin(), bins.rend());
   std::vector<long long> chosen;
+  double hist_total = 0;
+  for (const auto& [w, bin] : bins) hist_total += w;
   for (const auto& [w, bin] : bins) {
     if (static_cast<int>(chosen.size()) >= o.num_levels) break;
+    if (w < o.min_level_weight * hist_total) break;
     // Neighbouring bins belong to the same level: skip a bin next to a chosen one.
     bool near = false;
     for (long long c : chosen) near = near || std::abs(c - bin) <= 1;

@@ -14,7 +14,7 @@
 namespace geoloc {
 
 struct ScanMapperOptions {
-  double voxel_m = 0.05;               // voxel size of the downsampling, metres
+  double voxel_m = 0.08;               // voxel size of the downsampling, metres
   int normal_neighbours = 16;          // k of the PCA normals
   double region_angle_deg = 5.0;       // tau: neighbours join a region when their normals differ by less
   double region_curvature = 0.05;      // seeds grow further only below this surface variation
@@ -28,7 +28,8 @@ struct ScanMapperOptions {
   double merge_offset_m = 0.08;        // ... and this offset difference ...
   double merge_gap_m = 1.0;            // ... when their footprints overlap or leave less than this gap
   double alpha_m = 0;                  // alpha-shape radius, metres; 0: 4 x voxel_m
-  int num_levels = 4;                  // n_s: the top bins of the height histogram
+  int num_levels = 6;                  // n_s: at most this many top bins of the height histogram ...
+  double min_level_weight = 0.03;      // ... each holding at least this share of the wall points
   double level_bin_m = 0.5;            // bin width of the height histogram
   double level_tolerance_m = 0.3;      // a wall reaches a level if its top is within this of it or above
   double corner_max_gap_m = 1.5;       // segment ends may stop this short of their intersection

@@ -90,7 +90,7 @@ int RunBuild(const BuildOptions& o) {
       {"ransac_threshold_m", o.mapper.ransac_threshold_m}, {"ransac_iterations", o.mapper.ransac_iterations},
       {"min_plane_points", o.mapper.min_plane_points}, {"merge_angle_deg", o.mapper.merge_angle_deg}, {"merge_offset_m", o.mapper.merge_offset_m},
       {"merge_gap_m", o.mapper.merge_gap_m}, {"alpha_m", o.mapper.alpha_m}, {"num_levels", o.mapper.num_levels},
-      {"level_bin_m", o.mapper.level_bin_m}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
+      {"level_bin_m", o.mapper.level_bin_m}, {"min_level_weight", o.mapper.min_level_weight}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
       {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs},
       {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
       {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}};
@@ -311,6 +311,7 @@ void AddScanCommands(CLI::App& app, int argc, char** argv) {
   build->add_option("--min-plane-points", mo.min_plane_points, "Smallest plane kept (downsampled points)")->capture_default_str();
   build->add_option("--alpha", mo.alpha_m, "Alpha-shape radius, metres (0: 4 x voxel)")->capture_default_str();
   build->add_option("--levels", mo.num_levels, "n_s: number of height levels")->capture_default_str();
+  build->add_option("--min-level-weight", mo.min_level_weight, "Smallest share of the wall points a level must hold")->capture_default_str();
   build->add_option("--level-bin", mo.level_bin_m, "Bin width of the height histogram, metres")->capture_default_str();
   build->add_option("--seed", mo.seed, "RANSAC seed")->capture_default_str();
   cli::SetRun(build, [o] { return RunBuild(*o); });
