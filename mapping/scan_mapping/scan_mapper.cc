@@ -254,11 +254,16 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   // 3. The vertical direction; rotate points and normals so that it is +z.
   sum.vertical_pca = VerticalFromPca(pts);
   sum.vertical_normals = VerticalFromNormals(nrm);
-  if (!sum.vertical_normals.success) throw InputError("scan", "vertical direction", "", sum.vertical_normals.reason);
-  if (sum.vertical_pca.success && std::acos(std::min(1.0, std::abs(sum.vertical_pca.up.dot(sum.vertical_normals.up)))) > 2 * kDeg) {
+  if (o.estimate_vertical && !sum.vertical_normals.success) throw InputError("scan", "vertical direction", "", sum.vertical_normals.reason);
+  if (o.estimate_vertical && sum.vertical_pca.success &&
+      std::acos(std::min(1.0, std::abs(sum.vertical_pca.up.dot(sum.vertical_normals.up)))) > 2 * kDeg) {
     sum.warnings.push_back("the PCA vertical differs from the normal-based one by more than 2 deg (the normal-based one is used)");
   }
-  const Eigen::Matrix3d r = RotationToZUp(sum.vertical_normals.up);
+  if (!o.estimate_vertical && sum.vertical_normals.success && sum.vertical_normals.tilt_deg > 1.0) {
+    sum.warnings.push_back("the facade normals suggest a tilt of " + std::to_string(sum.vertical_normals.tilt_deg) +
+                           " deg, but the input z axis is used as the vertical (estimate_vertical off)");
+  }
+  const Eigen::Matrix3d r = o.estimate_vertical ? RotationToZUp(sum.vertical_normals.up) : Eigen::Matrix3d::Identity();
   sum.map_from_scan_rotation = r;
   for (size_t i = 0; i < pts.size(); ++i) {
     pts[i] = r * pts[i];

@@ -14,6 +14,8 @@
 namespace geoloc {
 
 struct ScanMapperOptions {
+  bool estimate_vertical = true;       // false: the input z axis is the vertical (georeferenced scans in a
+                                       // projected CRS); the estimates are still computed and reported
   double voxel_m = 0.08;               // voxel size of the downsampling, metres
   int normal_neighbours = 16;          // k of the PCA normals
   double region_angle_deg = 5.0;       // tau: neighbours join a region when their normals differ by less

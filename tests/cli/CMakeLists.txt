@@ -58,3 +58,7 @@ set_tests_properties(cli.map_package PROPERTIES LABELS "cli")
 geoloc_cli_test(map_validate_not_a_package 1 "not a GeoPackage" ${MAP} validate ${CMAKE_CURRENT_SOURCE_DIR}/expect.sh)
 add_test(NAME cli.scan_build COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scan_build.sh ${SYNTH} ${MAP})
 set_tests_properties(cli.scan_build PROPERTIES LABELS "cli")
+# Real data: airborne LiDAR of Delft (AHN3, RD New) through the scan mapper, and the footprint evaluation.
+add_test(NAME integration.delft_scan_build COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/delft_scan_build.sh ${MAP}
+  ${PROJECT_SOURCE_DIR}/../shared/data/delft-ahn3-bgt)
+set_tests_properties(integration.delft_scan_build PROPERTIES LABELS "integration")

@@ -91,7 +91,7 @@ int RunBuild(const BuildOptions& o) {
       {"min_plane_points", o.mapper.min_plane_points}, {"merge_angle_deg", o.mapper.merge_angle_deg}, {"merge_offset_m", o.mapper.merge_offset_m},
       {"merge_gap_m", o.mapper.merge_gap_m}, {"alpha_m", o.mapper.alpha_m}, {"num_levels", o.mapper.num_levels},
       {"level_bin_m", o.mapper.level_bin_m}, {"min_level_weight", o.mapper.min_level_weight}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
-      {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs},
+      {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs}, {"estimate_vertical", o.mapper.estimate_vertical},
       {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
       {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}};
   nlohmann::ordered_json inputs = nlohmann::ordered_json::array();
@@ -292,6 +292,59 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
   return cli::kExitOk;
 }
 
+// Share of the edge length of official building footprints (a GeoJSON of polygons in the map's CRS) that lies within
+// `tolerance_m` of a segment of the map, sampled every 0.25 m.
+int RunEvalFootprints(const std::string& map_path, const std::string& footprints, double tolerance_m) {
+  const MapPackage m = ReadMapPackage(map_path, MapReadOptions{false, true});
+  if (!m.georeference.IsGeoreferenced()) throw InputError(map_path, "georeference", "none", "footprints need a georeferenced map");
+  std::ifstream in(footprints);
+  if (!in) throw InputError(footprints, "file", footprints, "cannot open for reading");
+  const nlohmann::json fc = nlohmann::json::parse(in, nullptr, false);
+  if (!fc.is_object() || !fc.contains("features")) throw InputError(footprints, "GeoJSON", "", "expected a FeatureCollection");
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> segs;
+  for (const LevelSegment& s : m.segments) {
+    segs.emplace_back(m.georeference.CrsFromMap({s.a.x(), s.a.y(), 0}).head<2>(), m.georeference.CrsFromMap({s.b.x(), s.b.y(), 0}).head<2>());
+  }
+  double total = 0, near = 0;
+  int polygons = 0;
+  auto dist = [&](const Eigen::Vector2d& p) {
+    double best = 1e300;
+    for (const auto& [a, b] : segs) {
+      const Eigen::Vector2d ab = b - a;
+      const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-12), 0.0, 1.0);
+      best = std::min(best, (a + t * ab - p).norm());
+    }
+    return best;
+  };
+  auto ring = [&](const nlohmann::json& r) {
+    for (size_t i = 0; i + 1 < r.size(); ++i) {
+      const Eigen::Vector2d a(r[i][0].get<double>(), r[i][1].get<double>()), b(r[i + 1][0].get<double>(), r[i + 1][1].get<double>());
+      const double len = (b - a).norm();
+      const int n = std::max(1, static_cast<int>(std::ceil(len / 0.25)));
+      for (int k = 0; k < n; ++k) {
+        const Eigen::Vector2d p = a + (b - a) * ((k + 0.5) / n);
+        total += len / n;
+        if (dist(p) <= tolerance_m) near += len / n;
+      }
+    }
+  };
+  for (const auto& f : fc["features"]) {
+    const auto& g = f["geometry"];
+    if (g.is_null()) continue;
+    ++polygons;
+    if (g["type"] == "Polygon") {
+      for (const auto& r : g["coordinates"]) ring(r);
+    } else if (g["type"] == "MultiPolygon") {
+      for (const auto& poly : g["coordinates"])
+        for (const auto& r : poly) ring(r);
+    }
+  }
+  std::cout << std::fixed << std::setprecision(1) << polygons << " footprints, " << total << " m of edges; within "
+            << tolerance_m << " m of a map segment: " << near << " m (" << (total > 0 ? 100.0 * near / total : 0.0)
+            << " %); the map has " << m.planes.size() << " planes, " << m.segments.size() << " segments\n";
+  return cli::kExitOk;
+}
+
 }  // namespace
 
 void AddScanCommands(CLI::App& app, int argc, char** argv) {
@@ -303,6 +356,10 @@ void AddScanCommands(CLI::App& app, int argc, char** argv) {
   build->add_option("--out", o->out, "Map package to write (.gpkg)")->required();
   build->add_option("--scan-crs", o->scan_crs, "CRS of the scan coordinates (EPSG:<code>, UTM:<zone><N|S>); georeferences the map");
   ScanMapperOptions& mo = o->mapper;
+  auto vertical = std::make_shared<std::string>("auto");
+  build->add_option("--vertical", *vertical, "estimate: turn the scans so that the estimated vertical is z; input: keep their z "
+                                             "axis; auto: input when --scan-crs is given (georeferenced heights are vertical), else estimate")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "estimate", "input"}));
   build->add_option("--voxel", mo.voxel_m, "Voxel size of the downsampling, metres")->capture_default_str();
   build->add_option("--normal-k", mo.normal_neighbours, "Neighbours of the PCA normals")->capture_default_str();
   build->add_option("--region-angle", mo.region_angle_deg, "tau: normal angle for region growing, degrees")->capture_default_str();
@@ -314,7 +371,10 @@ void AddScanCommands(CLI::App& app, int argc, char** argv) {
   build->add_option("--min-level-weight", mo.min_level_weight, "Smallest share of the wall points a level must hold")->capture_default_str();
   build->add_option("--level-bin", mo.level_bin_m, "Bin width of the height histogram, metres")->capture_default_str();
   build->add_option("--seed", mo.seed, "RANSAC seed")->capture_default_str();
-  cli::SetRun(build, [o] { return RunBuild(*o); });
+  cli::SetRun(build, [o, vertical] {
+    o->mapper.estimate_vertical = *vertical == "estimate" || (*vertical == "auto" && o->scan_crs.empty());
+    return RunBuild(*o);
+  });
 
   auto map = std::make_shared<std::string>(), scene = std::make_shared<std::string>();
   CLI::App* ev = app.add_subcommand("eval-scan-map", "Compare a map built from a synthetic scene's scans with the scene's ground "
@@ -322,6 +382,15 @@ void AddScanCommands(CLI::App& app, int argc, char** argv) {
   ev->add_option("--map", *map, "Map package built by `geoloc-map build` from the scene's scans")->required()->check(CLI::ExistingFile);
   ev->add_option("--scene", *scene, "geoloc-synth output directory")->required()->check(CLI::ExistingDirectory);
   cli::SetRun(ev, [map, scene] { return RunEval(*map, *scene); });
+
+  auto fmap = std::make_shared<std::string>(), fp = std::make_shared<std::string>();
+  auto tol = std::make_shared<double>(0.5);
+  CLI::App* ef = app.add_subcommand("eval-footprints", "Share of official building footprints' edge length (GeoJSON polygons in the "
+                                                       "map's CRS) within a tolerance of the map's segments");
+  ef->add_option("--map", *fmap, "Georeferenced map package")->required()->check(CLI::ExistingFile);
+  ef->add_option("--footprints", *fp, "GeoJSON FeatureCollection of footprint polygons, in the map's CRS")->required()->check(CLI::ExistingFile);
+  ef->add_option("--tolerance", *tol, "Distance to a segment that counts as found, metres")->capture_default_str();
+  cli::SetRun(ef, [fmap, fp, tol] { return RunEvalFootprints(*fmap, *fp, *tol); });
 }
 
 }  // namespace geoloc::tools
