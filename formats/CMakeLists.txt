@@ -10,8 +10,8 @@ geoloc_add_library(NAME text
   PUBLIC_DEPS geoloc::core)
 
 geoloc_add_library(NAME geometry
-  SRCS geometry/rigid3.cc geometry/angles.cc
-  HDRS geometry/rigid3.h geometry/angles.h
+  SRCS geometry/rigid3.cc geometry/angles.cc geometry/polygon2.cc
+  HDRS geometry/rigid3.h geometry/angles.h geometry/polygon2.h
   PUBLIC_DEPS geoloc::core Eigen3::Eigen)
 
 geoloc_add_library(NAME camera

@@ -37,6 +37,15 @@ const char* LogLevelName(LogLevel level) {
   return "?";
 }
 
+std::string UtcTimestamp() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
 void LogMessage(LogLevel level, const std::string& message) {
   if (!LogEnabled(level)) return;
   const auto now = std::chrono::system_clock::now();

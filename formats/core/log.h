@@ -14,6 +14,9 @@ LogLevel GetLogLevel();
 LogLevel ParseLogLevel(const std::string& name);
 const char* LogLevelName(LogLevel level);
 
+// The current time as ISO 8601 UTC, "2026-12-13T05:48:50Z" (provenance, metadata).
+std::string UtcTimestamp();
+
 // Writes one line if `level` is enabled.
 void LogMessage(LogLevel level, const std::string& message);
 inline bool LogEnabled(LogLevel level) { return level >= GetLogLevel() && level != LogLevel::kOff; }

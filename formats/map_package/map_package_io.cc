@@ -220,15 +220,6 @@ void FsyncFile(const std::string& path, bool dir) {
   }
 }
 
-std::string Iso8601Now() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 }  // namespace
 
 std::string ComputeMapRevision(const MapPackage& m) { return RevisionFromChecksums(LayerChecksums(m), m); }
@@ -275,7 +266,7 @@ void WriteMapPackage(const std::string& path, MapPackage* m) {
       {"parent_revision", m->parent_revision},
       {"title", m->title},
       {"written_by", std::string("geoloc ") + kVersionString},
-      {"written_utc", Iso8601Now()}};
+      {"written_utc", UtcTimestamp()}};
   in_transaction([&] {
     for (const auto& [k, v] : kv) {
       FeatureWriter w(meta, path);

@@ -1,6 +1,8 @@
 #include "tools/common/cli.h"
 
+#include <cmath>
 #include <iostream>
+#include <sstream>
 
 #include "formats/core/error.h"
 #include "formats/core/log.h"
@@ -13,6 +15,26 @@ int g_exit_code = kExitOk;
 
 void SetRun(CLI::App* command, std::function<int()> run) {
   command->callback([run = std::move(run)] { g_exit_code = run(); });
+}
+
+std::vector<double> ParseNumberList(const std::string& text, const std::string& option, size_t count,
+                                    const std::string& layout) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    char* end = nullptr;
+    const double v = std::strtod(item.c_str(), &end);
+    if (item.empty() || end != item.c_str() + item.size() || !std::isfinite(v)) {
+      throw InputError(option, "value " + std::to_string(out.size() + 1), item, "expected a finite number");
+    }
+    out.push_back(v);
+  }
+  if (out.empty() || (count && out.size() != count)) {
+    throw InputError(option, "values", text,
+                     "expected " + (count ? std::to_string(count) + " " : std::string()) + "comma-separated numbers: " + layout);
+  }
+  return out;
 }
 
 std::string ExitCodesHelp() {

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace geoloc::cli {
 
@@ -24,6 +25,11 @@ int RunApp(CLI::App& app, int argc, char** argv);
 
 // Makes `run` the action of subcommand `command`; its return value becomes the tool's exit code.
 void SetRun(CLI::App* command, std::function<int()> run);
+
+// Parses "a,b,c" into numbers; `count` = 0 accepts any count. Throws InputError naming `option`, the value and
+// `layout` (e.g. "lat,lon,h") for non-numbers, non-finite values or a wrong count.
+std::vector<double> ParseNumberList(const std::string& text, const std::string& option, size_t count,
+                                    const std::string& layout);
 
 // Text appended to every --help: the exit codes.
 std::string ExitCodesHelp();

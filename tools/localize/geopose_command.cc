@@ -20,35 +20,15 @@ struct GeoposeOptions {
   std::string enu_origin;    // "lat,lon,h", optional
 };
 
-std::vector<double> ParseNumbers(const std::string& text, const std::string& option, size_t count,
-                                 const std::string& layout) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    char* end = nullptr;
-    const double v = std::strtod(item.c_str(), &end);
-    if (item.empty() || end != item.c_str() + item.size() || !std::isfinite(v)) {
-      throw InputError(option, "value " + std::to_string(out.size() + 1), item, "expected a finite number");
-    }
-    out.push_back(v);
-  }
-  if (out.size() != count) {
-    throw InputError(option, "values", text,
-                     "expected " + std::to_string(count) + " comma-separated numbers: " + layout);
-  }
-  return out;
-}
-
 int RunGeopose(const GeoposeOptions& o) {
   const Crs crs = Crs::Parse(o.crs, "--crs");
-  const std::vector<double> s = ParseNumbers(o.crs_from_map, "--crs-from-map", 8, "scale,qw,qx,qy,qz,tx,ty,tz");
-  const std::vector<double> c = ParseNumbers(o.cam_from_map, "--cam-from-map", 7, "qw,qx,qy,qz,tx,ty,tz");
+  const std::vector<double> s = cli::ParseNumberList(o.crs_from_map, "--crs-from-map", 8, "scale,qw,qx,qy,qz,tx,ty,tz");
+  const std::vector<double> c = cli::ParseNumberList(o.cam_from_map, "--cam-from-map", 7, "qw,qx,qy,qz,tx,ty,tz");
   const Sim3d crs_from_map(s[0], QuaternionFromWxyz({s[1], s[2], s[3], s[4]}), {s[5], s[6], s[7]});
   const Rigid3d cam_from_map(QuaternionFromWxyz({c[0], c[1], c[2], c[3]}), {c[4], c[5], c[6]});
   std::optional<Geodetic> origin;
   if (!o.enu_origin.empty()) {
-    const std::vector<double> g = ParseNumbers(o.enu_origin, "--enu-origin", 3, "lat,lon,h");
+    const std::vector<double> g = cli::ParseNumberList(o.enu_origin, "--enu-origin", 3, "lat,lon,h");
     origin = Geodetic{g[0], g[1], g[2]};
   }
   const Georeference georef(crs, crs_from_map, origin);

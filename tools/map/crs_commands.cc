@@ -102,19 +102,11 @@ class PointConverter {
 };
 
 Eigen::Vector3d ParsePoint(const std::string& text) {
-  const std::vector<std::string> parts = Split(text, ',');
-  if (parts.size() < 2 || parts.size() > 3) {
+  const std::vector<double> v = cli::ParseNumberList(text, "--point", 0, "2 or 3 numbers, e.g. 52.0116,4.3571,45.3");
+  if (v.size() < 2 || v.size() > 3) {
     throw InputError("--point", "point", text, "expected 2 or 3 comma-separated numbers, e.g. 52.0116,4.3571,45.3");
   }
-  Eigen::Vector3d p = Eigen::Vector3d::Zero();
-  for (size_t i = 0; i < parts.size(); ++i) {
-    char* end = nullptr;
-    p[static_cast<int>(i)] = std::strtod(parts[i].c_str(), &end);
-    if (parts[i].empty() || end != parts[i].c_str() + parts[i].size()) {
-      throw InputError("--point", "coordinate " + std::to_string(i + 1), parts[i], "expected a number");
-    }
-  }
-  return p;
+  return {v[0], v[1], v.size() == 3 ? v[2] : 0.0};
 }
 
 int RunCrsConvert(const CrsConvertOptions& options) {

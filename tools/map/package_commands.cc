@@ -35,15 +35,6 @@ namespace fs = std::filesystem;
 
 std::string g_command_line;
 
-std::string NowUtc() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 std::string FileSha256(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, "file", path, "cannot open for reading");
@@ -73,7 +64,7 @@ LayerProvenance Provenance(const std::string& layer, const nlohmann::ordered_jso
   nlohmann::ordered_json in = nlohmann::ordered_json::array();
   for (const std::string& f : inputs) in.push_back({{"file", f}, {"sha256", FileSha256(f)}});
   p.inputs_json = in.dump();
-  p.time_utc = NowUtc();
+  p.time_utc = UtcTimestamp();
   return p;
 }
 

@@ -14,6 +14,7 @@
 #include "formats/core/log.h"
 #include "formats/core/progress.h"
 #include "formats/core/version.h"
+#include "formats/geometry/polygon2.h"
 #include "formats/map_package/map_package_io.h"
 #include "formats/pointcloud/las.h"
 #include "formats/pointcloud/ply.h"
@@ -102,12 +103,7 @@ int RunBuild(const BuildOptions& o) {
   p.command_line = g_command_line;
   p.parameters_json = params.dump();
   p.inputs_json = inputs.dump();
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  p.time_utc = buf;
+  p.time_utc = UtcTimestamp();
   m.provenance.push_back(p);
   m.title = "map from " + std::to_string(o.scans.size()) + " laser scans";
   WriteMapPackage(o.out, &m);
@@ -177,16 +173,7 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
   }
   // Map planes in the scene frame (scan = R^T map) and their outlines in (u along the wall, z).
   const Eigen::Matrix2d r2 = r.topLeftCorner<2, 2>().transpose();
-  auto inside = [](const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& p) {
-    bool in_poly = false;
-    for (size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
-      if ((poly[i].y() > p.y()) != (poly[j].y() > p.y()) &&
-          p.x() < (poly[j].x() - poly[i].x()) * (p.y() - poly[i].y()) / (poly[j].y() - poly[i].y()) + poly[i].x()) {
-        in_poly = !in_poly;
-      }
-    }
-    return in_poly;
-  };
+  const auto inside = [](const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& p) { return PointInPolygon(poly, p); };
   std::map<int, const PlaneOutline*> outline_of;
   for (const PlaneOutline& ol : m.outlines) outline_of[ol.plane_id] = &ol;
   auto outline_uv = [&](const VerticalPlane& p, const Eigen::Vector2d& origin, const Eigen::Vector2d& d) {
@@ -309,11 +296,7 @@ int RunEvalFootprints(const std::string& map_path, const std::string& footprints
   int polygons = 0;
   auto dist = [&](const Eigen::Vector2d& p) {
     double best = 1e300;
-    for (const auto& [a, b] : segs) {
-      const Eigen::Vector2d ab = b - a;
-      const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-12), 0.0, 1.0);
-      best = std::min(best, (a + t * ab - p).norm());
-    }
+    for (const auto& [a, b] : segs) best = std::min(best, DistanceToSegment(p, a, b));
     return best;
   };
   auto ring = [&](const nlohmann::json& r) {

@@ -9,24 +9,6 @@
 #include "tools/common/cli.h"
 #include "tools/synth/generate.h"
 
-namespace {
-
-std::vector<double> ParseList(const std::string& text, const std::string& option, size_t n) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    char* end = nullptr;
-    const double v = std::strtod(item.c_str(), &end);
-    if (item.empty() || end != item.c_str() + item.size()) throw geoloc::InputError(option, "value", item, "expected a number");
-    out.push_back(v);
-  }
-  if (n && out.size() != n) throw geoloc::InputError(option, "values", text, "expected " + std::to_string(n) + " comma-separated numbers");
-  return out;
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-synth: generate a synthetic campus scene with exact ground truth: simulated ground laser "
                "scans (LAS 1.4), nadir drone photos and street-level photos (JPEG with EXIF/XMP), control points "
@@ -71,12 +53,12 @@ int main(int argc, char** argv) {
   app.add_flag("--no-shadows", no_shadows, "Render without cast shadows");
   app.add_option("--threads", o.render.threads, "Render threads (output is identical for any count; default: all cores)");
   geoloc::cli::SetRun(&app, [&]() {
-    o.campus.level_heights_m = ParseList(levels_text, "--levels", 0);
+    o.campus.level_heights_m = geoloc::cli::ParseNumberList(levels_text, "--levels", 0, "heights in metres");
     o.scanner.vertical_step_deg = o.scanner.horizontal_step_deg;
-    const std::vector<double> alt = ParseList(drone_alt, "--drone-altitude", 2);
+    const std::vector<double> alt = geoloc::cli::ParseNumberList(drone_alt, "--drone-altitude", 2, "min,max metres");
     o.drone.min_altitude_m = alt[0];
     o.drone.max_altitude_m = alt[1];
-    const std::vector<double> g = ParseList(origin_text, "--origin", 3);
+    const std::vector<double> g = geoloc::cli::ParseNumberList(origin_text, "--origin", 3, "lat,lon,h");
     o.origin = geoloc::Geodetic{g[0], g[1], g[2]};
     o.render.shadows = !no_shadows;
     const geoloc::synth::SceneSummary s = geoloc::synth::GenerateScene(o, out_dir);

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "formats/core/error.h"
+#include "formats/geometry/polygon2.h"
 #include "tools/synth/rng.h"
 
 namespace geoloc::synth {
@@ -37,9 +38,7 @@ std::vector<Eigen::Vector3d> ChooseStations(const SceneGeometry& scene, const Sc
     // Close enough to a wall to see it well.
     double nearest = 1e9;
     for (const WallTruth& w : scene.walls) {
-      const Eigen::Vector2d ab = w.b - w.a;
-      const double t = std::clamp((xy - w.a).dot(ab) / ab.squaredNorm(), 0.0, 1.0);
-      nearest = std::min(nearest, (w.a + t * ab - xy).norm());
+      nearest = std::min(nearest, DistanceToSegment(xy, w.a, w.b));
     }
     if (nearest > 0.4 * o.max_range_m) continue;
     bool far = true;
