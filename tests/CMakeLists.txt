@@ -32,7 +32,7 @@ geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)
 geoloc_add_test(NAME raycast_test SRCS unit/raycast_test.cc DEPS geoloc::raycast)
 geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc
-  DEPS geoloc::synth geoloc::pointcloud geoloc::image_meta opencv_imgproc nlohmann_json::nlohmann_json)
+  DEPS geoloc::synth geoloc::pointcloud geoloc::image_meta opencv_imgproc opencv_features2d nlohmann_json::nlohmann_json)
 
 # Real-data integration tests read ../shared/data beside the repository (never copied into it).
 get_filename_component(GEOLOC_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)

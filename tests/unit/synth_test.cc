@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
 #include <sstream>
@@ -169,6 +170,59 @@ TEST(RenderTest, GroundTruthCornersLieOnImageEdges) {
     }
   }
   EXPECT_GT(checked, 15);
+}
+
+TEST(RenderTest, StreetImagesGiveSiftRealFeatures) {
+  // The facades are textured so that SIFT finds features, as the ground localizer needs.
+  const SceneGeometry s = Campus(31, 0.0);
+  const MeshRaycaster rc(s.mesh);
+  const WallTruth* wall = nullptr;
+  for (const WallTruth& w : s.walls) {
+    if (w.Length() > 15 && std::abs(w.z_bottom_a - s.GroundZ(w.a.x(), w.a.y())) < 1e-6) {
+      wall = &w;
+      break;
+    }
+  }
+  ASSERT_NE(wall, nullptr);
+  const Eigen::Vector2d mid = 0.5 * (wall->a + wall->b);
+  const Eigen::Vector2d at = mid + 12.0 * wall->normal;
+  const Eigen::Vector3d centre(at.x(), at.y(), s.GroundZ(at.x(), at.y()) + 1.6);
+  const double heading = RadToDeg(std::atan2(-wall->normal.x(), -wall->normal.y()));
+  const Eigen::Matrix3d r = EnuFromCamRotation({heading, 5, 0}).transpose();
+  const Rigid3d cam_from_world(r, -(r * centre));
+  const Camera cam = Camera::Create(CameraModelId::kPinhole, 1000, 1280, 720);
+  const cv::Mat img = RenderImage(rc, s, cam, cam_from_world, RenderOptions(), 5);
+  cv::Mat gray;
+  cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
+  std::vector<cv::KeyPoint> kps;
+  cv::SIFT::create()->detect(gray, kps);
+  EXPECT_GT(kps.size(), 250u);  // 352 at this pose on 2026-12-13
+}
+
+std::string ReadAll(const fs::path& p);
+
+TEST(GenerateTest, GivenStationsAreUsedAndStationsInsideBuildingsRefused) {
+  const fs::path dir = fs::path(::testing::TempDir()) / "geoloc_synth_stations";
+  fs::remove_all(dir);
+  SceneOptions o;
+  o.seed = 12;
+  o.campus.num_buildings = 1;
+  o.scanner.horizontal_step_deg = o.scanner.vertical_step_deg = 1.0;
+  o.drone.num_images = 0;
+  o.street.num_priors = o.street.num_queries = 0;
+  o.stations = {{45, 0}, {-45, 0}};
+  GenerateScene(o, dir.string());
+  const nlohmann::json gt = nlohmann::json::parse(ReadAll(dir / "scene.json"));
+  ASSERT_EQ(gt["scanner"]["stations"].size(), 2u);
+  EXPECT_NEAR(gt["scanner"]["stations"][1]["position"][0].get<double>(), -45.0, 1e-12);
+  // A station inside the building's footprint.
+  const SceneGeometry geometry = GenerateCampus(o.campus, o.seed);
+  Eigen::Vector2d inside = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& c : geometry.roofs[0].outline) inside += c / static_cast<double>(geometry.roofs[0].outline.size());
+  ASSERT_TRUE(geometry.InsideBuilding(inside, 0.0));
+  o.stations = {inside};
+  EXPECT_THROW(GenerateScene(o, dir.string()), InputError);
+  fs::remove_all(dir);
 }
 
 SceneOptions SmallScene() {

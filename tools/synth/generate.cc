@@ -185,7 +185,19 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
 
   // 2. Laser scans.
   t = Clock::now();
-  const std::vector<Eigen::Vector3d> stations = ChooseStations(scene, o.scanner, o.seed);
+  std::vector<Eigen::Vector3d> stations;
+  if (o.stations.empty()) {
+    stations = ChooseStations(scene, o.scanner, o.seed);
+  } else {
+    for (size_t i = 0; i < o.stations.size(); ++i) {
+      const Eigen::Vector2d& xy = o.stations[i];
+      if (!xy.allFinite() || scene.InsideBuilding(xy, 0.5)) {
+        throw InputError("--station", "station " + std::to_string(i + 1), FormatValue(xy.x()) + "," + FormatValue(xy.y()),
+                         "a station must stand on the ground, at least 0.5 m from every building");
+      }
+      stations.emplace_back(xy.x(), xy.y(), scene.GroundZ(xy.x(), xy.y()) + o.scanner.height_m);
+    }
+  }
   nlohmann::ordered_json stations_json = nlohmann::ordered_json::array();
   {
     ProgressReporter progress("scanning", stations.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "stations"});

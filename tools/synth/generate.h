@@ -47,6 +47,7 @@ struct SceneOptions {
   std::string cityjson;            // non-empty: real buildings from this CityJSON file instead of the campus
   CityJsonOptions cityjson_options;
   ScannerOptions scanner;
+  std::vector<Eigen::Vector2d> stations;  // given station positions (map x, y metres); empty: chosen automatically
   DroneOptions drone;
   StreetOptions street;
   RenderOptions render;

@@ -25,6 +25,8 @@ int main(int argc, char** argv) {
   app.add_option("--pitched-roofs", o.campus.pitched_roof_fraction, "Share of single-block buildings with low-pitched hip roofs (0-1)")->capture_default_str();
   app.add_option("--ground-slope", o.campus.ground_slope, "Slope of the ground plane, rise per metre")->capture_default_str();
   app.add_option("--stations", o.scanner.num_stations, "Laser scanner stations")->capture_default_str();
+  std::vector<std::string> station_texts;
+  app.add_option("--station", station_texts, "A scanner station at map x,y metres (repeatable; replaces the automatic --stations)");
   app.add_option("--scan-step", o.scanner.horizontal_step_deg, "Angular step of the scanner, degrees (horizontal and vertical)")->capture_default_str();
   app.add_option("--range-noise", o.scanner.range_noise_m, "Range noise of the scanner, metres (1 sigma)")->capture_default_str();
   app.add_option("--max-range", o.scanner.max_range_m, "Maximum range of the scanner, metres")->capture_default_str();
@@ -61,6 +63,10 @@ int main(int argc, char** argv) {
     const std::vector<double> g = geoloc::cli::ParseNumberList(origin_text, "--origin", 3, "lat,lon,h");
     o.origin = geoloc::Geodetic{g[0], g[1], g[2]};
     o.render.shadows = !no_shadows;
+    for (const std::string& t : station_texts) {
+      const std::vector<double> xy = geoloc::cli::ParseNumberList(t, "--station", 2, "x,y metres");
+      o.stations.emplace_back(xy[0], xy[1]);
+    }
     const geoloc::synth::SceneSummary s = geoloc::synth::GenerateScene(o, out_dir);
     std::cout << "geoloc-synth: wrote " << out_dir << ": " << s.BriefReport() << "\n";
     return geoloc::cli::kExitOk;
