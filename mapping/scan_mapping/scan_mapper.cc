@@ -274,9 +274,16 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     (*normals)[i].normal_z = static_cast<float>(nrm[i].z());
   }
   tree->setInputCloud(pc);
-  // 4. Region growing.
+  // 4. Region growing, on the facade candidates only (normals within the wall tolerance of horizontal): ground
+  // and roof points cannot hold a vertical plane, and leaving them out halves the work.
   t = Clock::now();
+  const double max_nz = std::sin(o.wall_normal_tolerance_deg * kDeg);
+  pcl::IndicesPtr candidates(new pcl::Indices);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    if (std::abs(nrm[i].z()) < max_nz) candidates->push_back(static_cast<int>(i));
+  }
   pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> reg;
+  reg.setIndices(candidates);
   reg.setMinClusterSize(o.min_cluster_points);
   reg.setMaxClusterSize(static_cast<int>(pts.size()));
   reg.setSearchMethod(tree);
@@ -292,7 +299,6 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   // 5. Vertical planes per vertical cluster.
   t = Clock::now();
   std::mt19937_64 rng(o.seed);
-  const double max_nz = std::sin(o.wall_normal_tolerance_deg * kDeg);
   struct Found {
     Plane2 plane;
     double cluster_top;  // unused: levels come from the planes' tops
