@@ -35,8 +35,8 @@ geoloc_add_library(NAME raycast
   PRIVATE_DEPS embree)
 
 geoloc_add_library(NAME pointcloud
-  SRCS pointcloud/las.cc pointcloud/ply.cc
-  HDRS pointcloud/point_cloud.h pointcloud/las.h pointcloud/ply.h
+  SRCS pointcloud/las.cc pointcloud/ply.cc pointcloud/text_cloud.cc
+  HDRS pointcloud/point_cloud.h pointcloud/las.h pointcloud/ply.h pointcloud/text_cloud.h
   PUBLIC_DEPS geoloc::core Eigen3::Eigen)
 
 # EXIF/XMP through Exiv2 (private).

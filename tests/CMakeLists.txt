@@ -29,6 +29,7 @@ geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME scan_mapping_test SRCS unit/scan_mapping_test.cc DEPS geoloc::scan_mapping)
 geoloc_add_test(NAME descriptor_index_test SRCS unit/descriptor_index_test.cc DEPS geoloc::descriptor_index)
 geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
+geoloc_add_test(NAME text_cloud_test SRCS unit/text_cloud_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)
 geoloc_add_test(NAME raycast_test SRCS unit/raycast_test.cc DEPS geoloc::raycast)
 geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc

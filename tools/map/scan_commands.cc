@@ -18,6 +18,7 @@
 #include "formats/map_package/map_package_io.h"
 #include "formats/pointcloud/las.h"
 #include "formats/pointcloud/ply.h"
+#include "formats/pointcloud/text_cloud.h"
 #include "mapping/scan_mapping/scan_mapper.h"
 #include "tools/common/cli.h"
 
@@ -33,7 +34,7 @@ std::string Lower(std::string s) {
   return s;
 }
 
-PointCloud ReadScan(const std::string& path) {
+PointCloud ReadScan(const std::string& path, const std::string& columns) {
   const std::string ext = Lower(fs::path(path).extension().string());
   if (ext == ".laz") throw InputError(path, "file type", ".laz", "compressed LAS is not supported; decompress it first (e.g. laszip -i in.laz -o out.las)");
   if (ext == ".las") {
@@ -41,12 +42,19 @@ PointCloud ReadScan(const std::string& path) {
     return ReadLas(path, o);
   }
   if (ext == ".ply") return ReadPly(path);
-  throw InputError(path, "file type", ext, "expected .las or .ply");
+  if (ext == ".pcd") return ReadPcd(path);
+  if (ext == ".xyz" || ext == ".pts" || ext == ".txt" || ext == ".csv") {
+    TextCloudOptions o;
+    o.columns = columns;
+    return ReadTextCloud(path, o);
+  }
+  throw InputError(path, "file type", ext, "expected .las, .ply, .pcd, .xyz, .pts, .txt or .csv");
 }
 
 struct BuildOptions {
   std::vector<std::string> scans;
   std::string out, scan_crs;
+  std::string columns = "x,y,z";  // of text scans
   ScanMapperOptions mapper;
 };
 
@@ -55,7 +63,7 @@ int RunBuild(const BuildOptions& o) {
   {
     ProgressReporter progress("reading scans", o.scans.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "files"});
     for (const std::string& f : o.scans) {
-      PointCloud c = ReadScan(f);
+      PointCloud c = ReadScan(f, o.columns);
       if (c.size() == 0) GEOLOC_LOG(kWarning) << f << ": the scan is empty";
       all.xyz.insert(all.xyz.end(), c.xyz.begin(), c.xyz.end());
       progress.Add();
@@ -335,7 +343,8 @@ void AddScanCommands(CLI::App& app, int argc, char** argv) {
   auto o = std::make_shared<BuildOptions>();
   CLI::App* build = app.add_subcommand("build", "Build map layers from laser scans (LAS 1.0-1.4 or PLY, already registered in one "
                                                 "frame): vertical planes, alpha-shape outlines, height levels, segments, corners");
-  build->add_option("--scans", o->scans, "Scan files (.las, .ply); LAZ must be decompressed first")->required()->check(CLI::ExistingFile);
+  build->add_option("--scans", o->scans, "Scan files (.las, .ply, .pcd, .xyz/.pts/.txt/.csv); LAZ must be decompressed first")->required()->check(CLI::ExistingFile);
+  build->add_option("--columns", o->columns, "Columns of text scans: x, y, z, intensity, classification or - (skipped)")->capture_default_str();
   build->add_option("--out", o->out, "Map package to write (.gpkg)")->required();
   build->add_option("--scan-crs", o->scan_crs, "CRS of the scan coordinates (EPSG:<code>, UTM:<zone><N|S>); georeferences the map");
   ScanMapperOptions& mo = o->mapper;
