@@ -1,12 +1,15 @@
 # mapping/: turns raw scans and SfM reconstructions into map layers (planes, outlines, levels, segments,
 # keypoints). Builds on formats/; may use PCL and CGAL, inside .cc files only (they compile slowly).
-find_package(PCL 1.13 REQUIRED COMPONENTS common search features segmentation)
+find_package(PCL 1.13 REQUIRED COMPONENTS common search features segmentation registration)
 find_package(CGAL 5.5 REQUIRED)
 
 geoloc_add_library(NAME scan_mapping
-  SRCS scan_mapping/vertical.cc scan_mapping/scan_mapper.cc
-  HDRS scan_mapping/vertical.h scan_mapping/scan_mapper.h
-  PUBLIC_DEPS geoloc::map_package geoloc::pointcloud Eigen3::Eigen
+  SRCS scan_mapping/vertical.cc scan_mapping/scan_mapper.cc scan_mapping/station_alignment.cc
+  HDRS scan_mapping/vertical.h scan_mapping/scan_mapper.h scan_mapping/station_alignment.h
+  PUBLIC_DEPS geoloc::map_package geoloc::pointcloud geoloc::geometry Eigen3::Eigen
   PRIVATE_DEPS ${PCL_LIBRARIES} CGAL::CGAL)
 target_include_directories(geoloc_scan_mapping SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(geoloc_scan_mapping PRIVATE ${PCL_DEFINITIONS})
+# GCC 12 reports -Warray-bounds inside Eigen's SSE loads instantiated by PCL's registration templates (a known
+# false positive of Eigen 3.4 with GCC 12), not in our code.
+set_source_files_properties(scan_mapping/station_alignment.cc PROPERTIES COMPILE_OPTIONS -Wno-array-bounds)

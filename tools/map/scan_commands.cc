@@ -20,6 +20,7 @@
 #include "formats/pointcloud/ply.h"
 #include "formats/pointcloud/text_cloud.h"
 #include "mapping/scan_mapping/scan_mapper.h"
+#include "mapping/scan_mapping/station_alignment.h"
 #include "tools/common/cli.h"
 
 namespace geoloc::tools {
@@ -55,20 +56,46 @@ struct BuildOptions {
   std::vector<std::string> scans;
   std::string out, scan_crs;
   std::string columns = "x,y,z";  // of text scans
+  bool refine_alignment = false;   // GICP of each station against the ones before it
+  StationAlignmentOptions alignment;
   ScanMapperOptions mapper;
 };
 
 int RunBuild(const BuildOptions& o) {
-  PointCloud all;
+  std::vector<PointCloud> stations;
   {
     ProgressReporter progress("reading scans", o.scans.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "files"});
     for (const std::string& f : o.scans) {
-      PointCloud c = ReadScan(f, o.columns);
-      if (c.size() == 0) GEOLOC_LOG(kWarning) << f << ": the scan is empty";
-      all.xyz.insert(all.xyz.end(), c.xyz.begin(), c.xyz.end());
+      stations.push_back(ReadScan(f, o.columns));
+      if (stations.back().size() == 0) GEOLOC_LOG(kWarning) << f << ": the scan is empty";
       progress.Add();
     }
   }
+  nlohmann::ordered_json corrections = nlohmann::ordered_json::array();
+  if (o.refine_alignment && stations.size() > 1) {
+    // Align in a local frame (float precision of PCL): shift by the first station's first point.
+    const Eigen::Vector3d local = stations[0].size() ? stations[0].xyz[0] : Eigen::Vector3d::Zero();
+    for (PointCloud& c : stations)
+      for (Eigen::Vector3d& p : c.xyz) p -= local;
+    const std::vector<StationCorrection> fixes = AlignStations(&stations, o.alignment);
+    for (PointCloud& c : stations)
+      for (Eigen::Vector3d& p : c.xyz) p += local;
+    std::cout << "station alignment (GICP against the stations before it; " << o.scans[0] << " is the reference):\n";
+    std::cout << std::fixed << std::setprecision(4);
+    for (const StationCorrection& c : fixes) {
+      std::cout << "  " << o.scans[c.station] << ": moved " << c.translation_m << " m, turned " << c.rotation_deg << " deg, RMS "
+                << c.rms_before_m << " -> " << c.rms_after_m << " m" << (c.reason == "ok" ? "" : "  (" + c.reason + ")") << "\n";
+      const Eigen::Vector4d q = QuaternionToWxyz(c.corrected_from_input.rotation);
+      corrections.push_back({{"file", o.scans[c.station]}, {"applied", c.reason == "ok"}, {"translation_m", c.translation_m},
+                             {"rotation_deg", c.rotation_deg}, {"rms_before_m", c.rms_before_m}, {"rms_after_m", c.rms_after_m},
+                             {"qvec_wxyz", {q[0], q[1], q[2], q[3]}},
+                             {"tvec_local", {c.corrected_from_input.translation.x(), c.corrected_from_input.translation.y(), c.corrected_from_input.translation.z()}},
+                             {"local_origin", {local.x(), local.y(), local.z()}}});
+    }
+  }
+  PointCloud all;
+  for (PointCloud& c : stations) all.xyz.insert(all.xyz.end(), c.xyz.begin(), c.xyz.end());
+  stations.clear();
   // Real scans carry UTM/RD coordinates: shift them to a local origin, kept in the georeference.
   Eigen::Vector3d shift = Eigen::Vector3d::Zero();
   double max_abs = 0;
@@ -102,7 +129,7 @@ int RunBuild(const BuildOptions& o) {
       {"level_bin_m", o.mapper.level_bin_m}, {"min_level_weight", o.mapper.min_level_weight}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
       {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs}, {"estimate_vertical", o.mapper.estimate_vertical},
       {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
-      {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}};
+      {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}, {"station_corrections", corrections}};
   nlohmann::ordered_json inputs = nlohmann::ordered_json::array();
   for (const std::string& f : o.scans) inputs.push_back({{"file", f}, {"bytes", fs::file_size(f)}});
   LayerProvenance p;
@@ -352,6 +379,8 @@ void AddScanCommands(CLI::App& app, int argc, char** argv) {
   build->add_option("--vertical", *vertical, "estimate: turn the scans so that the estimated vertical is z; input: keep their z "
                                              "axis; auto: input when --scan-crs is given (georeferenced heights are vertical), else estimate")
       ->capture_default_str()->check(CLI::IsMember({"auto", "estimate", "input"}));
+  build->add_flag("--refine-alignment", o->refine_alignment, "Refine the station-to-station registration with GICP and report the corrections");
+  build->add_option("--align-max-distance", o->alignment.max_correspondence_m, "GICP correspondence distance: about the expected misalignment, metres")->capture_default_str();
   build->add_option("--voxel", mo.voxel_m, "Voxel size of the downsampling, metres")->capture_default_str();
   build->add_option("--normal-k", mo.normal_neighbours, "Neighbours of the PCA normals")->capture_default_str();
   build->add_option("--region-angle", mo.region_angle_deg, "tau: normal angle for region growing, degrees")->capture_default_str();
