@@ -5,6 +5,8 @@
 #include <CGAL/Alpha_shape_vertex_base_2.h>
 #include <CGAL/Delaunay_triangulation_2.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Shape_detection/Efficient_RANSAC.h>
+#include <CGAL/property_map.h>
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -180,6 +182,48 @@ std::vector<Eigen::Vector2d> AlphaOutline(const std::vector<Eigen::Vector2d>& uv
   return best;
 }
 
+// The peer: CGAL's Efficient RANSAC (planes only) on all points with their normals; the vertical planes it finds
+// (normal within the wall tolerance of horizontal) become our planes, refitted as lines in xy.
+std::vector<Plane2> CgalVerticalPlanes(const std::vector<Eigen::Vector3d>& pts, const std::vector<Eigen::Vector3d>& nrm,
+                                       const ScanMapperOptions& o) {
+  // Each point carries its index: CGAL's octree reorders the input range during detection.
+  using Pwn = std::tuple<K::Point_3, K::Vector_3, int>;
+  using Traits = CGAL::Shape_detection::Efficient_RANSAC_traits<K, std::vector<Pwn>, CGAL::Nth_of_tuple_property_map<0, Pwn>,
+                                                                CGAL::Nth_of_tuple_property_map<1, Pwn>>;
+  using Ransac = CGAL::Shape_detection::Efficient_RANSAC<Traits>;
+  using Plane = CGAL::Shape_detection::Plane<Traits>;
+  std::vector<Pwn> points;
+  points.reserve(pts.size());
+  for (size_t i = 0; i < pts.size(); ++i) {
+    if (nrm[i].squaredNorm() < 0.5) continue;
+    points.emplace_back(K::Point_3(pts[i].x(), pts[i].y(), pts[i].z()), K::Vector_3(nrm[i].x(), nrm[i].y(), nrm[i].z()), static_cast<int>(i));
+  }
+  Ransac ransac;
+  ransac.set_input(points);
+  ransac.add_shape_factory<Plane>();
+  Ransac::Parameters params;
+  params.min_points = static_cast<std::size_t>(o.min_plane_points);
+  params.epsilon = o.ransac_threshold_m;
+  params.cluster_epsilon = 3 * o.voxel_m;
+  params.normal_threshold = std::cos(o.region_angle_deg * kDeg * 2);
+  params.probability = 0.05;
+  ransac.detect(params);
+  std::vector<Plane2> out;
+  const double max_nz = std::sin(o.wall_normal_tolerance_deg * kDeg);
+  for (const auto& shape : ransac.shapes()) {
+    const Plane* plane = dynamic_cast<const Plane*>(shape.get());
+    if (!plane) continue;
+    const K::Vector_3 n = plane->plane_normal();
+    const double len = std::sqrt(CGAL::to_double(n.squared_length()));
+    if (!(len > 0) || std::abs(CGAL::to_double(n.z()) / len) > max_nz) continue;
+    Plane2 p;
+    for (std::size_t k : plane->indices_of_assigned_points()) p.inliers.push_back(std::get<2>(points[k]));
+    FitLine(pts, p.inliers, &p.normal, &p.offset);
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
 }  // namespace
 
 bool ScanMapperOptions::Check() const {
@@ -193,6 +237,9 @@ bool ScanMapperOptions::Check() const {
   if (!(level_bin_m > 0)) bad("level_bin_m", level_bin_m, "expected > 0 m");
   if (!(min_level_weight >= 0 && min_level_weight < 1)) bad("min_level_weight", min_level_weight, "expected 0 <= w < 1");
   if (!(alpha_m >= 0)) bad("alpha_m", alpha_m, "expected >= 0 m (0: automatic)");
+  if (plane_detector != "region-growing" && plane_detector != "cgal-efficient-ransac") {
+    throw InputError("scan mapper options", "plane_detector", plane_detector, "expected region-growing or cgal-efficient-ransac");
+  }
   return true;
 }
 
@@ -203,8 +250,8 @@ std::string ScanMapperSummary::BriefReport() const {
   out << input_points << " points -> " << downsampled_points << " after downsampling; " << clusters << " regions ("
       << vertical_clusters << " vertical); " << planes_before_merge << " planes, " << planes << " after merging; vertical: "
       << "normals " << vertical_normals.tilt_deg << " deg from z, PCA " << (vertical_pca.success ? std::to_string(vertical_pca.tilt_deg) + " deg" : "failed (" + vertical_pca.reason + ")")
-      << "; time " << seconds_total << " s (downsample " << seconds_downsample << ", normals " << seconds_normals << ", regions "
-      << seconds_regions << ", planes " << seconds_planes << ", outlines " << seconds_outlines << ", levels " << seconds_levels << ")";
+      << "; time " << seconds_total << " s (downsample " << seconds_downsample << ", normals " << seconds_normals << ", plane detection "
+      << seconds_detection << " of which regions " << seconds_regions << ", planes and merging " << seconds_planes << ", outlines " << seconds_outlines << ", levels " << seconds_levels << ")";
   for (const std::string& w : warnings) out << "\n  warning: " << w;
   return out.str();
 }
@@ -274,31 +321,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     (*normals)[i].normal_z = static_cast<float>(nrm[i].z());
   }
   tree->setInputCloud(pc);
-  // 4. Region growing, on the facade candidates only (normals within the wall tolerance of horizontal): ground
-  // and roof points cannot hold a vertical plane, and leaving them out halves the work.
-  t = Clock::now();
-  const double max_nz = std::sin(o.wall_normal_tolerance_deg * kDeg);
-  pcl::IndicesPtr candidates(new pcl::Indices);
-  for (size_t i = 0; i < pts.size(); ++i) {
-    if (std::abs(nrm[i].z()) < max_nz) candidates->push_back(static_cast<int>(i));
-  }
-  pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> reg;
-  reg.setIndices(candidates);
-  reg.setMinClusterSize(o.min_cluster_points);
-  reg.setMaxClusterSize(static_cast<int>(pts.size()));
-  reg.setSearchMethod(tree);
-  reg.setNumberOfNeighbours(o.region_neighbours);
-  reg.setInputCloud(pc);
-  reg.setInputNormals(normals);
-  reg.setSmoothnessThreshold(static_cast<float>(o.region_angle_deg * kDeg));
-  reg.setCurvatureThreshold(static_cast<float>(o.region_curvature));
-  std::vector<pcl::PointIndices> clusters;
-  reg.extract(clusters);
-  sum.clusters = clusters.size();
-  sum.seconds_regions = Since(t);
-  // 5. Vertical planes per vertical cluster.
-  t = Clock::now();
-  std::mt19937_64 rng(o.seed);
+  const auto t_detect = Clock::now();
   struct Found {
     Plane2 plane;
     double cluster_top;  // unused: levels come from the planes' tops
@@ -310,16 +333,49 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     int size;
   };
   std::vector<ClusterHeight> cluster_heights;
-  for (const pcl::PointIndices& c : clusters) {
-    // The wall-like points of every region: a region may hold a wall and the ground it meets.
-    std::vector<int> wall_points;
-    for (int i : c.indices) {
-      if (std::abs(nrm[static_cast<size_t>(i)].z()) < max_nz) wall_points.push_back(i);
+  if (o.plane_detector == "cgal-efficient-ransac") {
+    t = Clock::now();
+    for (Plane2& p : CgalVerticalPlanes(pts, nrm, o)) found.push_back({std::move(p), 0.0, 0});
+    sum.vertical_clusters = found.size();
+    sum.seconds_regions = Since(t);
+  } else {
+    // 4. Region growing, on the facade candidates only (normals within the wall tolerance of horizontal): ground
+    // and roof points cannot hold a vertical plane, and leaving them out halves the work.
+    t = Clock::now();
+    const double max_nz = std::sin(o.wall_normal_tolerance_deg * kDeg);
+    pcl::IndicesPtr candidates(new pcl::Indices);
+    for (size_t i = 0; i < pts.size(); ++i) {
+      if (std::abs(nrm[i].z()) < max_nz) candidates->push_back(static_cast<int>(i));
     }
-    if (static_cast<int>(wall_points.size()) < o.min_plane_points) continue;
-    ++sum.vertical_clusters;
-    for (Plane2& p : VerticalPlanes(pts, wall_points, o, &rng)) found.push_back({std::move(p), 0.0, 0});
+    pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> reg;
+    reg.setIndices(candidates);
+    reg.setMinClusterSize(o.min_cluster_points);
+    reg.setMaxClusterSize(static_cast<int>(pts.size()));
+    reg.setSearchMethod(tree);
+    reg.setNumberOfNeighbours(o.region_neighbours);
+    reg.setInputCloud(pc);
+    reg.setInputNormals(normals);
+    reg.setSmoothnessThreshold(static_cast<float>(o.region_angle_deg * kDeg));
+    reg.setCurvatureThreshold(static_cast<float>(o.region_curvature));
+    std::vector<pcl::PointIndices> clusters;
+    reg.extract(clusters);
+    sum.clusters = clusters.size();
+    sum.seconds_regions = Since(t);
+    // 5. Vertical planes per vertical cluster.
+    t = Clock::now();
+    std::mt19937_64 rng(o.seed);
+    for (const pcl::PointIndices& c : clusters) {
+      // The wall-like points of every region: a region may hold a wall and the ground it meets.
+      std::vector<int> wall_points;
+      for (int i : c.indices) {
+        if (std::abs(nrm[static_cast<size_t>(i)].z()) < max_nz) wall_points.push_back(i);
+      }
+      if (static_cast<int>(wall_points.size()) < o.min_plane_points) continue;
+      ++sum.vertical_clusters;
+      for (Plane2& p : VerticalPlanes(pts, wall_points, o, &rng)) found.push_back({std::move(p), 0.0, 0});
+    }
   }
+  sum.seconds_detection = Since(t_detect);
   sum.planes_before_merge = found.size();
   // 6. Merge coplanar neighbours (same line within the angle/offset tolerances, footprints touching).
   auto extent = [&](const Plane2& p, double* lo, double* hi) {

@@ -14,6 +14,7 @@
 namespace geoloc {
 
 struct ScanMapperOptions {
+  std::string plane_detector = "region-growing";  // or "cgal-efficient-ransac" (Schnabel et al. 2007, the peer)
   bool estimate_vertical = true;       // false: the input z axis is the vertical (georeferenced scans in a
                                        // projected CRS); the estimates are still computed and reported
   double voxel_m = 0.08;               // voxel size of the downsampling, metres
@@ -45,6 +46,7 @@ struct ScanMapperSummary {
   VerticalEstimate vertical_pca, vertical_normals;
   Eigen::Matrix3d map_from_scan_rotation = Eigen::Matrix3d::Identity();  // the vertical correction
   std::vector<std::string> warnings;
+  double seconds_detection = 0;  // regions + vertical planes (region-growing), or CGAL's Efficient RANSAC
   double seconds_downsample = 0, seconds_normals = 0, seconds_regions = 0, seconds_planes = 0, seconds_outlines = 0,
          seconds_levels = 0, seconds_total = 0;
   std::string BriefReport() const;

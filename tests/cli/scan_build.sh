@@ -16,6 +16,9 @@ grep -q "walls with >= 200 points recovered" "$dir/eval.txt" || fail "eval: $(ca
 # Most walls found, with exact normals.
 awk -F'|' '/walls with >= 200/ { split($3, a, "/"); if (a[1] + 0 < 0.6 * a[2]) exit 1 }' "$dir/eval.txt" || fail "recall: $(cat "$dir/eval.txt")"
 awk -F'|' '/mean normal error/ { if ($3 + 0 > 0.5) exit 1 }' "$dir/eval.txt" || fail "normals: $(cat "$dir/eval.txt")"
+# The peer detector runs through the same pipeline.
+"$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/cgal.gpkg" --voxel 0.08 --plane-detector cgal-efficient-ransac >/dev/null
+"$map" validate "$dir/cgal.gpkg" >/dev/null || fail "cgal map"
 cp "$dir/s/scans/station_000.las" "$dir/scan.laz"
 set +e
 msg=$("$map" build --scans "$dir/scan.laz" --out "$dir/x.gpkg" 2>&1); code=$?

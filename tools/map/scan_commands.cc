@@ -127,7 +127,7 @@ int RunBuild(const BuildOptions& o) {
       {"min_plane_points", o.mapper.min_plane_points}, {"merge_angle_deg", o.mapper.merge_angle_deg}, {"merge_offset_m", o.mapper.merge_offset_m},
       {"merge_gap_m", o.mapper.merge_gap_m}, {"alpha_m", o.mapper.alpha_m}, {"num_levels", o.mapper.num_levels},
       {"level_bin_m", o.mapper.level_bin_m}, {"min_level_weight", o.mapper.min_level_weight}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
-      {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs}, {"estimate_vertical", o.mapper.estimate_vertical},
+      {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs}, {"plane_detector", o.mapper.plane_detector}, {"estimate_vertical", o.mapper.estimate_vertical},
       {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
       {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}, {"station_corrections", corrections}};
   nlohmann::ordered_json inputs = nlohmann::ordered_json::array();
@@ -381,6 +381,8 @@ void AddScanCommands(CLI::App& app, int argc, char** argv) {
       ->capture_default_str()->check(CLI::IsMember({"auto", "estimate", "input"}));
   build->add_flag("--refine-alignment", o->refine_alignment, "Refine the station-to-station registration with GICP and report the corrections");
   build->add_option("--align-max-distance", o->alignment.max_correspondence_m, "GICP correspondence distance: about the expected misalignment, metres")->capture_default_str();
+  build->add_option("--plane-detector", mo.plane_detector, "region-growing (seed 000) or cgal-efficient-ransac (the peer, for comparison)")
+      ->capture_default_str()->check(CLI::IsMember({"region-growing", "cgal-efficient-ransac"}));
   build->add_option("--voxel", mo.voxel_m, "Voxel size of the downsampling, metres")->capture_default_str();
   build->add_option("--normal-k", mo.normal_neighbours, "Neighbours of the PCA normals")->capture_default_str();
   build->add_option("--region-angle", mo.region_angle_deg, "tau: normal angle for region growing, degrees")->capture_default_str();
