@@ -72,6 +72,21 @@ Geodetic NoisyPosition(const Geodetic& truth, double sigma_h, double sigma_v, Rn
   return enu.GeodeticFromEnu(Eigen::Vector3d(rng->Normal(0, sigma_h), rng->Normal(0, sigma_h), rng->Normal(0, sigma_v)));
 }
 
+// EXIF tags of a camera's GPS fix: the true position with noise, the accuracy it was drawn with, the image size.
+ImageGeoTags GpsTags(const Geodetic& truth, double sigma_h, double sigma_v, const Camera& camera, const std::string& model, Rng* rng) {
+  ImageGeoTags tags;
+  const Geodetic gps = NoisyPosition(truth, sigma_h, sigma_v, rng);
+  tags.gps_lat_deg = gps.lat_deg;
+  tags.gps_lon_deg = gps.lon_deg;
+  tags.gps_altitude_m = gps.h_m;
+  tags.gps_horizontal_error_m = sigma_h;
+  tags.make = "geoloc-synth";
+  tags.model = model;
+  tags.width_px = camera.width;
+  tags.height_px = camera.height;
+  return tags;
+}
+
 Rigid3d CamFromWorld(const Eigen::Matrix3d& world_from_cam_r, const Eigen::Vector3d& centre) {
   const Eigen::Matrix3d r = world_from_cam_r.transpose();
   return Rigid3d(r, -(r * centre));
@@ -273,14 +288,9 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       const Rigid3d cam_from_world = CamFromWorld(world_from_cam, centre);
       const cv::Mat img = RenderImage(raycaster, scene, drone_cam, cam_from_world, o.render, Rng::Mix(o.seed, "drone-noise-" + std::to_string(i)));
       const CameraGeoPose geo = georef.GeoPoseFromCamFromMap(cam_from_world);
-      ImageGeoTags tags;
-      const Geodetic gps = NoisyPosition(geo.position, o.drone.gps_sigma_m, 1.5 * o.drone.gps_sigma_m, &drone_rng);
-      tags.gps_lat_deg = gps.lat_deg;
-      tags.gps_lon_deg = gps.lon_deg;
-      tags.gps_altitude_m = gps.h_m;
-      tags.gps_horizontal_error_m = o.drone.gps_sigma_m;
+      ImageGeoTags tags = GpsTags(geo.position, o.drone.gps_sigma_m, 1.5 * o.drone.gps_sigma_m, drone_cam, "synthetic nadir camera", &drone_rng);
       tags.relative_altitude_m = alt + drone_rng.Normal(0, o.drone.altitude_sigma_m);
-      tags.absolute_altitude_m = gps.h_m;
+      tags.absolute_altitude_m = *tags.gps_altitude_m;
       tags.gimbal_yaw_deg = WrapDeg180(geo.hpr.heading_deg + drone_rng.Normal(0, o.drone.yaw_sigma_deg));
       tags.gimbal_pitch_deg = geo.hpr.pitch_deg;
       tags.gimbal_roll_deg = geo.hpr.roll_deg;
@@ -289,10 +299,6 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       tags.flight_roll_deg = 0.0;
       tags.focal_length_mm = o.drone.focal_length_mm;
       tags.focal_length_35mm = o.drone.focal_length_mm * 36.0 / o.drone.sensor_width_mm;
-      tags.make = "geoloc-synth";
-      tags.model = "synthetic nadir camera";
-      tags.width_px = drone_cam.width;
-      tags.height_px = drone_cam.height;
       char name[64];
       std::snprintf(name, sizeof(name), "drone/drone_%03d.jpg", i);
       WriteTaggedJpeg((fs::path(out_dir) / name).string(), img, tags);
@@ -371,17 +377,8 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
         const std::string stream = (set == 0 ? "prior-noise-" : "query-noise-") + std::to_string(i);
         const cv::Mat img = RenderImage(raycaster, scene, street_cam, cam_from_world, o.render, Rng::Mix(o.seed, stream));
         const CameraGeoPose geo = georef.GeoPoseFromCamFromMap(cam_from_world);
-        ImageGeoTags tags;
-        const Geodetic gps = NoisyPosition(geo.position, o.street.gps_sigma_m, 2 * o.street.gps_sigma_m, &street_rng);
-        tags.gps_lat_deg = gps.lat_deg;
-        tags.gps_lon_deg = gps.lon_deg;
-        tags.gps_altitude_m = gps.h_m;
-        tags.gps_horizontal_error_m = o.street.gps_sigma_m;
+        ImageGeoTags tags = GpsTags(geo.position, o.street.gps_sigma_m, 2 * o.street.gps_sigma_m, street_cam, "synthetic street camera", &street_rng);
         tags.focal_length_35mm = o.street.focal_px * 36.0 / o.street.width_px;
-        tags.make = "geoloc-synth";
-        tags.model = "synthetic street camera";
-        tags.width_px = street_cam.width;
-        tags.height_px = street_cam.height;
         char name[64];
         std::snprintf(name, sizeof(name), "street/%s_%03zu.jpg", set == 0 ? "prior" : "query", i);
         WriteTaggedJpeg((fs::path(out_dir) / name).string(), img, tags);
