@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # README command 1: installs the dependencies, builds geoloc and runs the main job on the embedded example.
-# What runs today (geoloc 0.1): the synthetic example scene and the coordinate tools. Map building and image
-# localization are not implemented yet, and this script says so instead of pretending.
+# What runs today (geoloc 0.1): the synthetic example scene, map building from its laser scans (first version),
+# georeferencing, inspection and GIS export. Image localization is not implemented yet, and this script says so
+# instead of pretending.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install-deps.sh
@@ -30,14 +31,15 @@ echo "and in RD New (EPSG:28992) for a Dutch GIS:"
   --input "$out/scene/control_points.csv" | cut -d, -f1,12-13 | head -5
 
 echo
-echo "== 3. The scene's exact map as a map package (ground truth, not built from the scans), georeferenced from"
-echo "      its control points, inspected, drawn and exported for GIS"
-"$map" import-synthetic --scene "$out/scene" --out "$out/scene.gpkg"
+echo "== 3. A map package built from the scene's laser scans, checked against the ground truth,"
+echo "      georeferenced from the surveyed control points, drawn and exported for GIS"
+"$map" build --scans "$out"/scene/scans/*.las --out "$out/scene.gpkg"
+"$map" eval-scan-map --map "$out/scene.gpkg" --scene "$out/scene"
 "$map" georef --map "$out/scene.gpkg" --gcp "$out/scene/control_points.csv"
 "$map" info "$out/scene.gpkg"
 "$map" render "$out/scene.gpkg" --out "$out/plan.png"
 "$map" export "$out/scene.gpkg" --layer segments --format GeoJSON --out "$out/segments.geojson"
-"$map" export "$out/scene.gpkg" --layer prior_images --format KML --out "$out/prior_cameras.kml"
+"$map" export "$out/scene.gpkg" --layer corners --format KML --out "$out/corners.kml"
 
 echo
 echo "== 4. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
@@ -45,6 +47,6 @@ echo "== 4. Earth pose of a nadir camera 80 m above the map origin (the last ste
   --cam-from-map 0,0.965925826289068,-0.258819045102521,0,0,0,80 | tee "$out/geopose.json"
 
 echo
-echo "Not implemented yet in this version: map building from the scans or images (geoloc-map build,"
-echo "build-sfm) and image localization (geoloc-localize image / batch): the example scene above is their input."
-echo "See docs/architecture.md. Outputs: $out"
+echo "Not implemented yet in this version: map building from images (geoloc-map build-sfm, add-images) and image"
+echo "localization (geoloc-localize image / batch): the drone and street photos of the example scene are their"
+echo "input. See docs/architecture.md. Outputs: $out"
