@@ -1,8 +1,9 @@
 # formats/: the bottom layer. Core types, geometry, cameras, geodesy and (later) every file format.
 # Each sub-area is its own small library so that link lines show the dependency graph.
 geoloc_add_library(NAME core
-  SRCS core/error.cc core/log.cc core/progress.cc core/atomic_file.cc
-  HDRS core/error.h core/log.h core/progress.h core/atomic_file.h)
+  SRCS core/error.cc core/log.cc core/progress.cc core/atomic_file.cc core/sha256.cc
+  HDRS core/error.h core/log.h core/progress.h core/atomic_file.h core/sha256.h
+  PRIVATE_DEPS OpenSSL::Crypto)
 
 geoloc_add_library(NAME text
   SRCS text/csv.cc
@@ -46,9 +47,9 @@ geoloc_add_library(NAME image_meta
   PUBLIC_DEPS geoloc::core
   PRIVATE_DEPS exiv2lib)
 
-# The map package: GeoPackage written through GDAL/OGR, read through SQLite; SHA-256 from OpenSSL.
+# The map package: GeoPackage written through GDAL/OGR, read through SQLite.
 geoloc_add_library(NAME map_package
   SRCS map_package/map_package.cc map_package/map_package_io.cc
   HDRS map_package/map_package.h map_package/map_package_io.h
   PUBLIC_DEPS geoloc::core geoloc::camera geoloc::geometry geoloc::geodesy
-  PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto)
+  PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3)

@@ -8,7 +8,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(Cairo REQUIRED IMPORTED_TARGET cairo>=1.16 cairo-svg cairo-png)
 geoloc_add_executable(NAME geoloc-map
   SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc
-  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL OpenSSL::Crypto nlohmann_json::nlohmann_json)
+  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL nlohmann_json::nlohmann_json)
 
 geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc

@@ -3,7 +3,6 @@
 #include <fcntl.h>
 #include <gdal_priv.h>
 #include <ogrsf_frmts.h>
-#include <openssl/evp.h>
 #include <sqlite3.h>
 #include <unistd.h>
 
@@ -18,6 +17,7 @@
 
 #include "formats/core/error.h"
 #include "formats/core/log.h"
+#include "formats/core/sha256.h"
 #include "formats/core/version.h"
 
 namespace geoloc {
@@ -28,13 +28,10 @@ constexpr const char* kFormatName = "geoloc-map-package";
 // ------------------------------------------------------------------------------------------------------------
 // Canonical serialization and hashing.
 
-class Sha256 {
+// The canonical serialization hashed for checksums and revisions (docs/formats/map-package.md).
+class Canonical {
  public:
-  Sha256() : ctx_(EVP_MD_CTX_new()) { EVP_DigestInit_ex(ctx_, EVP_sha256(), nullptr); }
-  ~Sha256() { EVP_MD_CTX_free(ctx_); }
-  Sha256(const Sha256&) = delete;
-  Sha256& operator=(const Sha256&) = delete;
-  void Bytes(const void* p, size_t n) { EVP_DigestUpdate(ctx_, p, n); }
+  void Bytes(const void* p, size_t n) { sha_.Update(p, n); }
   void Int(long long v) { Bytes(&v, sizeof(v)); }
   // -0.0 is hashed as 0.0: SQLite stores REAL -0.0 as the integer 0, so it reads back as +0.0.
   void Real(double v) {
@@ -47,27 +44,16 @@ class Sha256 {
   }
   void Vec(const Eigen::Vector2d& v) { Real(v.x()), Real(v.y()); }
   void Vec(const Eigen::Vector3d& v) { Real(v.x()), Real(v.y()), Real(v.z()); }
-  std::string Hex() {
-    unsigned char md[EVP_MAX_MD_SIZE];
-    unsigned int n = 0;
-    EVP_DigestFinal_ex(ctx_, md, &n);
-    static const char* kHex = "0123456789abcdef";
-    std::string out;
-    for (unsigned int i = 0; i < n; ++i) {
-      out += kHex[md[i] >> 4];
-      out += kHex[md[i] & 15];
-    }
-    return out;
-  }
+  std::string Hex() { return sha_.Hex(); }
 
  private:
-  EVP_MD_CTX* ctx_;
+  Sha256 sha_;
 };
 
 std::map<std::string, std::string> LayerChecksums(const MapPackage& m) {
   std::map<std::string, std::string> out;
   {
-    Sha256 h;
+    Canonical h;
     for (const VerticalPlane& p : m.planes) {
       h.Int(p.id), h.Vec(p.normal), h.Real(p.offset_m), h.Vec(p.a), h.Vec(p.b), h.Real(p.z_min_m), h.Real(p.z_max_m);
       h.Int(p.num_points), h.Real(p.rms_m), h.Text(p.source);
@@ -75,7 +61,7 @@ std::map<std::string, std::string> LayerChecksums(const MapPackage& m) {
     out["vertical_planes"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     for (const PlaneOutline& o : m.outlines) {
       h.Int(o.plane_id), h.Real(o.alpha_m), h.Int(static_cast<long long>(o.ring.size()));
       for (const Eigen::Vector3d& v : o.ring) h.Vec(v);
@@ -83,22 +69,22 @@ std::map<std::string, std::string> LayerChecksums(const MapPackage& m) {
     out["outlines"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     for (const HeightLevel& l : m.levels) h.Int(l.id), h.Real(l.z_m), h.Real(l.weight);
     out["height_levels"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     for (const LevelSegment& s : m.segments) h.Int(s.id), h.Int(s.level_id), h.Int(s.plane_id), h.Vec(s.a), h.Vec(s.b);
     out["segments"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     for (const LevelCorner& c : m.corners) h.Int(c.id), h.Int(c.level_id), h.Vec(c.point), h.Int(c.segment_a), h.Int(c.segment_b);
     out["corners"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     for (const PriorImage& im : m.images) {
       h.Int(im.id), h.Text(im.name), h.Int(static_cast<int>(im.camera.model_id)), h.Int(im.camera.width), h.Int(im.camera.height);
       for (double p : im.camera.params) h.Real(p);
@@ -109,7 +95,7 @@ std::map<std::string, std::string> LayerChecksums(const MapPackage& m) {
     out["prior_images"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     for (const ImageKeypoints& k : m.keypoints) {
       h.Int(k.image_id), h.Text(k.descriptor_type), h.Int(static_cast<long long>(k.keypoints.size()));
       h.Bytes(k.keypoints.data(), k.keypoints.size() * sizeof(Eigen::Vector4f));
@@ -119,14 +105,14 @@ std::map<std::string, std::string> LayerChecksums(const MapPackage& m) {
     out["keypoints"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     for (const LayerProvenance& p : m.provenance) {
       h.Text(p.layer), h.Text(p.tool), h.Text(p.command_line), h.Text(p.parameters_json), h.Text(p.inputs_json), h.Text(p.time_utc);
     }
     out["provenance"] = h.Hex();
   }
   {
-    Sha256 h;
+    Canonical h;
     const Georeference& g = m.georeference;
     h.Text(g.crs().ToString());
     h.Real(g.crs_from_map().scale);
@@ -142,7 +128,7 @@ std::map<std::string, std::string> LayerChecksums(const MapPackage& m) {
 }
 
 std::string RevisionFromChecksums(const std::map<std::string, std::string>& sums, const MapPackage& m) {
-  Sha256 h;
+  Canonical h;
   h.Int(m.format_major), h.Int(m.format_minor);
   for (const auto& [layer, sum] : sums) h.Text(layer), h.Text(sum);
   h.Text(m.parent_revision), h.Text(m.title);

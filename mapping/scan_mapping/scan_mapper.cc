@@ -324,8 +324,6 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   const auto t_detect = Clock::now();
   struct Found {
     Plane2 plane;
-    double cluster_top;  // unused: levels come from the planes' tops
-    int cluster_size;
   };
   std::vector<Found> found;
   struct ClusterHeight {
@@ -335,7 +333,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   std::vector<ClusterHeight> cluster_heights;
   if (o.plane_detector == "cgal-efficient-ransac") {
     t = Clock::now();
-    for (Plane2& p : CgalVerticalPlanes(pts, nrm, o)) found.push_back({std::move(p), 0.0, 0});
+    for (Plane2& p : CgalVerticalPlanes(pts, nrm, o)) found.push_back({std::move(p)});
     sum.vertical_clusters = found.size();
     sum.seconds_regions = Since(t);
   } else {
@@ -372,7 +370,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
       }
       if (static_cast<int>(wall_points.size()) < o.min_plane_points) continue;
       ++sum.vertical_clusters;
-      for (Plane2& p : VerticalPlanes(pts, wall_points, o, &rng)) found.push_back({std::move(p), 0.0, 0});
+      for (Plane2& p : VerticalPlanes(pts, wall_points, o, &rng)) found.push_back({std::move(p)});
     }
   }
   sum.seconds_detection = Since(t_detect);
@@ -404,8 +402,6 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
         if (std::max(alo, blo) - std::min(ahi, bhi) > o.merge_gap_m) continue;
         a.inliers.insert(a.inliers.end(), b.inliers.begin(), b.inliers.end());
         FitLine(pts, a.inliers, &a.normal, &a.offset);
-        found[i].cluster_top = std::max(found[i].cluster_top, found[j].cluster_top);
-        found[i].cluster_size += found[j].cluster_size;
         found.erase(found.begin() + static_cast<long>(j));
         merged = true;
       }

@@ -3,7 +3,6 @@
 #include <gdal_utils.h>
 #include <gdal_priv.h>
 #include <ogr_api.h>
-#include <openssl/evp.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -21,6 +20,7 @@
 
 #include "formats/core/error.h"
 #include "formats/core/log.h"
+#include "formats/core/sha256.h"
 #include "formats/core/version.h"
 #include "formats/geodesy/similarity_fit.h"
 #include "formats/image/exif.h"
@@ -34,25 +34,6 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string g_command_line;
-
-std::string FileSha256(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, "file", path, "cannot open for reading");
-  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
-  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
-  std::vector<char> buf(1 << 16);
-  while (in) {
-    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-    EVP_DigestUpdate(ctx, buf.data(), static_cast<size_t>(in.gcount()));
-  }
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int n = 0;
-  EVP_DigestFinal_ex(ctx, md, &n);
-  EVP_MD_CTX_free(ctx);
-  std::ostringstream out;
-  for (unsigned int i = 0; i < n; ++i) out << std::hex << std::setw(2) << std::setfill('0') << static_cast<int>(md[i]);
-  return out.str();
-}
 
 LayerProvenance Provenance(const std::string& layer, const nlohmann::ordered_json& params,
                            const std::vector<std::string>& inputs) {

@@ -13,6 +13,7 @@
 #include "formats/core/error.h"
 #include "formats/core/log.h"
 #include "formats/core/progress.h"
+#include "formats/core/sha256.h"
 #include "formats/core/version.h"
 #include "formats/geometry/polygon2.h"
 #include "formats/map_package/map_package_io.h"
@@ -131,7 +132,7 @@ int RunBuild(const BuildOptions& o) {
       {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
       {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}, {"station_corrections", corrections}};
   nlohmann::ordered_json inputs = nlohmann::ordered_json::array();
-  for (const std::string& f : o.scans) inputs.push_back({{"file", f}, {"bytes", fs::file_size(f)}});
+  for (const std::string& f : o.scans) inputs.push_back({{"file", f}, {"bytes", fs::file_size(f)}, {"sha256", FileSha256(f)}});
   LayerProvenance p;
   p.layer = "vertical_planes, outlines, height_levels, segments, corners";
   p.tool = std::string("geoloc-map ") + kVersionString;
