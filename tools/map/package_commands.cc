@@ -362,13 +362,14 @@ Correspondences FromGps(const GeorefOptions& o, const MapPackage& m) {
         continue;
       }
       const ImageGeoTags tags = ReadImageGeoTags(file);
-      if (!tags.gps_lat_deg || !tags.gps_lon_deg) {
+      // A 7-DoF fit needs all three coordinates: a fix without altitude is left out, not given a made-up height.
+      if (!tags.gps_lat_deg || !tags.gps_lon_deg || !tags.gps_altitude_m) {
         ++missing;
         continue;
       }
-      add(im.name, *tags.gps_lat_deg, *tags.gps_lon_deg, tags.gps_altitude_m.value_or(0.0), tags.gps_horizontal_error_m.value_or(5.0));
+      add(im.name, *tags.gps_lat_deg, *tags.gps_lon_deg, *tags.gps_altitude_m, tags.gps_horizontal_error_m.value_or(5.0));
     }
-    if (missing) GEOLOC_LOG(kWarning) << o.gps_images << ": " << missing << " of " << m.images.size() << " prior images have no file or no EXIF GPS (ignored)";
+    if (missing) GEOLOC_LOG(kWarning) << o.gps_images << ": " << missing << " of " << m.images.size() << " prior images have no file or no EXIF GPS latitude, longitude and altitude (ignored)";
   }
   return c;
 }
