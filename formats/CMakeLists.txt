@@ -16,9 +16,9 @@ geoloc_add_library(NAME geometry
   PUBLIC_DEPS geoloc::core Eigen3::Eigen)
 
 geoloc_add_library(NAME camera
-  SRCS camera/camera_models.cc
-  HDRS camera/camera_models.h
-  PUBLIC_DEPS geoloc::core Eigen3::Eigen)
+  SRCS camera/camera_models.cc camera/pose_files.cc
+  HDRS camera/camera_models.h camera/pose_files.h
+  PUBLIC_DEPS geoloc::core geoloc::geometry Eigen3::Eigen)
 
 # The only library that touches GeographicLib and PROJ (privately: neither appears in its headers).
 geoloc_add_library(NAME geodesy
@@ -28,16 +28,16 @@ geoloc_add_library(NAME geodesy
   PRIVATE_DEPS PROJ::proj ${GeographicLib_LIBRARIES})
 target_include_directories(geoloc_geodesy SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIRS})
 
-# Ray casting against triangle meshes (Embree, private).
+# Ray casting against triangle meshes and into point clouds (Embree, private).
 geoloc_add_library(NAME raycast
-  SRCS geometry/mesh_raycaster.cc
-  HDRS geometry/mesh_raycaster.h
+  SRCS geometry/mesh_raycaster.cc geometry/point_raycaster.cc
+  HDRS geometry/mesh_raycaster.h geometry/point_raycaster.h
   PUBLIC_DEPS geoloc::core Eigen3::Eigen
   PRIVATE_DEPS embree)
 
 geoloc_add_library(NAME pointcloud
-  SRCS pointcloud/las.cc pointcloud/ply.cc pointcloud/text_cloud.cc
-  HDRS pointcloud/point_cloud.h pointcloud/las.h pointcloud/ply.h pointcloud/text_cloud.h
+  SRCS pointcloud/las.cc pointcloud/ply.cc pointcloud/text_cloud.cc pointcloud/cloud_file.cc
+  HDRS pointcloud/point_cloud.h pointcloud/las.h pointcloud/ply.h pointcloud/text_cloud.h pointcloud/cloud_file.h
   PUBLIC_DEPS geoloc::core Eigen3::Eigen)
 
 # EXIF/XMP through Exiv2 (private).
@@ -53,3 +53,10 @@ geoloc_add_library(NAME map_package
   HDRS map_package/map_package.h map_package/map_package_io.h
   PUBLIC_DEPS geoloc::core geoloc::camera geoloc::geometry geoloc::geodesy
   PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3)
+
+# SIFT features of prior and query images (OpenCV features2d, private).
+geoloc_add_library(NAME features
+  SRCS features/features.cc
+  HDRS features/features.h
+  PUBLIC_DEPS geoloc::core Eigen3::Eigen
+  PRIVATE_DEPS opencv_features2d opencv_imgproc opencv_imgcodecs)

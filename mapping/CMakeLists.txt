@@ -13,3 +13,10 @@ target_compile_definitions(geoloc_scan_mapping PRIVATE ${PCL_DEFINITIONS})
 # GCC 12 reports -Warray-bounds inside Eigen's SSE loads instantiated by PCL's registration templates (a known
 # false positive of Eigen 3.4 with GCC 12), not in our code.
 set_source_files_properties(scan_mapping/station_alignment.cc PROPERTIES COMPILE_OPTIONS -Wno-array-bounds)
+
+# Keypoint maps from posed prior images ray-cast into a laser cloud (no PCL/CGAL needed).
+geoloc_add_library(NAME image_mapping
+  SRCS image_mapping/posed_images.cc
+  HDRS image_mapping/posed_images.h
+  PUBLIC_DEPS geoloc::map_package geoloc::features geoloc::raycast geoloc::camera geoloc::geometry
+  PRIVATE_DEPS geoloc::core)

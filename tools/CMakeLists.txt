@@ -7,8 +7,9 @@ geoloc_add_library(NAME cli
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(Cairo REQUIRED IMPORTED_TARGET cairo>=1.16 cairo-svg cairo-png)
 geoloc_add_executable(NAME geoloc-map
-  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc
-  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL nlohmann_json::nlohmann_json)
+  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc map/image_commands.cc
+  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::image_mapping geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL nlohmann_json::nlohmann_json
+       opencv_features2d)
 
 geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc
@@ -26,3 +27,7 @@ geoloc_add_executable(NAME geoloc-synth
   DEPS geoloc::cli geoloc::synth)
 
 install(PROGRAMS install-deps.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/geoloc)
+
+geoloc_add_executable(NAME geoloc-dataset
+  SRCS datasets/main.cc datasets/kitti.cc
+  DEPS geoloc::cli geoloc::camera geoloc::geodesy geoloc::pointcloud)

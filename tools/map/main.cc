@@ -2,6 +2,7 @@
 // function over the libraries (docs/cli.md).
 #include "tools/common/cli.h"
 #include "tools/map/crs_commands.h"
+#include "tools/map/image_commands.h"
 #include "tools/map/package_commands.h"
 #include "tools/map/render_diff.h"
 #include "tools/map/scan_commands.h"
@@ -9,12 +10,13 @@
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-map: build, georeference and inspect geoloc map packages.\n"
                "Available in this version: crs (coordinate conversion), import-synthetic, info, validate, upgrade, "
-               "export, georef, diff, render, build (from laser scans; first version), eval-scan-map. Map building "
-               "from images (build-sfm, add-images) is not implemented yet."};
+               "export, georef, diff, render, build (from laser scans; first version), eval-scan-map, add-images (posed prior images ray-cast into a laser cloud). SfM map building "
+               "(build-sfm) is not implemented yet."};
   geoloc::cli::AddCommonOptions(app, "geoloc-map");
   geoloc::tools::AddCrsCommands(app);
   geoloc::tools::AddPackageCommands(app, argc, argv);
   geoloc::tools::AddRenderDiffCommands(app);
   geoloc::tools::AddScanCommands(app, argc, argv);
+  geoloc::tools::AddImageCommands(app, argc, argv);
   return geoloc::cli::RunApp(app, argc, argv);
 }

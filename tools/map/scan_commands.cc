@@ -17,6 +17,7 @@
 #include "formats/core/version.h"
 #include "formats/geometry/polygon2.h"
 #include "formats/map_package/map_package_io.h"
+#include "formats/pointcloud/cloud_file.h"
 #include "formats/pointcloud/las.h"
 #include "formats/pointcloud/ply.h"
 #include "formats/pointcloud/text_cloud.h"
@@ -31,27 +32,8 @@ namespace fs = std::filesystem;
 
 std::string g_command_line;
 
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
-PointCloud ReadScan(const std::string& path, const std::string& columns) {
-  const std::string ext = Lower(fs::path(path).extension().string());
-  if (ext == ".laz") throw InputError(path, "file type", ".laz", "compressed LAS is not supported; decompress it first (e.g. laszip -i in.laz -o out.las)");
-  if (ext == ".las") {
-    LasReadOptions o;
-    return ReadLas(path, o);
-  }
-  if (ext == ".ply") return ReadPly(path);
-  if (ext == ".pcd") return ReadPcd(path);
-  if (ext == ".xyz" || ext == ".pts" || ext == ".txt" || ext == ".csv") {
-    TextCloudOptions o;
-    o.columns = columns;
-    return ReadTextCloud(path, o);
-  }
-  throw InputError(path, "file type", ext, "expected .las, .ply, .pcd, .xyz, .pts, .txt or .csv");
-}
+PointCloud ReadScan(const std::string& path, const std::string& columns) { return ReadPointCloudFile(path, columns); }
 
 struct BuildOptions {
   std::vector<std::string> scans;

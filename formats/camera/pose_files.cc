@@ -1,0 +1,158 @@
+#include "formats/camera/pose_files.h"
+
+#include <cmath>
+#include <fstream>
+#include <iomanip>
+#include <set>
+#include <sstream>
+
+#include "formats/core/atomic_file.h"
+#include "formats/core/error.h"
+
+namespace geoloc {
+
+namespace {
+
+double ParseDouble(const std::string& token, const std::string& where, const std::string& field) {
+  try {
+    size_t used = 0;
+    const double v = std::stod(token, &used);
+    if (used != token.size() || !std::isfinite(v)) throw std::invalid_argument("");
+    return v;
+  } catch (const std::exception&) {
+    throw InputError(where, field, token, "expected a finite number");
+  }
+}
+
+std::string Trim(const std::string& s) {
+  const size_t a = s.find_first_not_of(" \t\r");
+  if (a == std::string::npos) return "";
+  return s.substr(a, s.find_last_not_of(" \t\r") - a + 1);
+}
+
+}  // namespace
+
+std::vector<NamedPose> ReadPosesFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "file", "unreadable", "expected a geoloc poses file (docs/formats/poses.md)");
+  std::string line;
+  int line_no = 0;
+  bool have_magic = false;
+  std::string convention;
+  std::vector<NamedPose> poses;
+  std::set<std::string> names;
+  while (std::getline(in, line)) {
+    ++line_no;
+    const std::string t = Trim(line);
+    const std::string where = path + ":" + std::to_string(line_no);
+    if (t.empty()) continue;
+    if (t[0] == '#') {
+      const std::string body = Trim(t.substr(1));
+      if (body.rfind("geoloc-poses", 0) == 0) {
+        const std::string version = Trim(body.substr(12));
+        if (version.rfind("1.", 0) != 0) {
+          throw InputError(where, "version", version, "this build reads geoloc-poses 1.x");
+        }
+        have_magic = true;
+      } else if (body.rfind("convention:", 0) == 0) {
+        convention = Trim(body.substr(11));
+        if (convention != "cam_from_world" && convention != "world_from_cam") {
+          throw InputError(where, "convention", convention, "expected cam_from_world or world_from_cam");
+        }
+      }
+      continue;
+    }
+    if (!have_magic) throw InputError(where, "header", t.substr(0, 40), "expected '# geoloc-poses 1.0' first");
+    if (convention.empty()) {
+      throw InputError(where, "convention", "missing", "expected '# convention: cam_from_world' before the poses");
+    }
+    std::istringstream fields(t);
+    std::vector<std::string> tok;
+    for (std::string s; fields >> s;) tok.push_back(s);
+    if (tok.size() != 8) {
+      throw InputError(where, "fields", std::to_string(tok.size()), "expected 8: name qw qx qy qz tx ty tz");
+    }
+    static const char* kFields[] = {"name", "qw", "qx", "qy", "qz", "tx", "ty", "tz"};
+    double v[7];
+    for (int k = 0; k < 7; ++k) v[k] = ParseDouble(tok[static_cast<size_t>(k + 1)], where, kFields[k + 1]);
+    const Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
+    if (!(q.norm() > 0.9 && q.norm() < 1.1)) {
+      throw InputError(where, "quaternion norm", FormatValue(q.norm()),
+                       "expected a unit quaternion w first (qw qx qy qz)");
+    }
+    if (!names.insert(tok[0]).second) throw InputError(where, "name", tok[0], "duplicate image name");
+    Rigid3d pose(q, Eigen::Vector3d(v[4], v[5], v[6]));
+    if (convention == "world_from_cam") pose = pose.Inverse();
+    poses.push_back({tok[0], pose, line_no});
+  }
+  if (!have_magic) throw InputError(path, "header", "missing", "expected '# geoloc-poses 1.0'");
+  if (poses.empty()) throw InputError(path, "poses", "0", "expected at least one pose");
+  return poses;
+}
+
+void WritePosesFile(const std::string& path, const std::vector<NamedPose>& poses) {
+  std::ostringstream out;
+  out << "# geoloc-poses 1.0\n# convention: cam_from_world\n# name qw qx qy qz tx ty tz (metres)\n";
+  out << std::setprecision(17);
+  for (const NamedPose& p : poses) {
+    if (p.name.find_first_of(" \t\n") != std::string::npos) {
+      throw InputError(path, "name", p.name, "image names in a poses file cannot contain spaces");
+    }
+    const Eigen::Quaterniond& q = p.cam_from_world.rotation;
+    const Eigen::Vector3d& t = p.cam_from_world.translation;
+    out << p.name << ' ' << q.w() << ' ' << q.x() << ' ' << q.y() << ' ' << q.z() << ' ' << t.x() << ' ' << t.y()
+        << ' ' << t.z() << '\n';
+  }
+  WriteFileAtomically(path, out.str());
+}
+
+std::map<int, Camera> ReadCamerasFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "file", "unreadable", "expected a COLMAP cameras.txt file");
+  std::map<int, Camera> cameras;
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    const std::string t = Trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    const std::string where = path + ":" + std::to_string(line_no);
+    std::istringstream fields(t);
+    std::vector<std::string> tok;
+    for (std::string s; fields >> s;) tok.push_back(s);
+    if (tok.size() < 5) throw InputError(where, "fields", std::to_string(tok.size()), "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS...");
+    const double id = ParseDouble(tok[0], where, "CAMERA_ID");
+    Camera cam;
+    try {
+      cam.model_id = CameraModelFromName(tok[1]);
+    } catch (const InputError& e) {
+      throw InputError(where + ": " + e.what());
+    }
+    cam.width = static_cast<int>(ParseDouble(tok[2], where, "WIDTH"));
+    cam.height = static_cast<int>(ParseDouble(tok[3], where, "HEIGHT"));
+    for (size_t k = 4; k < tok.size(); ++k) cam.params.push_back(ParseDouble(tok[k], where, "PARAMS"));
+    if (static_cast<int>(cam.params.size()) != CameraModelNumParams(cam.model_id)) {
+      throw InputError(where, "PARAMS", std::to_string(cam.params.size()) + " values",
+                       std::string("expected ") + std::to_string(CameraModelNumParams(cam.model_id)) + " for " +
+                           tok[1] + " (" + CameraModelParamsInfo(cam.model_id) + ")");
+    }
+    cam.Check(where);
+    if (!cameras.emplace(static_cast<int>(id), cam).second) throw InputError(where, "CAMERA_ID", tok[0], "duplicate camera id");
+  }
+  if (cameras.empty()) throw InputError(path, "cameras", "0", "expected at least one camera line");
+  return cameras;
+}
+
+void WriteCamerasFile(const std::string& path, const std::map<int, Camera>& cameras) {
+  std::ostringstream out;
+  out << "# Camera list with one line of data per camera:\n#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n";
+  out << std::setprecision(17);
+  for (const auto& [id, cam] : cameras) {
+    out << id << ' ' << CameraModelName(cam.model_id) << ' ' << cam.width << ' ' << cam.height;
+    for (double p : cam.params) out << ' ' << p;
+    out << '\n';
+  }
+  WriteFileAtomically(path, out.str());
+}
+
+}  // namespace geoloc

@@ -1,0 +1,111 @@
+#include "formats/features/features.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <numeric>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "formats/core/error.h"
+
+namespace geoloc {
+
+void FeatureOptions::Check() const {
+  ErrorCollector errors("feature options");
+  if (max_features < 0) errors.Add("max_features", std::to_string(max_features), "expected >= 0 (0 = all)");
+  if (equalization != "none" && equalization != "global" && equalization != "clahe") {
+    errors.Add("equalization", equalization, "expected none, global or clahe");
+  }
+  if (!(clahe_clip_limit > 0)) errors.Add("clahe_clip_limit", FormatValue(clahe_clip_limit), "expected > 0");
+  if (clahe_tile_grid < 1) errors.Add("clahe_tile_grid", std::to_string(clahe_tile_grid), "expected >= 1");
+  if (octave_layers < 1) errors.Add("octave_layers", std::to_string(octave_layers), "expected >= 1");
+  if (!(contrast_threshold > 0)) errors.Add("contrast_threshold", FormatValue(contrast_threshold), "expected > 0");
+  if (!(edge_threshold > 0)) errors.Add("edge_threshold", FormatValue(edge_threshold), "expected > 0");
+  if (!(sigma > 0)) errors.Add("sigma", FormatValue(sigma), "expected > 0 px");
+  if (max_image_pixels < 256) errors.Add("max_image_pixels", std::to_string(max_image_pixels), "expected >= 256");
+  errors.ThrowIfAny();
+}
+
+namespace {
+
+ImageFeatures Extract(const cv::Mat& grey_in, const FeatureOptions& options) {
+  cv::Mat grey = grey_in;
+  if (options.equalization == "global") {
+    cv::equalizeHist(grey_in, grey);
+  } else if (options.equalization == "clahe") {
+    cv::Ptr<cv::CLAHE> clahe =
+        cv::createCLAHE(options.clahe_clip_limit, cv::Size(options.clahe_tile_grid, options.clahe_tile_grid));
+    clahe->apply(grey_in, grey);
+  }
+  cv::Ptr<cv::SIFT> sift = cv::SIFT::create(0, options.octave_layers, options.contrast_threshold,
+                                            options.edge_threshold, options.sigma, CV_8U);
+  std::vector<cv::KeyPoint> kps;
+  sift->detect(grey, kps);
+  if (options.max_features > 0 && kps.size() > static_cast<size_t>(options.max_features)) {
+    // Deterministic: strongest first, ties broken by position.
+    std::stable_sort(kps.begin(), kps.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+      if (a.response != b.response) return a.response > b.response;
+      if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
+      return a.pt.x < b.pt.x;
+    });
+    kps.resize(static_cast<size_t>(options.max_features));
+  }
+  cv::Mat desc;
+  if (!kps.empty()) sift->compute(grey, kps, desc);
+  ImageFeatures f;
+  f.width = grey.cols;
+  f.height = grey.rows;
+  f.keypoints.reserve(kps.size());
+  GEOLOC_CHECK(desc.empty() || (desc.type() == CV_8U && desc.cols == 128 && desc.rows == static_cast<int>(kps.size())),
+               "unexpected SIFT descriptor layout");
+  f.descriptors.resize(kps.size() * 128);
+  constexpr double kPi = 3.14159265358979323846;
+  for (size_t i = 0; i < kps.size(); ++i) {
+    const cv::KeyPoint& k = kps[i];
+    // OpenCV puts pixel centres at integer coordinates; geoloc (as COLMAP) at +0.5.
+    f.keypoints.emplace_back(k.pt.x + 0.5f, k.pt.y + 0.5f, k.size / 2.0f,
+                             static_cast<float>(k.angle < 0 ? 0.0 : k.angle * kPi / 180.0));
+    std::copy_n(desc.ptr<std::uint8_t>(static_cast<int>(i)), 128, f.descriptors.data() + 128 * i);
+  }
+  return f;
+}
+
+}  // namespace
+
+ImageFeatures ExtractFeatures(const std::uint8_t* grey, int width, int height, const FeatureOptions& options,
+                              const std::string& source) {
+  options.Check();
+  if (width < 16 || height < 16) {
+    throw InputError(source, "size", std::to_string(width) + "x" + std::to_string(height),
+                     "expected an image of at least 16x16 pixels");
+  }
+  const cv::Mat m(height, width, CV_8U, const_cast<std::uint8_t*>(grey));
+  return Extract(m, options);
+}
+
+ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOptions& options) {
+  options.Check();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    throw InputError(path, "file", "missing", "expected an image file");
+  }
+  if (std::filesystem::file_size(path, ec) == 0) throw InputError(path, "file", "0 bytes", "expected an image file");
+  // Refuse absurd sizes before decoding (cv::imread has its own 2^30 pixel cap, but memory runs out earlier).
+  cv::Mat reduced = cv::imread(path, cv::IMREAD_REDUCED_GRAYSCALE_8);
+  if (reduced.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");
+  if (static_cast<double>(reduced.cols) * reduced.rows * 64.0 > options.max_image_pixels) {
+    throw InputError(path, "size", "about " + std::to_string(reduced.cols * 8) + "x" + std::to_string(reduced.rows * 8),
+                     "larger than max_image_pixels = " + std::to_string(options.max_image_pixels));
+  }
+  cv::Mat grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  if (grey.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");
+  if (grey.cols < 16 || grey.rows < 16) {
+    throw InputError(path, "size", std::to_string(grey.cols) + "x" + std::to_string(grey.rows),
+                     "expected an image of at least 16x16 pixels");
+  }
+  return Extract(grey, options);
+}
+
+}  // namespace geoloc

@@ -1,0 +1,43 @@
+#pragma once
+// Local image features shared by the mapping tools (keypoints of prior images) and the localizers (keypoints of
+// query images): SIFT (Lowe 2004) through OpenCV's features2d, with the contrast normalization of seed 001
+// (global histogram equalization) or CLAHE as options. Both sides of the toolkit must describe images the same
+// way, so this is the one place that does it.
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace geoloc {
+
+struct FeatureOptions {
+  int max_features = 8000;              // keep the strongest (by detector response); 0 = all
+  std::string equalization = "none";    // "none", "global" (cv::equalizeHist, seed 001 sec. 2.2) or "clahe"
+  double clahe_clip_limit = 2.0;        // CLAHE contrast limit
+  int clahe_tile_grid = 8;              // CLAHE tiles per image side
+  int octave_layers = 3;                // SIFT layers per octave
+  double contrast_threshold = 0.02;     // SIFT DoG contrast threshold (OpenCV default 0.04; lower = more features)
+  double edge_threshold = 10;           // SIFT edge response threshold
+  double sigma = 1.6;                   // SIFT base blur, px
+  int max_image_pixels = 200'000'000;   // larger images are refused (memory), px
+  // Throws InputError naming the bad field.
+  void Check() const;
+};
+
+struct ImageFeatures {
+  int width = 0, height = 0;               // px
+  std::vector<Eigen::Vector4f> keypoints;  // x px, y px (centre of the top-left pixel = 0.5), scale px, orientation rad
+  std::vector<std::uint8_t> descriptors;   // row-major, keypoints.size() x 128, SIFT-128-uint8
+  size_t size() const { return keypoints.size(); }
+};
+
+// Reads an image file (any format OpenCV reads; colour is converted to grey) and extracts its SIFT features.
+// Throws InputError naming the file when it cannot be read, is empty, smaller than 16x16 or larger than
+// options.max_image_pixels.
+ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOptions& options);
+
+// Extracts SIFT features of an 8-bit grey image given as a row-major buffer (width x height bytes).
+ImageFeatures ExtractFeatures(const std::uint8_t* grey, int width, int height, const FeatureOptions& options,
+                              const std::string& source = "image");
+
+}  // namespace geoloc

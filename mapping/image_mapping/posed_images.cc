@@ -1,0 +1,199 @@
+#include "mapping/image_mapping/posed_images.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/progress.h"
+#include "formats/core/sha256.h"
+
+namespace geoloc {
+
+void PosedImagesOptions::Check() const {
+  features.Check();
+  ErrorCollector errors("posed image options");
+  if (!(max_range_m > 0)) errors.Add("max_range_m", FormatValue(max_range_m), "expected > 0 m");
+  if (!(max_incidence_deg > 0 && max_incidence_deg < 90)) {
+    errors.Add("max_incidence_deg", FormatValue(max_incidence_deg), "expected in (0, 90) degrees");
+  }
+  if (!(max_plane_rms_m > 0)) errors.Add("max_plane_rms_m", FormatValue(max_plane_rms_m), "expected > 0 m");
+  if (!(max_lateral_px > 0)) errors.Add("max_lateral_px", FormatValue(max_lateral_px), "expected > 0 px");
+  if (!(probe_offset_px > 0)) errors.Add("probe_offset_px", FormatValue(probe_offset_px), "expected > 0 px");
+  if (!(max_probe_depth_error > 0)) errors.Add("max_probe_depth_error", FormatValue(max_probe_depth_error), "expected > 0");
+  if (!(min_probe_depth_error_m >= 0)) errors.Add("min_probe_depth_error_m", FormatValue(min_probe_depth_error_m), "expected >= 0 m");
+  if (threads < 0) errors.Add("threads", std::to_string(threads), "expected >= 0");
+  errors.ThrowIfAny();
+}
+
+std::string PosedImagesSummary::BriefReport() const {
+  std::ostringstream s;
+  const auto pct = [&](size_t n) { return keypoints ? 100.0 * static_cast<double>(n) / static_cast<double>(keypoints) : 0.0; };
+  s.setf(std::ios::fixed);
+  s.precision(1);
+  s << images << " images, " << keypoints << " keypoints, " << with_point << " with a 3D point (" << pct(with_point)
+    << " %); dropped: no hit " << dropped_no_hit << " (" << pct(dropped_no_hit) << " %), grazing " << dropped_grazing
+    << " (" << pct(dropped_grazing) << " %), not flat " << dropped_not_flat << " (" << pct(dropped_not_flat)
+    << " %), depth discontinuity " << dropped_discontinuity << " (" << pct(dropped_discontinuity) << " %); "
+    << seconds_total << " s";
+  return s.str();
+}
+
+namespace {
+
+enum class KeypointOutcome { kPoint, kNoHit, kGrazing, kNotFlat, kDiscontinuity };
+
+struct Caster {
+  const PointRaycaster& cloud;
+  const PosedImagesOptions& o;
+  const double cos_max_incidence;
+
+  KeypointOutcome Cast(const Camera& camera, const Rigid3d& map_from_cam, const Eigen::Vector2d& xy, double scale_px,
+                       Eigen::Vector3d* point) const {
+    const auto ray_cam = camera.RayFromImg(xy);
+    if (!ray_cam) return KeypointOutcome::kNoHit;
+    const Eigen::Vector3d centre = map_from_cam.translation;
+    const Eigen::Vector3d dir = (map_from_cam.rotation * *ray_cam).normalized();
+    const auto hit = cloud.Intersect(centre, dir, o.max_range_m);
+    if (!hit) return KeypointOutcome::kNoHit;
+    // Discs are larger than a pixel far from the scanner: a ray that only grazes the rim of a foreground disc
+    // would take its depth. Demand a real cloud point within max_lateral_px of the ray.
+    const double px_m = hit->distance_m / camera.MeanFocalLength();
+    if (hit->lateral_m > o.max_lateral_px * px_m) return KeypointOutcome::kNoHit;
+    if (!hit->refined || hit->plane_rms_m > o.max_plane_rms_m) return KeypointOutcome::kNotFlat;
+    if (std::abs(hit->normal.dot(dir)) < cos_max_incidence) return KeypointOutcome::kGrazing;
+    // Probe rays: each must meet the same local plane where the plane predicts.
+    const double tolerance = std::max(o.min_probe_depth_error_m, o.max_probe_depth_error * hit->distance_m);
+    // The probes cover the keypoint's own support region (its SIFT scale), where the descriptor was computed.
+    const double offset = std::max(o.probe_offset_px, o.probe_scale * scale_px);
+    static const double kOffsets[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {0.7071, 0.7071}, {-0.7071, 0.7071}, {0.7071, -0.7071}, {-0.7071, -0.7071}};
+    for (const auto& off : kOffsets) {
+      const auto probe_cam = camera.RayFromImg(xy + offset * Eigen::Vector2d(off[0], off[1]));
+      if (!probe_cam) return KeypointOutcome::kDiscontinuity;
+      const Eigen::Vector3d pdir = (map_from_cam.rotation * *probe_cam).normalized();
+      const double denom = hit->normal.dot(pdir);
+      if (std::abs(denom) < 1e-9) return KeypointOutcome::kDiscontinuity;
+      const double expected = hit->normal.dot(hit->point - centre) / denom;
+      const auto probe = cloud.Intersect(centre, pdir, o.max_range_m);
+      if (!probe || std::abs(probe->distance_m - expected) > tolerance ||
+          probe->lateral_m > o.max_lateral_px * probe->distance_m / camera.MeanFocalLength()) {
+        return KeypointOutcome::kDiscontinuity;
+      }
+    }
+    *point = hit->point;
+    return KeypointOutcome::kPoint;
+  }
+};
+
+}  // namespace
+
+PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const PointRaycaster& cloud,
+                                  const PosedImagesOptions& options, MapPackage* map) {
+  options.Check();
+  GEOLOC_CHECK(map != nullptr, "map is null");
+  const auto t0 = std::chrono::steady_clock::now();
+  for (const PosedImage& im : images) im.camera.Check(im.name);
+  int next_id = 0;
+  for (const PriorImage& p : map->images) next_id = std::max(next_id, p.id + 1);
+  for (const PriorImage& p : map->images) {
+    for (const PosedImage& im : images) {
+      if (p.name == im.name) throw InputError(im.path, "name", im.name, "the map already holds a prior image of that name");
+    }
+  }
+
+  std::vector<PriorImage> new_images(images.size());
+  std::vector<ImageKeypoints> new_keypoints(images.size());
+  std::vector<PosedImagesSummary> per_image(images.size());
+  const Caster caster{cloud, options, std::cos(options.max_incidence_deg * 3.14159265358979323846 / 180.0)};
+
+  std::atomic<size_t> next{0};
+  std::mutex error_mutex;
+  std::exception_ptr error;
+  ProgressReporter::Options popt;
+  popt.unit = "images";
+  ProgressReporter progress("add-images", images.size(), popt);
+  const auto work = [&] {
+    for (size_t i; (i = next.fetch_add(1)) < images.size();) {
+      {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (error) return;
+      }
+      try {
+        const PosedImage& im = images[i];
+        const auto ta = std::chrono::steady_clock::now();
+        ImageFeatures f = ExtractFeaturesFromFile(im.path, options.features);
+        if (f.width != im.camera.width || f.height != im.camera.height) {
+          throw InputError(im.path, "size", std::to_string(f.width) + "x" + std::to_string(f.height),
+                           "its camera is " + std::to_string(im.camera.width) + "x" + std::to_string(im.camera.height));
+        }
+        const auto tb = std::chrono::steady_clock::now();
+        PosedImagesSummary& s = per_image[i];
+        ImageKeypoints& kp = new_keypoints[i];
+        kp.image_id = next_id + static_cast<int>(i);
+        kp.keypoints = std::move(f.keypoints);
+        kp.descriptors = std::move(f.descriptors);
+        kp.points.assign(kp.keypoints.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+        const Rigid3d map_from_cam = im.cam_from_map.Inverse();
+        for (size_t k = 0; k < kp.keypoints.size(); ++k) {
+          Eigen::Vector3d p;
+          switch (caster.Cast(im.camera, map_from_cam, kp.keypoints[k].head<2>().cast<double>(), kp.keypoints[k][2], &p)) {
+            case KeypointOutcome::kPoint: kp.points[k] = p; ++s.with_point; break;
+            case KeypointOutcome::kNoHit: ++s.dropped_no_hit; break;
+            case KeypointOutcome::kGrazing: ++s.dropped_grazing; break;
+            case KeypointOutcome::kNotFlat: ++s.dropped_not_flat; break;
+            case KeypointOutcome::kDiscontinuity: ++s.dropped_discontinuity; break;
+          }
+        }
+        s.keypoints = kp.keypoints.size();
+        s.seconds_features = std::chrono::duration<double>(tb - ta).count();
+        s.seconds_raycast = std::chrono::duration<double>(std::chrono::steady_clock::now() - tb).count();
+        PriorImage& prior = new_images[i];
+        prior.id = kp.image_id;
+        prior.name = im.name;
+        prior.camera = im.camera;
+        prior.cam_from_map = im.cam_from_map;
+        prior.image_sha256 = FileSha256(im.path);
+        progress.Add();
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+        return;
+      }
+    }
+  };
+  const int n_threads = options.threads > 0 ? options.threads : std::max(1u, std::thread::hardware_concurrency());
+  std::vector<std::thread> pool;
+  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+  progress.Finish();
+
+  PosedImagesSummary sum;
+  sum.images = images.size();
+  for (const PosedImagesSummary& s : per_image) {
+    sum.keypoints += s.keypoints;
+    sum.with_point += s.with_point;
+    sum.dropped_no_hit += s.dropped_no_hit;
+    sum.dropped_grazing += s.dropped_grazing;
+    sum.dropped_not_flat += s.dropped_not_flat;
+    sum.dropped_discontinuity += s.dropped_discontinuity;
+    sum.seconds_features += s.seconds_features;
+    sum.seconds_raycast += s.seconds_raycast;
+  }
+  for (size_t i = 0; i < images.size(); ++i) {
+    map->images.push_back(std::move(new_images[i]));
+    map->keypoints.push_back(std::move(new_keypoints[i]));
+  }
+  sum.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
+}  // namespace geoloc

@@ -1,0 +1,53 @@
+#pragma once
+// Keypoint maps from prior images of known pose and a laser point cloud (seed 001, sec. 2.1): SIFT keypoints of
+// each image, each given the 3D position where its viewing ray first meets the cloud. A keypoint keeps no point
+// when the ray meets nothing, meets the surface at a grazing angle, meets a surface that is not locally flat, or
+// lands on a depth discontinuity (probe rays around the keypoint disagree with the local plane): a wrong depth is
+// worse than none, since the localizer trusts every 2D-3D match it is given.
+#include <string>
+#include <vector>
+
+#include "formats/camera/camera_models.h"
+#include "formats/features/features.h"
+#include "formats/geometry/point_raycaster.h"
+#include "formats/geometry/rigid3.h"
+#include "formats/map_package/map_package.h"
+
+namespace geoloc {
+
+struct PosedImagesOptions {
+  FeatureOptions features;
+  double max_range_m = 150;          // rays are cast this far, metres
+  double max_incidence_deg = 80;     // angle between the ray and the surface normal, degrees
+  double max_plane_rms_m = 0.05;     // local flatness of the surface around the hit, metres
+  double max_lateral_px = 4.0;       // a cloud point must lie this close to the ray (in pixels at its depth)
+  double probe_offset_px = 1.5;      // probe rays at max(probe_offset_px, probe_scale * keypoint scale) around
+  double probe_scale = 0.5;          // each keypoint (8 directions), px
+
+  double max_probe_depth_error = 0.02;  // probe depth vs the local plane, relative to the depth
+  double min_probe_depth_error_m = 0.05;  // ... but never tighter than this, metres
+  int threads = 0;                   // worker threads, 0 = all cores
+  void Check() const;                // throws InputError naming the bad field
+};
+
+struct PosedImage {
+  std::string name;       // stored in the package, relative to the image root
+  std::string path;       // file to read
+  Camera camera;
+  Rigid3d cam_from_map;
+};
+
+struct PosedImagesSummary {
+  size_t images = 0, keypoints = 0, with_point = 0;
+  size_t dropped_no_hit = 0, dropped_grazing = 0, dropped_not_flat = 0, dropped_discontinuity = 0;
+  double seconds_features = 0, seconds_raycast = 0, seconds_total = 0;  // features/raycast summed over threads
+  std::string BriefReport() const;
+};
+
+// Appends the images (ids after the map's largest) and their keypoints to `map`. The cloud must be in the map
+// frame. Throws InputError naming the image for an unreadable image or one whose size differs from its camera's;
+// nothing is appended then.
+PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const PointRaycaster& cloud,
+                                  const PosedImagesOptions& options, MapPackage* map);
+
+}  // namespace geoloc

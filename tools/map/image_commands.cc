@@ -1,0 +1,354 @@
+#include "tools/map/image_commands.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
+#include <set>
+
+#include "formats/camera/pose_files.h"
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/sha256.h"
+#include "formats/core/version.h"
+#include "formats/geodesy/crs.h"
+#include "formats/map_package/map_package_io.h"
+#include "formats/pointcloud/cloud_file.h"
+#include "mapping/image_mapping/posed_images.h"
+#include "tools/common/cli.h"
+
+namespace geoloc::tools {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string g_command_line;
+
+struct AddImagesCliOptions {
+  std::string map, out, images_dir, image_list, poses, camera, input_frame = "map", input_crs, columns = "x,y,z";
+  std::vector<std::string> clouds;
+  bool create = false;
+  int camera_id = -1;
+  PosedImagesOptions mapping;
+  PointRaycasterOptions raycaster;
+};
+
+bool IsImageFile(const fs::path& p) {
+  std::string ext = p.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".tif" || ext == ".tiff" || ext == ".bmp" ||
+         ext == ".pgm" || ext == ".ppm";
+}
+
+// scan frame -> map frame of a map built by `geoloc-map build` (its provenance records map = R (scan - shift)).
+Sim3d MapFromScans(const MapPackage& m, const std::string& map_path) {
+  for (const LayerProvenance& p : m.provenance) {
+    if (p.layer.find("vertical_planes") == std::string::npos) continue;
+    const auto j = nlohmann::json::parse(p.parameters_json, nullptr, false);
+    if (!j.is_object() || !j.contains("map_from_scan")) continue;
+    const auto& q = j["map_from_scan"]["qvec_wxyz"];
+    const auto& s = j["map_from_scan"]["shift_subtracted_first"];
+    const Eigen::Quaterniond r(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>());
+    const Eigen::Vector3d shift(s[0].get<double>(), s[1].get<double>(), s[2].get<double>());
+    return Sim3d(1.0, r, -(r * shift));
+  }
+  throw InputError(map_path, "provenance", "no map_from_scan",
+                   "--input-frame scans needs a map built by `geoloc-map build` from laser scans");
+}
+
+int RunAddImages(const AddImagesCliOptions& o) {
+  o.mapping.Check();
+  o.raycaster.Check();
+  if (o.input_frame != "map" && o.input_frame != "scans") {
+    throw InputError("--input-frame", "value", o.input_frame, "expected map or scans");
+  }
+  if (o.create && o.input_frame == "scans") throw InputError("--input-frame", "value", "scans", "a new map (--create) has no scan frame");
+  if (!o.create && !o.input_crs.empty()) throw InputError("--input-crs", "value", o.input_crs, "only with --create (an existing map keeps its georeference)");
+  const std::string out = o.out.empty() ? o.map : o.out;
+
+  // Inputs first, all checked before any work.
+  const std::vector<NamedPose> poses = ReadPosesFile(o.poses);
+  const std::map<int, Camera> cameras = ReadCamerasFile(o.camera);
+  Camera camera;
+  if (o.camera_id >= 0) {
+    const auto it = cameras.find(o.camera_id);
+    if (it == cameras.end()) throw InputError(o.camera, "CAMERA_ID", std::to_string(o.camera_id), "no such camera in the file");
+    camera = it->second;
+  } else {
+    if (cameras.size() != 1) throw InputError(o.camera, "cameras", std::to_string(cameras.size()), "the file holds several cameras: choose one with --camera-id");
+    camera = cameras.begin()->second;
+  }
+  std::vector<std::string> names;
+  if (!o.image_list.empty()) {
+    std::ifstream in(o.image_list);
+    if (!in) throw InputError(o.image_list, "file", "unreadable", "expected one image name per line");
+    for (std::string line; std::getline(in, line);) {
+      line.erase(line.find_last_not_of(" \t\r") + 1);
+      if (!line.empty() && line[0] != '#') names.push_back(line);
+    }
+  } else {
+    for (const auto& e : fs::directory_iterator(o.images_dir)) {
+      if (e.is_regular_file() && IsImageFile(e.path())) names.push_back(e.path().filename().string());
+    }
+    std::sort(names.begin(), names.end());
+  }
+  if (names.empty()) throw InputError(o.images_dir, "images", "0", "no image to add");
+  std::map<std::string, const NamedPose*> by_name;
+  for (const NamedPose& p : poses) by_name[p.name] = &p;
+  std::vector<std::string> unposed, missing;
+  for (const std::string& n : names) {
+    if (!by_name.count(n)) unposed.push_back(n);
+    if (!fs::is_regular_file(fs::path(o.images_dir) / n)) missing.push_back(n);
+  }
+  if (!unposed.empty()) {
+    throw InputError(o.poses, "poses", std::to_string(unposed.size()) + " images without a pose (first: " + unposed[0] + ")",
+                     "every image to add needs a pose; choose the images with --image-list");
+  }
+  if (!missing.empty()) {
+    throw InputError(o.images_dir, "images", std::to_string(missing.size()) + " missing (first: " + missing[0] + ")",
+                     "every listed image must exist in --images");
+  }
+  if (o.image_list.empty() && poses.size() != names.size()) {
+    std::set<std::string> have(names.begin(), names.end());
+    for (const NamedPose& p : poses) {
+      if (!have.count(p.name)) throw InputError(o.poses + ":" + std::to_string(p.line), "name", p.name, "no such image in " + o.images_dir);
+    }
+  }
+
+  MapPackage m;
+  if (o.create) {
+    if (fs::exists(o.map) && o.out.empty()) throw InputError(o.map, "file", "exists", "--create writes a new map; remove the file or give --out");
+  } else {
+    m = ReadMapPackage(o.map);
+  }
+  const std::string parent = m.revision;
+
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::pair<std::string, std::string>> inputs;
+  for (const std::string& f : o.clouds) {
+    PointCloud c = ReadPointCloudFile(f, o.columns);
+    if (c.size() == 0) throw InputError(f, "points", "0", "the cloud is empty");
+    points.insert(points.end(), c.xyz.begin(), c.xyz.end());
+    inputs.emplace_back(f, FileSha256(f));
+  }
+  // input frame -> map frame
+  Sim3d map_from_input;
+  if (o.create) {
+    double max_abs = 0;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const Eigen::Vector3d& p : points) {
+      max_abs = std::max(max_abs, p.cwiseAbs().maxCoeff());
+      mean += p;
+    }
+    mean /= static_cast<double>(points.size());
+    const Eigen::Vector3d shift = max_abs > 2000 ? Eigen::Vector3d(mean.array().floor()) : Eigen::Vector3d::Zero();
+    map_from_input = Sim3d(1.0, Eigen::Quaterniond::Identity(), -shift);
+    if (!o.input_crs.empty()) {
+      m.georeference = Georeference(Crs::Parse(o.input_crs, "--input-crs"), map_from_input.Inverse());
+      m.georeference_quality.method = "input-crs";
+    } else {
+      GEOLOC_LOG(kWarning) << "no --input-crs: the new map is not georeferenced";
+    }
+    m.title = "keypoint map from " + std::to_string(names.size()) + " posed images";
+  } else if (o.input_frame == "scans") {
+    map_from_input = MapFromScans(m, o.map);
+  }
+  for (Eigen::Vector3d& p : points) p = map_from_input * p;
+  const Rigid3d input_from_map(map_from_input.rotation.conjugate(), map_from_input.rotation.conjugate() * (-map_from_input.translation));
+  GEOLOC_CHECK(std::abs(map_from_input.scale - 1.0) < 1e-12, "the input frame must be metric");
+
+  std::vector<PosedImage> images;
+  for (const std::string& n : names) {
+    PosedImage im;
+    im.name = n;
+    im.path = (fs::path(o.images_dir) / n).string();
+    im.camera = camera;
+    im.cam_from_map = by_name[n]->cam_from_world * input_from_map;
+    images.push_back(im);
+  }
+  GEOLOC_LOG(kInfo) << "ray casting into " << points.size() << " points";
+  const PointRaycaster cloud(std::move(points), o.raycaster);
+  const PosedImagesSummary sum = AddPosedImages(images, cloud, o.mapping, &m);
+  std::cout << sum.BriefReport() << "\n";
+  if (sum.with_point == 0) {
+    throw InputError(o.poses, "keypoints with a 3D point", "0",
+                     "no keypoint ray met the cloud: are the poses and the cloud in the same frame (--input-frame)?");
+  }
+
+  const auto& f = o.mapping.features;
+  nlohmann::ordered_json params = {
+      {"features", {{"type", "SIFT-128-uint8 (OpenCV)"}, {"max_features", f.max_features}, {"equalization", f.equalization},
+                    {"contrast_threshold", f.contrast_threshold}, {"edge_threshold", f.edge_threshold}, {"octave_layers", f.octave_layers}}},
+      {"raycaster", {{"spacing_cell_m", o.raycaster.spacing_cell_m}, {"radius_scale", o.raycaster.radius_scale},
+                     {"min_radius_m", o.raycaster.min_radius_m}, {"max_radius_m", o.raycaster.max_radius_m}}},
+      {"max_range_m", o.mapping.max_range_m}, {"max_incidence_deg", o.mapping.max_incidence_deg},
+      {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"probe_offset_px", o.mapping.probe_offset_px},
+      {"max_probe_depth_error", o.mapping.max_probe_depth_error}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
+      {"summary", {{"images", sum.images}, {"keypoints", sum.keypoints}, {"with_point", sum.with_point},
+                   {"dropped_no_hit", sum.dropped_no_hit}, {"dropped_grazing", sum.dropped_grazing},
+                   {"dropped_not_flat", sum.dropped_not_flat}, {"dropped_discontinuity", sum.dropped_discontinuity}}}};
+  nlohmann::ordered_json in = nlohmann::ordered_json::array();
+  in.push_back({{"file", o.poses}, {"sha256", FileSha256(o.poses)}});
+  in.push_back({{"file", o.camera}, {"sha256", FileSha256(o.camera)}});
+  for (const auto& [file, sha] : inputs) in.push_back({{"file", file}, {"sha256", sha}});
+  LayerProvenance p;
+  p.layer = "prior_images, keypoints";
+  p.tool = std::string("geoloc-map ") + kVersionString;
+  p.command_line = g_command_line;
+  p.parameters_json = params.dump();
+  p.inputs_json = in.dump();
+  p.time_utc = UtcTimestamp();
+  m.provenance.push_back(p);
+  m.parent_revision = parent;
+  WriteMapPackage(out, &m);
+  std::cout << "wrote " << out << " revision " << m.revision << ": " << m.images.size() << " prior images\n";
+  return cli::kExitOk;
+}
+
+// The check of issue 6: keypoints matched between two prior images of known pose (SIFT, ratio test, mutual); the
+// 3D point one image gave its keypoint must reproject onto the matched keypoint of the other.
+int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px) {
+  const MapPackage m = ReadMapPackage(map_path);
+  if (m.images.size() < 2) throw InputError(map_path, "prior images", std::to_string(m.images.size()), "expected at least 2");
+  std::map<int, const ImageKeypoints*> kps;
+  for (const ImageKeypoints& k : m.keypoints) kps[k.image_id] = &k;
+  std::vector<double> errors, epipolar, depth_ratio;
+  size_t keypoints = 0, with_point = 0;
+  std::cout << "image                with 3D point   checked  within " << tolerance_px << " px  median px\n";
+  for (size_t i = 0; i < m.images.size(); ++i) {
+    const PriorImage& a = m.images[i];
+    const ImageKeypoints& ka = *kps.at(a.id);
+    keypoints += ka.keypoints.size();
+    with_point += ka.NumWithPoint();
+    if (i + static_cast<size_t>(gap) >= m.images.size()) continue;
+    const PriorImage& b = m.images[i + static_cast<size_t>(gap)];
+    const ImageKeypoints& kb = *kps.at(b.id);
+    const cv::Mat da(static_cast<int>(ka.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(ka.descriptors.data()));
+    const cv::Mat db(static_cast<int>(kb.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(kb.descriptors.data()));
+    cv::Mat fa, fb;
+    da.convertTo(fa, CV_32F);
+    db.convertTo(fb, CV_32F);
+    cv::BFMatcher matcher(cv::NORM_L2);
+    std::vector<std::vector<cv::DMatch>> ab, ba;
+    matcher.knnMatch(fa, fb, ab, 2);
+    matcher.knnMatch(fb, fa, ba, 1);
+    std::vector<double> pair_errors;
+    const Rigid3d b_from_a = b.cam_from_map * a.cam_from_map.Inverse();
+    Eigen::Matrix3d tx;
+    tx << 0, -b_from_a.translation.z(), b_from_a.translation.y(), b_from_a.translation.z(), 0, -b_from_a.translation.x(),
+        -b_from_a.translation.y(), b_from_a.translation.x(), 0;
+    const Eigen::Matrix3d essential = tx * b_from_a.rotation.toRotationMatrix();
+    for (const auto& mm : ab) {
+      if (mm.size() < 2 || mm[0].distance > 0.8f * mm[1].distance) continue;
+      if (ba[static_cast<size_t>(mm[0].trainIdx)].empty() || ba[static_cast<size_t>(mm[0].trainIdx)][0].trainIdx != mm[0].queryIdx) continue;
+      {
+        const auto ua = a.camera.CamFromImg(ka.keypoints[static_cast<size_t>(mm[0].queryIdx)].head<2>().cast<double>());
+        const auto ub = b.camera.CamFromImg(kb.keypoints[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>());
+        if (ua && ub) {
+          const Eigen::Vector3d xa(ua->x(), ua->y(), 1), xb(ub->x(), ub->y(), 1);
+          const Eigen::Vector3d l = essential * xa;
+          epipolar.push_back(std::abs(xb.dot(l)) / l.head<2>().norm() * b.camera.MeanFocalLength());
+        }
+      }
+      const Eigen::Vector3d& p = ka.points[static_cast<size_t>(mm[0].queryIdx)];
+      if (!p.allFinite()) continue;
+      {
+        // Two-view midpoint triangulation with the known poses, depth along A's ray.
+        const auto ra = a.camera.RayFromImg(ka.keypoints[static_cast<size_t>(mm[0].queryIdx)].head<2>().cast<double>());
+        const auto rb = b.camera.RayFromImg(kb.keypoints[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>());
+        if (ra && rb) {
+          const Rigid3d ma = a.cam_from_map.Inverse(), mb = b.cam_from_map.Inverse();
+          const Eigen::Vector3d da = ma.rotation * *ra, db = mb.rotation * *rb, w = ma.translation - mb.translation;
+          const double aa = da.dot(da), bb = da.dot(db), cc = db.dot(db), dd = da.dot(w), ee = db.dot(w);
+          const double den = aa * cc - bb * bb;
+          if (den > 1e-6) {
+            const double sa = (bb * ee - cc * dd) / den;
+            const double cast = (p - ma.translation).norm();
+            if (sa > 0) depth_ratio.push_back(cast / sa);
+          }
+        }
+      }
+      const auto xy = b.camera.Project(b.cam_from_map * p);
+      if (!xy) continue;
+      pair_errors.push_back((*xy - kb.keypoints[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>()).norm());
+    }
+    const size_t ok = static_cast<size_t>(std::count_if(pair_errors.begin(), pair_errors.end(), [&](double e) { return e <= tolerance_px; }));
+    std::vector<double> sorted = pair_errors;
+    std::sort(sorted.begin(), sorted.end());
+    std::cout << std::left << std::setw(20) << a.name << std::right << std::fixed << std::setprecision(1) << std::setw(8)
+              << 100.0 * static_cast<double>(ka.NumWithPoint()) / static_cast<double>(std::max<size_t>(1, ka.keypoints.size())) << " %"
+              << std::setw(12) << pair_errors.size() << std::setw(12)
+              << (pair_errors.empty() ? 0.0 : 100.0 * static_cast<double>(ok) / static_cast<double>(pair_errors.size())) << " %"
+              << std::setw(11) << std::setprecision(2) << (sorted.empty() ? 0.0 : sorted[sorted.size() / 2]) << "\n";
+    errors.insert(errors.end(), pair_errors.begin(), pair_errors.end());
+  }
+  std::sort(errors.begin(), errors.end());
+  std::sort(epipolar.begin(), epipolar.end());
+  if (!epipolar.empty()) std::cout << "distance of the matched keypoints to their epipolar lines (a check of the poses): median " << epipolar[epipolar.size() / 2] << " px, 90 % " << epipolar[epipolar.size() * 9 / 10] << " px\n";
+  std::sort(depth_ratio.begin(), depth_ratio.end());
+  if (!depth_ratio.empty()) std::cout << "ray-cast depth / two-view triangulated depth: 10 % " << depth_ratio[depth_ratio.size() / 10] << ", median " << depth_ratio[depth_ratio.size() / 2] << ", 90 % " << depth_ratio[depth_ratio.size() * 9 / 10] << "\n";
+  const size_t ok = static_cast<size_t>(std::count_if(errors.begin(), errors.end(), [&](double e) { return e <= tolerance_px; }));
+  std::cout << std::setprecision(1) << "total: " << keypoints << " keypoints, " << 100.0 * static_cast<double>(with_point) / static_cast<double>(std::max<size_t>(1, keypoints))
+            << " % with a 3D point; " << errors.size() << " matched keypoints checked, "
+            << (errors.empty() ? 0.0 : 100.0 * static_cast<double>(ok) / static_cast<double>(errors.size())) << " % reproject within "
+            << tolerance_px << " px, median " << std::setprecision(2) << (errors.empty() ? 0.0 : errors[errors.size() / 2]) << " px\n";
+  return cli::kExitOk;
+}
+
+}  // namespace
+
+void AddImageCommands(CLI::App& app, int argc, char** argv) {
+  for (int i = 0; i < argc; ++i) g_command_line += (i ? " " : "") + std::string(argv[i]);
+  auto o = std::make_shared<AddImagesCliOptions>();
+  CLI::App* c = app.add_subcommand(
+      "add-images",
+      "Add prior images of known pose: SIFT keypoints, each given the 3D point where its ray first meets the laser "
+      "cloud (keypoints whose ray meets nothing, meets a surface at a grazing angle or lands on a depth edge keep none)");
+  c->add_option("--map", o->map, "Map package to add to (or to create with --create)")->required();
+  c->add_option("--out", o->out, "Package to write (default: --map, replaced atomically; the new revision records the old as parent)");
+  c->add_flag("--create", o->create, "Start a new map from these images and the cloud");
+  c->add_option("--input-crs", o->input_crs, "With --create: CRS of the cloud and pose coordinates (EPSG:<code>, UTM:32N, ENU:lat,lon,h)");
+  c->add_option("--images", o->images_dir, "Directory of the images")->required()->check(CLI::ExistingDirectory);
+  c->add_option("--image-list", o->image_list, "Names (relative to --images) of the images to add, one per line (default: every image of --images)")->check(CLI::ExistingFile);
+  c->add_option("--poses", o->poses, "Poses file (docs/formats/poses.md), in the frame given by --input-frame")->required()->check(CLI::ExistingFile);
+  c->add_option("--camera", o->camera, "COLMAP cameras.txt with the images' camera")->required()->check(CLI::ExistingFile);
+  c->add_option("--camera-id", o->camera_id, "Camera of --camera to use when it holds several");
+  c->add_option("--cloud", o->clouds, "Laser point cloud files (.las, .ply, .pcd, .xyz/.pts/.csv) in the same frame as the poses")->required()->check(CLI::ExistingFile);
+  c->add_option("--columns", o->columns, "Columns of text clouds")->capture_default_str();
+  c->add_option("--input-frame", o->input_frame, "Frame of poses and cloud: map, or scans (the coordinates of the scans the map was built from)")->capture_default_str();
+  auto& f = o->mapping.features;
+  c->add_option("--max-features", f.max_features, "SIFT keypoints kept per image, strongest first (0 = all)")->capture_default_str();
+  c->add_option("--equalization", f.equalization, "Contrast normalization before SIFT: none, global (seed 001) or clahe")->capture_default_str();
+  c->add_option("--contrast-threshold", f.contrast_threshold, "SIFT DoG contrast threshold")->capture_default_str();
+  c->add_option("--max-range", o->mapping.max_range_m, "Longest ray, metres")->capture_default_str();
+  c->add_option("--max-incidence", o->mapping.max_incidence_deg, "Largest angle between a ray and the surface normal, degrees")->capture_default_str();
+  c->add_option("--max-plane-rms", o->mapping.max_plane_rms_m, "Largest RMS of the local surface around a hit, metres")->capture_default_str();
+  c->add_option("--probe-offset", o->mapping.probe_offset_px, "Offset of the depth-edge probe rays, px")->capture_default_str();
+  c->add_option("--max-probe-error", o->mapping.max_probe_depth_error, "Largest probe depth deviation from the local plane, share of the depth")->capture_default_str();
+  c->add_option("--max-lateral", o->mapping.max_lateral_px, "A cloud point must lie this close to a keypoint's ray, px at its depth")->capture_default_str();
+  c->add_option("--probe-scale", o->mapping.probe_scale, "Probe rays at this many keypoint scales from the keypoint")->capture_default_str();
+  c->add_option("--max-planarity", o->raycaster.max_planarity_ratio, "Smallest/middle eigenvalue of the support points' covariance, at most (points on a line have no plane)")->capture_default_str();
+  c->add_option("--disc-scale", o->raycaster.radius_scale, "Disc radius of each cloud point, in local point spacings")->capture_default_str();
+  c->add_option("--max-disc-radius", o->raycaster.max_radius_m, "Largest disc radius, metres")->capture_default_str();
+  c->add_option("--threads", o->mapping.threads, "Worker threads (0 = all cores)")->capture_default_str();
+  cli::SetRun(c, [o] { return RunAddImages(*o); });
+
+  auto map = std::make_shared<std::string>();
+  auto gap = std::make_shared<int>(1);
+  auto tol = std::make_shared<double>(2.0);
+  CLI::App* e = app.add_subcommand("eval-keypoints", "Check the 3D points of a keypoint map: keypoints matched between prior images "
+                                                      "(SIFT, ratio 0.8, mutual) must reproject onto each other through the known poses");
+  e->add_option("--map", *map, "Map package with prior images")->required()->check(CLI::ExistingFile);
+  e->add_option("--gap", *gap, "Compare each prior image with the one this many places after it")->capture_default_str();
+  e->add_option("--tolerance", *tol, "Reprojection error that counts as correct, px")->capture_default_str();
+  cli::SetRun(e, [map, gap, tol] { return RunEvalKeypoints(*map, *gap, *tol); });
+}
+
+}  // namespace geoloc::tools
