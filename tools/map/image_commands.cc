@@ -265,8 +265,8 @@ int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px) 
         const auto rb = b.camera.RayFromImg(kb.keypoints[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>());
         if (ra && rb) {
           const Rigid3d ma = a.cam_from_map.Inverse(), mb = b.cam_from_map.Inverse();
-          const Eigen::Vector3d da = ma.rotation * *ra, db = mb.rotation * *rb, w = ma.translation - mb.translation;
-          const double aa = da.dot(da), bb = da.dot(db), cc = db.dot(db), dd = da.dot(w), ee = db.dot(w);
+          const Eigen::Vector3d ray_a = ma.rotation * *ra, ray_b = mb.rotation * *rb, w = ma.translation - mb.translation;
+          const double aa = ray_a.dot(ray_a), bb = ray_a.dot(ray_b), cc = ray_b.dot(ray_b), dd = ray_a.dot(w), ee = ray_b.dot(w);
           const double den = aa * cc - bb * bb;
           if (den > 1e-6) {
             const double sa = (bb * ee - cc * dd) / den;
