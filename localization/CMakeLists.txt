@@ -7,3 +7,10 @@ geoloc_add_library(NAME descriptor_index
   HDRS retrieval/descriptor_index.h
   PUBLIC_DEPS geoloc::map_package
   PRIVATE_DEPS flann::flann_cpp)
+
+find_package(Ceres 2.1 REQUIRED)
+geoloc_add_library(NAME ground_localizer
+  SRCS ground/ground_localizer.cc
+  HDRS ground/ground_localizer.h
+  PUBLIC_DEPS geoloc::descriptor_index geoloc::features geoloc::map_package geoloc::camera
+  PRIVATE_DEPS Ceres::ceres opencv_calib3d opencv_features2d opencv_core)

@@ -1,0 +1,508 @@
+#include "localization/ground/ground_localizer.h"
+
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <opencv2/features2d.hpp>
+#include <set>
+
+#include "formats/core/error.h"
+
+namespace geoloc {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+struct Match2d3d {
+  int query = -1;        // query keypoint
+  int image_id = -1;     // prior image of the map point
+  int keypoint = -1;     // keypoint of that prior image
+  Eigen::Vector3d point; // map frame
+};
+
+LocalizationResult Fail(LocalizationResult r, const std::string& reason) {
+  r.localized = false;
+  r.status = "not_localized";
+  r.reason = reason;
+  return r;
+}
+
+// Undistorted pixel coordinates of the query keypoints (the PnP solvers work on a pinhole camera).
+bool Undistorted(const Camera& camera, const Eigen::Vector4f& kp, cv::Point2d* out) {
+  const auto u = camera.UndistortPixel(kp.head<2>().cast<double>());
+  if (!u) return false;
+  *out = cv::Point2d(u->x(), u->y());
+  return true;
+}
+
+cv::Matx33d PinholeMatrix(const Camera& camera) {
+  const Camera p = camera.UndistortedPinhole();
+  return cv::Matx33d(p.params[0], 0, p.params[2], 0, p.params[1], p.params[3], 0, 0, 1);
+}
+
+Rigid3d FromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
+  cv::Mat r;
+  cv::Rodrigues(rvec, r);
+  Eigen::Matrix3d re;
+  cv::cv2eigen(r, re);
+  // OpenCV's pixel centres are at integers, ours at +0.5: the caller passes +0.5 coordinates with cx + 0.5 in K
+  // consistently, so no shift is needed here.
+  return Rigid3d(re, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+}
+
+struct ReprojectionCost {
+  ReprojectionCost(const Camera& camera, const Eigen::Quaterniond& r0, const Eigen::Vector2d& xy, const Eigen::Vector3d& x)
+      : camera_(camera), r0_(r0.toRotationMatrix()), xy_(xy), x_(x) {}
+  template <typename T>
+  bool operator()(const T* w, const T* c, T* residual) const {
+    const T d[3] = {T(x_.x()) - c[0], T(x_.y()) - c[1], T(x_.z()) - c[2]};
+    T rd[3];
+    ceres::AngleAxisRotatePoint(w, d, rd);
+    T p[3];
+    for (int i = 0; i < 3; ++i) p[i] = T(r0_(i, 0)) * rd[0] + T(r0_(i, 1)) * rd[1] + T(r0_(i, 2)) * rd[2];
+    if (p[2] <= T(1e-9)) {
+      residual[0] = residual[1] = T(1e3);
+      return true;
+    }
+    std::vector<T> params(camera_.params.begin(), camera_.params.end());
+    T x, y;
+    ImgFromCam(camera_.model_id, params.data(), p[0] / p[2], p[1] / p[2], &x, &y);
+    residual[0] = x - T(xy_.x());
+    residual[1] = y - T(xy_.y());
+    return true;
+  }
+  const Camera& camera_;
+  Eigen::Matrix3d r0_;
+  Eigen::Vector2d xy_;
+  Eigen::Vector3d x_;
+};
+
+double ReprojectionError(const Camera& camera, const Rigid3d& cam_from_map, const Eigen::Vector2d& xy,
+                         const Eigen::Vector3d& x) {
+  const auto p = camera.Project(cam_from_map * x);
+  return p ? (*p - xy).norm() : std::numeric_limits<double>::infinity();
+}
+
+// Quaternion average (Markley et al. 2007): the principal eigenvector of sum q q^T.
+Eigen::Quaterniond AverageQuaternions(const std::vector<Eigen::Quaterniond>& qs) {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Zero();
+  for (const Eigen::Quaterniond& q : qs) {
+    const Eigen::Vector4d v(q.w(), q.x(), q.y(), q.z());
+    m += v * v.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(m);
+  const Eigen::Vector4d v = eig.eigenvectors().col(3);
+  return Eigen::Quaterniond(v[0], v[1], v[2], v[3]).normalized();
+}
+
+}  // namespace
+
+void GroundLocalizerOptions::Check() const {
+  features.Check();
+  index.Check();
+  ErrorCollector e("ground localizer options");
+  if (method != "default" && method != "kim2015") e.Add("method", method, "expected default or kim2015");
+  if (knn < 2) e.Add("knn", std::to_string(knn), "expected >= 2");
+  if (!(ratio > 0 && ratio <= 1)) e.Add("ratio", FormatValue(ratio), "expected in (0, 1]");
+  if (!(same_point_m >= 0)) e.Add("same_point_m", FormatValue(same_point_m), "expected >= 0 m");
+  if (num_references < 1) e.Add("num_references", std::to_string(num_references), "expected >= 1");
+  if (!(ransac_threshold_px > 0)) e.Add("ransac_threshold_px", FormatValue(ransac_threshold_px), "expected > 0 px");
+  if (ransac_iterations < 1) e.Add("ransac_iterations", std::to_string(ransac_iterations), "expected >= 1");
+  if (!(ransac_confidence > 0 && ransac_confidence < 1)) e.Add("ransac_confidence", FormatValue(ransac_confidence), "expected in (0, 1)");
+  if (min_inliers < 6) e.Add("min_inliers", std::to_string(min_inliers), "expected >= 6");
+  if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) e.Add("min_inlier_ratio", FormatValue(min_inlier_ratio), "expected in [0, 1]");
+  if (!(refine_loss_px > 0)) e.Add("refine_loss_px", FormatValue(refine_loss_px), "expected > 0 px");
+  if (!(max_refined_rms_px > 0)) e.Add("max_refined_rms_px", FormatValue(max_refined_rms_px), "expected > 0 px");
+  if (!(kim_ratio > 0 && kim_ratio <= 1)) e.Add("kim_ratio", FormatValue(kim_ratio), "expected in (0, 1]");
+  if (!(kim_homography_px > 0)) e.Add("kim_homography_px", FormatValue(kim_homography_px), "expected > 0 px");
+  if (kim_min_matches < 6) e.Add("kim_min_matches", std::to_string(kim_min_matches), "expected >= 6");
+  if (!(kim_candidate_factor >= 1)) e.Add("kim_candidate_factor", FormatValue(kim_candidate_factor), "expected >= 1");
+  if (kim_min_candidates < 1) e.Add("kim_min_candidates", std::to_string(kim_min_candidates), "expected >= 1");
+  if (!(gps_radius_m >= 0)) e.Add("gps_radius_m", FormatValue(gps_radius_m), "expected >= 0 m");
+  e.ThrowIfAny();
+}
+
+double LocalizationResult::PositionSigmaM() const {
+  return has_covariance ? std::sqrt(std::max(0.0, covariance.block<3, 3>(3, 3).trace() / 3)) : 0.0;
+}
+double LocalizationResult::RotationSigmaDeg() const {
+  return has_covariance ? std::sqrt(std::max(0.0, covariance.block<3, 3>(0, 0).trace() / 3)) * 180 / 3.14159265358979323846 : 0.0;
+}
+
+bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points2d,
+                const std::vector<Eigen::Vector3d>& points3d, double loss_scale_px, Rigid3d* cam_from_map,
+                Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance) {
+  GEOLOC_CHECK(points2d.size() == points3d.size(), "2D and 3D point counts differ");
+  *has_covariance = false;
+  if (points2d.size() < 4) return false;
+  const Eigen::Quaterniond r0 = cam_from_map->rotation;
+  double w[3] = {0, 0, 0};
+  const Eigen::Vector3d c0 = cam_from_map->InverseTranslation();
+  double c[3] = {c0.x(), c0.y(), c0.z()};
+  ceres::Problem problem;
+  for (size_t i = 0; i < points2d.size(); ++i) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
+                                 new ReprojectionCost(camera, r0, points2d[i], points3d[i])),
+                             new ceres::CauchyLoss(loss_scale_px), w, c);
+  }
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::DENSE_QR;
+  options.max_num_iterations = 50;
+  options.num_threads = 1;
+  options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  if (!summary.IsSolutionUsable()) return false;
+  const Eigen::Vector3d wv(w[0], w[1], w[2]);
+  const Eigen::Quaterniond dq = wv.norm() > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(wv.norm(), wv.normalized()))
+                                              : Eigen::Quaterniond::Identity();
+  const Eigen::Quaterniond r = (r0 * dq).normalized();
+  const Eigen::Vector3d centre(c[0], c[1], c[2]);
+  *cam_from_map = Rigid3d(r, -(r * centre));
+
+  // Covariance at the solution, re-linearized around it (w = 0), scaled by the residual variance.
+  double w2[3] = {0, 0, 0};
+  ceres::Problem at_solution;
+  double sq = 0;
+  int n = 0;
+  for (size_t i = 0; i < points2d.size(); ++i) {
+    const double e = ReprojectionError(camera, *cam_from_map, points2d[i], points3d[i]);
+    if (e < 3 * loss_scale_px) {
+      sq += e * e;
+      ++n;
+    }
+    at_solution.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
+                                     new ReprojectionCost(camera, r, points2d[i], points3d[i])),
+                                 new ceres::CauchyLoss(loss_scale_px), w2, c);
+  }
+  if (n <= 3) return true;
+  const double sigma2 = sq / std::max(1, 2 * n - 6);
+  ceres::Covariance::Options copt;
+  ceres::Covariance cov(copt);
+  std::vector<std::pair<const double*, const double*>> blocks = {{w2, w2}, {w2, c}, {c, c}};
+  if (!cov.Compute(blocks, &at_solution)) return true;
+  double ww[9], wc[9], cc[9];
+  cov.GetCovarianceBlock(w2, w2, ww);
+  cov.GetCovarianceBlock(w2, c, wc);
+  cov.GetCovarianceBlock(c, c, cc);
+  covariance->setZero();
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      (*covariance)(i, j) = ww[3 * i + j];
+      (*covariance)(i, 3 + j) = wc[3 * i + j];
+      (*covariance)(3 + j, i) = wc[3 * i + j];
+      (*covariance)(3 + i, 3 + j) = cc[3 * i + j];
+    }
+  // w2 rotates map-frame vectors before R (cam_from_map = R exp([w2]x)): it is a perturbation in map axes.
+  *covariance *= sigma2;
+  *has_covariance = true;
+  return true;
+}
+
+GroundLocalizer::GroundLocalizer(const MapPackage& map, const GroundLocalizerOptions& options)
+    : map_(map), options_(options) {
+  options_.Check();
+  if (map_.images.empty()) throw InputError("map", "prior_images", "0", "the ground localizer needs a map with prior images (geoloc-map add-images)");
+  for (size_t i = 0; i < map_.images.size(); ++i) image_index_[map_.images[i].id] = i;
+  for (size_t i = 0; i < map_.keypoints.size(); ++i) keypoint_index_[map_.keypoints[i].image_id] = i;
+  size_t with_point = 0;
+  for (const ImageKeypoints& k : map_.keypoints) with_point += k.NumWithPoint();
+  if (with_point == 0) throw InputError("map", "keypoints", "no 3D point", "the map's keypoints have no 3D points to localize against");
+  if (options_.method == "default") {
+    DescriptorIndexOptions io = options_.index;
+    io.only_with_points = true;
+    index_ = std::make_unique<DescriptorIndex>(map_.keypoints, io);
+  }
+}
+
+GroundLocalizer::~GroundLocalizer() = default;
+
+LocalizationResult GroundLocalizer::Localize(const ImageFeatures& query, const Camera& camera,
+                                             const std::optional<Eigen::Vector3d>& gps_prior) const {
+  camera.Check("query camera");
+  if (query.width != camera.width || query.height != camera.height) {
+    throw InputError("query camera", "size", std::to_string(camera.width) + "x" + std::to_string(camera.height),
+                     "the image is " + std::to_string(query.width) + "x" + std::to_string(query.height));
+  }
+  const auto t0 = Clock::now();
+  LocalizationResult r = options_.method == "kim2015" ? LocalizeKim2015(query, camera, gps_prior)
+                                                      : LocalizeDefault(query, camera, gps_prior);
+  r.method = options_.method;
+  r.num_features = static_cast<int>(query.size());
+  r.seconds["localization"] = Since(t0);
+  if (r.localized) {
+    r.status = "localized";
+    r.reason = "ok";
+  }
+  return r;
+}
+
+LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, const Camera& camera,
+                                                    const std::optional<Eigen::Vector3d>& gps_prior) const {
+  LocalizationResult r;
+  if (query.size() < static_cast<size_t>(options_.min_inliers)) return Fail(r, "too few features");
+  auto t = Clock::now();
+  const auto neighbours = index_->Search(query.descriptors.data(), query.size(), options_.knn);
+  std::set<int> allowed;  // prior images near the GPS prior
+  if (gps_prior && options_.gps_radius_m > 0) {
+    for (const PriorImage& p : map_.images) {
+      if ((p.cam_from_map.InverseTranslation() - *gps_prior).norm() <= options_.gps_radius_m) allowed.insert(p.id);
+    }
+    if (allowed.empty()) return Fail(r, "no prior image within gps_radius_m of the GPS position");
+  }
+  const auto point_of = [&](const DescriptorMatch& m) -> const Eigen::Vector3d& {
+    return map_.keypoints[keypoint_index_.at(m.image_id)].points[static_cast<size_t>(m.keypoint)];
+  };
+  std::vector<Match2d3d> matches;
+  std::map<int, int> votes;
+  const float ratio2 = static_cast<float>(options_.ratio * options_.ratio);
+  for (size_t q = 0; q < neighbours.size(); ++q) {
+    std::vector<DescriptorMatch> nn;
+    for (const DescriptorMatch& m : neighbours[q]) {
+      if (allowed.empty() || allowed.count(m.image_id)) nn.push_back(m);
+    }
+    if (nn.empty()) continue;
+    const Eigen::Vector3d& x1 = point_of(nn[0]);
+    bool distinct = true;
+    for (size_t j = 1; j < nn.size(); ++j) {
+      if ((point_of(nn[j]) - x1).norm() > options_.same_point_m) {
+        distinct = nn[0].distance_sq < ratio2 * nn[j].distance_sq;
+        break;
+      }
+    }
+    if (!distinct) continue;
+    matches.push_back({static_cast<int>(q), nn[0].image_id, nn[0].keypoint, x1});
+    ++votes[nn[0].image_id];
+  }
+  r.seconds["matching"] = Since(t);
+  r.num_matches = static_cast<int>(matches.size());
+  std::vector<std::pair<int, int>> ranked;  // (votes, image id)
+  for (const auto& [id, v] : votes) ranked.emplace_back(v, id);
+  std::sort(ranked.begin(), ranked.end(), [](const auto& a, const auto& b) { return a.first != b.first ? a.first > b.first : a.second < b.second; });
+  if (ranked.empty() || ranked[0].first < 4) return Fail(r, "no reference image (no prior image shares enough distinctive matches)");
+  std::set<int> refs;
+  for (size_t i = 0; i < ranked.size() && static_cast<int>(i) < options_.num_references; ++i) {
+    if (ranked[i].first >= 4) refs.insert(ranked[i].second);
+  }
+  std::vector<cv::Point3d> obj;
+  std::vector<cv::Point2d> img;
+  std::vector<size_t> used;
+  for (size_t i = 0; i < matches.size(); ++i) {
+    if (!refs.count(matches[i].image_id)) continue;
+    cv::Point2d u;
+    if (!Undistorted(camera, query.keypoints[static_cast<size_t>(matches[i].query)], &u)) continue;
+    const Eigen::Vector3d& x = matches[i].point;
+    obj.emplace_back(x.x(), x.y(), x.z());
+    img.push_back(u);
+    used.push_back(i);
+  }
+  for (int id : refs) r.reference_images.push_back(map_.images[image_index_.at(id)].name);
+  if (obj.size() < static_cast<size_t>(options_.min_inliers)) return Fail(r, "too few 2D-3D matches");
+
+  t = Clock::now();
+  cv::Mat rvec, tvec;
+  std::vector<int> inliers;
+  cv::UsacParams usac;
+  usac.confidence = options_.ransac_confidence;
+  usac.maxIterations = options_.ransac_iterations;
+  usac.threshold = options_.ransac_threshold_px;
+  usac.loMethod = cv::LOCAL_OPTIM_INNER_LO;
+  usac.score = cv::SCORE_METHOD_MSAC;
+  usac.sampler = cv::SAMPLING_UNIFORM;
+  usac.randomGeneratorState = 1234567u;  // reproducible
+  usac.isParallel = false;
+  bool ok = false;
+  try {
+    ok = cv::solvePnPRansac(obj, img, PinholeMatrix(camera), cv::noArray(), rvec, tvec, inliers, usac);
+  } catch (const cv::Exception& e) {
+    return Fail(r, std::string("PnP failed: ") + e.what());
+  }
+  r.seconds["pnp"] = Since(t);
+  if (!ok || static_cast<int>(inliers.size()) < options_.min_inliers) {
+    r.num_inliers = static_cast<int>(inliers.size());
+    return Fail(r, "too few PnP inliers");
+  }
+  Rigid3d pose = FromRvecTvec(rvec, tvec);
+
+  // Refinement on the original (distorted) keypoints, inliers re-selected once at the refined pose.
+  t = Clock::now();
+  std::vector<Eigen::Vector2d> p2;
+  std::vector<Eigen::Vector3d> p3;
+  for (int i : inliers) {
+    const Match2d3d& m = matches[used[static_cast<size_t>(i)]];
+    p2.push_back(query.keypoints[static_cast<size_t>(m.query)].head<2>().cast<double>());
+    p3.push_back(m.point);
+  }
+  bool has_cov = false;
+  if (!RefinePose(camera, p2, p3, options_.refine_loss_px, &pose, &r.covariance, &has_cov)) {
+    return Fail(r, "refinement diverged");
+  }
+  p2.clear();
+  p3.clear();
+  std::set<int> inlier_refs;
+  for (size_t i : used) {
+    const Match2d3d& m = matches[i];
+    const Eigen::Vector2d xy = query.keypoints[static_cast<size_t>(m.query)].head<2>().cast<double>();
+    if (ReprojectionError(camera, pose, xy, m.point) <= options_.ransac_threshold_px) {
+      p2.push_back(xy);
+      p3.push_back(m.point);
+      inlier_refs.insert(m.image_id);
+    }
+  }
+  if (static_cast<int>(p2.size()) < options_.min_inliers) {
+    r.num_inliers = static_cast<int>(p2.size());
+    return Fail(r, "too few inliers after refinement");
+  }
+  if (!RefinePose(camera, p2, p3, options_.refine_loss_px, &pose, &r.covariance, &has_cov)) {
+    return Fail(r, "refinement diverged");
+  }
+  r.seconds["refinement"] = Since(t);
+  r.has_covariance = has_cov;
+  r.cam_from_map = pose;
+  r.num_inliers = static_cast<int>(p2.size());
+  double sq = 0;
+  for (size_t i = 0; i < p2.size(); ++i) sq += std::pow(ReprojectionError(camera, pose, p2[i], p3[i]), 2);
+  r.reprojection_rms_px = std::sqrt(sq / static_cast<double>(p2.size()));
+  r.reference_images.clear();
+  for (int id : inlier_refs) r.reference_images.push_back(map_.images[image_index_.at(id)].name);
+  r.num_candidates = static_cast<int>(refs.size());
+  if (static_cast<double>(r.num_inliers) < options_.min_inlier_ratio * static_cast<double>(obj.size())) {
+    return Fail(r, "inlier ratio below min_inlier_ratio");
+  }
+  if (r.reprojection_rms_px > options_.max_refined_rms_px) return Fail(r, "refined reprojection RMS above max_refined_rms_px");
+  if (gps_prior && options_.gps_radius_m > 0 && (pose.InverseTranslation() - *gps_prior).norm() > options_.gps_radius_m) {
+    return Fail(r, "pose farther than gps_radius_m from the GPS position");
+  }
+  r.localized = true;
+  return r;
+}
+
+LocalizationResult GroundLocalizer::LocalizeKim2015(const ImageFeatures& query, const Camera& camera,
+                                                    const std::optional<Eigen::Vector3d>& gps_prior) const {
+  LocalizationResult r;
+  if (query.size() < static_cast<size_t>(options_.kim_min_matches)) return Fail(r, "too few features");
+  auto t = Clock::now();
+  cv::Mat qd;
+  cv::Mat(static_cast<int>(query.size()), 128, CV_8U, const_cast<std::uint8_t*>(query.descriptors.data())).convertTo(qd, CV_32F);
+  cv::BFMatcher matcher(cv::NORM_L2);
+  struct Candidate {
+    int image_id;
+    Rigid3d pose;
+    std::vector<std::pair<Eigen::Vector2d, Eigen::Vector3d>> inliers;
+  };
+  std::vector<Candidate> candidates;
+  int references = 0;
+  const cv::Matx33d k = PinholeMatrix(camera);
+  for (const PriorImage& prior : map_.images) {
+    if (gps_prior && options_.gps_radius_m > 0 &&
+        (prior.cam_from_map.InverseTranslation() - *gps_prior).norm() > options_.gps_radius_m) {
+      continue;
+    }
+    const ImageKeypoints& kp = map_.keypoints[keypoint_index_.at(prior.id)];
+    if (kp.NumWithPoint() < static_cast<size_t>(options_.kim_min_matches)) continue;
+    cv::Mat pd;
+    cv::Mat(static_cast<int>(kp.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(kp.descriptors.data())).convertTo(pd, CV_32F);
+    std::vector<std::vector<cv::DMatch>> knn;
+    matcher.knnMatch(qd, pd, knn, 2);
+    std::vector<cv::Point2f> a, b;
+    std::vector<std::pair<int, int>> pairs;
+    for (const auto& m : knn) {
+      if (m.size() < 2 || m[0].distance > options_.kim_ratio * m[1].distance) continue;
+      a.emplace_back(query.keypoints[static_cast<size_t>(m[0].queryIdx)].x(), query.keypoints[static_cast<size_t>(m[0].queryIdx)].y());
+      b.emplace_back(kp.keypoints[static_cast<size_t>(m[0].trainIdx)].x(), kp.keypoints[static_cast<size_t>(m[0].trainIdx)].y());
+      pairs.emplace_back(m[0].queryIdx, m[0].trainIdx);
+    }
+    if (a.size() < 8) continue;
+    std::vector<unsigned char> mask;
+    cv::setRNGSeed(1234567);
+    const cv::Mat h = cv::findHomography(a, b, cv::RANSAC, options_.kim_homography_px, mask, 2000, 0.995);
+    if (h.empty()) continue;
+    std::vector<cv::Point3d> obj;
+    std::vector<cv::Point2d> img;
+    std::vector<std::pair<Eigen::Vector2d, Eigen::Vector3d>> corr;
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      if (!mask[i]) continue;
+      const Eigen::Vector3d& x = kp.points[static_cast<size_t>(pairs[i].second)];
+      if (!x.allFinite()) continue;
+      cv::Point2d u;
+      if (!Undistorted(camera, query.keypoints[static_cast<size_t>(pairs[i].first)], &u)) continue;
+      obj.emplace_back(x.x(), x.y(), x.z());
+      img.push_back(u);
+      corr.emplace_back(query.keypoints[static_cast<size_t>(pairs[i].first)].head<2>().cast<double>(), x);
+    }
+    if (static_cast<int>(obj.size()) < options_.kim_min_matches) continue;
+    ++references;
+    cv::Mat rvec, tvec;
+    std::vector<int> inl;
+    cv::setRNGSeed(1234567);
+    if (!cv::solvePnPRansac(obj, img, k, cv::noArray(), rvec, tvec, false, 1000,
+                            static_cast<float>(options_.ransac_threshold_px), 0.999, inl, cv::SOLVEPNP_EPNP) ||
+        inl.size() < 6) {
+      continue;
+    }
+    Candidate c{prior.id, FromRvecTvec(rvec, tvec), {}};
+    for (int i : inl) c.inliers.push_back(corr[static_cast<size_t>(i)]);
+    candidates.push_back(std::move(c));
+  }
+  r.seconds["matching_and_pnp"] = Since(t);
+  r.num_candidates = static_cast<int>(candidates.size());
+  if (references == 0) return Fail(r, "no reference image");
+  if (static_cast<int>(candidates.size()) < options_.kim_min_candidates) return Fail(r, "too few candidate poses");
+  // Median filter on the candidate camera centres (seed 001 sec. 2.4).
+  std::vector<Eigen::Vector3d> centres;
+  for (const Candidate& c : candidates) centres.push_back(c.pose.InverseTranslation());
+  Eigen::Vector3d median;
+  for (int d = 0; d < 3; ++d) {
+    std::vector<double> v;
+    for (const Eigen::Vector3d& c : centres) v.push_back(c[d]);
+    std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+    median[d] = v[v.size() / 2];
+  }
+  std::vector<double> dist;
+  for (const Eigen::Vector3d& c : centres) dist.push_back((c - median).norm());
+  std::vector<double> sorted = dist;
+  std::sort(sorted.begin(), sorted.end());
+  const double limit = options_.kim_candidate_factor * std::max(sorted[sorted.size() / 2], 0.05);
+  std::vector<Eigen::Quaterniond> qs;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector3d>> all;
+  for (size_t i = 0; i < candidates.size(); ++i) {
+    if (dist[i] > limit) continue;
+    Eigen::Quaterniond q = candidates[i].pose.rotation;
+    if (!qs.empty() && q.dot(qs[0]) < 0) q.coeffs() *= -1;
+    qs.push_back(q);
+    mean += centres[i];
+    all.insert(all.end(), candidates[i].inliers.begin(), candidates[i].inliers.end());
+    r.reference_images.push_back(map_.images[image_index_.at(candidates[i].image_id)].name);
+  }
+  if (static_cast<int>(qs.size()) < options_.kim_min_candidates) return Fail(r, "candidate poses disagree");
+  mean /= static_cast<double>(qs.size());
+  const Eigen::Quaterniond q = AverageQuaternions(qs);
+  r.cam_from_map = Rigid3d(q, -(q * mean));
+  double sq = 0;
+  int n = 0;
+  for (const auto& [xy, x] : all) {
+    const double e = ReprojectionError(camera, r.cam_from_map, xy, x);
+    if (e <= options_.ransac_threshold_px) {
+      sq += e * e;
+      ++n;
+    }
+  }
+  r.num_matches = static_cast<int>(all.size());
+  r.num_inliers = n;
+  r.reprojection_rms_px = n ? std::sqrt(sq / n) : 0;
+  r.localized = true;
+  return r;
+}
+
+}  // namespace geoloc

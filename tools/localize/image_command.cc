@@ -1,0 +1,296 @@
+#include "tools/localize/image_command.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "formats/camera/pose_files.h"
+#include "formats/core/atomic_file.h"
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/version.h"
+#include "formats/features/features.h"
+#include "formats/image/exif.h"
+#include "formats/map_package/map_package_io.h"
+#include "localization/ground/ground_localizer.h"
+#include "tools/common/cli.h"
+
+namespace geoloc::tools {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct ImageCliOptions {
+  std::string map, camera, out_dir;
+  std::vector<std::string> images;
+  int camera_id = -1;
+  double gps_radius_m = 50;
+  bool focal_from_exif = false;
+  GroundLocalizerOptions loc;
+};
+
+nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage& map, const std::string& image,
+                                  const std::string& camera_source, const GroundLocalizerOptions& o) {
+  nlohmann::ordered_json j;
+  j["image"] = image;
+  j["status"] = r.status;
+  j["reason"] = r.reason;
+  j["method"] = r.method;
+  j["map_revision"] = map.revision;
+  j["tool"] = std::string("geoloc-localize ") + kVersionString;
+  j["camera_source"] = camera_source;
+  j["num_features"] = r.num_features;
+  j["num_matches"] = r.num_matches;
+  j["num_inliers"] = r.num_inliers;
+  j["num_candidates"] = r.num_candidates;
+  j["reference_images"] = r.reference_images;
+  j["seconds"] = r.seconds;
+  j["options"] = {{"ratio", o.ratio}, {"knn", o.knn}, {"num_references", o.num_references},
+                  {"ransac_threshold_px", o.ransac_threshold_px}, {"min_inliers", o.min_inliers},
+                  {"equalization", o.features.equalization}, {"max_features", o.features.max_features}};
+  if (!r.localized && r.num_inliers == 0) return j;
+  j["reprojection_rms_px"] = r.reprojection_rms_px;
+  const Eigen::Vector4d q = QuaternionToWxyz(r.cam_from_map.rotation);
+  const Eigen::Vector3d& t = r.cam_from_map.translation;
+  const Eigen::Vector3d c = r.CameraCentre();
+  // A pose that was not accepted is still written (for diagnosis), under a name that says so.
+  const std::string key = r.localized ? "pose" : "rejected_pose";
+  j[key]["cam_from_map"] = {{"qvec_wxyz", {q[0], q[1], q[2], q[3]}}, {"tvec_m", {t.x(), t.y(), t.z()}}};
+  j[key]["centre_in_map_m"] = {c.x(), c.y(), c.z()};
+  if (r.has_covariance) {
+    std::vector<double> cov(r.covariance.data(), r.covariance.data() + 36);
+    j[key]["sigma_position_m"] = r.PositionSigmaM();
+    j[key]["sigma_rotation_deg"] = r.RotationSigmaDeg();
+    j[key]["covariance_w_rad_centre_m"] = cov;
+  }
+  if (r.localized && map.georeference.IsGeoreferenced()) {
+    const CameraGeoPose g = map.georeference.GeoPoseFromCamFromMap(r.cam_from_map);
+    j["geo"] = {{"crs", map.georeference.crs().ToString()},
+                {"lat_deg", g.position.lat_deg}, {"lon_deg", g.position.lon_deg}, {"h_ellipsoidal_m", g.position.h_m},
+                {"position_in_crs", {g.position_in_crs.x(), g.position_in_crs.y(), g.position_in_crs.z()}},
+                {"heading_deg", g.hpr.heading_deg}, {"pitch_deg", g.hpr.pitch_deg}, {"roll_deg", g.hpr.roll_deg}};
+    if (g.opk) {
+      j["geo"]["omega_deg"] = g.opk->omega_deg;
+      j["geo"]["phi_deg"] = g.opk->phi_deg;
+      j["geo"]["kappa_deg"] = g.opk->kappa_deg;
+    }
+  }
+  return j;
+}
+
+int RunImage(ImageCliOptions o) {
+  if (o.loc.method == "kim2015" && o.loc.features.equalization == "none") o.loc.features.equalization = "global";
+  o.loc.Check();
+  const auto t_load = Clock::now();
+  const MapPackage map = ReadMapPackage(o.map);
+  const GroundLocalizer localizer(map, o.loc);
+  GEOLOC_LOG(kInfo) << o.map << ": " << map.images.size() << " prior images; loaded and indexed in "
+                    << std::chrono::duration<double>(Clock::now() - t_load).count() << " s";
+  std::optional<Camera> file_camera;
+  if (!o.camera.empty()) {
+    const auto cams = ReadCamerasFile(o.camera);
+    if (o.camera_id >= 0) {
+      if (!cams.count(o.camera_id)) throw InputError(o.camera, "CAMERA_ID", std::to_string(o.camera_id), "no such camera");
+      file_camera = cams.at(o.camera_id);
+    } else {
+      if (cams.size() != 1) throw InputError(o.camera, "cameras", std::to_string(cams.size()), "several cameras: choose one with --camera-id");
+      file_camera = cams.begin()->second;
+    }
+  }
+  if (!o.out_dir.empty()) fs::create_directories(o.out_dir);
+  int localized = 0;
+  for (const std::string& path : o.images) {
+    const auto t0 = Clock::now();
+    LocalizationResult r;
+    std::string camera_source;
+    nlohmann::ordered_json j;
+    try {
+      ImageFeatures f = ExtractFeaturesFromFile(path, o.loc.features);
+      const double seconds_features = std::chrono::duration<double>(Clock::now() - t0).count();
+      Camera camera;
+      ImageGeoTags tags;
+      try {
+        tags = ReadImageGeoTags(path);
+      } catch (const InputError&) {
+        // Formats Exiv2 does not know (e.g. PGM) carry no EXIF.
+      }
+      if (file_camera) {
+        camera = *file_camera;
+        camera_source = "camera file " + o.camera;
+        if (camera.width != f.width || camera.height != f.height) {
+          throw InputError(path, "size", std::to_string(f.width) + "x" + std::to_string(f.height),
+                           "the camera of " + o.camera + " is " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
+        }
+      } else if (tags.focal_length_35mm && *tags.focal_length_35mm > 0) {
+        // 35 mm equivalent: the long image side spans 36 mm.
+        const double f_px = *tags.focal_length_35mm / 36.0 * std::max(f.width, f.height);
+        camera = Camera::Create(CameraModelId::kSimpleRadial, f_px, f.width, f.height);
+        camera_source = "EXIF FocalLengthIn35mmFilm (no distortion known)";
+        GEOLOC_LOG(kWarning) << path << ": intrinsics from EXIF (35 mm equivalent focal length " << *tags.focal_length_35mm
+                             << " mm -> " << f_px << " px), principal point at the centre, no distortion";
+      } else {
+        throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt): the image has no EXIF focal length");
+      }
+      std::optional<Eigen::Vector3d> gps;
+      if (o.gps_radius_m > 0 && tags.gps_lat_deg && tags.gps_lon_deg && map.georeference.IsGeoreferenced()) {
+        gps = map.georeference.MapFromGeodetic({*tags.gps_lat_deg, *tags.gps_lon_deg, tags.gps_altitude_m.value_or(0)});
+        if (!tags.gps_altitude_m) (*gps).z() = std::numeric_limits<double>::quiet_NaN();
+      }
+      GroundLocalizerOptions lo = o.loc;
+      if (gps && !gps->allFinite()) gps.reset();  // without altitude the 3D distance test cannot be made
+      lo.gps_radius_m = gps ? o.gps_radius_m : 0;
+      r = localizer.Localize(f, camera, gps);
+      r.seconds["features"] = seconds_features;
+      r.seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
+      j = ResultJson(r, map, path, camera_source, o.loc);
+    } catch (const InputError& e) {
+      // One bad image must not stop an archive: it gets a status of its own.
+      j = {{"image", path}, {"status", "error"}, {"reason", e.what()}, {"map_revision", map.revision}};
+      r.status = "error";
+      r.reason = e.what();
+    }
+    if (r.localized) ++localized;
+    const Eigen::Vector3d c = r.CameraCentre();
+    std::cout << fs::path(path).filename().string() << "  " << r.status;
+    if (r.localized) {
+      std::cout << std::fixed << std::setprecision(3) << "  centre " << c.x() << " " << c.y() << " " << c.z() << " m  inliers "
+                << r.num_inliers << "  rms " << std::setprecision(2) << r.reprojection_rms_px << " px  " << std::setprecision(3)
+                << r.seconds["total"] << " s";
+    } else {
+      std::cout << "  (" << r.reason << ")";
+    }
+    std::cout << "\n";
+    if (!o.out_dir.empty()) {
+      WriteFileAtomically((fs::path(o.out_dir) / (fs::path(path).stem().string() + ".json")).string(), j.dump(2) + "\n");
+    } else if (o.images.size() == 1) {
+      std::cout << j.dump(2) << "\n";
+    }
+  }
+  std::cout << localized << "/" << o.images.size() << " localized\n";
+  return localized == static_cast<int>(o.images.size()) ? cli::kExitOk : cli::kExitPartial;
+}
+
+// ---- eval ----
+
+struct EvalOptions {
+  std::string results, ground_truth, map;
+};
+
+int RunEval(const EvalOptions& o) {
+  const std::vector<NamedPose> gt = ReadPosesFile(o.ground_truth);
+  std::map<std::string, Rigid3d> gt_by_stem;
+  for (const NamedPose& p : gt) gt_by_stem[fs::path(p.name).stem().string()] = p.cam_from_world;
+  // GT poses are in the frame the map was created from (--input-crs frame): the map's georeference undoes the
+  // shift, when there was one.
+  Sim3d map_from_gt;
+  if (!o.map.empty()) {
+    const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
+    if (m.georeference_quality.method == "input-crs") map_from_gt = m.georeference.crs_from_map().Inverse();
+  }
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(o.results)) {
+    if (e.path().extension() == ".json") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw InputError(o.results, "results", "0 JSON files", "expected the --out-dir of geoloc-localize image");
+  std::vector<double> pos, rot;
+  int localized = 0, total = 0, without_gt = 0;
+  std::map<std::string, int> reasons;
+  std::cout << "image              status           position error m   rotation error deg\n";
+  for (const fs::path& f : files) {
+    std::ifstream in(f);
+    const auto j = nlohmann::json::parse(in, nullptr, false);
+    if (j.is_discarded() || !j.contains("status")) throw InputError(f.string(), "JSON", "unparsable", "expected a geoloc-localize result");
+    const std::string stem = fs::path(j["image"].get<std::string>()).stem().string();
+    const auto it = gt_by_stem.find(stem);
+    if (it == gt_by_stem.end()) {
+      ++without_gt;
+      continue;
+    }
+    ++total;
+    const std::string status = j["status"];
+    if (status != "localized") {
+      ++reasons[j.value("reason", "?")];
+      std::cout << std::left << std::setw(19) << stem << std::setw(17) << status << "-                  -\n";
+      continue;
+    }
+    ++localized;
+    const auto& q = j["pose"]["cam_from_map"]["qvec_wxyz"];
+    const auto& t = j["pose"]["cam_from_map"]["tvec_m"];
+    const Rigid3d est(QuaternionFromWxyz(Eigen::Vector4d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>())),
+                      Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>()));
+    const Rigid3d gt_cam_from_map(it->second.rotation * map_from_gt.rotation.conjugate(),
+                                  it->second.translation - it->second.rotation * map_from_gt.rotation.conjugate() * map_from_gt.translation);
+    const double pe = (est.InverseTranslation() - gt_cam_from_map.InverseTranslation()).norm();
+    const double re = RotationAngleBetween(est.rotation, gt_cam_from_map.rotation) * 180 / 3.14159265358979323846;
+    pos.push_back(pe);
+    rot.push_back(re);
+    std::cout << std::left << std::setw(19) << stem << std::setw(17) << status << std::right << std::fixed << std::setprecision(4)
+              << std::setw(10) << pe << std::setw(20) << re << "\n";
+  }
+  const auto stat = [](std::vector<double> v, double q) {
+    if (v.empty()) return std::nan("");
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+  };
+  const auto recall = [&](double pm, double rd) {
+    int n = 0;
+    for (size_t i = 0; i < pos.size(); ++i) n += pos[i] <= pm && rot[i] <= rd;
+    return total ? 100.0 * n / total : 0.0;
+  };
+  std::cout << std::setprecision(1) << "\nlocalized " << localized << "/" << total << " ("
+            << (total ? 100.0 * localized / total : 0.0) << " %)";
+  if (without_gt) std::cout << "; " << without_gt << " results without ground truth ignored";
+  std::cout << "\n";
+  for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
+  std::cout << std::setprecision(4) << "position error m: median " << stat(pos, 0.5) << ", 90 % " << stat(pos, 0.9)
+            << ", max " << stat(pos, 1.0) << "\nrotation error deg: median " << stat(rot, 0.5) << ", 90 % " << stat(rot, 0.9)
+            << ", max " << stat(rot, 1.0) << "\n" << std::setprecision(1) << "recall (0.25 m, 2 deg) " << recall(0.25, 2)
+            << " %, (0.5 m, 5 deg) " << recall(0.5, 5) << " %, (5 m, 10 deg) " << recall(5, 10) << " %\n";
+  return cli::kExitOk;
+}
+
+}  // namespace
+
+void AddImageCommand(CLI::App& app) {
+  auto o = std::make_shared<ImageCliOptions>();
+  CLI::App* c = app.add_subcommand("image", "Localize street-level images against a map's prior images (6-DoF pose, "
+                                            "Earth position when the map is georeferenced); JSON per image");
+  c->add_option("--map", o->map, "Map package with prior images and keypoints (geoloc-map add-images)")->required()->check(CLI::ExistingFile);
+  c->add_option("--image", o->images, "Query image file(s)")->required();
+  c->add_option("--camera", o->camera, "COLMAP cameras.txt with the query camera (default: from EXIF, with a warning)")->check(CLI::ExistingFile);
+  c->add_option("--camera-id", o->camera_id, "Camera of --camera when it holds several");
+  c->add_option("--out-dir", o->out_dir, "Write <image stem>.json per image here (default: print the JSON of a single image)");
+  auto& l = o->loc;
+  c->add_option("--method", l.method, "default (global index, LO-RANSAC PnP, Ceres refinement) or kim2015 (the seed 001 pipeline)")
+      ->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
+  c->add_option("--equalization", l.features.equalization, "Contrast normalization before SIFT: none, global or clahe (kim2015: global unless given)")->capture_default_str();
+  c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
+  c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
+  c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
+  c->add_option("--ransac-threshold", l.ransac_threshold_px, "PnP inlier threshold, px")->capture_default_str();
+  c->add_option("--min-inliers", l.min_inliers, "Fewest PnP inliers for a localized status")->capture_default_str();
+  c->add_option("--index-trees", l.index.num_trees, "Randomized kd-trees of the descriptor index")->capture_default_str();
+  c->add_option("--index-checks", l.index.checks, "Leaves visited per descriptor search")->capture_default_str();
+  c->add_option("--gps-radius", o->gps_radius_m, "With EXIF GPS (and a georeferenced map): ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
+  cli::SetRun(c, [o] { return RunImage(*o); });
+}
+
+void AddEvalCommand(CLI::App& app) {
+  auto o = std::make_shared<EvalOptions>();
+  CLI::App* c = app.add_subcommand("eval", "Compare localization results (JSON directory) with ground-truth poses: per-image errors, "
+                                           "medians, recall at (0.25 m, 2 deg), (0.5 m, 5 deg), (5 m, 10 deg)");
+  c->add_option("--results", o->results, "Directory of result JSON files (geoloc-localize image --out-dir)")->required()->check(CLI::ExistingDirectory);
+  c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) in the frame the map was created from")->required()->check(CLI::ExistingFile);
+  c->add_option("--map", o->map, "The map: its georeference says how that frame relates to the map frame (default: the same)")->check(CLI::ExistingFile);
+  cli::SetRun(c, [o] { return RunEval(*o); });
+}
+
+}  // namespace geoloc::tools
