@@ -13,4 +13,4 @@ geoloc_add_library(NAME ground_localizer
   SRCS ground/ground_localizer.cc
   HDRS ground/ground_localizer.h
   PUBLIC_DEPS geoloc::descriptor_index geoloc::features geoloc::map_package geoloc::camera
-  PRIVATE_DEPS Ceres::ceres opencv_calib3d opencv_features2d opencv_core)
+  PRIVATE_DEPS Ceres::ceres opencv_calib3d opencv_features2d opencv_flann opencv_core)

@@ -28,6 +28,7 @@ target_compile_definitions(map_package_test PRIVATE GEOLOC_TEST_DATA_DIR="${CMAK
 geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME scan_mapping_test SRCS unit/scan_mapping_test.cc DEPS geoloc::scan_mapping)
 geoloc_add_test(NAME station_alignment_test SRCS unit/station_alignment_test.cc DEPS geoloc::scan_mapping geoloc::synth)
+geoloc_add_test(NAME point_raycaster_test SRCS unit/point_raycaster_test.cc DEPS geoloc::raycast)
 geoloc_add_test(NAME descriptor_index_test SRCS unit/descriptor_index_test.cc DEPS geoloc::descriptor_index)
 geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME text_cloud_test SRCS unit/text_cloud_test.cc DEPS geoloc::pointcloud)

@@ -29,5 +29,5 @@ geoloc_add_executable(NAME geoloc-synth
 install(PROGRAMS install-deps.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/geoloc)
 
 geoloc_add_executable(NAME geoloc-dataset
-  SRCS datasets/main.cc datasets/kitti.cc
-  DEPS geoloc::cli geoloc::camera geoloc::geodesy geoloc::pointcloud)
+  SRCS datasets/main.cc datasets/kitti.cc datasets/synthetic.cc
+  DEPS geoloc::cli geoloc::camera geoloc::geodesy geoloc::pointcloud nlohmann_json::nlohmann_json)

@@ -12,6 +12,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/features2d.hpp>
+#include <opencv2/flann.hpp>
 #include <set>
 
 #include "formats/core/error.h"
@@ -128,6 +129,9 @@ void GroundLocalizerOptions::Check() const {
   if (kim_min_matches < 6) e.Add("kim_min_matches", std::to_string(kim_min_matches), "expected >= 6");
   if (!(kim_candidate_factor >= 1)) e.Add("kim_candidate_factor", FormatValue(kim_candidate_factor), "expected >= 1");
   if (kim_min_candidates < 1) e.Add("kim_min_candidates", std::to_string(kim_min_candidates), "expected >= 1");
+  if (!(ambiguity_ratio > 0 && ambiguity_ratio <= 1)) e.Add("ambiguity_ratio", FormatValue(ambiguity_ratio), "expected in (0, 1]");
+  if (!(ambiguity_distance_m > 0)) e.Add("ambiguity_distance_m", FormatValue(ambiguity_distance_m), "expected > 0 m");
+  if (!(ambiguity_angle_deg > 0)) e.Add("ambiguity_angle_deg", FormatValue(ambiguity_angle_deg), "expected > 0 deg");
   if (!(gps_radius_m >= 0)) e.Add("gps_radius_m", FormatValue(gps_radius_m), "expected >= 0 m");
   e.ThrowIfAny();
 }
@@ -284,6 +288,41 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     matches.push_back({static_cast<int>(q), nn[0].image_id, nn[0].keypoint, x1});
     ++votes[nn[0].image_id];
   }
+  // Query-side check: the map descriptor must find its query keypoint again as its distinctive nearest neighbour
+  // among the query's descriptors. Repetitive facades (identical windows) otherwise yield matches to the wrong
+  // repetition that agree with each other, and a confidently wrong pose.
+  if (options_.mutual_check && !matches.empty()) {
+    cv::Mat qd;
+    cv::Mat(static_cast<int>(query.size()), 128, CV_8U, const_cast<std::uint8_t*>(query.descriptors.data())).convertTo(qd, CV_32F);
+    cv::Mat md(static_cast<int>(matches.size()), 128, CV_32F);
+    for (size_t i = 0; i < matches.size(); ++i) {
+      const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
+      for (int k = 0; k < 128; ++k) md.at<float>(static_cast<int>(i), k) = d[k];
+    }
+    cv::flann::Index qindex(qd, cv::flann::KDTreeIndexParams(4), cvflann::FLANN_DIST_L2);
+    cv::Mat idx, dist;
+    qindex.knnSearch(md, idx, dist, 3, cv::flann::SearchParams(options_.index.checks));
+    std::vector<Match2d3d> kept;
+    for (size_t i = 0; i < matches.size(); ++i) {
+      const int* ni = idx.ptr<int>(static_cast<int>(i));
+      const float* nd = dist.ptr<float>(static_cast<int>(i));
+      if (ni[0] != matches[i].query) continue;
+      // The second neighbour at the same image position (a keypoint with two orientations) does not count.
+      const Eigen::Vector2f x0 = query.keypoints[static_cast<size_t>(ni[0])].head<2>();
+      int second = -1;
+      for (int k = 1; k < 3; ++k) {
+        if (ni[k] >= 0 && (query.keypoints[static_cast<size_t>(ni[k])].head<2>() - x0).norm() > 2.0f) {
+          second = k;
+          break;
+        }
+      }
+      if (second > 0 && !(nd[0] < ratio2 * nd[second])) continue;
+      kept.push_back(matches[i]);
+    }
+    matches.swap(kept);
+    votes.clear();
+    for (const Match2d3d& m : matches) ++votes[m.image_id];
+  }
   r.seconds["matching"] = Since(t);
   r.num_matches = static_cast<int>(matches.size());
   std::vector<std::pair<int, int>> ranked;  // (votes, image id)
@@ -333,6 +372,44 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     return Fail(r, "too few PnP inliers");
   }
   Rigid3d pose = FromRvecTvec(rvec, tvec);
+  // Repetitive facades (rows of identical windows) let a wrong pose, shifted by one repetition, collect a
+  // consensus of its own. Look for a second hypothesis among the matches the first does not explain: if one with
+  // comparable support and a different pose exists, the image is ambiguous, not localized.
+  {
+    std::vector<char> is_inlier(obj.size(), 0);
+    for (int i : inliers) is_inlier[static_cast<size_t>(i)] = 1;
+    std::vector<cv::Point3d> obj2;
+    std::vector<cv::Point2d> img2;
+    for (size_t i = 0; i < obj.size(); ++i) {
+      if (!is_inlier[i]) {
+        obj2.push_back(obj[i]);
+        img2.push_back(img[i]);
+      }
+    }
+    const int needed = std::max(options_.min_inliers, static_cast<int>(options_.ambiguity_ratio * static_cast<double>(inliers.size())));
+    if (static_cast<int>(obj2.size()) >= needed) {
+      cv::Mat rvec2, tvec2;
+      std::vector<int> inliers2;
+      bool ok2 = false;
+      try {
+        ok2 = cv::solvePnPRansac(obj2, img2, PinholeMatrix(camera), cv::noArray(), rvec2, tvec2, inliers2, usac);
+      } catch (const cv::Exception&) {
+        ok2 = false;
+      }
+      if (ok2 && static_cast<int>(inliers2.size()) >= needed) {
+        const Rigid3d second = FromRvecTvec(rvec2, tvec2);
+        const double dc = (second.InverseTranslation() - pose.InverseTranslation()).norm();
+        const double da = RotationAngleBetween(second.rotation, pose.rotation) * 180 / 3.14159265358979323846;
+        if (dc > options_.ambiguity_distance_m || da > options_.ambiguity_angle_deg) {
+          r.num_inliers = static_cast<int>(inliers.size());
+          r.cam_from_map = pose;
+          return Fail(r, "ambiguous: a second pose " + std::to_string(dc).substr(0, 5) + " m away has " +
+                             std::to_string(inliers2.size()) + " inliers against " + std::to_string(inliers.size()) +
+                             " (repetitive structure?)");
+        }
+      }
+    }
+  }
 
   // Refinement on the original (distorted) keypoints, inliers re-selected once at the refined pose.
   t = Clock::now();

@@ -36,6 +36,7 @@ struct GroundLocalizerOptions {
   int knn = 8;                       // neighbours fetched per query descriptor from the global index
   double ratio = 0.8;                // Lowe ratio, against the nearest descriptor of a different 3D point
   double same_point_m = 0.2;         // neighbours whose 3D points are closer than this count as the same point
+  bool mutual_check = true;          // the map descriptor's distinctive nearest query descriptor must be the match
   int num_references = 10;           // best-voted prior images whose matches enter PnP
   double ransac_threshold_px = 6.0;  // PnP inlier reprojection error, px
   int ransac_iterations = 10000;
@@ -44,6 +45,9 @@ struct GroundLocalizerOptions {
   double min_inlier_ratio = 0.1;     // inliers / matches, at least
   double refine_loss_px = 2.0;       // scale of the Cauchy loss of the refinement, px
   double max_refined_rms_px = 4.0;   // a refinement ending above this reprojection RMS: not localized
+  double ambiguity_ratio = 0.5;      // a second PnP hypothesis with this share of the best one's inliers ...
+  double ambiguity_distance_m = 0.5; // ... and a camera centre this far away ...
+  double ambiguity_angle_deg = 2.0;  // ... or turned this much: ambiguous, not localized
   // kim2015
   double kim_ratio = 0.7;            // Lowe ratio per prior image
   double kim_homography_px = 8.0;    // homography RANSAC threshold, px
