@@ -19,4 +19,4 @@ geoloc_add_library(NAME image_mapping
   SRCS image_mapping/posed_images.cc
   HDRS image_mapping/posed_images.h
   PUBLIC_DEPS geoloc::map_package geoloc::features geoloc::raycast geoloc::camera geoloc::geometry
-  PRIVATE_DEPS geoloc::core)
+  PRIVATE_DEPS geoloc::core opencv_flann opencv_core)

@@ -6,7 +6,10 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <memory>
 #include <mutex>
+#include <opencv2/core.hpp>
+#include <opencv2/flann.hpp>
 #include <sstream>
 #include <thread>
 
@@ -29,6 +32,11 @@ void PosedImagesOptions::Check() const {
   if (!(probe_offset_px > 0)) errors.Add("probe_offset_px", FormatValue(probe_offset_px), "expected > 0 px");
   if (!(max_probe_depth_error > 0)) errors.Add("max_probe_depth_error", FormatValue(max_probe_depth_error), "expected > 0");
   if (!(min_probe_depth_error_m >= 0)) errors.Add("min_probe_depth_error_m", FormatValue(min_probe_depth_error_m), "expected >= 0 m");
+  if (min_views < 1 || min_views > 2) errors.Add("min_views", std::to_string(min_views), "expected 1 or 2");
+  if (!(verify_px > 0)) errors.Add("verify_px", FormatValue(verify_px), "expected > 0 px");
+  if (!(contradict_px >= verify_px)) errors.Add("contradict_px", FormatValue(contradict_px), "expected >= verify_px");
+  if (!(verify_max_distance_m > 0)) errors.Add("verify_max_distance_m", FormatValue(verify_max_distance_m), "expected > 0 m");
+  if (verify_neighbours < 1) errors.Add("verify_neighbours", std::to_string(verify_neighbours), "expected >= 1");
   if (threads < 0) errors.Add("threads", std::to_string(threads), "expected >= 0");
   errors.ThrowIfAny();
 }
@@ -41,7 +49,9 @@ std::string PosedImagesSummary::BriefReport() const {
   s << images << " images, " << keypoints << " keypoints, " << with_point << " with a 3D point (" << pct(with_point)
     << " %); dropped: no hit " << dropped_no_hit << " (" << pct(dropped_no_hit) << " %), grazing " << dropped_grazing
     << " (" << pct(dropped_grazing) << " %), not flat " << dropped_not_flat << " (" << pct(dropped_not_flat)
-    << " %), depth discontinuity " << dropped_discontinuity << " (" << pct(dropped_discontinuity) << " %); "
+    << " %), depth discontinuity " << dropped_discontinuity << " (" << pct(dropped_discontinuity) << " %), contradicted by another view "
+    << dropped_contradicted << " (" << pct(dropped_contradicted) << " %), unverified " << dropped_unverified << " (" << pct(dropped_unverified)
+    << " %); " << verified << " confirmed by another view; "
     << seconds_total << " s";
   return s.str();
 }
@@ -91,6 +101,97 @@ struct Caster {
     return KeypointOutcome::kPoint;
   }
 };
+
+// Multi-view check of the ray-cast points: a keypoint matched (SIFT ratio test, mutual) in a nearby prior image
+// must reproject there within verify_px. A ray that passes through a hole of the cloud (a facade the scanner
+// never saw) meets the surface behind it: that point is on a real surface, but not the one the image shows, and
+// only another view can tell.
+void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImagesOptions& o,
+                        std::vector<ImageKeypoints>* keypoints, PosedImagesSummary* sum) {
+  const size_t n = images.size();
+  std::vector<cv::Mat> desc(n);
+  std::vector<std::unique_ptr<cv::flann::Index>> index(n);
+  for (size_t i = 0; i < n; ++i) {
+    const ImageKeypoints& k = (*keypoints)[i];
+    cv::Mat(static_cast<int>(k.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(k.descriptors.data())).convertTo(desc[i], CV_32F);
+    if (!desc[i].empty()) index[i] = std::make_unique<cv::flann::Index>(desc[i], cv::flann::KDTreeIndexParams(4), cvflann::FLANN_DIST_L2);
+  }
+  // Neighbours of each image: the nearest centres with a similar viewing direction.
+  std::vector<std::vector<size_t>> neighbours(n);
+  for (size_t i = 0; i < n; ++i) {
+    std::vector<std::pair<double, size_t>> near;
+    const Eigen::Vector3d ci = images[i].cam_from_map.InverseTranslation();
+    const Eigen::Vector3d vi = images[i].cam_from_map.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+    for (size_t j = 0; j < n; ++j) {
+      if (j == i || !index[j]) continue;
+      const Eigen::Vector3d cj = images[j].cam_from_map.InverseTranslation();
+      const Eigen::Vector3d vj = images[j].cam_from_map.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+      const double d = (ci - cj).norm();
+      if (d < o.verify_max_distance_m && vi.dot(vj) > std::cos(75.0 * 3.14159265358979323846 / 180.0)) near.emplace_back(d, j);
+    }
+    std::sort(near.begin(), near.end());
+    for (size_t k = 0; k < near.size() && static_cast<int>(k) < o.verify_neighbours; ++k) neighbours[i].push_back(near[k].second);
+  }
+  std::vector<std::vector<std::uint8_t>> verified(n), contradicted(n);
+  for (size_t i = 0; i < n; ++i) {
+    verified[i].assign((*keypoints)[i].keypoints.size(), 0);
+    contradicted[i].assign((*keypoints)[i].keypoints.size(), 0);
+  }
+  std::atomic<size_t> next{0};
+  const auto work = [&] {
+    for (size_t i; (i = next.fetch_add(1)) < n;) {
+      const ImageKeypoints& ki = (*keypoints)[i];
+      std::vector<int> rows;
+      for (size_t k = 0; k < ki.keypoints.size(); ++k) {
+        if (ki.points[k].allFinite()) rows.push_back(static_cast<int>(k));
+      }
+      if (rows.empty()) continue;
+      cv::Mat q(static_cast<int>(rows.size()), 128, CV_32F);
+      for (size_t r = 0; r < rows.size(); ++r) desc[i].row(rows[r]).copyTo(q.row(static_cast<int>(r)));
+      for (size_t j : neighbours[i]) {
+        const ImageKeypoints& kj = (*keypoints)[j];
+        cv::Mat idx, dist;
+        index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(64));
+        for (size_t r = 0; r < rows.size(); ++r) {
+          const int m = idx.at<int>(static_cast<int>(r), 0);
+          if (m < 0 || !(dist.at<float>(static_cast<int>(r), 0) < 0.64f * dist.at<float>(static_cast<int>(r), 1))) continue;
+          // Mutual: image i's nearest descriptor to j's keypoint must be ours.
+          cv::Mat back_idx, back_dist;
+          index[i]->knnSearch(desc[j].row(m), back_idx, back_dist, 1, cv::flann::SearchParams(64));
+          if (back_idx.at<int>(0, 0) != rows[r]) continue;
+          const Eigen::Vector3d& x = ki.points[static_cast<size_t>(rows[r])];
+          const auto xy = images[j].camera.Project(images[j].cam_from_map * x);
+          const double e = xy ? (*xy - kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()).norm() : 1e9;
+          if (e <= o.verify_px) verified[i][static_cast<size_t>(rows[r])] = 1;
+          if (e > o.contradict_px) contradicted[i][static_cast<size_t>(rows[r])] = 1;
+        }
+      }
+    }
+  };
+  const int n_threads = o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
+  std::vector<std::thread> pool;
+  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+  const Eigen::Vector3d nan = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  for (size_t i = 0; i < n; ++i) {
+    ImageKeypoints& k = (*keypoints)[i];
+    for (size_t p = 0; p < k.keypoints.size(); ++p) {
+      if (!k.points[p].allFinite()) continue;
+      if (verified[i][p]) {
+        ++sum->verified;
+      } else if (contradicted[i][p] && o.drop_contradicted) {  // never confirmed, contradicted
+        k.points[p] = nan;
+        --sum->with_point;
+        ++sum->dropped_contradicted;
+      } else if (o.min_views > 1) {
+        k.points[p] = nan;
+        --sum->with_point;
+        ++sum->dropped_unverified;
+      }
+    }
+  }
+}
 
 }  // namespace
 
@@ -187,6 +288,11 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
     sum.dropped_discontinuity += s.dropped_discontinuity;
     sum.seconds_features += s.seconds_features;
     sum.seconds_raycast += s.seconds_raycast;
+  }
+  if (options.min_views > 1 || options.drop_contradicted) {
+    const auto tv = std::chrono::steady_clock::now();
+    VerifyAcrossImages(new_images, options, &new_keypoints, &sum);
+    sum.seconds_verify = std::chrono::duration<double>(std::chrono::steady_clock::now() - tv).count();
   }
   for (size_t i = 0; i < images.size(); ++i) {
     map->images.push_back(std::move(new_images[i]));

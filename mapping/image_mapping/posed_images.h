@@ -26,6 +26,14 @@ struct PosedImagesOptions {
 
   double max_probe_depth_error = 0.02;  // probe depth vs the local plane, relative to the depth
   double min_probe_depth_error_m = 0.05;  // ... but never tighter than this, metres
+  // Multi-view check (docs/architecture.md): each 3D point's keypoint, matched in the verify_neighbours nearest
+  // prior images (centres within verify_max_distance_m, views within 75 deg), must reproject within verify_px.
+  int min_views = 1;                 // 2: keep only points confirmed by another view; 1: keep unconfirmed ones too
+  bool drop_contradicted = true;     // drop points another view contradicts (and none confirms)
+  double verify_px = 3.0;            // a matched keypoint this close to the reprojection confirms the point, px
+  double contradict_px = 10.0;       // one farther than this contradicts it, px
+  double verify_max_distance_m = 40; // metres
+  int verify_neighbours = 6;
   int threads = 0;                   // worker threads, 0 = all cores
   void Check() const;                // throws InputError naming the bad field
 };
@@ -40,7 +48,8 @@ struct PosedImage {
 struct PosedImagesSummary {
   size_t images = 0, keypoints = 0, with_point = 0;
   size_t dropped_no_hit = 0, dropped_grazing = 0, dropped_not_flat = 0, dropped_discontinuity = 0;
-  double seconds_features = 0, seconds_raycast = 0, seconds_total = 0;  // features/raycast summed over threads
+  size_t dropped_contradicted = 0, dropped_unverified = 0, verified = 0;
+  double seconds_features = 0, seconds_raycast = 0, seconds_verify = 0, seconds_total = 0;  // features/raycast summed over threads
   std::string BriefReport() const;
 };
 

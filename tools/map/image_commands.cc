@@ -190,10 +190,13 @@ int RunAddImages(const AddImagesCliOptions& o) {
                      {"min_radius_m", o.raycaster.min_radius_m}, {"max_radius_m", o.raycaster.max_radius_m}}},
       {"max_range_m", o.mapping.max_range_m}, {"max_incidence_deg", o.mapping.max_incidence_deg},
       {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"probe_offset_px", o.mapping.probe_offset_px},
-      {"max_probe_depth_error", o.mapping.max_probe_depth_error}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
+      {"max_probe_depth_error", o.mapping.max_probe_depth_error},
+      {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours},
+      {"verify_max_distance_m", o.mapping.verify_max_distance_m}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
       {"summary", {{"images", sum.images}, {"keypoints", sum.keypoints}, {"with_point", sum.with_point},
                    {"dropped_no_hit", sum.dropped_no_hit}, {"dropped_grazing", sum.dropped_grazing},
-                   {"dropped_not_flat", sum.dropped_not_flat}, {"dropped_discontinuity", sum.dropped_discontinuity}}}};
+                   {"dropped_not_flat", sum.dropped_not_flat}, {"dropped_discontinuity", sum.dropped_discontinuity},
+                   {"dropped_contradicted", sum.dropped_contradicted}, {"dropped_unverified", sum.dropped_unverified}, {"verified", sum.verified}}}};
   nlohmann::ordered_json in = nlohmann::ordered_json::array();
   in.push_back({{"file", o.poses}, {"sha256", FileSha256(o.poses)}});
   in.push_back({{"file", o.camera}, {"sha256", FileSha256(o.camera)}});
@@ -337,6 +340,10 @@ void AddImageCommands(CLI::App& app, int argc, char** argv) {
   c->add_option("--max-planarity", o->raycaster.max_planarity_ratio, "Smallest/middle eigenvalue of the support points' covariance, at most (points on a line have no plane)")->capture_default_str();
   c->add_option("--disc-scale", o->raycaster.radius_scale, "Disc radius of each cloud point, in local point spacings")->capture_default_str();
   c->add_option("--max-disc-radius", o->raycaster.max_radius_m, "Largest disc radius, metres")->capture_default_str();
+  c->add_option("--min-views", o->mapping.min_views, "2: keep only 3D points another prior image confirms (matched keypoint reprojects within --verify-px); 1: keep unconfirmed points too")->capture_default_str();
+  c->add_option("--verify-px", o->mapping.verify_px, "Reprojection error that confirms a point in another view, px")->capture_default_str();
+  c->add_option("--contradict-px", o->mapping.contradict_px, "Reprojection error in another view that contradicts a point (dropped unless confirmed elsewhere), px")->capture_default_str();
+  c->add_option("--verify-neighbours", o->mapping.verify_neighbours, "Nearest prior images each point is checked in")->capture_default_str();
   c->add_option("--threads", o->mapping.threads, "Worker threads (0 = all cores)")->capture_default_str();
   cli::SetRun(c, [o] { return RunAddImages(*o); });
 

@@ -62,7 +62,20 @@ Eigen::Vector3d WallAlbedo(const WallTruth& w, const Eigen::Vector3d& p, double 
   if (v > 0.5 && bu > 0.6 && bu < 1.9 && fv > 0.9 && fv < 2.4) {
     const double g = 45 + 50 * Hash01(bay_i, floor_i, w.id, kTextureSeed + 5);
     const double frame = (bu < 0.68 || bu > 1.82 || fv < 0.98 || fv > 2.32 || std::abs(bu - 1.25) < 0.04) ? 1.0 : 0.0;
-    const Eigen::Vector3d glass(g + 25, g + 10, g), white(215, 215, 215);
+    Eigen::Vector3d glass(g + 25, g + 10, g);
+    const Eigen::Vector3d white(215, 215, 215);
+    // Real windows differ: blinds pulled down to different heights, curtains of different widths and colours.
+    // Without this every bay looks the same, which no real facade does (and which aliases feature matching).
+    const double blind = Hash01(bay_i, floor_i, w.id, kTextureSeed + 7);
+    if (blind > 0.35 && fv > 2.32 - (blind - 0.35) * 2.0) {
+      const double slat = Fade(std::fmod(fv, 0.06) < 0.012 ? 1.0 : 0.0, 0.2, footprint, 0.06);
+      glass = Eigen::Vector3d(200, 205, 205) * (1 - 0.3 * slat);
+    }
+    static const Eigen::Vector3d kCurtain[] = {{60, 60, 150}, {150, 170, 190}, {90, 140, 90}, {170, 120, 80}};
+    const double curtain = Hash01(bay_i, floor_i, w.id, kTextureSeed + 8);
+    if (curtain > 0.5 && (bu < 0.68 + 0.6 * (curtain - 0.5) || bu > 1.82 - 0.4 * (curtain - 0.5))) {
+      glass = kCurtain[static_cast<int>(curtain * 97) % 4];
+    }
     return Fade(frame, 0.15, footprint, 0.08) * white + (1 - Fade(frame, 0.15, footprint, 0.08)) * glass;
   }
   // Bricks: 0.24 x 0.075 m in running bond, 1 cm mortar.
@@ -73,7 +86,9 @@ Eigen::Vector3d WallAlbedo(const WallTruth& w, const Eigen::Vector3d& p, double 
   const double du = uu - bw * std::floor(uu / bw), dv = v - bh * std::floor(v / bh);
   const double mortar = (du < 0.01 || dv < 0.01) ? 1.0 : 0.0;
   const double var = Hash01(col, row, w.id, kTextureSeed + 6);
-  const Eigen::Vector3d brick = base * (0.8 + 0.4 * var);
+  // Weathering: large stains that differ along the facade.
+  const double stain = ValueNoise(u, v, 1.3, kTextureSeed + 9 + static_cast<std::uint64_t>(w.id));
+  const Eigen::Vector3d brick = base * (0.8 + 0.4 * var) * (0.8 + 0.4 * stain);
   const Eigen::Vector3d mortar_c(180, 185, 190);
   const double m = Fade(mortar, 0.12, footprint, 0.02);
   const Eigen::Vector3d detail = m * mortar_c + (1 - m) * brick;
