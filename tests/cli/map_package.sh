@@ -8,7 +8,7 @@ synth=$1; map=$2
 dir=$(mktemp -d); trap 'rm -rf "$dir"' EXIT
 fail() { echo "FAIL: $*"; exit 1; }
 "$synth" --log-level warning --out "$dir/s" --seed 5 --buildings 3 --stations 1 --scan-step 1 --drone-images 0 \
-  --street-priors 3 --street-queries 0 >/dev/null
+  --street-priors 3 --street-views-per-spot 1 --street-queries 0 >/dev/null
 "$map" import-synthetic --scene "$dir/s" --out "$dir/m.gpkg" >/dev/null
 walls=$(grep -c '"z_bottom_a"' "$dir/s/scene.json")
 info=$(ogrinfo -so "$dir/m.gpkg" vertical_planes)

@@ -100,6 +100,8 @@ bool SceneOptions::Check() const {
   render.Check();
   CheckGeodetic(origin, "scene origin");
   if (drone.num_images < 0 || street.num_priors < 0 || street.num_queries < 0) throw InputError("scene options", "image counts", "negative", "expected >= 0");
+  if (street.views_per_spot < 1) throw InputError("scene options", "views_per_spot", std::to_string(street.views_per_spot), "expected >= 1");
+  if (!(street.view_step_m >= 0 && street.view_step_m < 50)) throw InputError("scene options", "view_step_m", FormatValue(street.view_step_m), "expected 0-50 m");
   if (!(drone.min_altitude_m > 0 && drone.min_altitude_m <= drone.max_altitude_m)) throw InputError("scene options", "drone altitude range", FormatValue(drone.min_altitude_m) + "-" + FormatValue(drone.max_altitude_m), "expected 0 < min <= max metres");
   if (!(drone.max_tilt_deg >= 0 && drone.max_tilt_deg <= 30)) throw InputError("scene options", "drone max_tilt_deg", FormatValue(drone.max_tilt_deg), "expected 0-30 deg");
   if (drone.width_px < 16 || drone.height_px < 16 || street.width_px < 16 || street.height_px < 16) throw InputError("scene options", "image size", "", "expected at least 16 x 16 pixels");
@@ -348,8 +350,22 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
     }
     throw InputError("street images", "facades", "", "no free position in front of a ground-level facade was found");
   };
+  // Priors come in short sideways runs of views_per_spot images, view_step_m apart, as a surveyor walking along a
+  // facade takes them: neighbouring priors overlap, so a map can check each prior's 3D points in another view.
   std::vector<StreetPose> priors;
-  for (int i = 0; i < o.street.num_priors; ++i) priors.push_back(sample_prior());
+  while (static_cast<int>(priors.size()) < o.street.num_priors) {
+    const StreetPose spot = sample_prior();
+    const double h = DegToRad(spot.hpr.heading_deg);
+    const Eigen::Vector3d side(std::cos(h), -std::sin(h), 0);  // to the right of the viewing direction (map axes)
+    const int n = std::min(o.street.views_per_spot, o.street.num_priors - static_cast<int>(priors.size()));
+    for (int k = 0; k < n; ++k) {
+      StreetPose v = spot;
+      v.centre += (k - 0.5 * (n - 1)) * o.street.view_step_m * side;
+      v.centre.z() = scene.GroundZ(v.centre.x(), v.centre.y()) + o.street.camera_height_m;
+      if (k > 0) v.hpr.heading_deg = WrapDeg360(v.hpr.heading_deg + street_rng.Normal(0, 3));
+      if (valid_position(v.centre)) priors.push_back(v);
+    }
+  }
   std::vector<StreetPose> queries;
   for (int i = 0; i < o.street.num_queries; ++i) {
     StreetPose q;

@@ -32,6 +32,8 @@ struct DroneOptions {
 struct StreetOptions {
   int num_priors = 20;           // street images with known poses (map building)
   int num_queries = 20;          // street images to localize (poses in the ground truth only)
+  int views_per_spot = 3;        // priors come in sideways runs of this many views ...
+  double view_step_m = 2.5;      // ... this far apart
   int width_px = 1280;
   int height_px = 720;
   double focal_px = 1000;

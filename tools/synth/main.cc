@@ -39,6 +39,8 @@ int main(int argc, char** argv) {
   app.add_option("--drone-k1", o.drone.k1, "Radial distortion k1 of the drone camera (0: SIMPLE_PINHOLE)")->capture_default_str();
   app.add_option("--drone-gps-sigma", o.drone.gps_sigma_m, "1-sigma horizontal error of the drone's EXIF GPS, metres")->capture_default_str();
   app.add_option("--street-priors", o.street.num_priors, "Street-level prior images (known poses)")->capture_default_str();
+  app.add_option("--street-views-per-spot", o.street.views_per_spot, "Priors come in sideways runs of this many overlapping views")->capture_default_str();
+  app.add_option("--street-view-step", o.street.view_step_m, "Distance between the views of a run, metres")->capture_default_str();
   app.add_option("--street-queries", o.street.num_queries, "Street-level query images")->capture_default_str();
   app.add_option("--origin", origin_text, "Geodetic position of the map origin: lat,lon,h (degrees, degrees, metres)")->capture_default_str();
   app.add_option("--cityjson", o.cityjson, "Real buildings from a CityJSON file (1.0-2.0) instead of the procedural campus")
