@@ -1,12 +1,10 @@
 # localization/: computes image poses against a frozen map package. Builds on formats/ only and must never link
 # PCL or CGAL (checked at configure time by geoloc_check_layering in the top-level CMakeLists.txt).
-find_package(flann 1.9 REQUIRED CONFIG)
-
 geoloc_add_library(NAME descriptor_index
   SRCS retrieval/descriptor_index.cc
   HDRS retrieval/descriptor_index.h
   PUBLIC_DEPS geoloc::map_package
-  PRIVATE_DEPS flann::flann_cpp)
+  PRIVATE_DEPS opencv_flann opencv_core)
 
 find_package(Ceres 2.1 REQUIRED)
 geoloc_add_library(NAME ground_localizer

@@ -16,7 +16,7 @@ set_source_files_properties(scan_mapping/station_alignment.cc PROPERTIES COMPILE
 
 # Keypoint maps from posed prior images ray-cast into a laser cloud (no PCL/CGAL needed).
 geoloc_add_library(NAME image_mapping
-  SRCS image_mapping/posed_images.cc
-  HDRS image_mapping/posed_images.h
+  SRCS image_mapping/posed_images.cc image_mapping/free_space.cc
+  HDRS image_mapping/posed_images.h image_mapping/free_space.h
   PUBLIC_DEPS geoloc::map_package geoloc::features geoloc::raycast geoloc::camera geoloc::geometry
-  PRIVATE_DEPS geoloc::core opencv_flann opencv_core)
+  PRIVATE_DEPS geoloc::core geoloc::text opencv_flann opencv_core)

@@ -43,13 +43,16 @@ ImageFeatures Extract(const cv::Mat& grey_in, const FeatureOptions& options) {
                                             options.edge_threshold, options.sigma, CV_8U);
   std::vector<cv::KeyPoint> kps;
   sift->detect(grey, kps);
+  // OpenCV detects in parallel and returns keypoints in thread order: sort them into a total order (strongest
+  // first, then position, size and angle) so that the same image always gives the same features.
+  std::sort(kps.begin(), kps.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+    if (a.response != b.response) return a.response > b.response;
+    if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
+    if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
+    if (a.size != b.size) return a.size < b.size;
+    return a.angle < b.angle;
+  });
   if (options.max_features > 0 && kps.size() > static_cast<size_t>(options.max_features)) {
-    // Deterministic: strongest first, ties broken by position.
-    std::stable_sort(kps.begin(), kps.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
-      if (a.response != b.response) return a.response > b.response;
-      if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
-      return a.pt.x < b.pt.x;
-    });
     kps.resize(static_cast<size_t>(options.max_features));
   }
   cv::Mat desc;

@@ -12,7 +12,6 @@
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/features2d.hpp>
-#include <opencv2/flann.hpp>
 #include <set>
 
 #include "formats/core/error.h"
@@ -299,9 +298,16 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
       const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
       for (int k = 0; k < 128; ++k) md.at<float>(static_cast<int>(i), k) = d[k];
     }
-    cv::flann::Index qindex(qd, cv::flann::KDTreeIndexParams(4), cvflann::FLANN_DIST_L2);
-    cv::Mat idx, dist;
-    qindex.knnSearch(md, idx, dist, 3, cv::flann::SearchParams(options_.index.checks));
+    // Exact (brute force) search: deterministic, and cheap for the few hundred matched map descriptors.
+    std::vector<std::vector<cv::DMatch>> back;
+    cv::BFMatcher(cv::NORM_L2SQR).knnMatch(md, qd, back, 3);
+    cv::Mat idx(static_cast<int>(matches.size()), 3, CV_32S, cv::Scalar(-1)), dist(static_cast<int>(matches.size()), 3, CV_32F, cv::Scalar(0));
+    for (size_t i = 0; i < back.size(); ++i) {
+      for (size_t k = 0; k < back[i].size() && k < 3; ++k) {
+        idx.at<int>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].trainIdx;
+        dist.at<float>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].distance;
+      }
+    }
     std::vector<Match2d3d> kept;
     for (size_t i = 0; i < matches.size(); ++i) {
       const int* ni = idx.ptr<int>(static_cast<int>(i));

@@ -1,7 +1,9 @@
 #include "localization/retrieval/descriptor_index.h"
 
-#include <flann/flann.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/flann.hpp>
 
+#include <cstdlib>
 #include <string>
 
 #include "formats/core/error.h"
@@ -15,8 +17,8 @@ bool DescriptorIndexOptions::Check() const {
 }
 
 struct DescriptorIndex::Impl {
-  std::vector<float> data;  // FLANN keeps a pointer to it
-  std::unique_ptr<flann::Index<flann::L2<float>>> index;
+  std::vector<float> data;  // the index keeps a pointer to it
+  std::unique_ptr<cv::flann::Index> index;
 };
 
 DescriptorIndex::DescriptorIndex(const std::vector<ImageKeypoints>& keypoints, const DescriptorIndexOptions& options)
@@ -43,9 +45,12 @@ DescriptorIndex::DescriptorIndex(const std::vector<ImageKeypoints>& keypoints, c
       ++row;
     }
   }
-  const flann::Matrix<float> matrix(impl_->data.data(), n, 128);
-  impl_->index = std::make_unique<flann::Index<flann::L2<float>>>(matrix, flann::KDTreeIndexParams(options.num_trees));
-  impl_->index->buildIndex();
+  // OpenCV's copy of FLANN draws its random kd-tree splits from cv::theRNG() (per thread): seeded here, the same
+  // map always gives the same index and the same localization results. (Debian's libflann seeds its trees from
+  // std::random_device, which makes every run different.)
+  const cv::Mat matrix(static_cast<int>(n), 128, CV_32F, impl_->data.data());
+  cv::setRNGSeed(static_cast<int>(options.seed));
+  impl_->index = std::make_unique<cv::flann::Index>(matrix, cv::flann::KDTreeIndexParams(options.num_trees), cvflann::FLANN_DIST_L2);
 }
 
 DescriptorIndex::~DescriptorIndex() = default;
@@ -56,19 +61,15 @@ std::vector<std::vector<DescriptorMatch>> DescriptorIndex::Search(const std::uin
   const int kk = std::min<int>(k, static_cast<int>(refs_.size()));
   std::vector<float> query(n * 128);
   for (size_t i = 0; i < n * 128; ++i) query[i] = static_cast<float>(descriptors[i]);
-  std::vector<size_t> indices(n * static_cast<size_t>(kk));
-  std::vector<float> dists(n * static_cast<size_t>(kk));
-  flann::Matrix<float> q(query.data(), n, 128);
-  flann::Matrix<size_t> idx(indices.data(), n, static_cast<size_t>(kk));
-  flann::Matrix<float> dst(dists.data(), n, static_cast<size_t>(kk));
-  flann::SearchParams params(options_.checks);
-  params.cores = 1;  // callers parallelize over images
-  impl_->index->knnSearch(q, idx, dst, static_cast<size_t>(kk), params);
+  const cv::Mat q(static_cast<int>(n), 128, CV_32F, query.data());
+  cv::Mat indices, dists;
+  impl_->index->knnSearch(q, indices, dists, kk, cv::flann::SearchParams(options_.checks));
   for (size_t i = 0; i < n; ++i) {
     for (int j = 0; j < kk; ++j) {
-      const size_t r = indices[i * static_cast<size_t>(kk) + static_cast<size_t>(j)];
-      if (r >= refs_.size()) continue;
-      out[i].push_back(DescriptorMatch{refs_[r].first, refs_[r].second, dists[i * static_cast<size_t>(kk) + static_cast<size_t>(j)]});
+      const int r = indices.at<int>(static_cast<int>(i), j);
+      if (r < 0 || static_cast<size_t>(r) >= refs_.size()) continue;
+      out[i].push_back(DescriptorMatch{refs_[static_cast<size_t>(r)].first, refs_[static_cast<size_t>(r)].second,
+                                       dists.at<float>(static_cast<int>(i), j)});
     }
   }
   return out;

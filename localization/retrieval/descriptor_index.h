@@ -1,5 +1,5 @@
 #pragma once
-// The in-memory descriptor index of a map: every SIFT descriptor of the map's prior images in one FLANN forest of
+// The in-memory descriptor index of a map: every SIFT descriptor of the map's prior images in one FLANN forest (OpenCV's flann module) of
 // randomized kd-trees (Muja & Lowe 2009), searched approximately with a bounded number of leaf checks. The ground
 // localizer matches query descriptors against it to retrieve prior images and 2D-3D matches in one pass.
 #include <cstdint>
@@ -12,8 +12,9 @@ namespace geoloc {
 
 struct DescriptorIndexOptions {
   int num_trees = 4;             // randomized kd-trees in the forest
-  int checks = 64;               // leaves visited per query (speed / recall trade-off)
+  int checks = 256;              // leaves visited per query (speed / recall trade-off)
   bool only_with_points = true;  // index only keypoints that have a 3D point (the only ones PnP can use)
+  unsigned seed = 1;             // of the random kd-tree splits
   bool Check() const;            // throws InputError naming the bad field
 };
 

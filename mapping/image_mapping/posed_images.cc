@@ -49,7 +49,8 @@ std::string PosedImagesSummary::BriefReport() const {
   s << images << " images, " << keypoints << " keypoints, " << with_point << " with a 3D point (" << pct(with_point)
     << " %); dropped: no hit " << dropped_no_hit << " (" << pct(dropped_no_hit) << " %), grazing " << dropped_grazing
     << " (" << pct(dropped_grazing) << " %), not flat " << dropped_not_flat << " (" << pct(dropped_not_flat)
-    << " %), depth discontinuity " << dropped_discontinuity << " (" << pct(dropped_discontinuity) << " %), contradicted by another view "
+    << " %), depth discontinuity " << dropped_discontinuity << " (" << pct(dropped_discontinuity) << " %), space in front unobserved by the scanners "
+    << dropped_unobserved << " (" << pct(dropped_unobserved) << " %), contradicted by another view "
     << dropped_contradicted << " (" << pct(dropped_contradicted) << " %), unverified " << dropped_unverified << " (" << pct(dropped_unverified)
     << " %); " << verified << " confirmed by another view; "
     << seconds_total << " s";
@@ -58,12 +59,13 @@ std::string PosedImagesSummary::BriefReport() const {
 
 namespace {
 
-enum class KeypointOutcome { kPoint, kNoHit, kGrazing, kNotFlat, kDiscontinuity };
+enum class KeypointOutcome { kPoint, kNoHit, kGrazing, kNotFlat, kDiscontinuity, kUnobserved };
 
 struct Caster {
   const PointRaycaster& cloud;
   const PosedImagesOptions& o;
   const double cos_max_incidence;
+  const ScannerFreeSpace* free_space;
 
   KeypointOutcome Cast(const Camera& camera, const Rigid3d& map_from_cam, const Eigen::Vector2d& xy, double scale_px,
                        Eigen::Vector3d* point) const {
@@ -97,6 +99,7 @@ struct Caster {
         return KeypointOutcome::kDiscontinuity;
       }
     }
+    if (free_space && !free_space->RayFreeUpTo(centre, dir, hit->distance_m)) return KeypointOutcome::kUnobserved;
     *point = hit->point;
     return KeypointOutcome::kPoint;
   }
@@ -196,7 +199,8 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
 }  // namespace
 
 PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const PointRaycaster& cloud,
-                                  const PosedImagesOptions& options, MapPackage* map) {
+                                  const PosedImagesOptions& options, MapPackage* map,
+                                  const ScannerFreeSpace* free_space) {
   options.Check();
   GEOLOC_CHECK(map != nullptr, "map is null");
   const auto t0 = std::chrono::steady_clock::now();
@@ -212,7 +216,7 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
   std::vector<PriorImage> new_images(images.size());
   std::vector<ImageKeypoints> new_keypoints(images.size());
   std::vector<PosedImagesSummary> per_image(images.size());
-  const Caster caster{cloud, options, std::cos(options.max_incidence_deg * 3.14159265358979323846 / 180.0)};
+  const Caster caster{cloud, options, std::cos(options.max_incidence_deg * 3.14159265358979323846 / 180.0), free_space};
 
   std::atomic<size_t> next{0};
   std::mutex error_mutex;
@@ -250,6 +254,7 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
             case KeypointOutcome::kGrazing: ++s.dropped_grazing; break;
             case KeypointOutcome::kNotFlat: ++s.dropped_not_flat; break;
             case KeypointOutcome::kDiscontinuity: ++s.dropped_discontinuity; break;
+            case KeypointOutcome::kUnobserved: ++s.dropped_unobserved; break;
           }
         }
         s.keypoints = kp.keypoints.size();
@@ -286,6 +291,7 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
     sum.dropped_grazing += s.dropped_grazing;
     sum.dropped_not_flat += s.dropped_not_flat;
     sum.dropped_discontinuity += s.dropped_discontinuity;
+    sum.dropped_unobserved += s.dropped_unobserved;
     sum.seconds_features += s.seconds_features;
     sum.seconds_raycast += s.seconds_raycast;
   }

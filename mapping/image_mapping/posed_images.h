@@ -12,6 +12,7 @@
 #include "formats/geometry/point_raycaster.h"
 #include "formats/geometry/rigid3.h"
 #include "formats/map_package/map_package.h"
+#include "mapping/image_mapping/free_space.h"
 
 namespace geoloc {
 
@@ -49,6 +50,7 @@ struct PosedImagesSummary {
   size_t images = 0, keypoints = 0, with_point = 0;
   size_t dropped_no_hit = 0, dropped_grazing = 0, dropped_not_flat = 0, dropped_discontinuity = 0;
   size_t dropped_contradicted = 0, dropped_unverified = 0, verified = 0;
+  size_t dropped_unobserved = 0;  // the space in front of the hit was never seen empty by a scanner
   double seconds_features = 0, seconds_raycast = 0, seconds_verify = 0, seconds_total = 0;  // features/raycast summed over threads
   std::string BriefReport() const;
 };
@@ -56,7 +58,9 @@ struct PosedImagesSummary {
 // Appends the images (ids after the map's largest) and their keypoints to `map`. The cloud must be in the map
 // frame. Throws InputError naming the image for an unreadable image or one whose size differs from its camera's;
 // nothing is appended then.
+// With `free_space`, hits whose ray crossed space no scanner saw empty are dropped (see free_space.h).
 PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const PointRaycaster& cloud,
-                                  const PosedImagesOptions& options, MapPackage* map);
+                                  const PosedImagesOptions& options, MapPackage* map,
+                                  const ScannerFreeSpace* free_space = nullptr);
 
 }  // namespace geoloc

@@ -213,6 +213,8 @@ int RunKitti(const KittiOptions& o) {
   const std::vector<double> velo_end = ReadTimestamps(drive / "velodyne_points" / "timestamps_end.txt");
   LasPoints cloud;
   size_t scans = 0;
+  std::ostringstream stations;  // the velodyne at each scan's forward time (the range image centre)
+  stations << std::setprecision(12) << "id,x,y,z\n";
   ProgressReporter progress("velodyne scans", frames.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "scans"});
   const Rigid3d imu_from_velo = velo_from_imu.Inverse();
   constexpr double kPi = 3.14159265358979323846;
@@ -232,6 +234,8 @@ int RunKitti(const KittiOptions& o) {
     std::vector<float> v(bytes / 4);
     in.read(reinterpret_cast<char*>(v.data()), static_cast<std::streamsize>(bytes));
     if (!in) throw InputError(bin.string(), "data", "truncated", "could not read " + std::to_string(bytes) + " bytes");
+    const Eigen::Vector3d velo_centre = (world_from_imu.At(velo_fwd[fi]) * imu_from_velo).translation;
+    stations << f << "," << velo_centre.x() << "," << velo_centre.y() << "," << velo_centre.z() << "\n";
     for (size_t i = 0; i + 3 < v.size(); i += 4) {
       const Eigen::Vector3d pv(v[i], v[i + 1], v[i + 2]);
       const double range = pv.norm();
@@ -246,12 +250,13 @@ int RunKitti(const KittiOptions& o) {
   progress.Finish();
   if (scans == 0) throw InputError((drive / "velodyne_points").string(), "scans", "0", "no velodyne scan among the frames");
   WriteLas((fs::path(o.out) / "velodyne.las").string(), cloud);
+  WriteFileAtomically((fs::path(o.out) / "stations.csv").string(), stations.str());
   std::ostringstream crs;
   crs << std::setprecision(12) << "ENU:" << o0.position.lat_deg << "," << o0.position.lon_deg << "," << o0.position.h_m << "\n";
   WriteFileAtomically((fs::path(o.out) / "crs.txt").string(), crs.str());
   std::cout << "KITTI " << drive.filename().string() << ": " << frames.size() << " frames, " << scans << " velodyne scans ("
             << cloud.size() << " points) in ENU at frame " << frames[0] << " (" << crs.str().substr(0, crs.str().size() - 1)
-            << "); wrote poses.txt, cameras.txt, velodyne.las, map_images.txt, query_images.txt, crs.txt to " << o.out << "\n";
+            << "); wrote poses.txt, cameras.txt, velodyne.las (point source id = frame), stations.csv, map_images.txt, query_images.txt, crs.txt to " << o.out << "\n";
   return cli::kExitOk;
 }
 

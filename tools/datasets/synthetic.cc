@@ -5,6 +5,7 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <iomanip>
 #include <sstream>
 
 #include "formats/camera/pose_files.h"
@@ -58,9 +59,16 @@ int RunSynthetic(const SyntheticOptions& o) {
   for (const auto& [name, cam] : j.at("cameras").items()) {
     WriteCamerasFile((fs::path(o.out) / (name + "_cameras.txt")).string(), {{1, CameraFromJson(cam, scene_file.string() + ": cameras." + name)}});
   }
+  std::ostringstream st;
+  st << std::setprecision(12) << "id,x,y,z\n";
+  for (const auto& station : j.at("scanner").at("stations")) {
+    const auto& p = station.at("position");
+    st << station.at("id").get<int>() << "," << p[0].get<double>() << "," << p[1].get<double>() << "," << p[2].get<double>() << "\n";
+  }
+  WriteFileAtomically((fs::path(o.out) / "stations.csv").string(), st.str());
   std::cout << "scene " << o.scene << ":";
   for (const auto& [kind, p] : poses) std::cout << " " << p.size() << " " << kind;
-  std::cout << " images; wrote <kind>_poses.txt, <kind>_images.txt and <camera>_cameras.txt (map frame) to " << o.out << "\n";
+  std::cout << " images; wrote <kind>_poses.txt, <kind>_images.txt and <camera>_cameras.txt, stations.csv (map frame) to " << o.out << "\n";
   return cli::kExitOk;
 }
 

@@ -32,7 +32,8 @@ namespace fs = std::filesystem;
 std::string g_command_line;
 
 struct AddImagesCliOptions {
-  std::string map, out, images_dir, image_list, poses, camera, input_frame = "map", input_crs, columns = "x,y,z";
+  std::string map, out, images_dir, image_list, poses, camera, input_frame = "map", input_crs, columns = "x,y,z", stations;
+  FreeSpaceOptions free_space;
   std::vector<std::string> clouds;
   bool create = false;
   int camera_id = -1;
@@ -131,12 +132,24 @@ int RunAddImages(const AddImagesCliOptions& o) {
   const std::string parent = m.revision;
 
   std::vector<Eigen::Vector3d> points;
+  std::vector<int> source_ids;
   std::vector<std::pair<std::string, std::string>> inputs;
   for (const std::string& f : o.clouds) {
     PointCloud c = ReadPointCloudFile(f, o.columns);
     if (c.size() == 0) throw InputError(f, "points", "0", "the cloud is empty");
     points.insert(points.end(), c.xyz.begin(), c.xyz.end());
+    if (!o.stations.empty()) {
+      if (c.point_source_id.size() != c.size()) {
+        throw InputError(f, "point_source_id", "missing", "--stations needs clouds whose points carry the station id (LAS point source id)");
+      }
+      source_ids.insert(source_ids.end(), c.point_source_id.begin(), c.point_source_id.end());
+    }
     inputs.emplace_back(f, FileSha256(f));
+  }
+  std::vector<ScannerStation> stations;
+  if (!o.stations.empty()) {
+    stations = ReadStationsFile(o.stations);
+    inputs.emplace_back(o.stations, FileSha256(o.stations));
   }
   // input frame -> map frame
   Sim3d map_from_input;
@@ -161,6 +174,14 @@ int RunAddImages(const AddImagesCliOptions& o) {
     map_from_input = MapFromScans(m, o.map);
   }
   for (Eigen::Vector3d& p : points) p = map_from_input * p;
+  for (ScannerStation& st : stations) st.position = map_from_input * st.position;
+  std::unique_ptr<ScannerFreeSpace> free_space;
+  if (!stations.empty()) {
+    free_space = std::make_unique<ScannerFreeSpace>(stations, points, source_ids, o.free_space);
+    GEOLOC_LOG(kInfo) << "free space of " << free_space->num_stations() << " scanner stations from " << free_space->points_used() << " points";
+  } else {
+    GEOLOC_LOG(kWarning) << "no --stations: rays that cross surfaces no scanner saw (and meet the wall behind) cannot be detected";
+  }
   const Rigid3d input_from_map(map_from_input.rotation.conjugate(), map_from_input.rotation.conjugate() * (-map_from_input.translation));
   GEOLOC_CHECK(std::abs(map_from_input.scale - 1.0) < 1e-12, "the input frame must be metric");
 
@@ -175,7 +196,7 @@ int RunAddImages(const AddImagesCliOptions& o) {
   }
   GEOLOC_LOG(kInfo) << "ray casting into " << points.size() << " points";
   const PointRaycaster cloud(std::move(points), o.raycaster);
-  const PosedImagesSummary sum = AddPosedImages(images, cloud, o.mapping, &m);
+  const PosedImagesSummary sum = AddPosedImages(images, cloud, o.mapping, &m, free_space.get());
   std::cout << sum.BriefReport() << "\n";
   if (sum.with_point == 0) {
     throw InputError(o.poses, "keypoints with a 3D point", "0",
@@ -191,11 +212,11 @@ int RunAddImages(const AddImagesCliOptions& o) {
       {"max_range_m", o.mapping.max_range_m}, {"max_incidence_deg", o.mapping.max_incidence_deg},
       {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"probe_offset_px", o.mapping.probe_offset_px},
       {"max_probe_depth_error", o.mapping.max_probe_depth_error},
-      {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours},
+      {"stations", o.stations}, {"free_space_cell_deg", o.free_space.cell_deg}, {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours},
       {"verify_max_distance_m", o.mapping.verify_max_distance_m}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
       {"summary", {{"images", sum.images}, {"keypoints", sum.keypoints}, {"with_point", sum.with_point},
                    {"dropped_no_hit", sum.dropped_no_hit}, {"dropped_grazing", sum.dropped_grazing},
-                   {"dropped_not_flat", sum.dropped_not_flat}, {"dropped_discontinuity", sum.dropped_discontinuity},
+                   {"dropped_not_flat", sum.dropped_not_flat}, {"dropped_discontinuity", sum.dropped_discontinuity}, {"dropped_unobserved", sum.dropped_unobserved},
                    {"dropped_contradicted", sum.dropped_contradicted}, {"dropped_unverified", sum.dropped_unverified}, {"verified", sum.verified}}}};
   nlohmann::ordered_json in = nlohmann::ordered_json::array();
   in.push_back({{"file", o.poses}, {"sha256", FileSha256(o.poses)}});
@@ -324,6 +345,8 @@ void AddImageCommands(CLI::App& app, int argc, char** argv) {
   c->add_option("--camera", o->camera, "COLMAP cameras.txt with the images' camera")->required()->check(CLI::ExistingFile);
   c->add_option("--camera-id", o->camera_id, "Camera of --camera to use when it holds several");
   c->add_option("--cloud", o->clouds, "Laser point cloud files (.las, .ply, .pcd, .xyz/.pts/.csv) in the same frame as the poses")->required()->check(CLI::ExistingFile);
+  c->add_option("--stations", o->stations, "CSV id,x,y,z of the scanner stations (same frame as the clouds; id = the LAS point source id of their points): drop hits whose ray crossed space no scanner saw empty")->check(CLI::ExistingFile);
+  c->add_option("--free-space-cell", o->free_space.cell_deg, "Angular cell of the stations' range images, degrees")->capture_default_str();
   c->add_option("--columns", o->columns, "Columns of text clouds")->capture_default_str();
   c->add_option("--input-frame", o->input_frame, "Frame of poses and cloud: map, or scans (the coordinates of the scans the map was built from)")->capture_default_str();
   auto& f = o->mapping.features;
