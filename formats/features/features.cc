@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <numeric>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -95,6 +96,24 @@ ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOpti
     throw InputError(path, "file", "missing", "expected an image file");
   }
   if (std::filesystem::file_size(path, ec) == 0) throw InputError(path, "file", "0 bytes", "expected an image file");
+  // libjpeg decodes a truncated JPEG with a warning and fills the rest with grey: refuse it instead.
+  {
+    std::ifstream in(path, std::ios::binary);
+    unsigned char head[2] = {0, 0};
+    in.read(reinterpret_cast<char*>(head), 2);
+    if (head[0] == 0xFF && head[1] == 0xD8) {
+      in.seekg(0, std::ios::end);
+      const std::streamoff size = in.tellg();
+      const std::streamoff tail_len = std::min<std::streamoff>(size, 64);
+      std::string tail(static_cast<size_t>(tail_len), '\0');
+      in.seekg(size - tail_len);
+      in.read(tail.data(), tail_len);
+      if (tail.find("\xFF\xD9") == std::string::npos) {
+        throw InputError(path, "JPEG", "no end-of-image marker at byte " + std::to_string(size),
+                         "the file is truncated (an interrupted copy?)");
+      }
+    }
+  }
   // Refuse absurd sizes before decoding (cv::imread has its own 2^30 pixel cap, but memory runs out earlier).
   cv::Mat reduced = cv::imread(path, cv::IMREAD_REDUCED_GRAYSCALE_8);
   if (reduced.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");

@@ -9,6 +9,8 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
 
 #include "formats/camera/pose_files.h"
 #include "formats/core/atomic_file.h"
@@ -90,7 +92,13 @@ int RunImage(ImageCliOptions o) {
   o.loc.Check();
   const auto t_load = Clock::now();
   const MapPackage map = ReadMapPackage(o.map);
-  const GroundLocalizer localizer(map, o.loc);
+  std::unique_ptr<GroundLocalizer> localizer_ptr;
+  try {
+    localizer_ptr = std::make_unique<GroundLocalizer>(map, o.loc);
+  } catch (const InputError& e) {
+    throw InputError(o.map + ": " + e.what());
+  }
+  const GroundLocalizer& localizer = *localizer_ptr;
   GEOLOC_LOG(kInfo) << o.map << ": " << map.images.size() << " prior images; loaded and indexed in "
                     << std::chrono::duration<double>(Clock::now() - t_load).count() << " s";
   std::optional<Camera> file_camera;
@@ -180,7 +188,7 @@ int RunImage(ImageCliOptions o) {
 // ---- eval ----
 
 struct EvalOptions {
-  std::string results, ground_truth, map;
+  std::string results, ground_truth, map, only;
 };
 
 int RunEval(const EvalOptions& o) {
@@ -194,45 +202,97 @@ int RunEval(const EvalOptions& o) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
     if (m.georeference_quality.method == "input-crs") map_from_gt = m.georeference.crs_from_map().Inverse();
   }
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(o.results)) {
-    if (e.path().extension() == ".json") files.push_back(e.path());
+  // Results: a directory of geoloc-localize JSON files, or a COLMAP text model (images.txt), e.g. from the
+  // peer runs of benchmarks/, restricted to --only when given.
+  struct Entry {
+    std::string stem, status, reason;
+    std::optional<Rigid3d> cam_from_map;
+  };
+  std::vector<Entry> entries;
+  std::set<std::string> only;
+  if (!o.only.empty()) {
+    std::ifstream in(o.only);
+    for (std::string line; std::getline(in, line);) {
+      line.erase(line.find_last_not_of(" \t\r") + 1);
+      if (!line.empty() && line[0] != '#') only.insert(fs::path(line).stem().string());
+    }
   }
-  std::sort(files.begin(), files.end());
-  if (files.empty()) throw InputError(o.results, "results", "0 JSON files", "expected the --out-dir of geoloc-localize image");
+  if (fs::exists(fs::path(o.results) / "images.txt")) {
+    const fs::path images = fs::path(o.results) / "images.txt";
+    std::ifstream in(images);
+    std::set<std::string> seen;
+    int line_no = 0;
+    bool pose_line = true;
+    for (std::string line; std::getline(in, line);) {
+      ++line_no;
+      if (line.empty() || line[0] == '#') continue;
+      if (!pose_line) {  // the POINTS2D line that follows each pose line
+        pose_line = true;
+        continue;
+      }
+      pose_line = false;
+      std::istringstream f(line);
+      int id = 0, cam = 0;
+      double q[4], t[3];
+      std::string name;
+      if (!(f >> id >> q[0] >> q[1] >> q[2] >> q[3] >> t[0] >> t[1] >> t[2] >> cam >> name)) {
+        throw InputError(images.string() + ":" + std::to_string(line_no), "pose line", line.substr(0, 60), "expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME");
+      }
+      Entry e{fs::path(name).stem().string(), "localized", "registered by COLMAP", Rigid3d(Eigen::Quaterniond(q[0], q[1], q[2], q[3]), Eigen::Vector3d(t[0], t[1], t[2]))};
+      seen.insert(e.stem);
+      entries.push_back(e);
+    }
+    for (const std::string& s : only) {
+      if (!seen.count(s)) entries.push_back({s, "not_localized", "not registered by COLMAP", std::nullopt});
+    }
+  } else {
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(o.results)) {
+      if (e.path().extension() == ".json") files.push_back(e.path());
+    }
+    std::sort(files.begin(), files.end());
+    if (files.empty()) throw InputError(o.results, "results", "0 JSON files", "expected the --out-dir of geoloc-localize image, or a COLMAP text model");
+    for (const fs::path& f : files) {
+      std::ifstream in(f);
+      const auto j = nlohmann::json::parse(in, nullptr, false);
+      if (j.is_discarded() || !j.contains("status") || !j.contains("image")) throw InputError(f.string(), "JSON", "unparsable", "expected a geoloc-localize result");
+      Entry e{fs::path(j["image"].get<std::string>()).stem().string(), j["status"], j.value("reason", ""), std::nullopt};
+      if (e.status == "localized") {
+        const auto& q = j["pose"]["cam_from_map"]["qvec_wxyz"];
+        const auto& t = j["pose"]["cam_from_map"]["tvec_m"];
+        e.cam_from_map = Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>())),
+                                 Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>()));
+      }
+      entries.push_back(e);
+    }
+  }
+  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.stem < b.stem; });
   std::vector<double> pos, rot;
   int localized = 0, total = 0, without_gt = 0;
   std::map<std::string, int> reasons;
   std::cout << "image              status           position error m   rotation error deg\n";
-  for (const fs::path& f : files) {
-    std::ifstream in(f);
-    const auto j = nlohmann::json::parse(in, nullptr, false);
-    if (j.is_discarded() || !j.contains("status")) throw InputError(f.string(), "JSON", "unparsable", "expected a geoloc-localize result");
-    const std::string stem = fs::path(j["image"].get<std::string>()).stem().string();
-    const auto it = gt_by_stem.find(stem);
+  for (const Entry& e : entries) {
+    if (!only.empty() && !only.count(e.stem)) continue;
+    const auto it = gt_by_stem.find(e.stem);
     if (it == gt_by_stem.end()) {
       ++without_gt;
       continue;
     }
     ++total;
-    const std::string status = j["status"];
-    if (status != "localized") {
-      ++reasons[j.value("reason", "?")];
-      std::cout << std::left << std::setw(19) << stem << std::setw(17) << status << "-                  -\n";
+    if (e.status != "localized") {
+      ++reasons[e.reason];
+      std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << "-                  -\n";
       continue;
     }
     ++localized;
-    const auto& q = j["pose"]["cam_from_map"]["qvec_wxyz"];
-    const auto& t = j["pose"]["cam_from_map"]["tvec_m"];
-    const Rigid3d est(QuaternionFromWxyz(Eigen::Vector4d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>())),
-                      Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>()));
+    const Rigid3d& est = *e.cam_from_map;
     const Rigid3d gt_cam_from_map(it->second.rotation * map_from_gt.rotation.conjugate(),
                                   it->second.translation - it->second.rotation * map_from_gt.rotation.conjugate() * map_from_gt.translation);
     const double pe = (est.InverseTranslation() - gt_cam_from_map.InverseTranslation()).norm();
     const double re = RotationAngleBetween(est.rotation, gt_cam_from_map.rotation) * 180 / 3.14159265358979323846;
     pos.push_back(pe);
     rot.push_back(re);
-    std::cout << std::left << std::setw(19) << stem << std::setw(17) << status << std::right << std::fixed << std::setprecision(4)
+    std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << std::right << std::fixed << std::setprecision(4)
               << std::setw(10) << pe << std::setw(20) << re << "\n";
   }
   const auto stat = [](std::vector<double> v, double q) {
@@ -287,9 +347,10 @@ void AddEvalCommand(CLI::App& app) {
   auto o = std::make_shared<EvalOptions>();
   CLI::App* c = app.add_subcommand("eval", "Compare localization results (JSON directory) with ground-truth poses: per-image errors, "
                                            "medians, recall at (0.25 m, 2 deg), (0.5 m, 5 deg), (5 m, 10 deg)");
-  c->add_option("--results", o->results, "Directory of result JSON files (geoloc-localize image --out-dir)")->required()->check(CLI::ExistingDirectory);
+  c->add_option("--results", o->results, "Directory of result JSON files (geoloc-localize image --out-dir), or a COLMAP text model (images.txt)")->required()->check(CLI::ExistingDirectory);
   c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) in the frame the map was created from")->required()->check(CLI::ExistingFile);
   c->add_option("--map", o->map, "The map: its georeference says how that frame relates to the map frame (default: the same)")->check(CLI::ExistingFile);
+  c->add_option("--only", o->only, "Evaluate only these images (one name per line); with a COLMAP model, the ones missing count as not localized")->check(CLI::ExistingFile);
   cli::SetRun(c, [o] { return RunEval(*o); });
 }
 

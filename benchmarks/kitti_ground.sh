@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# Ground-image localization on KITTI raw drive 0009 (camera 0), ours against COLMAP 3.8 in the same run, on the
+# protocol of issue 7: map from the prior images with their ground-truth poses, queries localized against it.
+#   geoloc: velodyne scans -> map (add-images, ray casting) -> geoloc-localize image (default and kim2015)
+#   COLMAP: feature_extractor + exhaustive_matcher, point_triangulator on the GT poses, image_registrator
+# Usage: benchmarks/kitti_ground.sh BUILD_DIR [every5|odd] [OUT_DIR]; prints tables (docs/benchmarks.md).
+# GEOLOC_SKIP_COLMAP=1 skips the peer (it takes several minutes on 2 cores).
+set -euo pipefail
+build=$(cd "${1:?usage: kitti_ground.sh BUILD_DIR [every5|odd] [OUT_DIR]}" && pwd)
+split=${2:-every5}
+out=${3:-/tmp/geoloc-kitti-$split}
+here=$(cd "$(dirname "$0")/.." && pwd)
+kitti=$here/../shared/data/kitti-raw-2011_09_26_drive_0009/2011_09_26
+images=$kitti/2011_09_26_drive_0009_sync/image_00/data
+[ -d "$images" ] || { echo "KITTI data not found at $kitti" >&2; exit 1; }
+map="$build/tools/geoloc-map"; loc="$build/tools/geoloc-localize"; ds="$build/tools/geoloc-dataset"
+rm -rf "$out"; mkdir -p "$out"
+now() { date +%s.%N; }
+secs() { echo "$2 - $1" | bc -l | xargs printf "%.2f"; }
+
+"$ds" --log-level warning kitti --root "$kitti" --out "$out/in" --split "$split"
+nq=$(grep -c . "$out/in/query_images.txt"); nm=$(grep -c . "$out/in/map_images.txt")
+echo "== split $split: $nm map images, $nq queries"
+
+t0=$(now)
+"$map" --log-level warning add-images --map "$out/map.gpkg" --create --input-crs "$(cat "$out/in/crs.txt")" \
+  --images "$images" --image-list "$out/in/map_images.txt" --poses "$out/in/poses.txt" --camera "$out/in/cameras.txt" \
+  --cloud "$out/in/velodyne.las" --stations "$out/in/stations.csv" | head -1
+t1=$(now)
+echo "geoloc add-images: $(secs $t0 $t1) s for $nm images (SIFT + ray casting + checks, 2 threads)"
+"$map" eval-keypoints --map "$out/map.gpkg" | tail -3
+
+queries=$(sed "s|^|$images/|" "$out/in/query_images.txt")
+for method in default kim2015; do
+  t0=$(now)
+  "$loc" --log-level warning image --map "$out/map.gpkg" --camera "$out/in/cameras.txt" --method "$method" \
+    --image $queries --out-dir "$out/res-$method" > "$out/res-$method.log" || true
+  t1=$(now)
+  echo
+  echo "== geoloc --method $method: $(secs $t0 $t1) s for $nq queries including map loading, one process, $(tail -1 "$out/res-$method.log")"
+  python3 - "$out/res-$method" <<'PY'
+import json, os, sys
+d = sys.argv[1]; tot = {}
+for f in sorted(os.listdir(d)):
+    j = json.load(open(os.path.join(d, f)))
+    for k, v in j.get("seconds", {}).items(): tot.setdefault(k, []).append(v)
+print("mean seconds per query: " + ", ".join(f"{k} {sum(v)/len(v):.3f}" for k, v in sorted(tot.items())))
+PY
+  "$loc" eval --results "$out/res-$method" --ground-truth "$out/in/poses.txt" --map "$out/map.gpkg" | tail -6
+done
+
+[ "${GEOLOC_SKIP_COLMAP:-0}" = 1 ] && exit 0
+echo
+echo "== COLMAP $(colmap -h 2>&1 | sed -n 1p | awk '{print $2}') (CPU), same images, map from the GT poses"
+export QT_QPA_PLATFORM=offscreen
+ws=$out/colmap; mkdir -p "$ws/images" "$ws/gt" "$ws/tri" "$ws/reg"
+while read -r n; do ln -sf "$images/$n" "$ws/images/$n"; done < "$out/in/map_images.txt"
+cam=$(grep -v '^#' "$out/in/cameras.txt" | head -1 | awk '{print $5","$6","$7","$8}')
+t0=$(now)
+colmap feature_extractor --database_path "$ws/db.db" --image_path "$ws/images" --ImageReader.camera_model PINHOLE \
+  --ImageReader.single_camera 1 --ImageReader.camera_params "$cam" --SiftExtraction.use_gpu 0 > "$ws/log.txt" 2>&1
+t1=$(now)
+colmap exhaustive_matcher --database_path "$ws/db.db" --SiftMatching.use_gpu 0 >> "$ws/log.txt" 2>&1
+t2=$(now)
+# The map model: the GT poses of the map images, with the database's image ids.
+python3 - "$ws/db.db" "$out/in/poses.txt" "$out/in/cameras.txt" "$ws/gt" <<'PY'
+import sqlite3, sys
+db, poses, cams, out = sys.argv[1:]
+ids = dict((n, i) for i, n in sqlite3.connect(db).execute("select image_id, name from images"))
+cam = [l for l in open(cams) if not l.startswith("#")][0].split()
+open(out + "/cameras.txt", "w").write("1 " + " ".join(cam[1:]) + "\n")
+with open(out + "/images.txt", "w") as f:
+    for l in open(poses):
+        if l.startswith("#"): continue
+        n, *v = l.split()
+        if n in ids: f.write(f"{ids[n]} {' '.join(v)} 1 {n}\n\n")
+open(out + "/points3D.txt", "w").close()
+PY
+colmap point_triangulator --database_path "$ws/db.db" --image_path "$ws/images" --input_path "$ws/gt" --output_path "$ws/tri" >> "$ws/log.txt" 2>&1
+t3=$(now)
+echo "COLMAP map: feature_extractor $(secs $t0 $t1) s for $nm images, exhaustive_matcher $(secs $t1 $t2) s, point_triangulator $(secs $t2 $t3) s"
+while read -r n; do ln -sf "$images/$n" "$ws/images/$n"; done < "$out/in/query_images.txt"
+t0=$(now)
+colmap feature_extractor --database_path "$ws/db.db" --image_path "$ws/images" --ImageReader.camera_model PINHOLE \
+  --ImageReader.single_camera 1 --ImageReader.camera_params "$cam" --SiftExtraction.use_gpu 0 >> "$ws/log.txt" 2>&1
+t1=$(now)
+colmap exhaustive_matcher --database_path "$ws/db.db" --SiftMatching.use_gpu 0 >> "$ws/log.txt" 2>&1
+t2=$(now)
+colmap image_registrator --database_path "$ws/db.db" --input_path "$ws/tri" --output_path "$ws/reg" >> "$ws/log.txt" 2>&1
+t3=$(now)
+colmap model_converter --input_path "$ws/reg" --output_path "$ws/reg" --output_type TXT >> "$ws/log.txt" 2>&1
+total=$(echo "$t3 - $t0" | bc -l)
+echo "COLMAP queries: feature_extractor $(secs $t0 $t1) s, exhaustive_matcher (queries against the map) $(secs $t1 $t2) s, image_registrator $(secs $t2 $t3) s: $(echo "$total / $nq" | bc -l | xargs printf "%.2f") s per query"
+"$loc" eval --results "$ws/reg" --ground-truth "$out/in/poses.txt" --only "$out/in/query_images.txt" | tail -6

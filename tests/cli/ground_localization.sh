@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Ground localization end to end on a small synthetic scene with exact ground truth: scans -> map, posed street
+# priors ray-cast into the scans (add-images with the scanner stations), queries localized and evaluated. Every
+# query that says "localized" must be right (< 0.5 m, 2 deg); bad inputs give clear errors or statuses.
+# Usage: ground_localization.sh geoloc-synth geoloc-map geoloc-localize geoloc-dataset
+set -euo pipefail
+synth=$1; map=$2; loc=$3; ds=$4
+dir=$(mktemp -d); trap 'rm -rf "$dir"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+"$synth" --log-level warning --out "$dir/s" --seed 11 --buildings 3 --stations 12 --drone-images 0 \
+  --street-priors 12 --street-queries 6 >/dev/null
+"$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/scan.gpkg" >/dev/null
+"$ds" synthetic --scene "$dir/s" --out "$dir/in" >/dev/null
+"$map" --log-level warning add-images --map "$dir/scan.gpkg" --out "$dir/map.gpkg" --input-frame scans \
+  --images "$dir/s/street" --image-list "$dir/in/street-prior_images.txt" --poses "$dir/in/street-prior_poses.txt" \
+  --camera "$dir/in/street_cameras.txt" --cloud "$dir"/s/scans/*.las --stations "$dir/in/stations.csv" > "$dir/add.txt"
+grep -q "with a 3D point" "$dir/add.txt" || fail "add-images summary"; cat "$dir/add.txt"
+set +e
+"$loc" --log-level warning image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" \
+  --image $(sed "s|^|$dir/s/street/|" "$dir/in/street-query_images.txt") --out-dir "$dir/res"
+code=$?
+set -e
+[ "$code" = 0 ] || [ "$code" = 2 ] || fail "localize exit code $code"
+"$loc" eval --results "$dir/res" --ground-truth "$dir/in/street-query_poses.txt" | tee "$dir/eval.txt"
+# Honesty: every localized query within (0.5 m, 2 deg); at least two localized within 5 cm.
+awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++; if ($3 < 0.05) good++ }
+     END { if (bad > 0) { print "wrong poses reported as localized: " bad; exit 1 }
+           if (good < 2) { print "fewer than 2 queries localized within 5 cm: " good+0; exit 1 } }' "$dir/eval.txt"
+# The JSON result carries status, reason, map revision, covariance and the Earth pose.
+f=$(ls "$dir"/res/*.json | head -1)
+for key in status reason map_revision num_inliers reference_images seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
+
+# Bad input: clear messages, no crash.
+bash "$(dirname "$0")/expect.sh" 1 "without a pose" -- "$map" add-images --map "$dir/scan.gpkg" --out "$dir/x.gpkg" \
+  --images "$dir/s/street" --poses "$dir/in/street-prior_poses.txt" --camera "$dir/in/street_cameras.txt" --cloud "$dir"/s/scans/station_000.las
+printf '1 FISHEYE_X 1280 720 1000 640 360\n' > "$dir/badcam.txt"
+bash "$(dirname "$0")/expect.sh" 1 "FISHEYE_X" -- "$map" add-images --map "$dir/scan.gpkg" --out "$dir/x.gpkg" \
+  --images "$dir/s/street" --image-list "$dir/in/street-prior_images.txt" --poses "$dir/in/street-prior_poses.txt" --camera "$dir/badcam.txt" --cloud "$dir"/s/scans/station_000.las
+bash "$(dirname "$0")/expect.sh" 1 "scan.gpkg.*needs a map with prior images" -- "$loc" image --map "$dir/scan.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg"
+convert -size 1280x720 xc:gray50 "$dir/grey.png" 2>/dev/null || python3 -c "
+import zlib,struct
+w,h=1280,720; raw=b''.join(b'\x00'+b'\x80'*w for _ in range(h))
+def c(t,d): return struct.pack('>I',len(d))+t+d+struct.pack('>I',zlib.crc32(t+d)&0xffffffff)
+open('$dir/grey.png','wb').write(b'\x89PNG\r\n\x1a\n'+c(b'IHDR',struct.pack('>IIBBBBB',w,h,8,0,0,0,0))+c(b'IDAT',zlib.compress(raw))+c(b'IEND',b''))"
+bash "$(dirname "$0")/expect.sh" 2 "too few features" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/grey.png"
+head -c 2000 "$dir/s/street/query_000.jpg" > "$dir/truncated.jpg"
+bash "$(dirname "$0")/expect.sh" 2 "truncated" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/truncated.jpg"
+: > "$dir/empty.jpg"
+bash "$(dirname "$0")/expect.sh" 2 "0 bytes" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/empty.jpg"
+echo "ok"
