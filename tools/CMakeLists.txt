@@ -12,8 +12,8 @@ geoloc_add_executable(NAME geoloc-map
        opencv_features2d)
 
 geoloc_add_executable(NAME geoloc-localize
-  SRCS localize/main.cc localize/geopose_command.cc localize/image_command.cc
-  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::image_meta geoloc::map_package nlohmann_json::nlohmann_json)
+  SRCS localize/main.cc localize/geopose_command.cc localize/image_command.cc localize/export_command.cc
+  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::image_meta geoloc::map_package nlohmann_json::nlohmann_json GDAL::GDAL)
 
 # The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.
 geoloc_add_library(NAME synth

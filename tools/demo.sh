@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # README command 1: installs the dependencies, builds geoloc and runs the main job on the embedded example.
 # What runs today (geoloc 0.1): the synthetic example scene, map building from its laser scans (first version),
-# georeferencing, inspection and GIS export. Image localization is not implemented yet, and this script says so
-# instead of pretending.
+# georeferencing, prior street images ray-cast into the scans, localization of the street query images against
+# that map, evaluation against the exact ground truth, and geo-tagged GIS output. The drone (overhead) localizer is
+# not implemented yet, and this script says so instead of pretending.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install-deps.sh
@@ -42,11 +43,30 @@ echo "      georeferenced from the surveyed control points, drawn and exported f
 "$map" export "$out/scene.gpkg" --layer corners --format KML --out "$out/corners.kml"
 
 echo
-echo "== 4. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
+echo "== 4. Street photos of known pose added to the map: SIFT keypoints, each ray-cast into the laser scans"
+ds="$build/tools/geoloc-dataset"
+"$ds" synthetic --scene "$out/scene" --out "$out/inputs"
+"$map" add-images --map "$out/scene.gpkg" --out "$out/scene_images.gpkg" --input-frame scans \
+  --images "$out/scene/street" --image-list "$out/inputs/street-prior_images.txt" \
+  --poses "$out/inputs/street-prior_poses.txt" --camera "$out/inputs/street_cameras.txt" \
+  --cloud "$out"/scene/scans/*.las --stations "$out/inputs/stations.csv"
+
+echo
+echo "== 5. The street query photos localized against the map (6-DoF pose, position on Earth), checked against"
+echo "      the ground truth, and written for GIS (GeoJSON, KML) and as one JSON per image"
+rm -rf "$out/results"
+"$loc" image --map "$out/scene_images.gpkg" --camera "$out/inputs/street_cameras.txt" \
+  --image $(sed "s|^|$out/scene/street/|" "$out/inputs/street-query_images.txt") --out-dir "$out/results" || true
+"$loc" eval --results "$out/results" --ground-truth "$out/inputs/street-query_poses.txt"
+"$loc" export --results "$out/results" --format GeoJSON --out "$out/street_poses.geojson"
+"$loc" export --results "$out/results" --format KML --out "$out/street_poses.kml"
+ogrinfo -so "$out/street_poses.geojson" camera_poses | grep -E "Feature Count|Extent" || true
+
+echo
+echo "== 6. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
 "$loc" geopose --crs UTM:31N --crs-from-map 1,1,0,0,0,593139.4689,5763197.8189,0 \
   --cam-from-map 0,0.965925826289068,-0.258819045102521,0,0,0,80 | tee "$out/geopose.json"
 
 echo
-echo "Not implemented yet in this version: map building from images (geoloc-map build-sfm, add-images) and image"
-echo "localization (geoloc-localize image / batch): the drone and street photos of the example scene are their"
-echo "input. See docs/architecture.md. Outputs: $out"
+echo "Not implemented yet in this version: the overhead (drone) localizer (the drone photos of the example scene are"
+echo "its input), SfM map building (geoloc-map build-sfm) and batch runs. See docs/architecture.md. Outputs: $out"

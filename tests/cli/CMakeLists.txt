@@ -72,3 +72,4 @@ geoloc_cli_test(dataset_kitti_missing 1 "Directory does not exist" ${DATASET} ki
 add_test(NAME integration.kitti_ground COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kitti_ground.sh $<TARGET_FILE_DIR:geoloc-map>
   ${PROJECT_SOURCE_DIR}/../shared/data)
 set_tests_properties(integration.kitti_ground PROPERTIES LABELS "integration")
+geoloc_cli_test(localize_export_bad_format 1 "expected GeoJSON, KML, GPKG or CSV" ${LOC} export --results ${CMAKE_CURRENT_SOURCE_DIR} --format DXF --out ${CMAKE_CURRENT_BINARY_DIR}/x.dxf)

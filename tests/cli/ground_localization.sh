@@ -30,6 +30,14 @@ awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++; if ($3 < 0.05) good
 f=$(ls "$dir"/res/*.json | head -1)
 for key in status reason map_revision num_inliers reference_images seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
 
+# GIS export read back by ogrinfo: one feature per query, WGS84; localized ones carry lat/lon.
+"$loc" export --results "$dir/res" --format GeoJSON --out "$dir/poses.geojson" >/dev/null
+n=$(ls "$dir"/res/*.json | wc -l)
+ogrinfo -so "$dir/poses.geojson" camera_poses | grep -q "Feature Count: $n" || fail "GeoJSON feature count"
+ogrinfo -so "$dir/poses.geojson" camera_poses | grep -q 'WGS 84' || fail "GeoJSON CRS"
+"$loc" export --results "$dir/res" --format KML --out "$dir/poses.kml" >/dev/null
+ogrinfo -al "$dir/poses.kml" | grep -q "status (String) = localized" || fail "KML status field"
+
 # Bad input: clear messages, no crash.
 bash "$(dirname "$0")/expect.sh" 1 "without a pose" -- "$map" add-images --map "$dir/scan.gpkg" --out "$dir/x.gpkg" \
   --images "$dir/s/street" --poses "$dir/in/street-prior_poses.txt" --camera "$dir/in/street_cameras.txt" --cloud "$dir"/s/scans/station_000.las

@@ -1,16 +1,18 @@
 // geoloc-localize: computes where images were taken. A thin dispatcher over the libraries (docs/cli.md).
 #include "tools/common/cli.h"
+#include "tools/localize/export_command.h"
 #include "tools/localize/geopose_command.h"
 #include "tools/localize/image_command.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-localize: compute the 6-DoF pose and Earth position of images against a geoloc map.\n"
                "Available in this version: image (ground images against prior images), eval (against ground truth), "
-               "geopose (Earth pose of a given cam_from_map pose). Overhead (drone) localization, batch, merge and "
-               "export are not implemented yet."};
+               "export (GeoJSON, KML, GPKG, CSV), geopose (Earth pose of a given cam_from_map pose). Overhead (drone) "
+               "localization, batch, merge and the photogrammetry exports are not implemented yet."};
   geoloc::cli::AddCommonOptions(app, "geoloc-localize");
   geoloc::tools::AddGeoposeCommand(app);
   geoloc::tools::AddImageCommand(app);
   geoloc::tools::AddEvalCommand(app);
+  geoloc::tools::AddExportCommand(app);
   return geoloc::cli::RunApp(app, argc, argv);
 }
