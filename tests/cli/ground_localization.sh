@@ -55,4 +55,25 @@ head -c 2000 "$dir/s/street/query_000.jpg" > "$dir/truncated.jpg"
 bash "$(dirname "$0")/expect.sh" 2 "truncated" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/truncated.jpg"
 : > "$dir/empty.jpg"
 bash "$(dirname "$0")/expect.sh" 2 "0 bytes" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/empty.jpg"
+# Batch over a directory with a zero-byte file and a non-image: per-image statuses, resume, shards equal to one run.
+mkdir -p "$dir/archive"
+cp "$dir"/s/street/query_*.jpg "$dir/archive/"; : > "$dir/archive/zero.jpg"; echo "notes" > "$dir/archive/readme.txt"
+set +e
+"$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/batch" --workers 2 > "$dir/batch.txt"
+code=$?
+set -e
+cat "$dir/batch.txt"
+[ "$code" = 2 ] || fail "batch exit code $code (expected 2: the zero-byte file)"
+grep -q "error: .*zero.jpg.*0 bytes" "$dir/batch.txt" || fail "zero-byte file status"
+[ "$(ls "$dir"/batch/*.json | wc -l)" = "$(( $(ls "$dir"/s/street/query_*.jpg | wc -l) + 1 ))" ] || fail "one result per image"
+"$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/batch" | grep -q "done before, 0 localized now" || fail "resume"
+for k in 1 2 3; do
+  "$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/shards" --shard $k/3 >/dev/null || true
+done
+for f in "$dir"/batch/*.json; do
+  cmp -s <(grep -v '"seconds"' "$f" | grep -v '"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":') \
+         <(grep -v '"seconds"' "$dir/shards/$(basename "$f")" | grep -v '"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":') \
+    || fail "shard result differs from the single run: $(basename "$f")"
+done
+bash "$(dirname "$0")/expect.sh" 1 "another map" -- "$loc" batch --map "$dir/scan.gpkg" --images "$dir/archive" --out "$dir/batch"
 echo "ok"

@@ -1,6 +1,10 @@
 #include "tools/localize/image_command.h"
 
 #include <algorithm>
+#include <cstdio>
+#include <atomic>
+#include <mutex>
+#include <thread>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -16,6 +20,7 @@
 #include "formats/core/atomic_file.h"
 #include "formats/core/error.h"
 #include "formats/core/log.h"
+#include "formats/core/progress.h"
 #include "formats/core/version.h"
 #include "formats/features/features.h"
 #include "formats/image/exif.h"
@@ -87,94 +92,128 @@ nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage&
   return j;
 }
 
-int RunImage(ImageCliOptions o) {
-  if (o.loc.method == "kim2015" && o.loc.features.equalization == "none") o.loc.features.equalization = "global";
-  o.loc.Check();
-  const auto t_load = Clock::now();
-  const MapPackage map = ReadMapPackage(o.map);
-  std::unique_ptr<GroundLocalizer> localizer_ptr;
+// What localizing one image file needs, shared by `image` and `batch`.
+struct LocalizeContext {
+  const MapPackage* map = nullptr;
+  const GroundLocalizer* localizer = nullptr;
+  std::optional<Camera> file_camera;
+  std::string camera_file;
+  double gps_radius_m = 0;
+  GroundLocalizerOptions options;
+};
+
+// Localizes one image file; bad input (unreadable, truncated, wrong size, no intrinsics) becomes status "error".
+nlohmann::ordered_json LocalizeImageFile(const std::string& path, const LocalizeContext& ctx, LocalizationResult* r) {
+  const auto t0 = Clock::now();
+  *r = LocalizationResult();
   try {
-    localizer_ptr = std::make_unique<GroundLocalizer>(map, o.loc);
+    ImageFeatures f = ExtractFeaturesFromFile(path, ctx.options.features);
+    const double seconds_features = std::chrono::duration<double>(Clock::now() - t0).count();
+    Camera camera;
+    std::string camera_source;
+    ImageGeoTags tags;
+    try {
+      tags = ReadImageGeoTags(path);
+    } catch (const InputError&) {
+      // Formats Exiv2 does not know (e.g. PGM) carry no EXIF.
+    }
+    if (ctx.file_camera) {
+      camera = *ctx.file_camera;
+      camera_source = "camera file " + ctx.camera_file;
+      if (camera.width != f.width || camera.height != f.height) {
+        throw InputError(path, "size", std::to_string(f.width) + "x" + std::to_string(f.height),
+                         "the camera of " + ctx.camera_file + " is " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
+      }
+    } else if (tags.focal_length_35mm && *tags.focal_length_35mm > 0) {
+      // 35 mm equivalent: the long image side spans 36 mm.
+      const double f_px = *tags.focal_length_35mm / 36.0 * std::max(f.width, f.height);
+      camera = Camera::Create(CameraModelId::kSimpleRadial, f_px, f.width, f.height);
+      camera_source = "EXIF FocalLengthIn35mmFilm (no distortion known)";
+      GEOLOC_LOG(kWarning) << path << ": intrinsics from EXIF (35 mm equivalent focal length " << *tags.focal_length_35mm
+                           << " mm -> " << f_px << " px), principal point at the centre, no distortion";
+    } else {
+      throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt): the image has no EXIF focal length");
+    }
+    // EXIF GPS restricts the search when the map is georeferenced and the fix has an altitude (the test is 3D).
+    std::optional<Eigen::Vector3d> gps;
+    if (ctx.gps_radius_m > 0 && tags.gps_lat_deg && tags.gps_lon_deg && tags.gps_altitude_m && ctx.map->georeference.IsGeoreferenced()) {
+      gps = ctx.map->georeference.MapFromGeodetic({*tags.gps_lat_deg, *tags.gps_lon_deg, *tags.gps_altitude_m});
+    }
+    *r = ctx.localizer->Localize(f, camera, gps);
+    r->seconds["features"] = seconds_features;
+    r->seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
+    nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera_source, ctx.options);
+    j["gps_prior_used"] = gps.has_value();
+    return j;
+  } catch (const InputError& e) {
+    // One bad image must not stop an archive: it gets a status of its own.
+    r->status = "error";
+    r->reason = e.what();
+    return {{"image", path}, {"status", "error"}, {"reason", e.what()}, {"map_revision", ctx.map->revision}};
+  }
+}
+
+std::string ResultLine(const std::string& path, const LocalizationResult& r) {
+  std::ostringstream s;
+  s << fs::path(path).filename().string() << "  " << r.status;
+  if (r.localized) {
+    const Eigen::Vector3d c = r.CameraCentre();
+    s << std::fixed << std::setprecision(3) << "  centre " << c.x() << " " << c.y() << " " << c.z() << " m  inliers "
+      << r.num_inliers << "  rms " << std::setprecision(2) << r.reprojection_rms_px << " px  " << std::setprecision(3)
+      << r.seconds.at("total") << " s";
+  } else {
+    s << "  (" << r.reason << ")";
+  }
+  return s.str();
+}
+
+struct LoadedMap {
+  MapPackage map;
+  std::unique_ptr<GroundLocalizer> localizer;
+  LocalizeContext ctx;
+};
+
+std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
+  if (o.loc.method == "kim2015" && o.loc.features.equalization == "none") o.loc.features.equalization = "global";
+  o.loc.gps_radius_m = o.gps_radius_m;
+  o.loc.Check();
+  auto lm = std::make_unique<LoadedMap>();
+  const auto t_load = Clock::now();
+  lm->map = ReadMapPackage(o.map);
+  try {
+    lm->localizer = std::make_unique<GroundLocalizer>(lm->map, o.loc);
   } catch (const InputError& e) {
     throw InputError(o.map + ": " + e.what());
   }
-  const GroundLocalizer& localizer = *localizer_ptr;
-  GEOLOC_LOG(kInfo) << o.map << ": " << map.images.size() << " prior images; loaded and indexed in "
+  GEOLOC_LOG(kInfo) << o.map << ": " << lm->map.images.size() << " prior images; loaded and indexed in "
                     << std::chrono::duration<double>(Clock::now() - t_load).count() << " s";
-  std::optional<Camera> file_camera;
   if (!o.camera.empty()) {
     const auto cams = ReadCamerasFile(o.camera);
     if (o.camera_id >= 0) {
       if (!cams.count(o.camera_id)) throw InputError(o.camera, "CAMERA_ID", std::to_string(o.camera_id), "no such camera");
-      file_camera = cams.at(o.camera_id);
+      lm->ctx.file_camera = cams.at(o.camera_id);
     } else {
       if (cams.size() != 1) throw InputError(o.camera, "cameras", std::to_string(cams.size()), "several cameras: choose one with --camera-id");
-      file_camera = cams.begin()->second;
+      lm->ctx.file_camera = cams.begin()->second;
     }
   }
+  lm->ctx.map = &lm->map;
+  lm->ctx.localizer = lm->localizer.get();
+  lm->ctx.camera_file = o.camera;
+  lm->ctx.gps_radius_m = o.gps_radius_m;
+  lm->ctx.options = o.loc;
+  return lm;
+}
+
+int RunImage(ImageCliOptions o) {
+  const auto lm = LoadForLocalization(o);
   if (!o.out_dir.empty()) fs::create_directories(o.out_dir);
   int localized = 0;
   for (const std::string& path : o.images) {
-    const auto t0 = Clock::now();
     LocalizationResult r;
-    std::string camera_source;
-    nlohmann::ordered_json j;
-    try {
-      ImageFeatures f = ExtractFeaturesFromFile(path, o.loc.features);
-      const double seconds_features = std::chrono::duration<double>(Clock::now() - t0).count();
-      Camera camera;
-      ImageGeoTags tags;
-      try {
-        tags = ReadImageGeoTags(path);
-      } catch (const InputError&) {
-        // Formats Exiv2 does not know (e.g. PGM) carry no EXIF.
-      }
-      if (file_camera) {
-        camera = *file_camera;
-        camera_source = "camera file " + o.camera;
-        if (camera.width != f.width || camera.height != f.height) {
-          throw InputError(path, "size", std::to_string(f.width) + "x" + std::to_string(f.height),
-                           "the camera of " + o.camera + " is " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
-        }
-      } else if (tags.focal_length_35mm && *tags.focal_length_35mm > 0) {
-        // 35 mm equivalent: the long image side spans 36 mm.
-        const double f_px = *tags.focal_length_35mm / 36.0 * std::max(f.width, f.height);
-        camera = Camera::Create(CameraModelId::kSimpleRadial, f_px, f.width, f.height);
-        camera_source = "EXIF FocalLengthIn35mmFilm (no distortion known)";
-        GEOLOC_LOG(kWarning) << path << ": intrinsics from EXIF (35 mm equivalent focal length " << *tags.focal_length_35mm
-                             << " mm -> " << f_px << " px), principal point at the centre, no distortion";
-      } else {
-        throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt): the image has no EXIF focal length");
-      }
-      std::optional<Eigen::Vector3d> gps;
-      if (o.gps_radius_m > 0 && tags.gps_lat_deg && tags.gps_lon_deg && map.georeference.IsGeoreferenced()) {
-        gps = map.georeference.MapFromGeodetic({*tags.gps_lat_deg, *tags.gps_lon_deg, tags.gps_altitude_m.value_or(0)});
-        if (!tags.gps_altitude_m) (*gps).z() = std::numeric_limits<double>::quiet_NaN();
-      }
-      GroundLocalizerOptions lo = o.loc;
-      if (gps && !gps->allFinite()) gps.reset();  // without altitude the 3D distance test cannot be made
-      lo.gps_radius_m = gps ? o.gps_radius_m : 0;
-      r = localizer.Localize(f, camera, gps);
-      r.seconds["features"] = seconds_features;
-      r.seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
-      j = ResultJson(r, map, path, camera_source, o.loc);
-    } catch (const InputError& e) {
-      // One bad image must not stop an archive: it gets a status of its own.
-      j = {{"image", path}, {"status", "error"}, {"reason", e.what()}, {"map_revision", map.revision}};
-      r.status = "error";
-      r.reason = e.what();
-    }
+    const nlohmann::ordered_json j = LocalizeImageFile(path, lm->ctx, &r);
     if (r.localized) ++localized;
-    const Eigen::Vector3d c = r.CameraCentre();
-    std::cout << fs::path(path).filename().string() << "  " << r.status;
-    if (r.localized) {
-      std::cout << std::fixed << std::setprecision(3) << "  centre " << c.x() << " " << c.y() << " " << c.z() << " m  inliers "
-                << r.num_inliers << "  rms " << std::setprecision(2) << r.reprojection_rms_px << " px  " << std::setprecision(3)
-                << r.seconds["total"] << " s";
-    } else {
-      std::cout << "  (" << r.reason << ")";
-    }
-    std::cout << "\n";
+    std::cout << ResultLine(path, r) << "\n";
     if (!o.out_dir.empty()) {
       WriteFileAtomically((fs::path(o.out_dir) / (fs::path(path).stem().string() + ".json")).string(), j.dump(2) + "\n");
     } else if (o.images.size() == 1) {
@@ -183,6 +222,124 @@ int RunImage(ImageCliOptions o) {
   }
   std::cout << localized << "/" << o.images.size() << " localized\n";
   return localized == static_cast<int>(o.images.size()) ? cli::kExitOk : cli::kExitPartial;
+}
+
+// ---- batch ----
+
+struct BatchOptions {
+  ImageCliOptions image;
+  std::string input;      // directory or list file
+  std::string shard;      // "K/N"
+  int workers = 0;
+};
+
+bool IsImagePath(const fs::path& p) {
+  std::string ext = p.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".bmp" || ext == ".pgm" || ext == ".ppm";
+}
+
+int RunBatch(BatchOptions o) {
+  if (o.image.out_dir.empty()) throw InputError("--out", "value", "", "batch needs a results directory");
+  // The archive: every image file of a directory (recursively) or the lines of a list file, sorted.
+  std::vector<std::string> images;
+  size_t skipped_non_images = 0;
+  if (fs::is_directory(o.input)) {
+    for (const auto& e : fs::recursive_directory_iterator(o.input)) {
+      if (!e.is_regular_file()) continue;
+      if (IsImagePath(e.path())) images.push_back(e.path().string()); else ++skipped_non_images;
+    }
+  } else {
+    std::ifstream in(o.input);
+    if (!in) throw InputError(o.input, "file", "unreadable", "expected a directory of images or a list of image paths");
+    for (std::string line; std::getline(in, line);) {
+      line.erase(line.find_last_not_of(" \t\r") + 1);
+      if (!line.empty() && line[0] != '#') images.push_back(line);
+    }
+  }
+  std::sort(images.begin(), images.end());
+  images.erase(std::unique(images.begin(), images.end()), images.end());
+  if (images.empty()) throw InputError(o.input, "images", "0", "no image file found");
+  {
+    std::map<std::string, std::string> stems;
+    for (const std::string& p : images) {
+      const std::string stem = fs::path(p).stem().string();
+      const auto [it, fresh] = stems.emplace(stem, p);
+      if (!fresh) throw InputError(o.input, "image names", it->second + " and " + p, "two images with the same name would share a result file");
+    }
+  }
+  // Shard K/N: a deterministic split of the sorted archive, for several machines.
+  if (!o.shard.empty()) {
+    int k = 0, n = 0;
+    char tail = 0;
+    if (std::sscanf(o.shard.c_str(), "%d/%d%c", &k, &n, &tail) != 2 || n < 1 || k < 1 || k > n) {
+      throw InputError("--shard", "value", o.shard, "expected K/N with 1 <= K <= N, e.g. 2/4");
+    }
+    std::vector<std::string> mine;
+    for (size_t i = 0; i < images.size(); ++i) {
+      if (static_cast<int>(i % static_cast<size_t>(n)) == k - 1) mine.push_back(images[i]);
+    }
+    images.swap(mine);
+  }
+  // The map's revision first (cheap: without keypoints), so that a refused resume costs no index build.
+  const std::string revision = ReadMapPackage(o.image.map, MapReadOptions{false, true}).revision;
+  fs::create_directories(o.image.out_dir);
+  // Resume: results already written for this map revision are kept; results of another map are not mixed in.
+  std::vector<std::string> todo;
+  size_t done_before = 0;
+  for (const std::string& p : images) {
+    const fs::path f = fs::path(o.image.out_dir) / (fs::path(p).stem().string() + ".json");
+    if (!fs::exists(f)) {
+      todo.push_back(p);
+      continue;
+    }
+    std::ifstream in(f);
+    const auto j = nlohmann::json::parse(in, nullptr, false);
+    if (j.is_discarded() || !j.contains("map_revision")) {
+      todo.push_back(p);  // a result file that cannot be read is redone
+      continue;
+    }
+    if (j["map_revision"] != revision) {
+      throw InputError(f.string(), "map_revision", j["map_revision"].get<std::string>().substr(0, 12),
+                       "these results come from another map (this one is " + revision.substr(0, 12) +
+                           "): refusing to resume into them; use another --out");
+    }
+    ++done_before;
+  }
+  const auto lm = LoadForLocalization(o.image);
+  GEOLOC_LOG(kInfo) << images.size() << " images" << (o.shard.empty() ? "" : " in shard " + o.shard) << ": " << done_before
+                    << " already done, " << todo.size() << " to localize" << (skipped_non_images ? ", " + std::to_string(skipped_non_images) + " non-image files skipped" : "");
+  std::atomic<size_t> next{0}, localized{0};
+  std::mutex summary_mutex;
+  std::map<std::string, int> reasons;
+  ProgressReporter::Options popt;
+  popt.unit = "images";
+  ProgressReporter progress("localizing", todo.size(), popt);
+  const auto work = [&] {
+    for (size_t i; (i = next.fetch_add(1)) < todo.size();) {
+      LocalizationResult r;
+      const nlohmann::ordered_json j = LocalizeImageFile(todo[i], lm->ctx, &r);
+      WriteFileAtomically((fs::path(o.image.out_dir) / (fs::path(todo[i]).stem().string() + ".json")).string(), j.dump(2) + "\n");
+      if (r.localized) ++localized;
+      {
+        std::lock_guard<std::mutex> lock(summary_mutex);
+        ++reasons[r.status + (r.localized ? "" : ": " + r.reason)];
+        if (progress.mode() != ProgressReporter::Mode::kBar) GEOLOC_LOG(kDebug) << ResultLine(todo[i], r);
+      }
+      progress.Add();
+    }
+  };
+  const int n_threads = o.workers > 0 ? o.workers : std::max(1u, std::thread::hardware_concurrency());
+  std::vector<std::thread> pool;
+  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+  progress.Finish();
+  std::cout << "batch: " << images.size() << " images, " << done_before << " done before, " << todo.size() << " localized now by "
+            << n_threads << " workers: " << localized << " localized\n";
+  for (const auto& [reason, n] : reasons) std::cout << "  " << n << " x " << reason << "\n";
+  std::cout << "results in " << o.image.out_dir << " (one JSON per image, map revision " << lm->map.revision.substr(0, 12) << ")\n";
+  return localized == todo.size() ? cli::kExitOk : cli::kExitPartial;
 }
 
 // ---- eval ----
@@ -341,6 +498,22 @@ void AddImageCommand(CLI::App& app) {
   c->add_option("--index-checks", l.index.checks, "Leaves visited per descriptor search")->capture_default_str();
   c->add_option("--gps-radius", o->gps_radius_m, "With EXIF GPS (and a georeferenced map): ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
   cli::SetRun(c, [o] { return RunImage(*o); });
+}
+
+void AddBatchCommand(CLI::App& app) {
+  auto o = std::make_shared<BatchOptions>();
+  CLI::App* c = app.add_subcommand("batch", "Localize an archive of street images with N workers sharing one map index; one JSON per "
+                                            "image written as it finishes (atomically); a rerun resumes where it stopped");
+  c->add_option("--map", o->image.map, "Map package with prior images and keypoints")->required()->check(CLI::ExistingFile);
+  c->add_option("--images", o->input, "Directory of images (searched recursively) or a file listing image paths")->required()->check(CLI::ExistingPath);
+  c->add_option("--out", o->image.out_dir, "Results directory (created; resumed when it holds results of the same map revision)")->required();
+  c->add_option("--camera", o->image.camera, "COLMAP cameras.txt with the camera (default: from EXIF, with a warning)")->check(CLI::ExistingFile);
+  c->add_option("--camera-id", o->image.camera_id, "Camera of --camera when it holds several");
+  c->add_option("--workers", o->workers, "Parallel workers (0 = all cores)")->capture_default_str();
+  c->add_option("--shard", o->shard, "K/N: only the K-th of N deterministic parts of the sorted archive (several machines)");
+  c->add_option("--method", o->image.loc.method, "default or kim2015")->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
+  c->add_option("--gps-radius", o->image.gps_radius_m, "With EXIF GPS: ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
+  cli::SetRun(c, [o] { return RunBatch(*o); });
 }
 
 void AddEvalCommand(CLI::App& app) {

@@ -6,6 +6,7 @@
 namespace geoloc::tools {
 
 void AddImageCommand(CLI::App& app);
+void AddBatchCommand(CLI::App& app);
 void AddEvalCommand(CLI::App& app);
 
 }  // namespace geoloc::tools

@@ -6,12 +6,14 @@
 
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-localize: compute the 6-DoF pose and Earth position of images against a geoloc map.\n"
-               "Available in this version: image (ground images against prior images), eval (against ground truth), "
+               "Available in this version: image (ground images against prior images), batch (archives, resumable, "
+               "sharded), eval (against ground truth), "
                "export (GeoJSON, KML, GPKG, CSV), geopose (Earth pose of a given cam_from_map pose). Overhead (drone) "
-               "localization, batch, merge and the photogrammetry exports are not implemented yet."};
+               "localization, merge and the photogrammetry exports are not implemented yet."};
   geoloc::cli::AddCommonOptions(app, "geoloc-localize");
   geoloc::tools::AddGeoposeCommand(app);
   geoloc::tools::AddImageCommand(app);
+  geoloc::tools::AddBatchCommand(app);
   geoloc::tools::AddEvalCommand(app);
   geoloc::tools::AddExportCommand(app);
   return geoloc::cli::RunApp(app, argc, argv);
