@@ -190,6 +190,23 @@ std::optional<PointRayHit> PointRaycaster::Intersect(const Eigen::Vector3d& orig
     if ((points_[i] - hit.point).squaredNorm() <= support * support) near.push_back(i);
   });
   hit.support_points = static_cast<int>(near.size());
+  {
+    const double max_lateral = 1.5 * radii_[hit.point_index];
+    std::vector<double> depths;
+    for (std::uint32_t i : near) {
+      const Eigen::Vector3d d = points_[i] - origin;
+      const double t = d.dot(direction);
+      if ((d - t * direction).norm() <= max_lateral) depths.push_back(t);
+    }
+    if (!depths.empty()) {
+      std::nth_element(depths.begin(), depths.begin() + static_cast<long>(depths.size() / 2), depths.end());
+      hit.depth_median_m = depths[depths.size() / 2];
+      for (double& t : depths) t = std::abs(t - hit.depth_median_m);
+      std::nth_element(depths.begin(), depths.begin() + static_cast<long>(depths.size() / 2), depths.end());
+      hit.depth_mad_m = depths[depths.size() / 2];
+      hit.depth_support = static_cast<int>(depths.size());
+    }
+  }
   if (static_cast<int>(near.size()) < options_.min_support_points) return hit;
   for (std::uint32_t i : near) sum += points_[i] - hit.point;
   const Eigen::Vector3d mean = hit.point + sum / static_cast<double>(near.size());

@@ -30,6 +30,10 @@ struct PointRayHit {
   double plane_rms_m = 0;          // RMS distance of the support points to the local plane
   int support_points = 0;
   double lateral_m = 0;            // distance from the ray to the hit disc's centre (a real cloud point), metres
+  // The support points within 1.5 disc radii of the ray: their median depth along it and its spread (median
+  // absolute deviation), for surfaces that are not planes (vegetation, rubble). depth_support = 0: none.
+  int depth_support = 0;
+  double depth_median_m = 0, depth_mad_m = 0;
   bool refined = false;            // false: `point` is the disc hit, `normal` the negated ray direction
   std::uint32_t point_index = 0;   // the cloud point whose disc was hit
 };

@@ -79,10 +79,16 @@ struct Caster {
     // would take its depth. Demand a real cloud point within max_lateral_px of the ray.
     const double px_m = hit->distance_m / camera.MeanFocalLength();
     if (hit->lateral_m > o.max_lateral_px * px_m) return KeypointOutcome::kNoHit;
-    if (!hit->refined || hit->plane_rms_m > o.max_plane_rms_m) return KeypointOutcome::kNotFlat;
-    if (std::abs(hit->normal.dot(dir)) < cos_max_incidence) return KeypointOutcome::kGrazing;
-    // Probe rays: each must meet the same local plane where the plane predicts.
     const double tolerance = std::max(o.min_probe_depth_error_m, o.max_probe_depth_error * hit->distance_m);
+    // A surface that is no plane (vegetation) keeps the median depth of the laser points along the ray when they
+    // agree within the probe tolerance; the probes then expect that same depth.
+    const bool planar = hit->refined && hit->plane_rms_m <= o.max_plane_rms_m;
+    const bool rough_ok = !planar && o.accept_rough_surfaces && hit->depth_support >= 3 && hit->depth_mad_m <= 0.5 * tolerance;
+    if (!planar && !rough_ok) return KeypointOutcome::kNotFlat;
+    if (planar && std::abs(hit->normal.dot(dir)) < cos_max_incidence) return KeypointOutcome::kGrazing;
+    const Eigen::Vector3d hit_point = planar ? hit->point : centre + hit->depth_median_m * dir;
+    const Eigen::Vector3d normal = planar ? hit->normal : Eigen::Vector3d(-dir);
+    // Probe rays: each must meet the same local surface where it predicts.
     // The probes cover the keypoint's own support region (its SIFT scale), where the descriptor was computed.
     const double offset = std::max(o.probe_offset_px, o.probe_scale * scale_px);
     static const double kOffsets[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {0.7071, 0.7071}, {-0.7071, 0.7071}, {0.7071, -0.7071}, {-0.7071, -0.7071}};
@@ -90,17 +96,17 @@ struct Caster {
       const auto probe_cam = camera.RayFromImg(xy + offset * Eigen::Vector2d(off[0], off[1]));
       if (!probe_cam) return KeypointOutcome::kDiscontinuity;
       const Eigen::Vector3d pdir = (map_from_cam.rotation * *probe_cam).normalized();
-      const double denom = hit->normal.dot(pdir);
+      const double denom = normal.dot(pdir);
       if (std::abs(denom) < 1e-9) return KeypointOutcome::kDiscontinuity;
-      const double expected = hit->normal.dot(hit->point - centre) / denom;
+      const double expected = normal.dot(hit_point - centre) / denom;
       const auto probe = cloud.Intersect(centre, pdir, o.max_range_m);
       if (!probe || std::abs(probe->distance_m - expected) > tolerance ||
           probe->lateral_m > o.max_lateral_px * probe->distance_m / camera.MeanFocalLength()) {
         return KeypointOutcome::kDiscontinuity;
       }
     }
-    if (free_space && !free_space->RayFreeUpTo(centre, dir, hit->distance_m)) return KeypointOutcome::kUnobserved;
-    *point = hit->point;
+    if (free_space && !free_space->RayFreeUpTo(centre, dir, (hit_point - centre).norm())) return KeypointOutcome::kUnobserved;
+    *point = hit_point;
     return KeypointOutcome::kPoint;
   }
 };

@@ -210,7 +210,7 @@ int RunAddImages(const AddImagesCliOptions& o) {
       {"raycaster", {{"spacing_cell_m", o.raycaster.spacing_cell_m}, {"radius_scale", o.raycaster.radius_scale},
                      {"min_radius_m", o.raycaster.min_radius_m}, {"max_radius_m", o.raycaster.max_radius_m}}},
       {"max_range_m", o.mapping.max_range_m}, {"max_incidence_deg", o.mapping.max_incidence_deg},
-      {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"probe_offset_px", o.mapping.probe_offset_px},
+      {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"accept_rough_surfaces", o.mapping.accept_rough_surfaces}, {"probe_offset_px", o.mapping.probe_offset_px},
       {"max_probe_depth_error", o.mapping.max_probe_depth_error},
       {"stations", o.stations}, {"free_space_cell_deg", o.free_space.cell_deg}, {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours},
       {"verify_max_distance_m", o.mapping.verify_max_distance_m}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
@@ -355,6 +355,7 @@ void AddImageCommands(CLI::App& app, int argc, char** argv) {
   c->add_option("--contrast-threshold", f.contrast_threshold, "SIFT DoG contrast threshold")->capture_default_str();
   c->add_option("--max-range", o->mapping.max_range_m, "Longest ray, metres")->capture_default_str();
   c->add_option("--max-incidence", o->mapping.max_incidence_deg, "Largest angle between a ray and the surface normal, degrees")->capture_default_str();
+  c->add_flag("!--no-rough-surfaces", o->mapping.accept_rough_surfaces, "Drop keypoints on surfaces that are no plane (vegetation) instead of taking the laser points' median depth");
   c->add_option("--max-plane-rms", o->mapping.max_plane_rms_m, "Largest RMS of the local surface around a hit, metres")->capture_default_str();
   c->add_option("--probe-offset", o->mapping.probe_offset_px, "Offset of the depth-edge probe rays, px")->capture_default_str();
   c->add_option("--max-probe-error", o->mapping.max_probe_depth_error, "Largest probe depth deviation from the local plane, share of the depth")->capture_default_str();
