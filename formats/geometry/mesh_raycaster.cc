@@ -2,6 +2,8 @@
 
 #include <embree3/rtcore.h>
 
+#include "formats/geometry/embree_ray.h"
+
 #include <cmath>
 #include <limits>
 #include <string>
@@ -67,20 +69,7 @@ std::optional<RayHit> MeshRaycaster::Intersect(const Eigen::Vector3d& origin, co
                                                double max_m, double min_m) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
-  RTCRayHit rh;
-  rh.ray.org_x = static_cast<float>(origin.x());
-  rh.ray.org_y = static_cast<float>(origin.y());
-  rh.ray.org_z = static_cast<float>(origin.z());
-  rh.ray.dir_x = static_cast<float>(direction.x());
-  rh.ray.dir_y = static_cast<float>(direction.y());
-  rh.ray.dir_z = static_cast<float>(direction.z());
-  rh.ray.tnear = static_cast<float>(min_m);
-  rh.ray.tfar = max_m >= 3e38 ? std::numeric_limits<float>::infinity() : static_cast<float>(max_m);
-  rh.ray.mask = 0xFFFFFFFFu;
-  rh.ray.flags = 0;
-  rh.ray.time = 0;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+  RTCRayHit rh = internal::MakeRayHit(origin, direction, min_m, max_m);
   rtcIntersect1(impl_->scene, &context, &rh);
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return std::nullopt;
   RayHit hit;

@@ -2,6 +2,8 @@
 
 #include <embree3/rtcore.h>
 
+#include "formats/geometry/embree_ray.h"
+
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
@@ -156,20 +158,7 @@ std::optional<PointRayHit> PointRaycaster::Intersect(const Eigen::Vector3d& orig
   const Eigen::Vector3d o = origin - impl_->origin;
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
-  RTCRayHit rh;
-  rh.ray.org_x = static_cast<float>(o.x());
-  rh.ray.org_y = static_cast<float>(o.y());
-  rh.ray.org_z = static_cast<float>(o.z());
-  rh.ray.dir_x = static_cast<float>(direction.x());
-  rh.ray.dir_y = static_cast<float>(direction.y());
-  rh.ray.dir_z = static_cast<float>(direction.z());
-  rh.ray.tnear = static_cast<float>(min_m);
-  rh.ray.tfar = max_m >= 3e38 ? std::numeric_limits<float>::infinity() : static_cast<float>(max_m);
-  rh.ray.mask = 0xFFFFFFFFu;
-  rh.ray.flags = 0;
-  rh.ray.time = 0;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  RTCRayHit rh = internal::MakeRayHit(o, direction, min_m, max_m);
   rtcIntersect1(impl_->scene, &context, &rh);
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return std::nullopt;
 
