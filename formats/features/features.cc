@@ -115,13 +115,25 @@ ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOpti
     }
   }
   // Refuse absurd sizes before decoding (cv::imread has its own 2^30 pixel cap, but memory runs out earlier).
-  cv::Mat reduced = cv::imread(path, cv::IMREAD_REDUCED_GRAYSCALE_8);
-  if (reduced.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");
+  // (OpenCV asserts on images smaller than the reduction: then the file is small and read whole below.)
+  cv::Mat reduced;
+  bool reduced_failed = false;
+  try {
+    reduced = cv::imread(path, cv::IMREAD_REDUCED_GRAYSCALE_8);
+  } catch (const cv::Exception&) {
+    reduced_failed = true;
+  }
+  if (!reduced_failed && reduced.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");
   if (static_cast<double>(reduced.cols) * reduced.rows * 64.0 > options.max_image_pixels) {
     throw InputError(path, "size", "about " + std::to_string(reduced.cols * 8) + "x" + std::to_string(reduced.rows * 8),
                      "larger than max_image_pixels = " + std::to_string(options.max_image_pixels));
   }
-  cv::Mat grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  cv::Mat grey;
+  try {
+    grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  } catch (const cv::Exception& e) {
+    throw InputError(path, "image", "undecodable", std::string("OpenCV cannot decode it: ") + e.what());
+  }
   if (grey.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");
   if (grey.cols < 16 || grey.rows < 16) {
     throw InputError(path, "size", std::to_string(grey.cols) + "x" + std::to_string(grey.rows),

@@ -1,0 +1,85 @@
+// SIFT features: reproducible, strongest first, bounded, and clear errors for images that are not usable.
+#include "formats/features/features.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "formats/core/error.h"
+
+namespace geoloc {
+namespace {
+
+cv::Mat Texture(int w, int h) {
+  cv::Mat m(h, w, CV_8U);
+  cv::RNG rng(7);
+  rng.fill(m, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(m, m, cv::Size(0, 0), 2.0);
+  cv::normalize(m, m, 0, 255, cv::NORM_MINMAX);
+  return m;
+}
+
+TEST(Features, SameImageSameFeaturesStrongestFirstAndBounded) {
+  const cv::Mat m = Texture(320, 240);
+  FeatureOptions o;
+  const ImageFeatures a = ExtractFeatures(m.data, m.cols, m.rows, o);
+  const ImageFeatures b = ExtractFeatures(m.data, m.cols, m.rows, o);
+  ASSERT_GT(a.size(), 50u);
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(a.descriptors, b.descriptors);
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a.keypoints[i], b.keypoints[i]);
+  EXPECT_EQ(a.descriptors.size(), a.size() * 128);
+  o.max_features = 20;
+  const ImageFeatures c = ExtractFeatures(m.data, m.cols, m.rows, o);
+  EXPECT_EQ(c.size(), 20u);
+  // The 20 kept are the first 20 of the full, strongest-first list.
+  for (size_t i = 0; i < c.size(); ++i) EXPECT_EQ(c.keypoints[i], a.keypoints[i]);
+  // Pixel convention: keypoints inside [0, w] x [0, h].
+  for (const Eigen::Vector4f& k : a.keypoints) {
+    EXPECT_GE(k.x(), 0.f);
+    EXPECT_LE(k.x(), 320.f);
+  }
+}
+
+TEST(Features, EqualizationOptionsRunAndBadOptionsAreRefused) {
+  const cv::Mat m = Texture(200, 200) / 4;  // low contrast
+  FeatureOptions o;
+  const size_t plain = ExtractFeatures(m.data, m.cols, m.rows, o).size();
+  o.equalization = "global";
+  EXPECT_GT(ExtractFeatures(m.data, m.cols, m.rows, o).size(), plain);
+  o.equalization = "clahe";
+  EXPECT_GT(ExtractFeatures(m.data, m.cols, m.rows, o).size(), 0u);
+  o.equalization = "sometimes";
+  EXPECT_THROW(o.Check(), InputError);
+}
+
+TEST(Features, UnusableFilesGiveClearErrors) {
+  const std::string dir = std::filesystem::temp_directory_path() / ("geoloc_features_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  FeatureOptions o;
+  EXPECT_THROW(ExtractFeaturesFromFile(dir + "/missing.png", o), InputError);
+  std::ofstream(dir + "/empty.jpg").close();
+  EXPECT_THROW(ExtractFeaturesFromFile(dir + "/empty.jpg", o), InputError);
+  cv::imwrite(dir + "/tiny.png", cv::Mat(4, 4, CV_8U, cv::Scalar(9)));
+  EXPECT_THROW(ExtractFeaturesFromFile(dir + "/tiny.png", o), InputError);
+  cv::imwrite(dir + "/ok.jpg", Texture(320, 240));
+  EXPECT_GT(ExtractFeaturesFromFile(dir + "/ok.jpg", o).size(), 0u);
+  {  // truncated copy
+    std::ifstream in(dir + "/ok.jpg", std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::ofstream(dir + "/cut.jpg", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  }
+  try {
+    ExtractFeaturesFromFile(dir + "/cut.jpg", o);
+    ADD_FAILURE() << "a truncated JPEG was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace geoloc
