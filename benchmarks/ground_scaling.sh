@@ -20,7 +20,7 @@ for p in "$p1" "$p2"; do
   rm -rf "$s/res"
   mkdir -p "$s/q"; while read -r n; do ln -sf "$s/street/$n" "$s/q/$n"; done < "$s/in/street-query_images.txt"
   /usr/bin/time -f "peak memory %M KB, %e s wall" env OPENCV_FOR_THREADS_NUM=1 taskset -c 0 \
-    "$loc" --log-level warning batch --map "$s/map.gpkg" --images "$s/q" --camera "$s/in/street_cameras.txt" --out "$s/res" --workers 1 | tail -4
+    "$loc" --log-level warning batch --map "$s/map.gpkg" --images "$s/q" --camera "$s/in/street_cameras.txt" --out "$s/res" --workers 1 | tail -4 || true
   python3 - "$s/res" "$p" <<'PY'
 import json, os, sys
 d = sys.argv[1]; tot = {}
