@@ -4,16 +4,22 @@ geoloc_add_library(NAME cli
   HDRS common/cli.h
   PUBLIC_DEPS geoloc::core CLI11::CLI11)
 
+# Atomic GIS exports through GDALVectorTranslate, shared by geoloc-map export and geoloc-localize export.
+geoloc_add_library(NAME gdal_export
+  SRCS common/gdal_export.cc
+  HDRS common/gdal_export.h
+  PUBLIC_DEPS geoloc::core GDAL::GDAL)
+
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(Cairo REQUIRED IMPORTED_TARGET cairo>=1.16 cairo-svg cairo-png)
 geoloc_add_executable(NAME geoloc-map
-  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc map/image_commands.cc
-  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::image_mapping geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta GDAL::GDAL nlohmann_json::nlohmann_json
+  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc map/image_commands.cc map/provenance.cc
+  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::image_mapping geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta geoloc::gdal_export GDAL::GDAL nlohmann_json::nlohmann_json
        opencv_features2d)
 
 geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc localize/image_command.cc localize/export_command.cc
-  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::image_meta geoloc::map_package nlohmann_json::nlohmann_json GDAL::GDAL)
+  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::image_meta geoloc::map_package geoloc::gdal_export nlohmann_json::nlohmann_json GDAL::GDAL)
 
 # The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.
 geoloc_add_library(NAME synth

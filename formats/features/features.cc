@@ -1,6 +1,7 @@
 #include "formats/features/features.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -87,6 +88,13 @@ ImageFeatures ExtractFeatures(const std::uint8_t* grey, int width, int height, c
   }
   const cv::Mat m(height, width, CV_8U, const_cast<std::uint8_t*>(grey));
   return Extract(m, options);
+}
+
+bool HasImageExtension(const std::string& path) {
+  std::string ext = std::filesystem::path(path).extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".bmp" ||
+         ext == ".pgm" || ext == ".ppm";
 }
 
 ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOptions& options) {

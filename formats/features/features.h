@@ -31,6 +31,9 @@ struct ImageFeatures {
   size_t size() const { return keypoints.size(); }
 };
 
+// True for the file extensions geoloc reads as images (.jpg .jpeg .png .tif .tiff .bmp .pgm .ppm, any case).
+bool HasImageExtension(const std::string& path);
+
 // Reads an image file (any format OpenCV reads; colour is converted to grey) and extracts its SIFT features.
 // Throws InputError naming the file when it cannot be read, is empty, smaller than 16x16 or larger than
 // options.max_image_pixels.

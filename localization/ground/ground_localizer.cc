@@ -60,9 +60,13 @@ Rigid3d FromRvecTvec(const cv::Mat& rvec, const cv::Mat& tvec) {
   return Rigid3d(re, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
 }
 
+constexpr size_t kMaxCameraParams = 12;  // FULL_OPENCV, the largest model
+
 struct ReprojectionCost {
   ReprojectionCost(const Camera& camera, const Eigen::Quaterniond& r0, const Eigen::Vector2d& xy, const Eigen::Vector3d& x)
-      : camera_(camera), r0_(r0.toRotationMatrix()), xy_(xy), x_(x) {}
+      : camera_(camera), r0_(r0.toRotationMatrix()), xy_(xy), x_(x) {
+    GEOLOC_CHECK(camera.params.size() <= kMaxCameraParams, "camera with more parameters than any model");
+  }
   template <typename T>
   bool operator()(const T* w, const T* c, T* residual) const {
     const T d[3] = {T(x_.x()) - c[0], T(x_.y()) - c[1], T(x_.z()) - c[2]};
@@ -74,9 +78,11 @@ struct ReprojectionCost {
       residual[0] = residual[1] = T(1e3);
       return true;
     }
-    std::vector<T> params(camera_.params.begin(), camera_.params.end());
+    // A fixed array, not a vector: this runs for every residual of every solver iteration.
+    T params[kMaxCameraParams];
+    for (size_t i = 0; i < camera_.params.size(); ++i) params[i] = T(camera_.params[i]);
     T x, y;
-    ImgFromCam(camera_.model_id, params.data(), p[0] / p[2], p[1] / p[2], &x, &y);
+    ImgFromCam(camera_.model_id, params, p[0] / p[2], p[1] / p[2], &x, &y);
     residual[0] = x - T(xy_.x());
     residual[1] = y - T(xy_.y());
     return true;

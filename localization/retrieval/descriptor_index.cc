@@ -3,7 +3,6 @@
 #include <opencv2/core.hpp>
 #include <opencv2/flann.hpp>
 
-#include <cstdlib>
 #include <string>
 
 #include "formats/core/error.h"

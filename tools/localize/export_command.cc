@@ -1,10 +1,8 @@
 #include "tools/localize/export_command.h"
 
 #include <gdal.h>
-#include <gdal_utils.h>
 #include <ogr_api.h>
 #include <ogr_srs_api.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -17,6 +15,7 @@
 #include "formats/core/log.h"
 #include "formats/geodesy/crs.h"
 #include "tools/common/cli.h"
+#include "tools/common/gdal_export.h"
 
 namespace geoloc::tools {
 namespace {
@@ -114,27 +113,13 @@ int RunExport(const ExportOptions& o) {
   std::vector<std::string> args = {"-f", drv->second};
   if (!t_srs.empty()) args.insert(args.end(), {"-t_srs", t_srs});
   if (o.format == "CSV") args.insert(args.end(), {"-lco", "GEOMETRY=AS_XYZ"});
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  GDALVectorTranslateOptions* opts = GDALVectorTranslateOptionsNew(argv.data(), nullptr);
-  const fs::path out(o.out);
-  const std::string temp = (out.parent_path() / (".tmp-" + std::to_string(::getpid()) + "-" + out.filename().string())).string();
-  fs::remove_all(temp);
-  int usage_error = 0;
-  CPLErrorReset();
-  GDALDatasetH dst = GDALVectorTranslate(temp.c_str(), nullptr, 1, &ds, opts, &usage_error);
-  GDALVectorTranslateOptionsFree(opts);
-  const std::string err = CPLGetLastErrorMsg();
-  if (dst) GDALClose(dst);
-  GDALClose(ds);
-  if (!dst || usage_error) {
-    fs::remove_all(temp);
-    throw InputError(o.out, "export", o.format, "GDAL could not write it: " + err);
+  try {
+    VectorTranslateAtomically(ds, args, o.out, o.format);
+  } catch (...) {
+    GDALClose(ds);
+    throw;
   }
-  std::error_code ec;
-  fs::rename(temp, out, ec);
-  if (ec) throw InputError(o.out, "output", o.out, "cannot move the export into place: " + ec.message());
+  GDALClose(ds);
   std::cout << "exported " << files.size() << " results (" << with_position << " with an Earth position) to " << o.out << " ("
             << o.format << ", " << (t_srs.empty() ? "WGS84 lon/lat/h" : t_srs) << ")\n";
   return cli::kExitOk;

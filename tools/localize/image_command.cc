@@ -233,12 +233,6 @@ struct BatchOptions {
   int workers = 0;
 };
 
-bool IsImagePath(const fs::path& p) {
-  std::string ext = p.extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".bmp" || ext == ".pgm" || ext == ".ppm";
-}
-
 int RunBatch(BatchOptions o) {
   if (o.image.out_dir.empty()) throw InputError("--out", "value", "", "batch needs a results directory");
   // The archive: every image file of a directory (recursively) or the lines of a list file, sorted.
@@ -247,7 +241,7 @@ int RunBatch(BatchOptions o) {
   if (fs::is_directory(o.input)) {
     for (const auto& e : fs::recursive_directory_iterator(o.input)) {
       if (!e.is_regular_file()) continue;
-      if (IsImagePath(e.path())) images.push_back(e.path().string()); else ++skipped_non_images;
+      if (HasImageExtension(e.path().string())) images.push_back(e.path().string()); else ++skipped_non_images;
     }
   } else {
     std::ifstream in(o.input);

@@ -18,18 +18,18 @@
 #include "formats/core/log.h"
 #include "formats/core/sha256.h"
 #include "formats/core/version.h"
+#include "formats/features/features.h"
 #include "formats/geodesy/crs.h"
 #include "formats/map_package/map_package_io.h"
 #include "formats/pointcloud/cloud_file.h"
 #include "mapping/image_mapping/posed_images.h"
 #include "tools/common/cli.h"
+#include "tools/map/provenance.h"
 
 namespace geoloc::tools {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string g_command_line;
 
 struct AddImagesCliOptions {
   std::string map, out, images_dir, image_list, poses, camera, input_frame = "map", input_crs, columns = "x,y,z", stations;
@@ -40,13 +40,6 @@ struct AddImagesCliOptions {
   PosedImagesOptions mapping;
   PointRaycasterOptions raycaster;
 };
-
-bool IsImageFile(const fs::path& p) {
-  std::string ext = p.extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".tif" || ext == ".tiff" || ext == ".bmp" ||
-         ext == ".pgm" || ext == ".ppm";
-}
 
 // scan frame -> map frame of a map built by `geoloc-map build` (its provenance records map = R (scan - shift)).
 Sim3d MapFromScans(const MapPackage& m, const std::string& map_path) {
@@ -96,7 +89,7 @@ int RunAddImages(const AddImagesCliOptions& o) {
     }
   } else {
     for (const auto& e : fs::directory_iterator(o.images_dir)) {
-      if (e.is_regular_file() && IsImageFile(e.path())) names.push_back(e.path().filename().string());
+      if (e.is_regular_file() && HasImageExtension(e.path().string())) names.push_back(e.path().filename().string());
     }
     std::sort(names.begin(), names.end());
   }
@@ -222,14 +215,7 @@ int RunAddImages(const AddImagesCliOptions& o) {
   in.push_back({{"file", o.poses}, {"sha256", FileSha256(o.poses)}});
   in.push_back({{"file", o.camera}, {"sha256", FileSha256(o.camera)}});
   for (const auto& [file, sha] : inputs) in.push_back({{"file", file}, {"sha256", sha}});
-  LayerProvenance p;
-  p.layer = "prior_images, keypoints";
-  p.tool = std::string("geoloc-map ") + kVersionString;
-  p.command_line = g_command_line;
-  p.parameters_json = params.dump();
-  p.inputs_json = in.dump();
-  p.time_utc = UtcTimestamp();
-  m.provenance.push_back(p);
+  m.provenance.push_back(MakeProvenance("prior_images, keypoints", params, in));
   m.parent_revision = parent;
   WriteMapPackage(out, &m);
   std::cout << "wrote " << out << " revision " << m.revision << ": " << m.images.size() << " prior images\n";
@@ -328,8 +314,7 @@ int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px) 
 
 }  // namespace
 
-void AddImageCommands(CLI::App& app, int argc, char** argv) {
-  for (int i = 0; i < argc; ++i) g_command_line += (i ? " " : "") + std::string(argv[i]);
+void AddImageCommands(CLI::App& app) {
   auto o = std::make_shared<AddImagesCliOptions>();
   CLI::App* c = app.add_subcommand(
       "add-images",

@@ -5,6 +5,6 @@
 
 namespace geoloc::tools {
 
-void AddImageCommands(CLI::App& app, int argc, char** argv);
+void AddImageCommands(CLI::App& app);
 
 }  // namespace geoloc::tools

@@ -4,6 +4,7 @@
 #include "tools/map/crs_commands.h"
 #include "tools/map/image_commands.h"
 #include "tools/map/package_commands.h"
+#include "tools/map/provenance.h"
 #include "tools/map/render_diff.h"
 #include "tools/map/scan_commands.h"
 
@@ -13,10 +14,11 @@ int main(int argc, char** argv) {
                "export, georef, diff, render, build (from laser scans; first version), eval-scan-map, add-images (posed prior images ray-cast into a laser cloud). SfM map building "
                "(build-sfm) is not implemented yet."};
   geoloc::cli::AddCommonOptions(app, "geoloc-map");
+  geoloc::tools::SetCommandLine(argc, argv);
   geoloc::tools::AddCrsCommands(app);
-  geoloc::tools::AddPackageCommands(app, argc, argv);
+  geoloc::tools::AddPackageCommands(app);
   geoloc::tools::AddRenderDiffCommands(app);
-  geoloc::tools::AddScanCommands(app, argc, argv);
-  geoloc::tools::AddImageCommands(app, argc, argv);
+  geoloc::tools::AddScanCommands(app);
+  geoloc::tools::AddImageCommands(app);
   return geoloc::cli::RunApp(app, argc, argv);
 }

@@ -27,27 +27,13 @@
 #include "formats/map_package/map_package_io.h"
 #include "formats/text/csv.h"
 #include "tools/common/cli.h"
+#include "tools/common/gdal_export.h"
+#include "tools/map/provenance.h"
 
 namespace geoloc::tools {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string g_command_line;
-
-LayerProvenance Provenance(const std::string& layer, const nlohmann::ordered_json& params,
-                           const std::vector<std::string>& inputs) {
-  LayerProvenance p;
-  p.layer = layer;
-  p.tool = std::string("geoloc-map ") + kVersionString;
-  p.command_line = g_command_line;
-  p.parameters_json = params.dump();
-  nlohmann::ordered_json in = nlohmann::ordered_json::array();
-  for (const std::string& f : inputs) in.push_back({{"file", f}, {"sha256", FileSha256(f)}});
-  p.inputs_json = in.dump();
-  p.time_utc = UtcTimestamp();
-  return p;
-}
 
 // ---------------------------------------------------------------------------------------------------------------
 // import-synthetic: the exact map of a synthetic scene, from its ground truth.
@@ -151,7 +137,7 @@ MapPackage MapFromSyntheticScene(const std::string& scene_dir) {
   } catch (const nlohmann::json::exception& e) {
     throw InputError(path, "ground truth", "", std::string("unexpected structure: ") + e.what());
   }
-  m.provenance.push_back(Provenance("all layers (synthetic ground truth, not built from sensor data)",
+  m.provenance.push_back(MakeProvenanceOfFiles("all layers (synthetic ground truth, not built from sensor data)",
                                     {{"scene", scene_dir}}, {path}));
   return m;
 }
@@ -249,28 +235,13 @@ int RunExport(const std::string& map_path, const std::string& layer, const std::
   if (!t_srs.empty()) args.insert(args.end(), {"-t_srs", t_srs});
   if (format == "CSV") args.insert(args.end(), {"-lco", "GEOMETRY=AS_WKT"});
   args.push_back(layer);
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  GDALVectorTranslateOptions* opts = GDALVectorTranslateOptionsNew(argv.data(), nullptr);
-  const std::string ext = fs::path(out_path).extension().string();
-  const std::string temp = (fs::path(out_path).parent_path() / (".tmp-" + std::to_string(::getpid()) + "-" + fs::path(out_path).filename().string())).string();
-  fs::remove_all(temp);
-  int usage_error = 0;
-  CPLErrorReset();
-  GDALDatasetH dst = GDALVectorTranslate(temp.c_str(), nullptr, 1, &src, opts, &usage_error);
-  GDALVectorTranslateOptionsFree(opts);
-  const std::string err = CPLGetLastErrorMsg();
-  if (dst) GDALClose(dst);
-  GDALClose(src);
-  if (!dst || usage_error) {
-    fs::remove_all(temp);
-    throw InputError(out_path, "export", format, "GDAL could not write it: " + err);
+  try {
+    VectorTranslateAtomically(src, args, out_path, format);
+  } catch (...) {
+    GDALClose(src);
+    throw;
   }
-  std::error_code ec;
-  if (fs::is_directory(out_path)) fs::remove_all(out_path, ec);
-  fs::rename(temp, out_path, ec);
-  if (ec) throw InputError(out_path, "output", out_path, "cannot move the export into place: " + ec.message());
+  GDALClose(src);
   GEOLOC_LOG(kInfo) << "exported " << layer << " of " << map_path << " to " << out_path << " (" << format
                     << (t_srs.empty() ? "" : ", " + t_srs) << ")";
   return cli::kExitOk;
@@ -465,7 +436,7 @@ int RunGeoref(const GeorefOptions& o) {
   m.georeference_quality.num_inliers = fit.num_inliers;
   m.georeference_quality.rms_m = fit.rms_m;
   m.georeference_quality.residuals_json = residuals.dump();
-  m.provenance.push_back(Provenance("georeference",
+  m.provenance.push_back(MakeProvenanceOfFiles("georeference",
                                     {{"method", m.georeference_quality.method}, {"surveyed_crs", gcp_crs.ToString()},
                                      {"map_crs", a.crs.ToString()}, {"threshold_m", threshold}, {"max_rms_m", max_rms}},
                                     fs::is_regular_file(c.source) ? std::vector<std::string>{c.source} : std::vector<std::string>{}));
@@ -477,8 +448,7 @@ int RunGeoref(const GeorefOptions& o) {
 
 }  // namespace
 
-void AddPackageCommands(CLI::App& app, int argc, char** argv) {
-  for (int i = 0; i < argc; ++i) g_command_line += (i ? " " : "") + std::string(argv[i]);
+void AddPackageCommands(CLI::App& app) {
 
   auto scene = std::make_shared<std::string>(), out = std::make_shared<std::string>();
   CLI::App* imp = app.add_subcommand("import-synthetic", "Write the exact map of a geoloc-synth scene from its ground truth "

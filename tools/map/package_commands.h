@@ -4,6 +4,6 @@
 
 namespace geoloc::tools {
 
-void AddPackageCommands(CLI::App& app, int argc, char** argv);
+void AddPackageCommands(CLI::App& app);
 
 }  // namespace geoloc::tools

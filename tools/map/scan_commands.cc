@@ -24,13 +24,12 @@
 #include "mapping/scan_mapping/scan_mapper.h"
 #include "mapping/scan_mapping/station_alignment.h"
 #include "tools/common/cli.h"
+#include "tools/map/provenance.h"
 
 namespace geoloc::tools {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string g_command_line;
 
 
 PointCloud ReadScan(const std::string& path, const std::string& columns) { return ReadPointCloudFile(path, columns); }
@@ -115,14 +114,7 @@ int RunBuild(const BuildOptions& o) {
       {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}, {"station_corrections", corrections}};
   nlohmann::ordered_json inputs = nlohmann::ordered_json::array();
   for (const std::string& f : o.scans) inputs.push_back({{"file", f}, {"bytes", fs::file_size(f)}, {"sha256", FileSha256(f)}});
-  LayerProvenance p;
-  p.layer = "vertical_planes, outlines, height_levels, segments, corners";
-  p.tool = std::string("geoloc-map ") + kVersionString;
-  p.command_line = g_command_line;
-  p.parameters_json = params.dump();
-  p.inputs_json = inputs.dump();
-  p.time_utc = UtcTimestamp();
-  m.provenance.push_back(p);
+  m.provenance.push_back(MakeProvenance("vertical_planes, outlines, height_levels, segments, corners", params, inputs));
   m.title = "map from " + std::to_string(o.scans.size()) + " laser scans";
   WriteMapPackage(o.out, &m);
   std::cout << "wrote " << o.out << " revision " << m.revision << ": " << m.planes.size() << " planes, " << m.levels.size()
@@ -348,8 +340,7 @@ int RunEvalFootprints(const std::string& map_path, const std::string& footprints
 
 }  // namespace
 
-void AddScanCommands(CLI::App& app, int argc, char** argv) {
-  for (int i = 0; i < argc; ++i) g_command_line += (i ? " " : "") + std::string(argv[i]);
+void AddScanCommands(CLI::App& app) {
   auto o = std::make_shared<BuildOptions>();
   CLI::App* build = app.add_subcommand("build", "Build map layers from laser scans (LAS 1.0-1.4 or PLY, already registered in one "
                                                 "frame): vertical planes, alpha-shape outlines, height levels, segments, corners");

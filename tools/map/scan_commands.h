@@ -5,6 +5,6 @@
 
 namespace geoloc::tools {
 
-void AddScanCommands(CLI::App& app, int argc, char** argv);
+void AddScanCommands(CLI::App& app);
 
 }  // namespace geoloc::tools
