@@ -12,3 +12,9 @@ geoloc_add_library(NAME ground_localizer
   HDRS ground/ground_localizer.h
   PUBLIC_DEPS geoloc::descriptor_index geoloc::features geoloc::map_package geoloc::camera
   PRIVATE_DEPS Ceres::ceres opencv_calib3d opencv_features2d opencv_flann opencv_core)
+
+geoloc_add_library(NAME overhead_localizer
+  SRCS overhead/fdcm.cc overhead/hough_rotation.cc overhead/overhead_localizer.cc
+  HDRS overhead/fdcm.h overhead/hough_rotation.h overhead/overhead_localizer.h
+  PUBLIC_DEPS geoloc::ground_localizer geoloc::map_package geoloc::camera geoloc::image_meta
+  PRIVATE_DEPS geoloc::features opencv_ximgproc opencv_imgcodecs opencv_imgproc opencv_core)

@@ -19,7 +19,7 @@ geoloc_add_executable(NAME geoloc-map
 
 geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc localize/image_command.cc localize/export_command.cc
-  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::image_meta geoloc::map_package geoloc::gdal_export nlohmann_json::nlohmann_json GDAL::GDAL)
+  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::overhead_localizer geoloc::image_meta geoloc::map_package geoloc::gdal_export nlohmann_json::nlohmann_json GDAL::GDAL)
 
 # The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.
 geoloc_add_library(NAME synth

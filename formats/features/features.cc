@@ -97,8 +97,10 @@ bool HasImageExtension(const std::string& path) {
          ext == ".pgm" || ext == ".ppm";
 }
 
-ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOptions& options) {
-  options.Check();
+GreyImage ReadGreyImage(const std::string& path, double max_image_pixels, int reduction) {
+  if (reduction != 1 && reduction != 2 && reduction != 4 && reduction != 8) {
+    throw InputError(path, "reduction", std::to_string(reduction), "expected 1, 2, 4 or 8");
+  }
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) {
     throw InputError(path, "file", "missing", "expected an image file");
@@ -132,21 +134,50 @@ ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOpti
     reduced_failed = true;
   }
   if (!reduced_failed && reduced.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");
-  if (static_cast<double>(reduced.cols) * reduced.rows * 64.0 > options.max_image_pixels) {
+  if (static_cast<double>(reduced.cols) * reduced.rows * 64.0 > max_image_pixels) {
     throw InputError(path, "size", "about " + std::to_string(reduced.cols * 8) + "x" + std::to_string(reduced.rows * 8),
-                     "larger than max_image_pixels = " + std::to_string(options.max_image_pixels));
+                     "larger than max_image_pixels = " + std::to_string(max_image_pixels));
   }
   cv::Mat grey;
+  int used_reduction = reduction;
+  const int flags[] = {cv::IMREAD_GRAYSCALE, cv::IMREAD_REDUCED_GRAYSCALE_2, cv::IMREAD_REDUCED_GRAYSCALE_4, cv::IMREAD_REDUCED_GRAYSCALE_8};
+  const int flag_index = reduction == 1 ? 0 : reduction == 2 ? 1 : reduction == 4 ? 2 : 3;
   try {
-    grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    grey = cv::imread(path, flags[flag_index]);
   } catch (const cv::Exception& e) {
-    throw InputError(path, "image", "undecodable", std::string("OpenCV cannot decode it: ") + e.what());
+    if (reduction == 1) throw InputError(path, "image", "undecodable", std::string("OpenCV cannot decode it: ") + e.what());
+  }
+  if (grey.empty() && reduction != 1) {  // too small to reduce: read whole
+    used_reduction = 1;
+    try {
+      grey = cv::imread(path, cv::IMREAD_GRAYSCALE);
+    } catch (const cv::Exception& e) {
+      throw InputError(path, "image", "undecodable", std::string("OpenCV cannot decode it: ") + e.what());
+    }
   }
   if (grey.empty()) throw InputError(path, "image", "unreadable or truncated", "expected an image OpenCV decodes");
-  if (grey.cols < 16 || grey.rows < 16) {
-    throw InputError(path, "size", std::to_string(grey.cols) + "x" + std::to_string(grey.rows),
+  if (grey.cols * used_reduction < 16 || grey.rows * used_reduction < 16) {
+    throw InputError(path, "size", std::to_string(grey.cols * used_reduction) + "x" + std::to_string(grey.rows * used_reduction),
                      "expected an image of at least 16x16 pixels");
   }
+  GreyImage out;
+  out.width = grey.cols;
+  out.height = grey.rows;
+  out.reduction = used_reduction;
+  out.full_width = grey.cols * used_reduction;
+  out.full_height = grey.rows * used_reduction;
+  // (A reduced decode gives ceil(size / reduction): full_width/height can exceed the file's by < reduction.)
+  out.pixels.assign(grey.data, grey.data + static_cast<size_t>(grey.cols) * static_cast<size_t>(grey.rows));
+  if (!grey.isContinuous()) {
+    for (int y = 0; y < grey.rows; ++y) std::copy(grey.ptr<std::uint8_t>(y), grey.ptr<std::uint8_t>(y) + grey.cols, out.pixels.begin() + static_cast<long>(y) * grey.cols);
+  }
+  return out;
+}
+
+ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOptions& options) {
+  options.Check();
+  GreyImage g = ReadGreyImage(path, options.max_image_pixels, 1);
+  cv::Mat grey(g.height, g.width, CV_8U, g.pixels.data());
   return Extract(grey, options);
 }
 

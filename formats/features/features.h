@@ -39,6 +39,20 @@ bool HasImageExtension(const std::string& path);
 // options.max_image_pixels.
 ImageFeatures ExtractFeaturesFromFile(const std::string& path, const FeatureOptions& options);
 
+// An 8-bit grey image, row-major.
+struct GreyImage {
+  int width = 0, height = 0;                 // of the decoded image, px
+  int full_width = 0, full_height = 0;       // of the file (= width x reduction, up to rounding)
+  int reduction = 1;
+  std::vector<std::uint8_t> pixels;
+};
+
+// Reads an image file as grey with the checks every reader of images needs: missing, empty or truncated files
+// (a JPEG without its end-of-image marker), undecodable data, more than `max_image_pixels` pixels, less than
+// 16x16 pixels: InputError naming the file. `reduction` 1, 2, 4 or 8 decodes at that fraction of the size (JPEG:
+// by DCT scaling, faster than decoding whole).
+GreyImage ReadGreyImage(const std::string& path, double max_image_pixels, int reduction = 1);
+
 // Extracts SIFT features of an 8-bit grey image given as a row-major buffer (width x height bytes).
 ImageFeatures ExtractFeatures(const std::uint8_t* grey, int width, int height, const FeatureOptions& options,
                               const std::string& source = "image");

@@ -65,6 +65,7 @@ struct LocalizationResult {
   std::string reason;                    // "ok", "too few features", "no reference image", ...
   std::string method;
   Rigid3d cam_from_map;
+  bool has_pose = false;                 // cam_from_map holds an estimate (possibly rejected: see status)
   // Covariance of [w, C], 6x6: w the rotation perturbation in the map frame (rad; cam_from_map rotation =
   // R * exp([w]x)), C the camera centre in the map frame (m). From the refinement, scaled by the residual
   // variance; zero (has_covariance = false) when the method does not compute one.
@@ -74,6 +75,8 @@ struct LocalizationResult {
   std::vector<std::string> reference_images;  // names of the prior images whose matches were used
   double reprojection_rms_px = 0;
   std::map<std::string, double> seconds;       // per stage: features, matching, pnp, refinement, total
+  std::map<std::string, double> scores;        // method-specific measures (overhead: chamfer cost, coverage, ...)
+  std::vector<std::string> warnings;           // what was assumed (e.g. intrinsics or take-off height)
   Eigen::Vector3d CameraCentre() const { return cam_from_map.InverseTranslation(); }
   double PositionSigmaM() const;               // sqrt(trace(cov(C)) / 3): RMS per axis, metres
   double RotationSigmaDeg() const;             // sqrt(trace(cov(w)) / 3), degrees

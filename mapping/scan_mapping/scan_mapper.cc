@@ -415,6 +415,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   map->planes.clear();
   map->outlines.clear();
   const double alpha = o.alpha_m > 0 ? o.alpha_m : 4.0 * o.voxel_m;
+  std::vector<std::vector<Eigen::Vector2d>> rings_uv(found.size());  // outline per plane, (along the wall, z)
   for (size_t k = 0; k < found.size(); ++k) {
     const Plane2& p = found[k].plane;
     VerticalPlane vp;
@@ -447,7 +448,8 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     PlaneOutline outline;
     outline.plane_id = vp.id;
     outline.alpha_m = alpha;
-    for (const Eigen::Vector2d& w : AlphaOutline(uv, alpha)) {
+    rings_uv[k] = AlphaOutline(uv, alpha);
+    for (const Eigen::Vector2d& w : rings_uv[k]) {
       const Eigen::Vector2d xy = w.x() * d + p.offset * p.normal;
       outline.ring.emplace_back(xy.x(), xy.y(), w.y());
     }
@@ -488,15 +490,42 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     }
     if (wsum > 0) map->levels.push_back(HeightLevel{static_cast<int>(map->levels.size()), hsum / wsum, wsum / total});
   }
-  // 8. Segments per level: every wall whose height range reaches the level; corners where two meet.
+  // 8. Segments per level: every wall whose height range reaches the level, restricted to the part of its
+  // footprint where the wall does reach it (a facade with a tall and a low part is one plane: at the tall part's
+  // level only the tall part's footprint counts). That part is where the wall's alpha-shape outline crosses a
+  // horizontal line a little below the level. Corners where two segments meet.
   map->segments.clear();
   map->corners.clear();
-  for (const HeightLevel& l : map->levels) {
+  for (size_t li = 0; li < map->levels.size(); ++li) {
+    const HeightLevel& l = map->levels[li];
+    const double below = li > 0 ? l.z_m - map->levels[li - 1].z_m : 2.0;
+    const double z_cut = l.z_m - std::min(0.75, 0.4 * below);
     std::vector<int> level_segments;
     for (const VerticalPlane& p : map->planes) {
-      if (p.z_max_m >= l.z_m - o.level_tolerance_m && p.z_min_m <= l.z_m + o.level_tolerance_m) {
+      if (!(p.z_max_m >= l.z_m - o.level_tolerance_m && p.z_min_m <= l.z_m + o.level_tolerance_m)) continue;
+      const std::vector<Eigen::Vector2d>& ring = rings_uv[static_cast<size_t>(p.id)];
+      const Eigen::Vector2d d(-p.normal.y(), p.normal.x());
+      std::vector<std::pair<double, double>> parts;
+      if (ring.size() >= 3 && p.z_min_m < z_cut) {
+        std::vector<double> cross;
+        for (size_t i = 0; i < ring.size(); ++i) {
+          const Eigen::Vector2d& e0 = ring[i];
+          const Eigen::Vector2d& e1 = ring[(i + 1) % ring.size()];
+          if ((e0.y() - z_cut) * (e1.y() - z_cut) < 0) cross.push_back(e0.x() + (z_cut - e0.y()) / (e1.y() - e0.y()) * (e1.x() - e0.x()));
+        }
+        std::sort(cross.begin(), cross.end());
+        for (size_t i = 0; i + 1 < cross.size(); i += 2) {
+          if (!parts.empty() && cross[i] - parts.back().second <= o.merge_gap_m) parts.back().second = cross[i + 1];
+          else parts.emplace_back(cross[i], cross[i + 1]);
+        }
+      } else {
+        parts.emplace_back(d.dot(p.a), d.dot(p.b));  // no outline to cut (or a wall whose bottom is at the cut): its whole footprint
+      }
+      for (const auto& [lo, hi] : parts) {
+        if (hi - lo < 1.0) continue;
         level_segments.push_back(static_cast<int>(map->segments.size()));
-        map->segments.push_back(LevelSegment{static_cast<int>(map->segments.size()), l.id, p.id, p.a, p.b});
+        map->segments.push_back(LevelSegment{static_cast<int>(map->segments.size()), l.id, p.id, lo * d + p.offset_m * p.normal,
+                                             hi * d + p.offset_m * p.normal});
       }
     }
     for (size_t i = 0; i < level_segments.size(); ++i) {

@@ -26,6 +26,7 @@
 #include "formats/image/exif.h"
 #include "formats/map_package/map_package_io.h"
 #include "localization/ground/ground_localizer.h"
+#include "localization/overhead/overhead_localizer.h"
 #include "tools/common/cli.h"
 
 namespace geoloc::tools {
@@ -40,11 +41,29 @@ struct ImageCliOptions {
   int camera_id = -1;
   double gps_radius_m = 50;
   bool focal_from_exif = false;
+  std::string mode = "ground";  // or "overhead"
   GroundLocalizerOptions loc;
+  OverheadLocalizerOptions overhead;
+  OverheadPriorOptions prior;
+  double altitude_m = std::nan(""), takeoff_z_m = std::nan("");
 };
 
+nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
+  if (c.mode == "overhead") {
+    const OverheadLocalizerOptions& o = c.overhead;
+    return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px},
+            {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
+            {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
+            {"corner_inlier_px", o.corner_inlier_px}, {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
+  }
+  const GroundLocalizerOptions& o = c.loc;
+  return {{"mode", "ground"}, {"ratio", o.ratio}, {"knn", o.knn}, {"num_references", o.num_references},
+          {"ransac_threshold_px", o.ransac_threshold_px}, {"min_inliers", o.min_inliers},
+          {"equalization", o.features.equalization}, {"max_features", o.features.max_features}};
+}
+
 nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage& map, const std::string& image,
-                                  const std::string& camera_source, const GroundLocalizerOptions& o) {
+                                  const std::string& camera_source, const nlohmann::ordered_json& options) {
   nlohmann::ordered_json j;
   j["image"] = image;
   j["status"] = r.status;
@@ -59,10 +78,10 @@ nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage&
   j["num_candidates"] = r.num_candidates;
   j["reference_images"] = r.reference_images;
   j["seconds"] = r.seconds;
-  j["options"] = {{"ratio", o.ratio}, {"knn", o.knn}, {"num_references", o.num_references},
-                  {"ransac_threshold_px", o.ransac_threshold_px}, {"min_inliers", o.min_inliers},
-                  {"equalization", o.features.equalization}, {"max_features", o.features.max_features}};
-  if (!r.localized && r.num_inliers == 0) return j;
+  if (!r.scores.empty()) j["scores"] = r.scores;
+  if (!r.warnings.empty()) j["warnings"] = r.warnings;
+  j["options"] = options;
+  if (!r.localized && r.num_inliers == 0 && !r.has_pose) return j;
   j["reprojection_rms_px"] = r.reprojection_rms_px;
   const Eigen::Vector4d q = QuaternionToWxyz(r.cam_from_map.rotation);
   const Eigen::Vector3d& t = r.cam_from_map.translation;
@@ -96,44 +115,87 @@ nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage&
 struct LocalizeContext {
   const MapPackage* map = nullptr;
   const GroundLocalizer* localizer = nullptr;
+  const OverheadLocalizer* overhead = nullptr;
   std::optional<Camera> file_camera;
   std::string camera_file;
   double gps_radius_m = 0;
-  GroundLocalizerOptions options;
+  ImageCliOptions cli;
 };
+
+// The camera of an image of `width` x `height` px: the camera file's (checked against the size), or from the EXIF
+// 35 mm equivalent focal length with a warning.
+Camera CameraOfImage(const std::string& path, int width, int height, const ImageGeoTags& tags, const LocalizeContext& ctx,
+                     std::string* camera_source, int size_tolerance_px = 0) {
+  if (ctx.file_camera) {
+    *camera_source = "camera file " + ctx.camera_file;
+    if (std::abs(ctx.file_camera->width - width) > size_tolerance_px || std::abs(ctx.file_camera->height - height) > size_tolerance_px) {
+      throw InputError(path, "size", std::to_string(width) + "x" + std::to_string(height),
+                       "the camera of " + ctx.camera_file + " is " + std::to_string(ctx.file_camera->width) + "x" + std::to_string(ctx.file_camera->height));
+    }
+    return *ctx.file_camera;
+  }
+  if (tags.focal_length_35mm && *tags.focal_length_35mm > 0) {
+    // 35 mm equivalent: the long image side spans 36 mm.
+    const double f_px = *tags.focal_length_35mm / 36.0 * std::max(width, height);
+    *camera_source = "EXIF FocalLengthIn35mmFilm (no distortion known)";
+    GEOLOC_LOG(kWarning) << path << ": intrinsics from EXIF (35 mm equivalent focal length " << *tags.focal_length_35mm
+                         << " mm -> " << f_px << " px), principal point at the centre, no distortion";
+    return Camera::Create(CameraModelId::kSimpleRadial, f_px, width, height);
+  }
+  throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt): the image has no EXIF focal length");
+}
+
+// Overhead mode: line segments, the sensor prior from EXIF/XMP, the shape-matching localizer.
+nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const LocalizeContext& ctx, LocalizationResult* r) {
+  const auto t0 = Clock::now();
+  const ImageLines lines = DetectImageLines(path, ctx.cli.overhead);
+  const double seconds_lines = std::chrono::duration<double>(Clock::now() - t0).count();
+  ImageGeoTags tags;
+  try {
+    tags = ReadImageGeoTags(path);
+  } catch (const InputError&) {
+  }
+  std::string camera_source;
+  const Camera camera = CameraOfImage(path, lines.width, lines.height, tags, ctx, &camera_source, 8);
+  OverheadPriorOptions po = ctx.cli.prior;
+  if (std::isfinite(ctx.cli.altitude_m)) po.camera_z_m = ctx.cli.altitude_m;
+  if (std::isfinite(ctx.cli.takeoff_z_m)) po.takeoff_z_m = ctx.cli.takeoff_z_m;
+  const OverheadPrior prior = MakeOverheadPrior(tags, *ctx.map, po);
+  if (!prior.camera_z_m) {
+    throw InputError(path, "altitude", "none", "no XMP RelativeAltitude and no GPS altitude with a georeferenced map: give --altitude (camera z in the map frame, metres)");
+  }
+  if (tags.gimbal_pitch_deg && !prior.map_from_cam_attitude) {
+    GEOLOC_LOG(kDebug) << path << ": gimbal attitude ignored (--no-attitude)";
+  }
+  for (const std::string& w : prior.warnings) GEOLOC_LOG(kWarning) << path << ": " << w;
+  *r = ctx.overhead->Localize(lines, camera, prior);
+  r->seconds["lines"] = seconds_lines;
+  r->seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
+  nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera_source, OptionsJson(ctx.cli));
+  j["altitude_source"] = prior.altitude_source;
+  j["prior_camera_z_m"] = *prior.camera_z_m;
+  j["gps_prior_used"] = prior.position_xy.has_value();
+  j["attitude_prior_used"] = prior.map_from_cam_attitude.has_value();
+  j["yaw_prior_used"] = prior.map_from_cam_attitude.has_value() && prior.has_yaw;
+  return j;
+}
 
 // Localizes one image file; bad input (unreadable, truncated, wrong size, no intrinsics) becomes status "error".
 nlohmann::ordered_json LocalizeImageFile(const std::string& path, const LocalizeContext& ctx, LocalizationResult* r) {
   const auto t0 = Clock::now();
   *r = LocalizationResult();
   try {
-    ImageFeatures f = ExtractFeaturesFromFile(path, ctx.options.features);
+    if (ctx.overhead) return LocalizeOverheadFile(path, ctx, r);
+    ImageFeatures f = ExtractFeaturesFromFile(path, ctx.cli.loc.features);
     const double seconds_features = std::chrono::duration<double>(Clock::now() - t0).count();
-    Camera camera;
-    std::string camera_source;
     ImageGeoTags tags;
     try {
       tags = ReadImageGeoTags(path);
     } catch (const InputError&) {
       // Formats Exiv2 does not know (e.g. PGM) carry no EXIF.
     }
-    if (ctx.file_camera) {
-      camera = *ctx.file_camera;
-      camera_source = "camera file " + ctx.camera_file;
-      if (camera.width != f.width || camera.height != f.height) {
-        throw InputError(path, "size", std::to_string(f.width) + "x" + std::to_string(f.height),
-                         "the camera of " + ctx.camera_file + " is " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
-      }
-    } else if (tags.focal_length_35mm && *tags.focal_length_35mm > 0) {
-      // 35 mm equivalent: the long image side spans 36 mm.
-      const double f_px = *tags.focal_length_35mm / 36.0 * std::max(f.width, f.height);
-      camera = Camera::Create(CameraModelId::kSimpleRadial, f_px, f.width, f.height);
-      camera_source = "EXIF FocalLengthIn35mmFilm (no distortion known)";
-      GEOLOC_LOG(kWarning) << path << ": intrinsics from EXIF (35 mm equivalent focal length " << *tags.focal_length_35mm
-                           << " mm -> " << f_px << " px), principal point at the centre, no distortion";
-    } else {
-      throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt): the image has no EXIF focal length");
-    }
+    std::string camera_source;
+    const Camera camera = CameraOfImage(path, f.width, f.height, tags, ctx, &camera_source);
     // EXIF GPS restricts the search when the map is georeferenced and the fix has an altitude (the test is 3D).
     std::optional<Eigen::Vector3d> gps;
     if (ctx.gps_radius_m > 0 && tags.gps_lat_deg && tags.gps_lon_deg && tags.gps_altitude_m && ctx.map->georeference.IsGeoreferenced()) {
@@ -142,7 +204,7 @@ nlohmann::ordered_json LocalizeImageFile(const std::string& path, const Localize
     *r = ctx.localizer->Localize(f, camera, gps);
     r->seconds["features"] = seconds_features;
     r->seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
-    nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera_source, ctx.options);
+    nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera_source, OptionsJson(ctx.cli));
     j["gps_prior_used"] = gps.has_value();
     return j;
   } catch (const InputError& e) {
@@ -170,6 +232,7 @@ std::string ResultLine(const std::string& path, const LocalizationResult& r) {
 struct LoadedMap {
   MapPackage map;
   std::unique_ptr<GroundLocalizer> localizer;
+  std::unique_ptr<OverheadLocalizer> overhead;
   LocalizeContext ctx;
 };
 
@@ -177,16 +240,30 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
   if (o.loc.method == "kim2015" && o.loc.features.equalization == "none") o.loc.features.equalization = "global";
   o.loc.gps_radius_m = o.gps_radius_m;
   o.loc.Check();
+  if (o.mode != "ground" && o.mode != "overhead") throw InputError("--mode", "value", o.mode, "expected ground or overhead");
   auto lm = std::make_unique<LoadedMap>();
   const auto t_load = Clock::now();
-  lm->map = ReadMapPackage(o.map);
-  try {
-    lm->localizer = std::make_unique<GroundLocalizer>(lm->map, o.loc);
-  } catch (const InputError& e) {
-    throw InputError(o.map + ": " + e.what());
+  if (o.mode == "overhead") {
+    o.overhead.Check();
+    lm->map = ReadMapPackage(o.map, MapReadOptions{false, true});  // shape matching needs no keypoints
+    try {
+      lm->overhead = std::make_unique<OverheadLocalizer>(lm->map, o.overhead);
+    } catch (const InputError& e) {
+      throw InputError(o.map + ": " + e.what());
+    }
+    GEOLOC_LOG(kInfo) << o.map << ": " << lm->overhead->template_segments().size() << " wall-top segments, " << lm->map.levels.size()
+                      << " height levels, " << lm->map.corners.size() << " corners; loaded in "
+                      << std::chrono::duration<double>(Clock::now() - t_load).count() << " s";
+  } else {
+    lm->map = ReadMapPackage(o.map);
+    try {
+      lm->localizer = std::make_unique<GroundLocalizer>(lm->map, o.loc);
+    } catch (const InputError& e) {
+      throw InputError(o.map + ": " + e.what());
+    }
+    GEOLOC_LOG(kInfo) << o.map << ": " << lm->map.images.size() << " prior images; loaded and indexed in "
+                      << std::chrono::duration<double>(Clock::now() - t_load).count() << " s";
   }
-  GEOLOC_LOG(kInfo) << o.map << ": " << lm->map.images.size() << " prior images; loaded and indexed in "
-                    << std::chrono::duration<double>(Clock::now() - t_load).count() << " s";
   if (!o.camera.empty()) {
     const auto cams = ReadCamerasFile(o.camera);
     if (o.camera_id >= 0) {
@@ -199,9 +276,10 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
   }
   lm->ctx.map = &lm->map;
   lm->ctx.localizer = lm->localizer.get();
+  lm->ctx.overhead = lm->overhead.get();
   lm->ctx.camera_file = o.camera;
   lm->ctx.gps_radius_m = o.gps_radius_m;
-  lm->ctx.options = o.loc;
+  lm->ctx.cli = o;
   return lm;
 }
 
@@ -468,13 +546,37 @@ int RunEval(const EvalOptions& o) {
   return cli::kExitOk;
 }
 
+// The options of the overhead (drone) mode, shared by `image` and `batch`.
+void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
+  c->add_option("--mode", o.mode, "ground: street-level photos against the map's prior images; overhead: nadir drone photos "
+                                  "against the map's wall-top segments and corners (shape matching, seed 000)")
+      ->check(CLI::IsMember({"ground", "overhead"}))->capture_default_str();
+  auto& v = o.overhead;
+  c->add_option("--strategy", v.strategy, "overhead: multi-level (each height level at its own scale) or single-scale (one scale for all, Zhang et al. 2014)")
+      ->check(CLI::IsMember({"multi-level", "single-scale"}))->capture_default_str();
+  c->add_option("--altitude", o.altitude_m, "overhead: camera height in the map frame, metres (overrides XMP RelativeAltitude and GPS)");
+  c->add_option("--takeoff-z", o.takeoff_z_m, "overhead: map z of the take-off point that XMP RelativeAltitude refers to, metres "
+                                             "(default: the map's ground, from the wall bottoms, with a warning)");
+  c->add_option("--altitude-sigma", o.prior.altitude_sigma_m, "overhead: 1-sigma error of the altitude, metres (the search spans 3 sigma)")->capture_default_str();
+  c->add_option("--yaw-sigma", o.prior.yaw_sigma_deg, "overhead: 1-sigma error of the gimbal yaw, degrees")->capture_default_str();
+  c->add_flag("!--no-gps", o.prior.use_gps, "overhead: ignore the EXIF GPS position (search the whole map, or --search-radius)");
+  c->add_flag("!--no-attitude", o.prior.use_attitude, "overhead: ignore the XMP gimbal attitude (assume nadir, search every yaw)");
+  c->add_option("--search-radius", v.search_radius_m, "overhead, without GPS: half-size of the search window around the map centre, metres (0 = the whole map)")->capture_default_str();
+  c->add_option("--working-size", v.working_size_px, "overhead: long side of the chamfer-matching image, px")->capture_default_str();
+  c->add_option("--detail-size", v.detail_size_px, "overhead: long side at which line segments are detected, px")->capture_default_str();
+  c->add_option("--max-chamfer", v.max_chamfer_px, "overhead: best mean directional chamfer distance above this means no match, working px")->capture_default_str();
+  c->add_option("--debug-dir", v.debug_dir, "overhead: write drawings of the chamfer match and the corners here (PNG; one image at a time)");
+  c->add_option("--min-corners", v.min_corners, "overhead: fewest inlier corner correspondences for a localized status")->capture_default_str();
+}
+
 }  // namespace
 
 void AddImageCommand(CLI::App& app) {
   auto o = std::make_shared<ImageCliOptions>();
-  CLI::App* c = app.add_subcommand("image", "Localize street-level images against a map's prior images (6-DoF pose, "
-                                            "Earth position when the map is georeferenced); JSON per image");
-  c->add_option("--map", o->map, "Map package with prior images and keypoints (geoloc-map add-images)")->required()->check(CLI::ExistingFile);
+  CLI::App* c = app.add_subcommand("image", "Localize street-level images against a map's prior images, or (--mode overhead) nadir "
+                                            "drone images against its facade outlines (6-DoF pose, Earth position when the map is "
+                                            "georeferenced); JSON per image");
+  c->add_option("--map", o->map, "Map package: with prior images and keypoints (geoloc-map add-images) for ground images; with levels, segments and corners (geoloc-map build) for overhead")->required()->check(CLI::ExistingFile);
   c->add_option("--image", o->images, "Query image file(s)")->required();
   c->add_option("--camera", o->camera, "COLMAP cameras.txt with the query camera (default: from EXIF, with a warning)")->check(CLI::ExistingFile);
   c->add_option("--camera-id", o->camera_id, "Camera of --camera when it holds several");
@@ -491,6 +593,7 @@ void AddImageCommand(CLI::App& app) {
   c->add_option("--index-trees", l.index.num_trees, "Randomized kd-trees of the descriptor index")->capture_default_str();
   c->add_option("--index-checks", l.index.checks, "Leaves visited per descriptor search")->capture_default_str();
   c->add_option("--gps-radius", o->gps_radius_m, "With EXIF GPS (and a georeferenced map): ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
+  AddOverheadOptions(c, *o);
   cli::SetRun(c, [o] { return RunImage(*o); });
 }
 
@@ -507,6 +610,7 @@ void AddBatchCommand(CLI::App& app) {
   c->add_option("--shard", o->shard, "K/N: only the K-th of N deterministic parts of the sorted archive (several machines)");
   c->add_option("--method", o->image.loc.method, "default or kim2015")->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
   c->add_option("--gps-radius", o->image.gps_radius_m, "With EXIF GPS: ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
+  AddOverheadOptions(c, o->image);
   cli::SetRun(c, [o] { return RunBatch(*o); });
 }
 

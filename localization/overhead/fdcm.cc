@@ -1,0 +1,224 @@
+#include "localization/overhead/fdcm.h"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "formats/core/error.h"
+
+namespace geoloc {
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+
+int RoundToInt(double v) { return static_cast<int>(std::lround(v)); }
+}  // namespace
+
+double Segment2d::Angle() const {
+  double angle = std::atan2(b.y() - a.y(), b.x() - a.x());
+  if (angle < 0) angle += kPi;
+  if (angle >= kPi) angle -= kPi;
+  return angle;
+}
+
+void FdcmOptions::Check() const {
+  if (num_orientations < 4 || num_orientations > 180) throw InputError("FDCM options", "num_orientations", std::to_string(num_orientations), "expected 4-180");
+  if (!(truncation_px > 0)) throw InputError("FDCM options", "truncation_px", std::to_string(truncation_px), "expected > 0");
+  if (!(orientation_cost_px >= 0)) throw InputError("FDCM options", "orientation_cost_px", std::to_string(orientation_cost_px), "expected >= 0");
+  if (!(max_piece_px >= 4)) throw InputError("FDCM options", "max_piece_px", std::to_string(max_piece_px), "expected >= 4");
+}
+
+bool ClipSegment(double width, double height, Eigen::Vector2d* a, Eigen::Vector2d* b) {
+  const double xmin = 0, ymin = 0, xmax = width - 1, ymax = height - 1;
+  const Eigen::Vector2d d = *b - *a;
+  double t0 = 0, t1 = 1;
+  const double p[4] = {-d.x(), d.x(), -d.y(), d.y()};
+  const double q[4] = {a->x() - xmin, xmax - a->x(), a->y() - ymin, ymax - a->y()};
+  for (int i = 0; i < 4; ++i) {
+    if (p[i] == 0) {
+      if (q[i] < 0) return false;
+      continue;
+    }
+    const double r = q[i] / p[i];
+    if (p[i] < 0) {
+      if (r > t1) return false;
+      t0 = std::max(t0, r);
+    } else {
+      if (r < t0) return false;
+      t1 = std::min(t1, r);
+    }
+  }
+  const Eigen::Vector2d a0 = *a;
+  *a = a0 + t0 * d;
+  *b = a0 + t1 * d;
+  return true;
+}
+
+DirectionalChamferMap::DirectionalChamferMap(const std::vector<Segment2d>& edges, int width, int height, const FdcmOptions& options)
+    : width_(width), height_(height), options_(options) {
+  options_.Check();
+  if (width < 2 || height < 2) throw InputError("FDCM", "image size", std::to_string(width) + "x" + std::to_string(height), "expected at least 2x2 px");
+  const int n = options_.num_orientations;
+  directions_.resize(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    const double phi = (i + 0.5) * kPi / n;  // channel centre
+    Direction& d = directions_[static_cast<size_t>(i)];
+    d.x_major = std::abs(std::cos(phi)) >= std::abs(std::sin(phi));
+    d.slope = d.x_major ? std::tan(phi) : std::cos(phi) / std::sin(phi);
+  }
+  // 1. Edges per channel, distance transform, truncation.
+  const size_t plane = static_cast<size_t>(width) * static_cast<size_t>(height);
+  integral_.assign(plane * static_cast<size_t>(n), static_cast<float>(options_.truncation_px));
+  std::vector<std::vector<const Segment2d*>> by_channel(static_cast<size_t>(n));
+  for (const Segment2d& e : edges) {
+    if (!e.a.allFinite() || !e.b.allFinite() || e.Length() < 1e-9) continue;
+    by_channel[static_cast<size_t>(Channel(e.Angle()))].push_back(&e);
+  }
+  cv::Mat mask(height, width, CV_8U), dist;
+  for (int c = 0; c < n; ++c) {
+    if (by_channel[static_cast<size_t>(c)].empty()) continue;
+    mask.setTo(255);
+    for (const Segment2d* e : by_channel[static_cast<size_t>(c)]) {
+      cv::line(mask, cv::Point(RoundToInt(e->a.x()), RoundToInt(e->a.y())), cv::Point(RoundToInt(e->b.x()), RoundToInt(e->b.y())), 0, 1, cv::LINE_8);
+    }
+    cv::distanceTransform(mask, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+    float* out = integral_.data() + plane * static_cast<size_t>(c);
+    const float trunc = static_cast<float>(options_.truncation_px);
+    for (int y = 0; y < height; ++y) {
+      const float* row = dist.ptr<float>(y);
+      for (int x = 0; x < width; ++x) out[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)] = std::min(row[x], trunc);
+    }
+  }
+  // 2. The 3D distance transform along the circular orientation axis (two sweeps each way cover the wrap).
+  const float step = static_cast<float>(options_.orientation_cost_px * kPi / n);
+  std::vector<float> v(static_cast<size_t>(n));
+  for (size_t p = 0; p < plane; ++p) {
+    for (int c = 0; c < n; ++c) v[static_cast<size_t>(c)] = integral_[plane * static_cast<size_t>(c) + p];
+    for (int k = 1; k < 2 * n; ++k) {
+      const size_t i = static_cast<size_t>(k % n), j = static_cast<size_t>((k - 1) % n);
+      v[i] = std::min(v[i], v[j] + step);
+    }
+    for (int k = 2 * n - 2; k >= 0; --k) {
+      const size_t i = static_cast<size_t>(k % n), j = static_cast<size_t>((k + 1) % n);
+      v[i] = std::min(v[i], v[j] + step);
+    }
+    for (int c = 0; c < n; ++c) integral_[plane * static_cast<size_t>(c) + p] = v[static_cast<size_t>(c)];
+  }
+  // 3. Cumulative sums along each channel's digital lines, in place (a pixel's predecessor is done before it).
+  for (int c = 0; c < n; ++c) {
+    float* I = integral_.data() + plane * static_cast<size_t>(c);
+    const Direction& d = directions_[static_cast<size_t>(c)];
+    if (d.x_major) {
+      for (int x = 1; x < width; ++x) {
+        const int dy = RoundToInt(x * d.slope) - RoundToInt((x - 1) * d.slope);
+        for (int y = 0; y < height; ++y) {
+          const int py = y - dy;
+          if (py >= 0 && py < height) I[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)] += I[static_cast<size_t>(py) * static_cast<size_t>(width) + static_cast<size_t>(x - 1)];
+        }
+      }
+    } else {
+      for (int y = 1; y < height; ++y) {
+        const int dx = RoundToInt(y * d.slope) - RoundToInt((y - 1) * d.slope);
+        float* row = I + static_cast<size_t>(y) * static_cast<size_t>(width);
+        const float* prev = I + static_cast<size_t>(y - 1) * static_cast<size_t>(width);
+        for (int x = 0; x < width; ++x) {
+          const int px = x - dx;
+          if (px >= 0 && px < width) row[x] += prev[px];
+        }
+      }
+    }
+  }
+}
+
+int DirectionalChamferMap::Channel(double angle_rad) const {
+  double a = std::fmod(angle_rad, kPi);
+  if (a < 0) a += kPi;
+  const int n = options_.num_orientations;
+  return std::min(n - 1, static_cast<int>(a / kPi * n));
+}
+
+bool DirectionalChamferMap::Predecessor(int x, int y, int channel, int* px, int* py) const {
+  const Direction& d = directions_[static_cast<size_t>(channel)];
+  if (d.x_major) {
+    if (x == 0) return false;
+    *px = x - 1;
+    *py = y - (RoundToInt(x * d.slope) - RoundToInt((x - 1) * d.slope));
+  } else {
+    if (y == 0) return false;
+    *py = y - 1;
+    *px = x - (RoundToInt(y * d.slope) - RoundToInt((y - 1) * d.slope));
+  }
+  return *px >= 0 && *px < width_ && *py >= 0 && *py < height_;
+}
+
+float DirectionalChamferMap::Distance(int x, int y, int channel) const {
+  int px = 0, py = 0;
+  const float here = Integral(x, y, channel);
+  return Predecessor(x, y, channel, &px, &py) ? here - Integral(px, py, channel) : here;
+}
+
+double DirectionalChamferMap::PieceSum(const Eigen::Vector2d& a0, const Eigen::Vector2d& b0, int channel, int* num_pixels) const {
+  const Direction& d = directions_[static_cast<size_t>(channel)];
+  // Work in (major, minor) coordinates of the channel's digital lines.
+  Eigen::Vector2d a = a0, b = b0;
+  const int major_size = d.x_major ? width_ : height_, minor_size = d.x_major ? height_ : width_;
+  double am = d.x_major ? a.x() : a.y(), bm = d.x_major ? b.x() : b.y();
+  double an = d.x_major ? a.y() : a.x();
+  if (am > bm) {
+    std::swap(am, bm);
+    an = d.x_major ? b.y() : b.x();
+  }
+  const int s = std::clamp(RoundToInt(am), 0, major_size - 1);
+  int e = std::clamp(RoundToInt(bm), 0, major_size - 1);
+  const int sn = std::clamp(RoundToInt(an), 0, minor_size - 1);
+  const int base = RoundToInt(s * d.slope);
+  const auto minor_at = [&](int m) { return sn + RoundToInt(m * d.slope) - base; };
+  // The digital line drifts by at most a pixel from the clipped segment: pull the end back inside.
+  while (e > s && (minor_at(e) < 0 || minor_at(e) >= minor_size)) --e;
+  const int en = minor_at(e);
+  if (en < 0 || en >= minor_size) {
+    *num_pixels = 0;
+    return 0;
+  }
+  const auto at = [&](int m, int n) { return d.x_major ? Integral(m, n, channel) : Integral(n, m, channel); };
+  double sum = at(e, en);
+  int px = 0, py = 0;
+  const int sx = d.x_major ? s : sn, sy = d.x_major ? sn : s;
+  if (Predecessor(sx, sy, channel, &px, &py)) sum -= Integral(px, py, channel);
+  *num_pixels = e - s + 1;
+  return sum;
+}
+
+void DirectionalChamferMap::AddSegmentCost(const Eigen::Vector2d& a0, const Eigen::Vector2d& b0, int channel, ChamferCost* cost) const {
+  Eigen::Vector2d a = a0, b = b0;
+  if (!ClipSegment(width_, height_, &a, &b)) return;
+  const double length = (b - a).norm();
+  if (length < 0.5) return;
+  const int pieces = std::max(1, static_cast<int>(std::ceil(length / options_.max_piece_px)));
+  const Eigen::Vector2d step = (b - a) / pieces;
+  const double piece_length = length / pieces;
+  for (int k = 0; k < pieces; ++k) {
+    int npix = 0;
+    const double sum = PieceSum(a + k * step, a + (k + 1) * step, channel, &npix);
+    if (npix <= 0) continue;
+    cost->sum += sum / npix * piece_length;
+    cost->length_px += piece_length;
+  }
+}
+
+void DirectionalChamferMap::AddSegmentCostBruteForce(const Eigen::Vector2d& a0, const Eigen::Vector2d& b0, int channel, ChamferCost* cost) const {
+  Eigen::Vector2d a = a0, b = b0;
+  if (!ClipSegment(width_, height_, &a, &b)) return;
+  const double length = (b - a).norm();
+  if (length < 0.5) return;
+  const int samples = static_cast<int>(std::ceil(length)) + 1;
+  double sum = 0;
+  for (int k = 0; k < samples; ++k) {
+    const Eigen::Vector2d p = a + (b - a) * (static_cast<double>(k) / (samples - 1));
+    sum += Distance(std::clamp(RoundToInt(p.x()), 0, width_ - 1), std::clamp(RoundToInt(p.y()), 0, height_ - 1), channel);
+  }
+  cost->sum += sum / samples * length;
+  cost->length_px += length;
+}
+
+}  // namespace geoloc

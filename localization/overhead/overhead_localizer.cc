@@ -1,0 +1,944 @@
+#include "localization/overhead/overhead_localizer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ximgproc/fast_line_detector.hpp>
+#include <cstdio>
+#include <cstdlib>
+#include <sstream>
+
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/features/features.h"
+#include "formats/geometry/angles.h"
+
+namespace geoloc {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr double kTwoPi = 2 * kPi;
+
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+double WrapTwoPi(double a) {
+  a = std::fmod(a, kTwoPi);
+  return a < 0 ? a + kTwoPi : a;
+}
+double AngleDiff(double a, double b) {  // |a - b| on the circle, radians
+  const double d = WrapTwoPi(a - b);
+  return std::min(d, kTwoPi - d);
+}
+
+// Map x, y -> nadir camera x, y (before division by depth): the top-left 2x2 of NadirMapFromCam(yaw)^T.
+Eigen::Matrix2d NadirA(double yaw) {
+  const double c = std::cos(yaw), s = std::sin(yaw);
+  Eigen::Matrix2d a;
+  a << c, s, s, -c;
+  return a;
+}
+
+std::string Fmt(double v, int precision = 2) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(precision);
+  s << v;
+  return s.str();
+}
+
+LocalizationResult& Fail(LocalizationResult& r, const std::string& reason) {
+  r.localized = false;
+  r.status = "not_localized";
+  r.reason = reason;
+  return r;
+}
+
+// A camera pose hypothesis of the chamfer search.
+struct Hypothesis {
+  Eigen::Vector2d xy = Eigen::Vector2d::Zero();
+  double yaw = 0, z = 0, cost = 0;
+};
+
+// ---- 6-DoF bundle adjustment of one overhead image ----
+// Parameters as in the ground localizer's RefinePose: cam_from_map rotation R0 exp([w]x), camera centre C
+// (metres, map frame), and a focal-length factor (held constant unless asked). Residuals, px: corner
+// reprojection; distance of image segment points to the projected line of their map wall top; and the gimbal
+// attitude prior (tilt and yaw of the camera axes, scaled by their sigmas so that 1 unit = 1 sigma).
+constexpr size_t kMaxParams = 12;
+
+template <typename T>
+void ProjectWithFocal(const Camera& camera, const Eigen::Matrix3d& r0, const T* w, const T* c, const T* focal, const Eigen::Vector3d& x,
+                      T* px, T* py, bool* in_front) {
+  const T d[3] = {T(x.x()) - c[0], T(x.y()) - c[1], T(x.z()) - c[2]};
+  T rd[3];
+  ceres::AngleAxisRotatePoint(w, d, rd);
+  T p[3];
+  for (int i = 0; i < 3; ++i) p[i] = T(r0(i, 0)) * rd[0] + T(r0(i, 1)) * rd[1] + T(r0(i, 2)) * rd[2];
+  *in_front = p[2] > T(1e-9);
+  if (!*in_front) return;
+  T params[kMaxParams];
+  for (size_t i = 0; i < camera.params.size(); ++i) params[i] = T(camera.params[i]);
+  params[0] *= focal[0];
+  const bool two = camera.model_id == CameraModelId::kPinhole || camera.model_id == CameraModelId::kOpenCV || camera.model_id == CameraModelId::kFullOpenCV;
+  if (two) params[1] *= focal[0];
+  ImgFromCam(camera.model_id, params, p[0] / p[2], p[1] / p[2], px, py);
+}
+
+struct CornerCost {
+  CornerCost(const Camera& cam, const Eigen::Matrix3d& r0, const Eigen::Vector2d& xy, const Eigen::Vector3d& x) : cam_(cam), r0_(r0), xy_(xy), x_(x) {}
+  template <typename T>
+  bool operator()(const T* w, const T* c, const T* f, T* residual) const {
+    T x, y;
+    bool ok = false;
+    ProjectWithFocal(cam_, r0_, w, c, f, x_, &x, &y, &ok);
+    if (!ok) {
+      residual[0] = residual[1] = T(1e3);
+      return true;
+    }
+    residual[0] = x - T(xy_.x());
+    residual[1] = y - T(xy_.y());
+    return true;
+  }
+  const Camera& cam_;
+  Eigen::Matrix3d r0_;
+  Eigen::Vector2d xy_;
+  Eigen::Vector3d x_;
+};
+
+struct LineCost {
+  LineCost(const Camera& cam, const Eigen::Matrix3d& r0, const Eigen::Vector2d& e, const Eigen::Vector3d& a, const Eigen::Vector3d& b)
+      : cam_(cam), r0_(r0), e_(e), a_(a), b_(b) {}
+  template <typename T>
+  bool operator()(const T* w, const T* c, const T* f, T* residual) const {
+    T ax, ay, bx, by;
+    bool oka = false, okb = false;
+    ProjectWithFocal(cam_, r0_, w, c, f, a_, &ax, &ay, &oka);
+    ProjectWithFocal(cam_, r0_, w, c, f, b_, &bx, &by, &okb);
+    if (!oka || !okb) {
+      residual[0] = T(1e3);
+      return true;
+    }
+    const T dx = bx - ax, dy = by - ay;
+    const T len = ceres::sqrt(dx * dx + dy * dy) + T(1e-12);
+    residual[0] = ((T(e_.x()) - ax) * dy - (T(e_.y()) - ay) * dx) / len;
+    return true;
+  }
+  const Camera& cam_;
+  Eigen::Matrix3d r0_;
+  Eigen::Vector2d e_;
+  Eigen::Vector3d a_, b_;
+};
+
+struct AttitudePriorCost {
+  AttitudePriorCost(const Eigen::Matrix3d& r0, const Eigen::Matrix3d& map_from_cam_prior, double tilt_sigma_rad, double yaw_sigma_rad, bool with_yaw)
+      : r0t_(r0.transpose()), prior_(map_from_cam_prior), tilt_sigma_(tilt_sigma_rad), yaw_sigma_(yaw_sigma_rad), with_yaw_(with_yaw) {}
+  template <typename T>
+  bool operator()(const T* w, T* residual) const {
+    // map_from_cam = exp(-[w]x) R0^T: the camera's optical axis and x axis in the map frame.
+    const T mw[3] = {-w[0], -w[1], -w[2]};
+    const Eigen::Vector3d z0 = r0t_.col(2), x0 = r0t_.col(0);
+    const T zc[3] = {T(z0.x()), T(z0.y()), T(z0.z())}, xc[3] = {T(x0.x()), T(x0.y()), T(x0.z())};
+    T z[3], x[3];
+    ceres::AngleAxisRotatePoint(mw, zc, z);
+    ceres::AngleAxisRotatePoint(mw, xc, x);
+    const Eigen::Vector3d zp = prior_.col(2), xp = prior_.col(0);
+    residual[0] = (z[0] - T(zp.x())) / T(tilt_sigma_);
+    residual[1] = (z[1] - T(zp.y())) / T(tilt_sigma_);
+    if (with_yaw_) {
+      const T cross = x[0] * T(xp.y()) - x[1] * T(xp.x()), dot = x[0] * T(xp.x()) + x[1] * T(xp.y());
+      residual[2] = ceres::atan2(cross, dot) / T(yaw_sigma_);
+    } else {
+      residual[2] = T(0);
+    }
+    return true;
+  }
+  Eigen::Matrix3d r0t_, prior_;
+  double tilt_sigma_, yaw_sigma_;
+  bool with_yaw_;
+};
+
+struct BaObservations {
+  std::vector<Eigen::Vector2d> corner_xy;
+  std::vector<Eigen::Vector3d> corner_x;
+  std::vector<Eigen::Vector2d> line_e;
+  std::vector<Eigen::Vector3d> line_a, line_b;
+};
+
+// Returns false if the solver fails. `covariance`: of [w, C] as in LocalizationResult, scaled by the residual
+// variance of the image observations.
+bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const std::optional<Eigen::Matrix3d>& attitude_prior,
+                        bool prior_has_yaw, double tilt_sigma_rad, double yaw_sigma_rad, double loss_px, bool refine_focal,
+                        Rigid3d* cam_from_map, double* focal_factor, Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance) {
+  *has_covariance = false;
+  const Eigen::Matrix3d r0 = cam_from_map->rotation.toRotationMatrix();
+  double w[3] = {0, 0, 0};
+  const Eigen::Vector3d c0 = cam_from_map->InverseTranslation();
+  double c[3] = {c0.x(), c0.y(), c0.z()};
+  double f[1] = {*focal_factor};
+  ceres::Problem problem;
+  for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CornerCost, 2, 3, 3, 1>(new CornerCost(camera, r0, obs.corner_xy[i], obs.corner_x[i])),
+                             new ceres::CauchyLoss(loss_px), w, c, f);
+  }
+  for (size_t i = 0; i < obs.line_e.size(); ++i) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LineCost, 1, 3, 3, 1>(new LineCost(camera, r0, obs.line_e[i], obs.line_a[i], obs.line_b[i])),
+                             new ceres::CauchyLoss(loss_px), w, c, f);
+  }
+  if (attitude_prior) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCost, 3, 3>(
+                                 new AttitudePriorCost(r0, *attitude_prior, tilt_sigma_rad, yaw_sigma_rad, prior_has_yaw)),
+                             nullptr, w);
+  }
+  if (!refine_focal) problem.SetParameterBlockConstant(f);
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::DENSE_QR;
+  options.max_num_iterations = 50;
+  options.num_threads = 1;
+  options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  if (!summary.IsSolutionUsable()) return false;
+  const Eigen::Vector3d wv(w[0], w[1], w[2]);
+  const Eigen::Quaterniond dq = wv.norm() > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(wv.norm(), wv.normalized())) : Eigen::Quaterniond::Identity();
+  const Eigen::Quaterniond r = (cam_from_map->rotation * dq).normalized();
+  const Eigen::Vector3d centre(c[0], c[1], c[2]);
+  *cam_from_map = Rigid3d(r, -(r * centre));
+  *focal_factor = f[0];
+  // Covariance at the solution, scaled by the variance of the image residuals (inliers of the loss).
+  double sq = 0;
+  int n = 0;
+  {
+    std::vector<double> residuals;
+    ceres::Problem::EvaluateOptions eo;
+    eo.apply_loss_function = false;
+    problem.Evaluate(eo, nullptr, &residuals, nullptr, nullptr);
+    const size_t image_residuals = 2 * obs.corner_xy.size() + obs.line_e.size();
+    for (size_t i = 0; i < std::min(image_residuals, residuals.size()); ++i) {
+      if (std::abs(residuals[i]) < 3 * loss_px) {
+        sq += residuals[i] * residuals[i];
+        ++n;
+      }
+    }
+  }
+  if (n <= 6) return true;
+  const double sigma2 = sq / std::max(1, n - 6 - (refine_focal ? 1 : 0));
+  ceres::Covariance::Options copt;
+  copt.algorithm_type = ceres::DENSE_SVD;
+  ceres::Covariance cov(copt);
+  std::vector<std::pair<const double*, const double*>> blocks = {{w, w}, {w, c}, {c, c}};
+  if (!cov.Compute(blocks, &problem)) return true;
+  double ww[9], wc[9], cc[9];
+  cov.GetCovarianceBlock(w, w, ww);
+  cov.GetCovarianceBlock(w, c, wc);
+  cov.GetCovarianceBlock(c, c, cc);
+  covariance->setZero();
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      (*covariance)(i, j) = ww[3 * i + j];
+      (*covariance)(i, 3 + j) = wc[3 * i + j];
+      (*covariance)(3 + j, i) = wc[3 * i + j];
+      (*covariance)(3 + i, 3 + j) = cc[3 * i + j];
+    }
+  }
+  *covariance *= sigma2;
+  *has_covariance = true;
+  return true;
+}
+
+}  // namespace
+
+Eigen::Matrix3d NadirMapFromCam(double yaw_rad) {
+  const double c = std::cos(yaw_rad), s = std::sin(yaw_rad);
+  Eigen::Matrix3d r;
+  r << c, s, 0, s, -c, 0, 0, 0, -1;
+  return r;
+}
+
+void OverheadLocalizerOptions::Check() const {
+  const auto bad = [](const std::string& f, double v, const std::string& e) { throw InputError("overhead options", f, Fmt(v, 4), e); };
+  if (strategy != "multi-level" && strategy != "single-scale") throw InputError("overhead options", "strategy", strategy, "expected multi-level or single-scale");
+  if (detail_size_px < 200 || detail_size_px > 20000) bad("detail_size_px", detail_size_px, "expected 200-20000");
+  if (working_size_px < 100 || working_size_px > detail_size_px) bad("working_size_px", working_size_px, "expected 100 to detail_size_px");
+  if (!(min_segment_px >= 2)) bad("min_segment_px", min_segment_px, "expected >= 2");
+  fdcm.Check();
+  hough.Check();
+  if (max_rotation_peaks < 1) bad("max_rotation_peaks", max_rotation_peaks, "expected >= 1");
+  if (!(search_sigmas > 0)) bad("search_sigmas", search_sigmas, "expected > 0");
+  if (!(search_radius_m >= 0)) bad("search_radius_m", search_radius_m, "expected >= 0");
+  if (!(coarse_step_px > 0 && coarse_step_px <= 20)) bad("coarse_step_px", coarse_step_px, "expected (0, 20]");
+  if (refine_candidates < 1) bad("refine_candidates", refine_candidates, "expected >= 1");
+  if (!(max_chamfer_px > 0)) bad("max_chamfer_px", max_chamfer_px, "expected > 0");
+  if (!(corner_radius_px > 0) || !(corner_inlier_px > 0) || !(corner_end_px > 0)) bad("corner_radius_px", corner_radius_px, "corner radii must be > 0");
+  if (min_corners < 4) bad("min_corners", min_corners, "expected >= 4 (a pose has 6 degrees of freedom)");
+  if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
+}
+
+double EstimateGroundZ(const MapPackage& map) {
+  std::vector<std::pair<double, double>> z;
+  double total = 0;
+  for (const VerticalPlane& p : map.planes) {
+    if (!std::isfinite(p.z_min_m) || p.num_points <= 0) continue;
+    z.emplace_back(p.z_min_m, p.num_points);
+    total += p.num_points;
+  }
+  if (z.empty()) return std::nan("");
+  std::sort(z.begin(), z.end());
+  double acc = 0;
+  for (const auto& [v, w] : z) {
+    acc += w;
+    if (acc >= 0.5 * total) return v;
+  }
+  return z.back().first;
+}
+
+OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map, const OverheadPriorOptions& o) {
+  OverheadPrior p;
+  p.camera_z_sigma_m = o.altitude_sigma_m;
+  p.yaw_sigma_deg = o.yaw_sigma_deg;
+  const bool geo = map.georeference.IsGeoreferenced();
+  std::optional<Eigen::Vector3d> gps_in_map;
+  if (geo && tags.gps_lat_deg && tags.gps_lon_deg) {
+    gps_in_map = map.georeference.MapFromGeodetic({*tags.gps_lat_deg, *tags.gps_lon_deg, tags.gps_altitude_m.value_or(0.0)});
+  }
+  if (o.camera_z_m) {
+    p.camera_z_m = *o.camera_z_m;
+    p.altitude_source = "--altitude";
+  } else if (tags.relative_altitude_m) {
+    double takeoff = 0;
+    if (o.takeoff_z_m) {
+      takeoff = *o.takeoff_z_m;
+    } else {
+      takeoff = EstimateGroundZ(map);
+      if (!std::isfinite(takeoff)) takeoff = 0;
+      p.warnings.push_back("take-off height assumed at the map's ground, z = " + Fmt(takeoff) +
+                           " m (the point-weighted median of the wall bottoms); give --takeoff-z if the drone started elsewhere");
+    }
+    p.camera_z_m = takeoff + *tags.relative_altitude_m;
+    p.altitude_source = "XMP RelativeAltitude " + Fmt(*tags.relative_altitude_m) + " m + take-off z " + Fmt(takeoff) + " m";
+  } else if (gps_in_map && tags.gps_altitude_m) {
+    p.camera_z_m = gps_in_map->z();
+    p.camera_z_sigma_m = std::max(o.altitude_sigma_m, 10.0);
+    p.altitude_source = "EXIF GPSAltitude through the georeference";
+    p.warnings.push_back("altitude from the EXIF GPS height (often metres off); give --altitude or use XMP RelativeAltitude");
+  }
+  if (o.use_gps && gps_in_map) {
+    p.position_xy = gps_in_map->head<2>();
+    p.position_sigma_m = std::max(o.min_gps_sigma_m, tags.gps_horizontal_error_m.value_or(5.0));
+  }
+  if (o.use_attitude && tags.gimbal_pitch_deg) {
+    const bool yaw = geo && tags.gimbal_yaw_deg.has_value();
+    const Eigen::Matrix3d enu_from_cam = EnuFromCamRotation({yaw ? *tags.gimbal_yaw_deg : 0.0, *tags.gimbal_pitch_deg, tags.gimbal_roll_deg.value_or(0.0)});
+    Eigen::Matrix3d map_from_enu = Eigen::Matrix3d::Identity();
+    if (yaw) {
+      const Eigen::Vector3d at = gps_in_map.value_or(Eigen::Vector3d::Zero());
+      const Eigen::Matrix3d enu_from_map = map.georeference.EnuFromCrsRotationAt(at) * map.georeference.crs_from_map().rotation.toRotationMatrix();
+      map_from_enu = enu_from_map.transpose();
+    }
+    p.map_from_cam_attitude = map_from_enu * enu_from_cam;
+    p.has_yaw = yaw;
+  }
+  return p;
+}
+
+ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOptions& options) {
+  options.Check();
+  // Decode at (about) the detail size directly when the file is large: a JPEG scales by DCT while decoding.
+  GreyImage probe = ReadGreyImage(path, 200'000'000.0, 8);
+  const int full_long = std::max(probe.full_width, probe.full_height);
+  int reduction = 1;
+  while (reduction < 8 && full_long / (reduction * 2) >= options.detail_size_px) reduction *= 2;
+  const GreyImage g = reduction == 8 ? probe : ReadGreyImage(path, 200'000'000.0, reduction);
+  cv::Mat grey(g.height, g.width, CV_8U, const_cast<std::uint8_t*>(g.pixels.data()));
+  ImageLines lines;
+  lines.width = g.full_width;
+  lines.height = g.full_height;
+  const double to_detail = std::min(1.0, static_cast<double>(options.detail_size_px) / std::max(g.width, g.height));
+  cv::Mat detail;
+  if (to_detail < 1) cv::resize(grey, detail, cv::Size(), to_detail, to_detail, cv::INTER_AREA); else detail = grey;
+  lines.detail_scale = to_detail / g.reduction;  // detail px per original px
+  const auto fld = cv::ximgproc::createFastLineDetector(static_cast<int>(options.min_segment_px), 1.41421356f, 50, 50, 3, true);
+  std::vector<cv::Vec4f> found;
+  fld->detect(detail, found);
+  lines.segments.reserve(found.size());
+  for (const cv::Vec4f& l : found) {
+    Segment2d s;
+    // FLD gives pixel-centre coordinates of the detail image; back to original pixels (COLMAP convention:
+    // pixel centres at +0.5).
+    s.a = (Eigen::Vector2d(l[0], l[1]) + Eigen::Vector2d::Constant(0.5)) / lines.detail_scale;
+    s.b = (Eigen::Vector2d(l[2], l[3]) + Eigen::Vector2d::Constant(0.5)) / lines.detail_scale;
+    lines.segments.push_back(s);
+  }
+  return lines;
+}
+
+OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocalizerOptions& options) : map_(map), options_(options) {
+  options_.Check();
+  if (map.levels.empty()) throw InputError("map", "height_levels", "0", "the overhead localizer needs height levels (geoloc-map build)");
+  if (map.segments.empty()) throw InputError("map", "level_segments", "0", "the overhead localizer needs line segments per level (geoloc-map build)");
+  std::map<int, double> level_z;
+  double weight = 0, weighted_z = 0;
+  max_level_z_ = -1e300;
+  for (const HeightLevel& l : map.levels) {
+    level_z[l.id] = l.z_m;
+    weight += l.weight;
+    weighted_z += l.weight * l.z_m;
+    max_level_z_ = std::max(max_level_z_, l.z_m);
+  }
+  single_scale_z_ = weight > 0 ? weighted_z / weight : max_level_z_;
+  // A wall is seen from above at its top: keep, per wall, the segment of its highest level.
+  std::map<int, const LevelSegment*> top_of_plane;
+  for (const LevelSegment& s : map.segments) {
+    if (!level_z.count(s.level_id)) throw InputError("map", "level_segments.level_id", std::to_string(s.level_id), "no such height level");
+    if (s.plane_id < 0) {
+      template_.push_back({s.a, s.b, level_z[s.level_id], s.level_id});
+      continue;
+    }
+    auto [it, fresh] = top_of_plane.emplace(s.plane_id, &s);
+    if (!fresh && level_z[s.level_id] > level_z[it->second->level_id]) it->second = &s;
+  }
+  for (const auto& [plane, s] : top_of_plane) template_.push_back({s->a, s->b, level_z[s->level_id], s->level_id});
+  map_min_ = Eigen::Vector2d::Constant(1e300);
+  map_max_ = Eigen::Vector2d::Constant(-1e300);
+  for (const TemplateSegment& t : template_) {
+    map_min_ = map_min_.cwiseMin(t.a).cwiseMin(t.b);
+    map_max_ = map_max_.cwiseMax(t.a).cwiseMax(t.b);
+  }
+}
+
+double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const Camera& camera, double scale,
+                                        const Eigen::Vector3d& centre, double yaw_rad, bool brute_force) const {
+  const double f = camera.MeanFocalLength() * scale;
+  const Eigen::Vector2d c = camera.PrincipalPoint() * scale;
+  const Eigen::Matrix2d a = NadirA(yaw_rad);
+  ChamferCost cost;
+  for (const TemplateSegment& t : template_) {
+    const double z = options_.strategy == "single-scale" ? single_scale_z_ : t.z_m;
+    const double s = f / (centre.z() - z);
+    const Eigen::Vector2d pa = c + s * (a * (t.a - centre.head<2>())), pb = c + s * (a * (t.b - centre.head<2>()));
+    const int ch = dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x()));
+    if (brute_force) dcm.AddSegmentCostBruteForce(pa, pb, ch, &cost); else dcm.AddSegmentCost(pa, pb, ch, &cost);
+  }
+  const double tau = options_.fdcm.truncation_px;
+  const double l_min = options_.min_template_px * std::max(dcm.width(), dcm.height());
+  return (cost.sum + tau * std::max(0.0, l_min - cost.length_px)) / std::max(cost.length_px, l_min);
+}
+
+LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Camera& camera, const OverheadPrior& prior) const {
+  const auto t0 = Clock::now();
+  LocalizationResult r;
+  r.method = "overhead-" + options_.strategy;
+  r.warnings = prior.warnings;
+  const double k = 1.0 / lines.detail_scale;  // original px per detail px
+  // 0. The prior.
+  std::vector<Segment2d> image_segments;
+  for (const Segment2d& s : lines.segments) {
+    if (s.a.allFinite() && s.b.allFinite() && s.Length() * lines.detail_scale >= options_.min_segment_px) image_segments.push_back(s);
+  }
+  r.num_features = static_cast<int>(image_segments.size());
+  if (r.num_features < options_.min_image_segments) {
+    return Fail(r, "no edges: " + std::to_string(r.num_features) + " line segments in the image (fog, water, blur or an empty field?)");
+  }
+  if (!prior.camera_z_m || !std::isfinite(*prior.camera_z_m)) return Fail(r, "no altitude: no --altitude, XMP RelativeAltitude or GPS height");
+  const double z0 = *prior.camera_z_m;
+  if (z0 - max_level_z_ < options_.min_clearance_m) {
+    return Fail(r, "altitude below the highest roof: camera z " + Fmt(z0) + " m, highest map level " + Fmt(max_level_z_) + " m");
+  }
+  Eigen::Matrix3d r_prior = NadirMapFromCam(0);
+  double yaw0 = 0;
+  const bool has_attitude = prior.map_from_cam_attitude.has_value();
+  const bool yaw_known = has_attitude && prior.has_yaw;
+  if (has_attitude) {
+    r_prior = *prior.map_from_cam_attitude;
+    const double tilt = std::acos(std::clamp(-r_prior(2, 2), -1.0, 1.0)) * 180 / kPi;
+    r.scores["prior_tilt_deg"] = tilt;
+    if (tilt > options_.max_tilt_deg) {
+      return Fail(r, "oblique photo: the camera looks " + Fmt(tilt, 1) + " deg away from nadir (at most " + Fmt(options_.max_tilt_deg, 1) + " deg)");
+    }
+    yaw0 = std::atan2(r_prior(1, 0), r_prior(0, 0));
+  }
+  // 1. Target: segments undistorted and rectified to a nadir camera of yaw yaw0, at the working size.
+  auto t = Clock::now();
+  const double scale = static_cast<double>(options_.working_size_px) / std::max(lines.width, lines.height);
+  const int ww = std::max(2, static_cast<int>(std::lround(lines.width * scale))), wh = std::max(2, static_cast<int>(std::lround(lines.height * scale)));
+  const double fv = camera.MeanFocalLength() * scale;
+  const Eigen::Vector2d cv = camera.PrincipalPoint() * scale;
+  const Eigen::Matrix3d virtual_from_real = NadirMapFromCam(yaw0).transpose() * r_prior;
+  std::vector<Segment2d> target;
+  target.reserve(image_segments.size());
+  for (const Segment2d& s : image_segments) {
+    const auto ra = camera.RayFromImg(s.a), rb = camera.RayFromImg(s.b);
+    if (!ra || !rb) continue;
+    const Eigen::Vector3d va = virtual_from_real * *ra, vb = virtual_from_real * *rb;
+    if (va.z() <= 1e-6 || vb.z() <= 1e-6) continue;
+    target.push_back({cv + fv * va.head<2>() / va.z(), cv + fv * vb.head<2>() / vb.z()});
+  }
+  const DirectionalChamferMap dcm(target, ww, wh, options_.fdcm);
+  r.seconds["target"] = Since(t);
+  // 2. Search window.
+  Eigen::Vector2d centre = 0.5 * (map_min_ + map_max_);
+  double half = 0;
+  const double ground_z = std::min(0.0, max_level_z_);
+  const double footprint_half = 0.5 * std::max(lines.width, lines.height) / camera.MeanFocalLength() * (z0 - ground_z);
+  if (prior.position_xy) {
+    centre = *prior.position_xy;
+    half = options_.search_sigmas * prior.position_sigma_m + 5.0;
+  } else if (options_.search_radius_m > 0) {
+    half = options_.search_radius_m;
+  } else {
+    half = 0.5 * (map_max_ - map_min_).maxCoeff() + 0.5 * footprint_half;
+  }
+  r.scores["search_half_size_m"] = half;
+  // 3. Rotation hypotheses from the Hough spectra.
+  t = Clock::now();
+  std::vector<Segment2d> template_px;
+  {
+    const Eigen::Matrix2d a = NadirA(yaw0);
+    const double reach = half + 1.5 * footprint_half;
+    for (const TemplateSegment& s : template_) {
+      const Eigen::Vector2d mid = 0.5 * (s.a + s.b);
+      if ((mid - centre).cwiseAbs().maxCoeff() > reach) continue;
+      const double z = options_.strategy == "single-scale" ? single_scale_z_ : s.z_m;
+      const double sc = fv / (z0 - z);
+      template_px.push_back({sc * (a * (s.a - centre)), sc * (a * (s.b - centre))});
+    }
+  }
+  if (template_px.empty()) return Fail(r, "no map segment within the search window (is the image over the map?)");
+  const std::vector<RotationPeak> peaks = SpectrumRotationPeaks(HoughSpectrum(template_px, options_.hough), HoughSpectrum(target, options_.hough),
+                                                                options_.max_rotation_peaks, 0.5);
+  std::vector<double> yaws;
+  const double yaw_window = std::max(3 * prior.yaw_sigma_deg, 5.0) * kPi / 180;
+  for (const RotationPeak& p : peaks) {
+    for (double twin : {0.0, kPi}) {
+      const double y = WrapTwoPi(yaw0 + p.angle_rad + twin);
+      if (yaw_known && AngleDiff(y, WrapTwoPi(yaw0)) > yaw_window) continue;
+      yaws.push_back(y);
+    }
+  }
+  if (yaw_known && yaws.empty()) yaws.push_back(WrapTwoPi(yaw0));  // the gimbal yaw itself, refined by the descent
+  r.scores["rotation_hypotheses"] = static_cast<double>(yaws.size());
+  r.seconds["rotation"] = Since(t);
+  // 4. Translation: FDCM on a coarse grid per yaw hypothesis, then local descent of the best minima.
+  t = Clock::now();
+  double max_template_z = -1e300;
+  for (const TemplateSegment& s : template_) max_template_z = std::max(max_template_z, options_.strategy == "single-scale" ? single_scale_z_ : s.z_m);
+  const double s_max = fv / (z0 - max_template_z);
+  double step = options_.coarse_step_px / s_max;
+  const double max_cells = 300000;
+  if (std::pow(2 * half / step + 1, 2) > max_cells) step = 2 * half / (std::sqrt(max_cells) - 1);
+  const int n = static_cast<int>(std::ceil(2 * half / step)) + 1;
+  r.scores["coarse_step_m"] = step;
+  const auto cost_at = [&](const Hypothesis& h) { return ChamferCostAt(dcm, camera, scale, Eigen::Vector3d(h.xy.x(), h.xy.y(), h.z), h.yaw); };
+  std::vector<Hypothesis> minima;
+  long evaluations = 0;
+  for (double yaw : yaws) {
+    std::vector<double> grid(static_cast<size_t>(n) * static_cast<size_t>(n));
+    for (int iy = 0; iy < n; ++iy) {
+      for (int ix = 0; ix < n; ++ix) {
+        Hypothesis h{centre + Eigen::Vector2d(-half + ix * step, -half + iy * step), yaw, z0, 0};
+        grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] = cost_at(h);
+      }
+    }
+    evaluations += static_cast<long>(n) * n;
+    std::vector<Hypothesis> local;
+    for (int iy = 0; iy < n; ++iy) {
+      for (int ix = 0; ix < n; ++ix) {
+        const double v = grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)];
+        bool is_min = true;
+        for (int dy = -1; dy <= 1 && is_min; ++dy) {
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int jx = ix + dx, jy = iy + dy;
+            if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= n || jy >= n) continue;
+            const double u = grid[static_cast<size_t>(jy) * static_cast<size_t>(n) + static_cast<size_t>(jx)];
+            if (u < v || (u == v && (dy < 0 || (dy == 0 && dx < 0)))) {
+              is_min = false;
+              break;
+            }
+          }
+        }
+        if (is_min) local.push_back({centre + Eigen::Vector2d(-half + ix * step, -half + iy * step), yaw, z0, v});
+      }
+    }
+    std::sort(local.begin(), local.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
+    if (static_cast<int>(local.size()) > options_.refine_candidates) local.resize(static_cast<size_t>(options_.refine_candidates));
+    minima.insert(minima.end(), local.begin(), local.end());
+  }
+  r.seconds["chamfer_coarse"] = Since(t);
+  t = Clock::now();
+  if (minima.empty()) return Fail(r, "no chamfer minimum in the search window");
+  const double z_lo = z0 - 3 * prior.camera_z_sigma_m, z_hi = z0 + 3 * prior.camera_z_sigma_m;
+  for (Hypothesis& h : minima) {
+    const double yaw_centre = h.yaw;
+    double dxy = step, dyaw = 0.5 * kPi / 180, dz = std::min(1.0, std::max(0.05, prior.camera_z_sigma_m));
+    const double min_dxy = 0.2 / s_max;
+    for (int iter = 0; iter < 200 && dxy >= min_dxy; ++iter) {
+      bool improved = false;
+      for (int dim = 0; dim < 4; ++dim) {
+        for (int sign : {-1, 1}) {
+          Hypothesis c = h;
+          if (dim == 0) c.xy.x() += sign * dxy;
+          if (dim == 1) c.xy.y() += sign * dxy;
+          if (dim == 2) c.yaw = WrapTwoPi(c.yaw + sign * dyaw);
+          if (dim == 3) c.z += sign * dz;
+          if (c.z < z_lo || c.z > z_hi || AngleDiff(c.yaw, yaw_centre) > 3 * kPi / 180) continue;
+          c.cost = cost_at(c);
+          ++evaluations;
+          if (c.cost < h.cost) {
+            h = c;
+            improved = true;
+          }
+        }
+      }
+      if (!improved) {
+        dxy *= 0.5;
+        dyaw *= 0.5;
+        dz *= 0.5;
+      }
+    }
+  }
+  std::sort(minima.begin(), minima.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
+  const Hypothesis best = minima.front();
+  r.scores["chamfer_evaluations"] = static_cast<double>(evaluations);
+  r.scores["chamfer_mean_px"] = best.cost;
+  r.scores["chamfer_yaw_deg"] = best.yaw * 180 / kPi;
+  r.scores["chamfer_camera_z_m"] = best.z;
+  r.seconds["chamfer_refine"] = Since(t);
+  // The pose of the chamfer search: the rectification's tilt, turned by the yaw found.
+  const Eigen::Matrix3d map_from_cam0 = Eigen::AngleAxisd(best.yaw - yaw0, Eigen::Vector3d::UnitZ()).toRotationMatrix() * r_prior;
+  const Eigen::Vector3d centre0(best.xy.x(), best.xy.y(), best.z);
+  r.cam_from_map = Rigid3d(map_from_cam0.transpose(), -(map_from_cam0.transpose() * centre0));
+  r.has_pose = true;
+  if (!options_.debug_dir.empty()) {
+    // The rectified target (grey) and the template at the chamfer pose (red: highest level, blue: lower).
+    cv::Mat img(wh, ww, CV_8UC3, cv::Scalar(255, 255, 255));
+    for (const Segment2d& s : target) cv::line(img, cv::Point2d(s.a.x(), s.a.y()), cv::Point2d(s.b.x(), s.b.y()), cv::Scalar(150, 150, 150), 1, cv::LINE_AA);
+    const Eigen::Matrix2d a = NadirA(best.yaw);
+    for (const TemplateSegment& ts : template_) {
+      const double z = options_.strategy == "single-scale" ? single_scale_z_ : ts.z_m;
+      const double sc = fv / (best.z - z);
+      const Eigen::Vector2d pa = cv + sc * (a * (ts.a - best.xy)), pb = cv + sc * (a * (ts.b - best.xy));
+      const double w = (z - ground_z) / std::max(1e-6, max_level_z_ - ground_z);
+      cv::line(img, cv::Point2d(pa.x(), pa.y()), cv::Point2d(pb.x(), pb.y()), cv::Scalar(255 * (1 - w), 0, 255 * w), 2, cv::LINE_AA);
+    }
+    cv::imwrite(options_.debug_dir + "/chamfer.png", img);
+  }
+  for (size_t i = 1; i < minima.size(); ++i) {
+    const Hypothesis& o = minima[i];
+    if ((o.xy - best.xy).norm() > options_.ambiguity_distance_m && o.cost <= best.cost * (1 + options_.ambiguity_margin)) {
+      r.scores["second_minimum_cost_px"] = o.cost;
+      r.scores["second_minimum_distance_m"] = (o.xy - best.xy).norm();
+      r.num_inliers = 0;
+      return Fail(r, "ambiguous: two chamfer minima " + Fmt((o.xy - best.xy).norm(), 1) + " m apart with costs " + Fmt(best.cost) + " and " + Fmt(o.cost) + " px");
+    }
+  }
+  if (best.cost > options_.max_chamfer_px) {
+    return Fail(r, "no match between the map and the image's edges: best mean chamfer distance " + Fmt(best.cost) + " px (at most " +
+                       Fmt(options_.max_chamfer_px) + "); is the image over the mapped area?");
+  }
+  if (!options_.refine_6dof) return Fail(r, "6-DoF refinement disabled: nadir pose from the chamfer search only");
+  // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.
+  t = Clock::now();
+  std::map<int, const LevelSegment*> segment_by_id;
+  for (const LevelSegment& s : map_.segments) segment_by_id[s.id] = &s;
+  struct MapCorner {
+    Eigen::Vector3d p;
+    Eigen::Vector3d dir_a, dir_b;  // along its two walls, away from the corner, map frame
+  };
+  // A corner is seen from above at its highest level: of the corners at one x, y (one per level its walls reach),
+  // keep the highest.
+  std::vector<const LevelCorner*> tops;
+  for (const LevelCorner& c : map_.corners) {
+    if (!segment_by_id.count(c.segment_a) || !segment_by_id.count(c.segment_b)) continue;
+    bool replaced = false, lower = false;
+    for (const LevelCorner*& top : tops) {
+      if ((top->point.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
+      if (c.point.z() > top->point.z()) {
+        top = &c;
+        replaced = true;
+      } else {
+        lower = true;
+      }
+      break;
+    }
+    if (!replaced && !lower) tops.push_back(&c);
+  }
+  std::vector<MapCorner> corners;
+  for (const LevelCorner* cp : tops) {
+    const LevelCorner& c = *cp;
+    const auto away = [&](const LevelSegment& s) {
+      const Eigen::Vector2d xy = c.point.head<2>();
+      const Eigen::Vector2d far = (s.a - xy).norm() > (s.b - xy).norm() ? s.a : s.b;
+      const Eigen::Vector2d d = (far - xy).normalized();
+      return Eigen::Vector3d(d.x(), d.y(), 0);
+    };
+    corners.push_back({c.point, away(*segment_by_id.at(c.segment_a)), away(*segment_by_id.at(c.segment_b))});
+  }
+  struct ImageSeg {
+    Eigen::Vector2d a, b, dir;
+    double length;
+  };
+  std::vector<ImageSeg> segs;
+  for (const Segment2d& s : image_segments) segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
+  const double cos_tol = std::cos(options_.corner_angle_deg * kPi / 180);
+  const double end_px = options_.corner_end_px * k;
+  // Wall tops in view, for the line residuals: 3D endpoints at their level.
+  struct MapLine {
+    Eigen::Vector3d a, b;
+  };
+  std::vector<MapLine> map_lines;
+  for (const TemplateSegment& ts : template_) map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), ts.z_m), Eigen::Vector3d(ts.b.x(), ts.b.y(), ts.z_m)});
+  Rigid3d pose = r.cam_from_map;
+  double focal_factor = 1.0;
+  BaObservations obs;
+  bool has_cov = false;
+  const double radii[] = {options_.corner_radius_px * k, 0.5 * options_.corner_radius_px * k, 3 * options_.corner_inlier_px * k,
+                          2 * options_.corner_inlier_px * k};
+  const double line_cos = std::cos(options_.line_angle_deg * kPi / 180);
+  const double sample_px = options_.line_sample_px * k;
+  const auto associate = [&](double radius) {
+    obs = BaObservations();
+    for (const MapCorner& c : corners) {
+      const auto q = camera.Project(pose * c.p);
+      if (!q || q->x() < -radius || q->y() < -radius || q->x() > lines.width + radius || q->y() > lines.height + radius) continue;
+      const auto qa = camera.Project(pose * (c.p + 2.0 * c.dir_a)), qb = camera.Project(pose * (c.p + 2.0 * c.dir_b));
+      if (!qa || !qb) continue;
+      const Eigen::Vector2d da = (*qa - *q).normalized(), db = (*qb - *q).normalized();
+      std::vector<int> along_a, along_b;
+      for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
+        const ImageSeg& g = segs[static_cast<size_t>(i)];
+        const double near = std::min((g.a - *q).norm(), (g.b - *q).norm());
+        if (near > radius + end_px) continue;
+        if (std::abs(g.dir.dot(da)) >= cos_tol) along_a.push_back(i);
+        if (std::abs(g.dir.dot(db)) >= cos_tol) along_b.push_back(i);
+      }
+      double best_d = radius;
+      std::optional<Eigen::Vector2d> best_x;
+      for (int i : along_a) {
+        for (int j : along_b) {
+          if (i == j) continue;
+          const ImageSeg& g = segs[static_cast<size_t>(i)];
+          const ImageSeg& u = segs[static_cast<size_t>(j)];
+          const double den = g.dir.x() * u.dir.y() - g.dir.y() * u.dir.x();
+          if (std::abs(den) < 0.2) continue;  // near-parallel
+          const Eigen::Vector2d wv = u.a - g.a;
+          const double tg = (wv.x() * u.dir.y() - wv.y() * u.dir.x()) / den;
+          const Eigen::Vector2d x = g.a + tg * g.dir;
+          const double d = (x - *q).norm();
+          if (d >= best_d) continue;
+          // The corner is at an end of both segments, and both run away from it along their walls.
+          const auto ends_at = [&](const ImageSeg& e, const Eigen::Vector2d& dir) {
+            const bool a_near = (e.a - x).norm() <= (e.b - x).norm();
+            const Eigen::Vector2d nearest = a_near ? e.a : e.b, far = a_near ? e.b : e.a;
+            return (nearest - x).norm() <= end_px && (far - x).dot(dir) > 0;
+          };
+          if (!ends_at(g, da) || !ends_at(u, db)) continue;
+          best_d = d;
+          best_x = x;
+        }
+      }
+      if (best_x) {
+        obs.corner_xy.push_back(*best_x);
+        obs.corner_x.push_back(c.p);
+      }
+    }
+    // Lines: every image segment near and parallel to a projected wall top gives points every sample_px.
+    std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> projected(map_lines.size());
+    std::vector<bool> visible(map_lines.size(), false);
+    for (size_t m = 0; m < map_lines.size(); ++m) {
+      const auto pa = camera.Project(pose * map_lines[m].a), pb = camera.Project(pose * map_lines[m].b);
+      if (!pa || !pb || (*pb - *pa).norm() < 4) continue;
+      projected[m] = {*pa, *pb};
+      visible[m] = true;
+    }
+    // Each image segment goes to its nearest parallel wall top; then, per wall top, along each stretch of it only
+    // the nearest of the parallel image segments counts (window rows and the wall's foot run parallel to the
+    // wall top on a facade seen obliquely: they must not pull the line).
+    struct LineCandidate {
+      int seg;
+      double offset, t0, t1;  // |distance| to the projected line (px); extent along it (fraction of its length)
+    };
+    std::vector<std::vector<LineCandidate>> per_line(map_lines.size());
+    for (int gi = 0; gi < static_cast<int>(segs.size()); ++gi) {
+      const ImageSeg& g = segs[static_cast<size_t>(gi)];
+      int best_m = -1;
+      double best_e = radius;
+      LineCandidate best_candidate{};
+      for (size_t m = 0; m < map_lines.size(); ++m) {
+        if (!visible[m]) continue;
+        const Eigen::Vector2d pa = projected[m].first, pb = projected[m].second;
+        const Eigen::Vector2d dir = (pb - pa).normalized();
+        if (std::abs(dir.dot(g.dir)) < line_cos) continue;
+        const Eigen::Vector2d nrm(-dir.y(), dir.x());
+        const double e = std::max(std::abs(nrm.dot(g.a - pa)), std::abs(nrm.dot(g.b - pa)));
+        if (e >= best_e) continue;
+        const double len = (pb - pa).norm();
+        double lo = dir.dot(g.a - pa) / len, hi = dir.dot(g.b - pa) / len;
+        if (lo > hi) std::swap(lo, hi);
+        const double t_mid = 0.5 * (lo + hi);
+        if (t_mid < -0.1 || t_mid > 1.1) continue;  // the middle must lie on the wall top (10 % slack)
+        best_e = e;
+        best_m = static_cast<int>(m);
+        best_candidate = {gi, e, lo, hi};
+      }
+      if (best_m >= 0) per_line[static_cast<size_t>(best_m)].push_back(best_candidate);
+    }
+    for (size_t m = 0; m < map_lines.size(); ++m) {
+      std::vector<LineCandidate>& c = per_line[m];
+      std::sort(c.begin(), c.end(), [](const LineCandidate& x, const LineCandidate& y) { return x.offset < y.offset; });
+      std::vector<std::pair<double, double>> taken;
+      for (const LineCandidate& lc : c) {
+        const double len = lc.t1 - lc.t0;
+        double overlap = 0;
+        for (const auto& [u0, u1] : taken) overlap += std::max(0.0, std::min(u1, lc.t1) - std::max(u0, lc.t0));
+        if (len > 0 && overlap > 0.2 * len) continue;
+        taken.emplace_back(lc.t0, lc.t1);
+        const ImageSeg& g = segs[static_cast<size_t>(lc.seg)];
+        const int samples = std::max(2, static_cast<int>(std::ceil(g.length / sample_px)) + 1);
+        for (int i = 0; i < samples; ++i) {
+          obs.line_e.push_back(g.a + (g.b - g.a) * (static_cast<double>(i) / (samples - 1)));
+          obs.line_a.push_back(map_lines[m].a);
+          obs.line_b.push_back(map_lines[m].b);
+        }
+      }
+    }
+  };
+  const double tilt_sigma = options_.tilt_sigma_deg * kPi / 180, yaw_sigma = prior.yaw_sigma_deg * kPi / 180;
+  const std::optional<Eigen::Matrix3d> attitude = has_attitude ? prior.map_from_cam_attitude : std::nullopt;
+  for (int round = 0; round < 4; ++round) {
+    associate(radii[round]);
+    if (obs.corner_xy.size() + obs.line_e.size() / 4 < 4) break;
+    Rigid3d refined = pose;
+    double f = focal_factor;
+    // While the association radius is wide, wrong matches could trade tilt for translation: the first rounds
+    // hold the tilt at the gimbal's (0.05 deg), the later ones give it its own sigma.
+    const double round_tilt_sigma = round < 2 ? std::min(tilt_sigma, 0.05 * kPi / 180) : tilt_sigma;
+    if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, options_.corner_inlier_px * k, options_.refine_focal && round >= 2,
+                            &refined, &f, &r.covariance, &has_cov)) {
+      break;
+    }
+    pose = refined;
+    focal_factor = f;
+  }
+  // The inliers of the last association, and a last adjustment on them alone.
+  const Camera adjusted = [&] {
+    Camera c = camera;
+    c.params[0] *= focal_factor;
+    if (c.model_id == CameraModelId::kPinhole || c.model_id == CameraModelId::kOpenCV || c.model_id == CameraModelId::kFullOpenCV) c.params[1] *= focal_factor;
+    return c;
+  }();
+  const double inlier_px = options_.corner_inlier_px * k;
+  BaObservations in;
+  const auto line_error = [&](const Camera& cam, const Rigid3d& p, size_t i) {
+    const auto pa = cam.Project(p * obs.line_a[i]), pb = cam.Project(p * obs.line_b[i]);
+    if (!pa || !pb) return 1e9;
+    const Eigen::Vector2d dir = (*pb - *pa).normalized();
+    return std::abs(Eigen::Vector2d(-dir.y(), dir.x()).dot(obs.line_e[i] - *pa));
+  };
+  for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
+    const auto q = adjusted.Project(pose * obs.corner_x[i]);
+    if (q && (*q - obs.corner_xy[i]).norm() <= inlier_px) {
+      in.corner_xy.push_back(obs.corner_xy[i]);
+      in.corner_x.push_back(obs.corner_x[i]);
+    }
+  }
+  Eigen::Matrix2d direction_tensor = Eigen::Matrix2d::Zero();
+  for (size_t i = 0; i < obs.line_e.size(); ++i) {
+    if (line_error(adjusted, pose, i) > inlier_px) continue;
+    in.line_e.push_back(obs.line_e[i]);
+    in.line_a.push_back(obs.line_a[i]);
+    in.line_b.push_back(obs.line_b[i]);
+    const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>().normalized();
+    direction_tensor += d * d.transpose();
+  }
+  r.num_matches = static_cast<int>(obs.corner_xy.size() + obs.line_e.size());
+  r.num_inliers = static_cast<int>(in.corner_xy.size() + in.line_e.size());
+  r.scores["corner_inliers"] = static_cast<double>(in.corner_xy.size());
+  r.scores["corner_candidates"] = static_cast<double>(obs.corner_xy.size());
+  r.scores["line_point_inliers"] = static_cast<double>(in.line_e.size());
+  r.scores["line_point_candidates"] = static_cast<double>(obs.line_e.size());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(direction_tensor);
+  const double spread = eig.eigenvalues()(1) > 0 ? eig.eigenvalues()(0) / eig.eigenvalues()(1) : 0.0;
+  r.scores["line_direction_spread"] = spread;
+  if (!options_.debug_dir.empty()) {
+    const double ds = std::min(1.0, 1600.0 / std::max(lines.width, lines.height));
+    cv::Mat img(static_cast<int>(lines.height * ds), static_cast<int>(lines.width * ds), CV_8UC3, cv::Scalar(255, 255, 255));
+    const auto P = [&](const Eigen::Vector2d& v) { return cv::Point2d(v.x() * ds, v.y() * ds); };
+    for (const ImageSeg& g : segs) cv::line(img, P(g.a), P(g.b), cv::Scalar(160, 160, 160), 1, cv::LINE_AA);
+    for (const MapLine& m : map_lines) {
+      const auto pa = adjusted.Project(pose * m.a), pb = adjusted.Project(pose * m.b);
+      if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+    }
+    for (const Eigen::Vector2d& e : in.line_e) cv::circle(img, P(e), 2, cv::Scalar(255, 120, 0), -1, cv::LINE_AA);
+    // A known pose to compare with (diagnosis of synthetic scenes): GEOLOC_DEBUG_POSE="qw,qx,qy,qz,tx,ty,tz" (cam_from_map).
+    if (const char* gt = std::getenv("GEOLOC_DEBUG_POSE")) {
+      double v[7];
+      if (std::sscanf(gt, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) == 7) {
+        const Rigid3d truth(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
+        for (const MapLine& m : map_lines) {
+          const auto pa = camera.Project(truth * m.a), pb = camera.Project(truth * m.b);
+          if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
+        }
+      }
+    }
+    for (const MapCorner& c : corners) {
+      const auto q = adjusted.Project(pose * c.p);
+      if (q) cv::circle(img, P(*q), 6, cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+    }
+    for (const Eigen::Vector2d& x : in.corner_xy) cv::circle(img, P(x), 3, cv::Scalar(0, 160, 0), -1, cv::LINE_AA);
+    cv::imwrite(options_.debug_dir + "/refined.png", img);
+  }
+  r.seconds["refinement"] = Since(t);
+  r.seconds["total_localizer"] = Since(t0);
+  // Lines alone can be matched to a parallel edge one step off (a facade's window rows, a lower roof next to the
+  // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
+  const int corner_inliers = static_cast<int>(in.corner_xy.size());
+  if (corner_inliers < options_.min_corners && !(corner_inliers >= 3 && spread >= 0.1)) {
+    return Fail(r, "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " +
+                       std::to_string(options_.min_corners) + ", or 3 with walls in two directions), with " + std::to_string(in.line_e.size()) +
+                       " line points");
+  }
+  if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, inlier_px, options_.refine_focal, &pose, &focal_factor,
+                          &r.covariance, &has_cov)) {
+    return Fail(r, "refinement diverged (Ceres)");
+  }
+  r.has_covariance = has_cov;
+  r.cam_from_map = pose;
+  {
+    const Camera fin = [&] {
+      Camera c = camera;
+      c.params[0] *= focal_factor;
+      if (c.model_id == CameraModelId::kPinhole || c.model_id == CameraModelId::kOpenCV || c.model_id == CameraModelId::kFullOpenCV) c.params[1] *= focal_factor;
+      return c;
+    }();
+    double sq = 0, sq_corner = 0;
+    for (size_t i = 0; i < in.corner_xy.size(); ++i) {
+      const auto q = fin.Project(pose * in.corner_x[i]);
+      const double e2 = q ? (*q - in.corner_xy[i]).squaredNorm() : 1e6;
+      sq += e2;
+      sq_corner += e2;
+    }
+    for (size_t i = 0; i < in.line_e.size(); ++i) sq += std::pow(line_error(fin, pose, i), 2);
+    r.reprojection_rms_px = std::sqrt(sq / static_cast<double>(std::max<size_t>(1, in.corner_xy.size() + in.line_e.size())));
+    if (!in.corner_xy.empty()) r.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
+    if (options_.refine_focal) r.scores["focal_factor"] = focal_factor;
+  }
+  const double shift = (pose.InverseTranslation() - centre0).norm();
+  r.scores["refinement_shift_m"] = shift;
+  if (shift > options_.max_refine_shift_m) return Fail(r, "refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
+  if (r.reprojection_rms_px > options_.max_rms_px * k) return Fail(r, "reprojection RMS " + Fmt(r.reprojection_rms_px) + " px is too high");
+  if (!has_cov) return Fail(r, "degenerate: the pose covariance is rank-deficient");
+  if (r.PositionSigmaM() > options_.max_position_sigma_m) {
+    return Fail(r, "poorly constrained: position sigma " + Fmt(r.PositionSigmaM()) + " m (at most " + Fmt(options_.max_position_sigma_m) + ")");
+  }
+  r.localized = true;
+  r.status = "localized";
+  r.reason = "ok";
+  return r;
+}
+
+}  // namespace geoloc

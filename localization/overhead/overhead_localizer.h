@@ -1,0 +1,147 @@
+#pragma once
+// The overhead-image localizer (seed 000, sections 3-6): the 6-DoF pose of a low-altitude nadir drone photo
+// against a facade-only map (wall-top line segments per height level, corner points), by shape matching.
+//
+//  1. Target: line segments of the image (OpenCV's FastLineDetector: Canny edges fitted by segments), undistorted
+//     and, when the gimbal attitude is known, rectified to an exact nadir view by the rotation-only homography
+//     K R_nadir^T R_prior K^-1 (exact at every depth: the camera centre does not move).
+//  2. Templates: the map's wall-top segments, each placed in the nadir image at the scale of its height level,
+//     f / (camera height - h_l) px per metre (sec. 4.3). "multi-level" scores a camera position by all levels at
+//     once, each at its own scale; "single-scale" (Zhang et al. 2014) puts every level at one scale.
+//  3. Rotation: Hough-spectrum alignment (Censi et al. 2005) of template and target, several peaks and their pi
+//     twins as hypotheses, restricted to the gimbal yaw prior when there is one.
+//  4. Translation: Fast Directional Chamfer Matching (fdcm.h) over the search region (a window around the GPS
+//     prior, or the whole map), coarse grid then local descent over x, y, yaw and camera height.
+//  5. 6-DoF: the map's corner points (x, y, h_l) projected with that pose, matched to intersections of image
+//     segments with the same two directions, then a robust Ceres refinement of the full pose (no nadir assumption,
+//     sec. 6), re-association, and the covariance.
+// Every result has a status and a reason; nothing is reported localized without agreeing corners.
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "formats/camera/camera_models.h"
+#include "formats/geometry/rigid3.h"
+#include "formats/image/exif.h"
+#include "formats/map_package/map_package.h"
+#include "localization/ground/ground_localizer.h"
+#include "localization/overhead/fdcm.h"
+#include "localization/overhead/hough_rotation.h"
+
+namespace geoloc {
+
+// What the drone's sensors say, in the map frame.
+struct OverheadPrior {
+  std::optional<double> camera_z_m;             // camera centre height in the map frame, metres
+  double camera_z_sigma_m = 1.0;                // its 1-sigma uncertainty
+  std::string altitude_source;                  // where camera_z_m came from (for the result)
+  std::optional<Eigen::Vector2d> position_xy;   // camera centre x, y in the map frame (GPS), metres
+  double position_sigma_m = 5.0;                // its 1-sigma horizontal error
+  // Camera attitude from the gimbal, map_from_cam. `has_yaw` false: only the tilt is known (no georeference to
+  // turn a true-north yaw into the map frame), the yaw is searched over the full circle.
+  std::optional<Eigen::Matrix3d> map_from_cam_attitude;
+  bool has_yaw = false;
+  double yaw_sigma_deg = 5.0;
+  std::vector<std::string> warnings;            // what was assumed (e.g. the take-off height)
+};
+
+struct OverheadPriorOptions {
+  std::optional<double> camera_z_m;    // --altitude: camera height in the map frame; overrides the EXIF/XMP values
+  std::optional<double> takeoff_z_m;   // map z of the take-off point (XMP RelativeAltitude refers to it)
+  double altitude_sigma_m = 1.0;       // assumed 1-sigma error of the altitude, metres
+  double yaw_sigma_deg = 5.0;          // assumed 1-sigma error of the gimbal yaw, degrees
+  double min_gps_sigma_m = 2.0;        // floor of the GPS horizontal sigma (EXIF GPSHPositioningError or this)
+  bool use_gps = true;
+  bool use_attitude = true;            // gimbal pitch/roll (rectification) and yaw
+};
+
+// The prior of one image from its EXIF/XMP tags and the map (the map z of the ground, its georeference).
+// Altitude: `camera_z_m`; else XMP RelativeAltitude + the take-off z (given, or the map's ground estimated from
+// the bottoms of its walls, with a warning); else EXIF GPSAltitude through the georeference (with a warning:
+// GPS heights are poor). None: camera_z_m stays empty.
+OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map, const OverheadPriorOptions& options);
+
+// The map z of the ground: the point-weighted median of the walls' lowest points. NaN without planes.
+double EstimateGroundZ(const MapPackage& map);
+
+struct OverheadLocalizerOptions {
+  std::string strategy = "multi-level";  // or "single-scale" (one scale for every level, Zhang et al. 2014)
+  int detail_size_px = 2000;             // segments are detected at this long side (the image is reduced to it)
+  int working_size_px = 800;             // FDCM works at this long side
+  double min_segment_px = 15;            // shortest image segment kept, at the detail size
+  FdcmOptions fdcm;
+  HoughSpectrumOptions hough;
+  int max_rotation_peaks = 4;            // Hough peaks kept (each gives two yaw hypotheses)
+  double search_sigmas = 3.0;            // search window = GPS prior +- this x sigma (+ 5 m)
+  double search_radius_m = 0;            // without GPS: half-size of the window around the map centre (0: the map's extent)
+  double coarse_step_px = 3.0;           // coarse grid step, working px at the highest level's scale
+  int refine_candidates = 6;             // coarse minima refined by local descent
+  double min_template_px = 0.4;          // template length in view below this x the working long side is padded with the truncation cost
+  double max_chamfer_px = 5.0;           // best mean directional distance above this: no match (working px)
+  double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
+  double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
+  double corner_radius_px = 30;          // first corner association radius, px at the detail size
+  double corner_angle_deg = 12;          // image segment vs projected map segment direction
+  double corner_end_px = 12;             // an image corner must lie this close to an end of both segments (detail px)
+  double corner_inlier_px = 3.0;         // reprojection error of an inlier corner, px at the detail size
+  int min_corners = 4;                   // inlier corners for a localized status (4 line points count as one beyond this)
+  double line_angle_deg = 4;             // image segment vs projected wall top direction, for line residuals
+  double line_sample_px = 25;            // image segments give a line residual every this many px (detail px)
+  double tilt_sigma_deg = 0.2;           // 1-sigma of the gimbal tilt prior in the adjustment (stabilized gimbal: ~0.1-0.3 deg)
+  bool refine_focal = false;             // also adjust the focal length (a factor on the camera's)
+  double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
+  double max_rms_px = 3.0;               // final corner RMS above this (detail px): not localized
+  double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
+  double max_tilt_deg = 20;              // gimbal further from nadir: oblique, not localized
+  double min_clearance_m = 3.0;          // camera must be this far above the highest level
+  int min_image_segments = 10;           // fewer: "no edges"
+  std::string debug_dir;                 // non-empty: write drawings of each stage here (PNG), for diagnosis
+  bool refine_6dof = true;               // false: stop after the chamfer search (nadir pose, reported as not localized)
+  void Check() const;                    // throws InputError naming the bad field
+};
+
+// Line segments of an image in original pixel coordinates (distorted), detected at the detail size.
+struct ImageLines {
+  int width = 0, height = 0;  // of the original image, px
+  double detail_scale = 1;    // detail px per original px
+  std::vector<Segment2d> segments;
+};
+ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOptions& options);
+
+// The template: one 2D segment per wall top, with its height.
+struct TemplateSegment {
+  Eigen::Vector2d a, b;  // map x, y, metres
+  double z_m = 0;        // height of its level
+  int level_id = -1;
+};
+
+class OverheadLocalizer {
+ public:
+  // Throws InputError when the map has no line segments or no height levels.
+  OverheadLocalizer(const MapPackage& map, const OverheadLocalizerOptions& options);
+
+  // Thread-safe. `result.scores` gets the chamfer cost, coverage, hypotheses; `seconds` the stage timings.
+  LocalizationResult Localize(const ImageLines& lines, const Camera& camera, const OverheadPrior& prior) const;
+
+  const std::vector<TemplateSegment>& template_segments() const { return template_; }
+  const OverheadLocalizerOptions& options() const { return options_; }
+
+  // The chamfer cost of a nadir camera (centre x, y, height z, yaw) against a chamfer map of the rectified
+  // target at `scale` (working px per original px), by FDCM or brute force; exposed for tests and benchmarks.
+  double ChamferCostAt(const DirectionalChamferMap& dcm, const Camera& camera, double scale, const Eigen::Vector3d& centre,
+                       double yaw_rad, bool brute_force = false) const;
+
+ private:
+  const MapPackage& map_;
+  OverheadLocalizerOptions options_;
+  std::vector<TemplateSegment> template_;
+  double max_level_z_ = 0, single_scale_z_ = 0;
+  Eigen::Vector2d map_min_, map_max_;
+};
+
+// world_from_cam of a nadir camera with yaw `yaw_rad` in the map frame: camera x = map (cos, sin, 0), camera
+// y = map (sin, -cos, 0), camera z = straight down.
+Eigen::Matrix3d NadirMapFromCam(double yaw_rad);
+
+}  // namespace geoloc
