@@ -52,7 +52,7 @@ geoloc_add_library(NAME map_package
   SRCS map_package/map_package.cc map_package/map_package_io.cc
   HDRS map_package/map_package.h map_package/map_package_io.h
   PUBLIC_DEPS geoloc::core geoloc::camera geoloc::geometry geoloc::geodesy
-  PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3)
+  PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3 nlohmann_json::nlohmann_json)
 
 # SIFT features of prior and query images (OpenCV features2d, private).
 geoloc_add_library(NAME features

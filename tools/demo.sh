@@ -2,8 +2,8 @@
 # README command 1: installs the dependencies, builds geoloc and runs the main job on the embedded example.
 # What runs today (geoloc 0.1): the synthetic example scene, map building from its laser scans (first version),
 # georeferencing, prior street images ray-cast into the scans, localization of the street query images against
-# that map, evaluation against the exact ground truth, and geo-tagged GIS output. The drone (overhead) localizer is
-# not implemented yet, and this script says so instead of pretending.
+# that map, localization of the nadir drone photos by shape matching (first version), evaluation against the exact
+# ground truth, and geo-tagged GIS output. What is not implemented yet is said at the end, not pretended.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install-deps.sh
@@ -63,10 +63,20 @@ rm -rf "$out/results"
 ogrinfo -so "$out/street_poses.geojson" camera_poses | grep -E "Feature Count|Extent" || true
 
 echo
-echo "== 6. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
+echo "== 6. The nadir drone photos localized by shape matching against the scan map (seed 000): wall tops per"
+echo "      height level vs the photo's line segments (Hough rotation, directional chamfer matching), then corners"
+echo "      and lines in a bundle adjustment; checked against the ground truth and written as KML"
+rm -rf "$out/drone_results"
+"$loc" image --mode overhead --map "$out/scene.gpkg" --camera "$out/inputs/drone_cameras.txt" \
+  --image "$out"/scene/drone/*.jpg --out-dir "$out/drone_results" || true
+"$loc" eval --results "$out/drone_results" --ground-truth "$out/inputs/drone_poses.txt" --map "$out/scene.gpkg"
+"$loc" export --results "$out/drone_results" --format KML --out "$out/drone_poses.kml"
+
+echo
+echo "== 7. Earth pose of a nadir camera 80 m above the map origin (the last step of every localizer)"
 "$loc" geopose --crs UTM:31N --crs-from-map 1,1,0,0,0,593139.4689,5763197.8189,0 \
   --cam-from-map 0,0.965925826289068,-0.258819045102521,0,0,0,80 | tee "$out/geopose.json"
 
 echo
-echo "Not implemented yet in this version: the overhead (drone) localizer (the drone photos of the example scene are"
-echo "its input), SfM map building (geoloc-map build-sfm) and batch runs. See docs/architecture.md. Outputs: $out"
+echo "Not implemented yet in this version: SfM map building (geoloc-map build-sfm), the photogrammetry exports"
+echo "(COLMAP/kapture/OPK) and EXIF write-back. See docs/architecture.md. Outputs: $out"

@@ -1,6 +1,7 @@
 #include "formats/map_package/map_package.h"
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <set>
 
 #include "formats/core/error.h"
@@ -85,6 +86,20 @@ void MapPackage::Check(const std::string& source) const {
     }
   }
   errors.ThrowIfAny();
+}
+
+std::optional<Sim3d> MapFromScanFrame(const MapPackage& map) {
+  for (const LayerProvenance& p : map.provenance) {
+    const auto j = nlohmann::json::parse(p.parameters_json, nullptr, false);
+    if (!j.is_object() || !j.contains("map_from_scan")) continue;
+    const auto& q = j["map_from_scan"]["qvec_wxyz"];
+    const auto& s = j["map_from_scan"]["shift_subtracted_first"];
+    if (!q.is_array() || q.size() != 4 || !s.is_array() || s.size() != 3) continue;
+    const Eigen::Quaterniond r(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>());
+    const Eigen::Vector3d shift(s[0].get<double>(), s[1].get<double>(), s[2].get<double>());
+    return Sim3d(1.0, r, -(r * shift));
+  }
+  return std::nullopt;
 }
 
 }  // namespace geoloc

@@ -117,4 +117,8 @@ struct MapPackage {
   void Check(const std::string& source) const;
 };
 
+// The scan frame -> map frame similarity of a map built by `geoloc-map build` from laser scans: its provenance
+// records map = R (scan - shift) (the vertical correction R and the local-origin shift). Empty for other maps.
+std::optional<Sim3d> MapFromScanFrame(const MapPackage& map);
+
 }  // namespace geoloc

@@ -61,7 +61,7 @@ DirectionalChamferMap::DirectionalChamferMap(const std::vector<Segment2d>& edges
   const int n = options_.num_orientations;
   directions_.resize(static_cast<size_t>(n));
   for (int i = 0; i < n; ++i) {
-    const double phi = (i + 0.5) * kPi / n;  // channel centre
+    const double phi = i * kPi / n;  // channel centre: 0, 90 deg, ... exactly representable
     Direction& d = directions_[static_cast<size_t>(i)];
     d.x_major = std::abs(std::cos(phi)) >= std::abs(std::sin(phi));
     d.slope = d.x_major ? std::tan(phi) : std::cos(phi) / std::sin(phi);
@@ -134,7 +134,7 @@ int DirectionalChamferMap::Channel(double angle_rad) const {
   double a = std::fmod(angle_rad, kPi);
   if (a < 0) a += kPi;
   const int n = options_.num_orientations;
-  return std::min(n - 1, static_cast<int>(a / kPi * n));
+  return static_cast<int>(std::lround(a / kPi * n)) % n;
 }
 
 bool DirectionalChamferMap::Predecessor(int x, int y, int channel, int* px, int* py) const {

@@ -8,7 +8,8 @@
 // backward passes along the orientation axis; then, per channel, cumulative sums of DT3 along the family of
 // parallel digital lines of that channel's direction. A template segment is quantized to its channel and the sum
 // of DT3 over its pixels is the difference of two cumulative sums. Long template segments are cut into pieces of
-// at most `max_piece_px` so that the digital line of the channel stays within ~1 px of the true segment.
+// at most `max_piece_px` so that the digital line of the channel (its centre direction, at most half a channel
+// from the segment's) stays within ~1 px of the true segment.
 #include <Eigen/Core>
 #include <cstdint>
 #include <vector>
@@ -25,7 +26,7 @@ struct FdcmOptions {
   int num_orientations = 36;           // channels over [0, pi)
   double truncation_px = 20;           // distances are truncated here (cost of a template pixel far from any edge)
   double orientation_cost_px = 12;     // lambda: cost per radian of orientation difference, px
-  double max_piece_px = 40;            // template segments are cut into pieces of at most this length
+  double max_piece_px = 25;            // template segments are cut into pieces of at most this length
   void Check() const;                  // throws InputError naming the bad field
 };
 

@@ -627,6 +627,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
     cv::imwrite(options_.debug_dir + "/chamfer.png", img);
   }
+  if (best.cost > options_.max_chamfer_px) {
+    return Fail(r, "no match between the map and the image's edges: best mean chamfer distance " + Fmt(best.cost) + " px (at most " +
+                       Fmt(options_.max_chamfer_px) + "); is the image over the mapped area?");
+  }
   for (size_t i = 1; i < minima.size(); ++i) {
     const Hypothesis& o = minima[i];
     if ((o.xy - best.xy).norm() > options_.ambiguity_distance_m && o.cost <= best.cost * (1 + options_.ambiguity_margin)) {
@@ -635,10 +639,6 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       r.num_inliers = 0;
       return Fail(r, "ambiguous: two chamfer minima " + Fmt((o.xy - best.xy).norm(), 1) + " m apart with costs " + Fmt(best.cost) + " and " + Fmt(o.cost) + " px");
     }
-  }
-  if (best.cost > options_.max_chamfer_px) {
-    return Fail(r, "no match between the map and the image's edges: best mean chamfer distance " + Fmt(best.cost) + " px (at most " +
-                       Fmt(options_.max_chamfer_px) + "); is the image over the mapped area?");
   }
   if (!options_.refine_6dof) return Fail(r, "6-DoF refinement disabled: nadir pose from the chamfer search only");
   // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.

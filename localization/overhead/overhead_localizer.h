@@ -78,7 +78,7 @@ struct OverheadLocalizerOptions {
   double coarse_step_px = 3.0;           // coarse grid step, working px at the highest level's scale
   int refine_candidates = 6;             // coarse minima refined by local descent
   double min_template_px = 0.4;          // template length in view below this x the working long side is padded with the truncation cost
-  double max_chamfer_px = 5.0;           // best mean directional distance above this: no match (working px)
+  double max_chamfer_px = 8.0;           // best mean directional distance above this: no match (working px)
   double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
   double corner_radius_px = 30;          // first corner association radius, px at the detail size

@@ -73,3 +73,7 @@ add_test(NAME integration.kitti_ground COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/
   ${PROJECT_SOURCE_DIR}/../shared/data)
 set_tests_properties(integration.kitti_ground PROPERTIES LABELS "integration")
 geoloc_cli_test(localize_export_bad_format 1 "expected GeoJSON, KML, GPKG or CSV" ${LOC} export --results ${CMAKE_CURRENT_SOURCE_DIR} --format DXF --out ${CMAKE_CURRENT_BINARY_DIR}/x.dxf)
+add_test(NAME cli.overhead_localization COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/overhead_localization.sh ${SYNTH} ${MAP} ${LOC} ${DATASET}
+  ${PROJECT_SOURCE_DIR}/examples/make-example-scene.sh)
+set_tests_properties(cli.overhead_localization PROPERTIES LABELS "cli")
+geoloc_cli_test(localize_overhead_help 0 "--mode.*overhead" ${LOC} image --help)

@@ -395,7 +395,7 @@ int RunBatch(BatchOptions o) {
       if (r.localized) ++localized;
       {
         std::lock_guard<std::mutex> lock(summary_mutex);
-        ++reasons[r.status + (r.localized ? "" : ": " + r.reason)];
+        ++reasons[r.status + (r.localized ? "" : ": " + r.reason.substr(0, r.reason.find(':')))];
         if (progress.mode() != ProgressReporter::Mode::kBar) GEOLOC_LOG(kDebug) << ResultLine(todo[i], r);
       }
       progress.Add();
@@ -429,7 +429,11 @@ int RunEval(const EvalOptions& o) {
   Sim3d map_from_gt;
   if (!o.map.empty()) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
-    if (m.georeference_quality.method == "input-crs") map_from_gt = m.georeference.crs_from_map().Inverse();
+    if (m.georeference_quality.method == "input-crs") {
+      map_from_gt = m.georeference.crs_from_map().Inverse();
+    } else if (const auto s = MapFromScanFrame(m)) {
+      map_from_gt = *s;  // a map built from laser scans: ground truth in the scans' frame
+    }
   }
   // Results: a directory of geoloc-localize JSON files, or a COLMAP text model (images.txt), e.g. from the
   // peer runs of benchmarks/, restricted to --only when given.
@@ -499,7 +503,8 @@ int RunEval(const EvalOptions& o) {
   std::vector<double> pos, rot;
   int localized = 0, total = 0, without_gt = 0;
   std::map<std::string, int> reasons;
-  std::cout << "image              status           position error m   rotation error deg\n";
+  std::vector<double> horiz, vert, yaw_err;
+  std::cout << "image              status           position error m   rotation error deg   horizontal m   height m   yaw deg\n";
   for (const Entry& e : entries) {
     if (!only.empty() && !only.count(e.stem)) continue;
     const auto it = gt_by_stem.find(e.stem);
@@ -509,7 +514,7 @@ int RunEval(const EvalOptions& o) {
     }
     ++total;
     if (e.status != "localized") {
-      ++reasons[e.reason];
+      ++reasons[e.reason.substr(0, e.reason.find(':'))];
       std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << "-                  -\n";
       continue;
     }
@@ -521,8 +526,15 @@ int RunEval(const EvalOptions& o) {
     const double re = RotationAngleBetween(est.rotation, gt_cam_from_map.rotation) * 180 / 3.14159265358979323846;
     pos.push_back(pe);
     rot.push_back(re);
+    const Eigen::Vector3d dc = est.InverseTranslation() - gt_cam_from_map.InverseTranslation();
+    // Yaw: the turn about the map's vertical of map_from_cam(estimate) * map_from_cam(truth)^-1.
+    const Eigen::Matrix3d d = (est.rotation.conjugate() * gt_cam_from_map.rotation).toRotationMatrix();
+    const double ye = std::abs(std::atan2(d(1, 0), d(0, 0))) * 180 / 3.14159265358979323846;
+    horiz.push_back(dc.head<2>().norm());
+    vert.push_back(std::abs(dc.z()));
+    yaw_err.push_back(ye);
     std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << std::right << std::fixed << std::setprecision(4)
-              << std::setw(10) << pe << std::setw(20) << re << "\n";
+              << std::setw(10) << pe << std::setw(20) << re << std::setw(15) << horiz.back() << std::setw(11) << vert.back() << std::setw(10) << ye << "\n";
   }
   const auto stat = [](std::vector<double> v, double q) {
     if (v.empty()) return std::nan("");
@@ -541,7 +553,9 @@ int RunEval(const EvalOptions& o) {
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
   std::cout << std::setprecision(4) << "position error m: median " << stat(pos, 0.5) << ", 90 % " << stat(pos, 0.9)
             << ", max " << stat(pos, 1.0) << "\nrotation error deg: median " << stat(rot, 0.5) << ", 90 % " << stat(rot, 0.9)
-            << ", max " << stat(rot, 1.0) << "\n" << std::setprecision(1) << "recall (0.25 m, 2 deg) " << recall(0.25, 2)
+            << ", max " << stat(rot, 1.0) << "\nhorizontal error m: median " << stat(horiz, 0.5) << ", 90 % " << stat(horiz, 0.9)
+            << "; height error m: median " << stat(vert, 0.5) << "; yaw error deg: median " << stat(yaw_err, 0.5) << ", 90 % " << stat(yaw_err, 0.9)
+            << "\n" << std::setprecision(1) << "recall (0.25 m, 2 deg) " << recall(0.25, 2)
             << " %, (0.5 m, 5 deg) " << recall(0.5, 5) << " %, (5 m, 10 deg) " << recall(5, 10) << " %\n";
   return cli::kExitOk;
 }
@@ -619,7 +633,7 @@ void AddEvalCommand(CLI::App& app) {
   CLI::App* c = app.add_subcommand("eval", "Compare localization results (JSON directory) with ground-truth poses: per-image errors, "
                                            "medians, recall at (0.25 m, 2 deg), (0.5 m, 5 deg), (5 m, 10 deg)");
   c->add_option("--results", o->results, "Directory of result JSON files (geoloc-localize image --out-dir), or a COLMAP text model (images.txt)")->required()->check(CLI::ExistingDirectory);
-  c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) in the frame the map was created from")->required()->check(CLI::ExistingFile);
+  c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) in the frame the map was created from (the scans' frame for a scan-built map)")->required()->check(CLI::ExistingFile);
   c->add_option("--map", o->map, "The map: its georeference says how that frame relates to the map frame (default: the same)")->check(CLI::ExistingFile);
   c->add_option("--only", o->only, "Evaluate only these images (one name per line); with a COLMAP model, the ones missing count as not localized")->check(CLI::ExistingFile);
   cli::SetRun(c, [o] { return RunEval(*o); });

@@ -41,18 +41,9 @@ struct AddImagesCliOptions {
   PointRaycasterOptions raycaster;
 };
 
-// scan frame -> map frame of a map built by `geoloc-map build` (its provenance records map = R (scan - shift)).
+// scan frame -> map frame of a map built by `geoloc-map build`.
 Sim3d MapFromScans(const MapPackage& m, const std::string& map_path) {
-  for (const LayerProvenance& p : m.provenance) {
-    if (p.layer.find("vertical_planes") == std::string::npos) continue;
-    const auto j = nlohmann::json::parse(p.parameters_json, nullptr, false);
-    if (!j.is_object() || !j.contains("map_from_scan")) continue;
-    const auto& q = j["map_from_scan"]["qvec_wxyz"];
-    const auto& s = j["map_from_scan"]["shift_subtracted_first"];
-    const Eigen::Quaterniond r(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>());
-    const Eigen::Vector3d shift(s[0].get<double>(), s[1].get<double>(), s[2].get<double>());
-    return Sim3d(1.0, r, -(r * shift));
-  }
+  if (const auto s = MapFromScanFrame(m)) return *s;
   throw InputError(map_path, "provenance", "no map_from_scan",
                    "--input-frame scans needs a map built by `geoloc-map build` from laser scans");
 }

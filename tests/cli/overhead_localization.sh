@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# Overhead (drone) localization end to end on the embedded example scene: scans -> map (levels, wall-top segments,
+# corners), georeferenced from the control points; the nadir drone photos (EXIF GPS, XMP altitude and gimbal)
+# localized by shape matching and evaluated against the exact ground truth. Every image reported "localized" must be
+# right (< 0.5 m, 2 deg); images against a map of another campus are never localized; bad inputs give clear statuses.
+# Usage: overhead_localization.sh geoloc-synth geoloc-map geoloc-localize geoloc-dataset examples/make-example-scene.sh
+set -euo pipefail
+synth=$1; map=$2; loc=$3; ds=$4; make_scene=$5
+dir=$(mktemp -d); trap 'rm -rf "$dir"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+expect() { bash "$(dirname "$0")/expect.sh" "$@"; }
+bash "$make_scene" "$synth" "$dir/s" >/dev/null 2>&1
+"$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/map.gpkg" >/dev/null
+"$map" --log-level warning georef --map "$dir/map.gpkg" --gcp "$dir/s/control_points.csv" >/dev/null
+"$ds" --log-level warning synthetic --scene "$dir/s" --out "$dir/in" >/dev/null
+
+check_eval() {  # results dir, minimum number within 0.15 m
+  "$loc" eval --results "$1" --ground-truth "$dir/in/drone_poses.txt" --map "$dir/map.gpkg" | tee "$dir/eval.txt"
+  awk -v need="$2" '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++; if ($3 < 0.15) good++ }
+       END { if (bad > 0) { print "wrong poses reported as localized: " bad; exit 1 }
+             if (good < need) { print "fewer than " need " images localized within 0.15 m: " good+0; exit 1 } }' "$dir/eval.txt"
+}
+set +e
+"$loc" --log-level warning image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --image "$dir"/s/drone/*.jpg --out-dir "$dir/res"
+code=$?
+set -e
+[ "$code" = 0 ] || [ "$code" = 2 ] || fail "localize exit code $code"
+check_eval "$dir/res" 1
+f=$(ls "$dir"/res/*.json | head -1)
+for key in status reason map_revision scores altitude_source chamfer_mean_px corner_inliers seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
+grep -q '"method": "overhead-multi-level"' "$f" || fail "method in $f"
+
+# Without the GPS prior (the whole map is searched) and with the single-scale strategy: still never wrong.
+"$loc" --log-level warning image --mode overhead --no-gps --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --image "$dir"/s/drone/*.jpg --out-dir "$dir/res_nogps" >/dev/null || true
+check_eval "$dir/res_nogps" 0
+"$loc" --log-level warning image --mode overhead --strategy single-scale --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --image "$dir"/s/drone/*.jpg --out-dir "$dir/res_single" >/dev/null || true
+check_eval "$dir/res_single" 0
+grep -q '"method": "overhead-single-scale"' "$dir"/res_single/*.json || fail "single-scale method"
+
+# Batch (two workers, resumable) and export for GIS.
+"$loc" --log-level warning batch --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --images "$dir/s/drone" --out "$dir/batch" --workers 2 >/dev/null || true
+[ "$(ls "$dir"/batch/*.json | wc -l)" = 3 ] || fail "batch results"
+"$loc" --log-level warning batch --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --images "$dir/s/drone" --out "$dir/batch" | grep -q "3 done before, 0 localized now" || fail "batch resume"
+"$loc" export --results "$dir/batch" --format GeoJSON --out "$dir/drone.geojson" >/dev/null
+ogrinfo -so "$dir/drone.geojson" camera_poses | grep -q "Feature Count: 3" || fail "GeoJSON feature count"
+
+# Honest failure: the same photos against the map of another campus (same place on Earth) are never localized.
+"$synth" --log-level warning --out "$dir/other" --seed 5 --buildings 4 --stations 10 --drone-images 0 --street-priors 0 --street-queries 0 >/dev/null
+"$map" --log-level warning build --scans "$dir"/other/scans/*.las --out "$dir/other.gpkg" >/dev/null
+"$map" --log-level warning georef --map "$dir/other.gpkg" --gcp "$dir/other/control_points.csv" >/dev/null
+set +e
+out=$("$loc" --log-level warning image --mode overhead --map "$dir/other.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir"/s/drone/*.jpg 2>&1)
+set -e
+echo "$out" | grep -q "0/3 localized" || { echo "$out"; fail "images over another campus were localized"; }
+
+# Bad input: clear statuses, no crash.
+img="$dir/s/drone/drone_000.jpg"
+expect 2 "below the highest roof" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$img" --altitude 12
+cp "$img" "$dir/oblique.jpg"
+exiftool -q -overwrite_original -XMP-drone-dji:GimbalPitchDegree=-40 "$dir/oblique.jpg"
+expect 2 "oblique photo" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/oblique.jpg"
+convert -size 1600x1200 xc:gray50 "$dir/fog.png"
+expect 2 "no edges" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/fog.png" --altitude 100
+convert "$img" -strip "$dir/no_exif.png"
+expect 2 "altitude.*give --altitude" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/no_exif.png"
+echo "overhead localization: ok"

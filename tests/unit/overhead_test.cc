@@ -1,0 +1,247 @@
+// The overhead localizer's kernels and pipeline on problems with known answers: FDCM against brute-force chamfer
+// matching, the Hough-spectrum rotation, and the whole localizer on line segments projected from a known pose.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "formats/core/error.h"
+#include "formats/geometry/angles.h"
+#include "localization/overhead/fdcm.h"
+#include "localization/overhead/hough_rotation.h"
+#include "localization/overhead/overhead_localizer.h"
+
+namespace geoloc {
+namespace {
+
+std::vector<Segment2d> Rectangle(const Eigen::Vector2d& origin, double w, double h) {
+  const Eigen::Vector2d a = origin, b = origin + Eigen::Vector2d(w, 0), c = origin + Eigen::Vector2d(w, h), d = origin + Eigen::Vector2d(0, h);
+  return {{a, b}, {b, c}, {c, d}, {d, a}};
+}
+
+std::vector<Segment2d> Clutter(int n, int width, int height, std::mt19937& rng) {
+  std::uniform_real_distribution<double> x(0, width), y(0, height), len(5, 25), ang(0, kPi);
+  std::vector<Segment2d> out;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector2d p(x(rng), y(rng));
+    const double a = ang(rng), l = len(rng);
+    out.push_back({p, p + l * Eigen::Vector2d(std::cos(a), std::sin(a))});
+  }
+  return out;
+}
+
+TEST(ClipSegment, KnownCases) {
+  Eigen::Vector2d a(-10, 5), b(20, 5);
+  ASSERT_TRUE(ClipSegment(11, 11, &a, &b));
+  EXPECT_NEAR(a.x(), 0, 1e-12);
+  EXPECT_NEAR(b.x(), 10, 1e-12);
+  Eigen::Vector2d c(-5, -5), d(-1, 20);
+  EXPECT_FALSE(ClipSegment(11, 11, &c, &d));
+}
+
+TEST(Fdcm, SegmentCostMatchesBruteForce) {
+  std::mt19937 rng(7);
+  std::vector<Segment2d> edges = Rectangle({100, 80}, 180, 120);
+  for (const Segment2d& s : Clutter(60, 400, 300, rng)) edges.push_back(s);
+  const DirectionalChamferMap dcm(edges, 400, 300, FdcmOptions());
+  std::uniform_real_distribution<double> x(0, 400), y(0, 300), ang(0, kPi), len(10, 150);
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::Vector2d p(x(rng), y(rng));
+    const double a = ang(rng);
+    const Eigen::Vector2d q = p + len(rng) * Eigen::Vector2d(std::cos(a), std::sin(a));
+    ChamferCost fast, brute;
+    dcm.AddSegmentCost(p, q, dcm.Channel(a), &fast);
+    dcm.AddSegmentCostBruteForce(p, q, dcm.Channel(a), &brute);
+    ASSERT_NEAR(fast.length_px, brute.length_px, 1e-6);
+    if (fast.length_px < 5) continue;
+    // The digital lines of a channel stay within a pixel of the segment: mean distances agree to ~1 px.
+    EXPECT_NEAR(fast.Mean(20), brute.Mean(20), 1.5) << "segment " << p.transpose() << " -> " << q.transpose();
+  }
+}
+
+TEST(Fdcm, TranslationOptimumIsTheTruthForFdcmAndBruteForce) {
+  std::mt19937 rng(3);
+  const Eigen::Vector2d shift(37, -21);
+  std::vector<Segment2d> tmpl = Rectangle({100, 100}, 150, 90);
+  for (const Segment2d& s : Rectangle({280, 140}, 60, 60)) tmpl.push_back(s);
+  std::vector<Segment2d> edges;
+  for (const Segment2d& s : tmpl) edges.push_back({s.a + shift, s.b + shift});
+  for (const Segment2d& s : Clutter(150, 500, 400, rng)) edges.push_back(s);
+  const DirectionalChamferMap dcm(edges, 500, 400, FdcmOptions());
+  const auto cost = [&](const Eigen::Vector2d& t, bool brute) {
+    ChamferCost c;
+    for (const Segment2d& s : tmpl) {
+      if (brute) dcm.AddSegmentCostBruteForce(s.a + t, s.b + t, dcm.Channel(s.Angle()), &c);
+      else dcm.AddSegmentCost(s.a + t, s.b + t, dcm.Channel(s.Angle()), &c);
+    }
+    return c.Mean(20);
+  };
+  for (bool brute : {false, true}) {
+    double best = 1e9;
+    Eigen::Vector2d arg = Eigen::Vector2d::Zero();
+    for (int dy = -60; dy <= 60; ++dy) {
+      for (int dx = -60; dx <= 60; ++dx) {
+        const double c = cost(Eigen::Vector2d(dx, dy), brute);
+        if (c < best) best = c, arg = Eigen::Vector2d(dx, dy);
+      }
+    }
+    EXPECT_EQ(arg, shift) << (brute ? "brute force" : "FDCM");
+    EXPECT_LT(best, 1.0);
+  }
+}
+
+TEST(Fdcm, OrientationMatters) {
+  // A single horizontal edge: a horizontal template on it costs 0, a vertical one crossing it does not.
+  const DirectionalChamferMap dcm({{{50, 100}, {250, 100}}}, 300, 200, FdcmOptions());
+  ChamferCost along, across;
+  dcm.AddSegmentCost({60, 100}, {240, 100}, dcm.Channel(0), &along);
+  dcm.AddSegmentCost({150, 60}, {150, 140}, dcm.Channel(kPi / 2), &across);
+  EXPECT_LT(along.Mean(20), 0.5);
+  EXPECT_GT(across.Mean(20), 10);
+}
+
+TEST(HoughRotation, RecoversAKnownRotation) {
+  std::mt19937 rng(5);
+  std::vector<Segment2d> tmpl;
+  // An irregular layout: two rotated L shapes and a few stray walls (no 90 degree symmetry).
+  tmpl.push_back({{0, 0}, {120, 0}});
+  tmpl.push_back({{0, 0}, {0, 40}});
+  tmpl.push_back({{200, 50}, {260, 130}});
+  tmpl.push_back({{260, 130}, {230, 150}});
+  tmpl.push_back({{-80, 60}, {-20, 200}});
+  for (const double truth_deg : {23.4, 101.7, 163.2}) {
+    const double t = DegToRad(truth_deg);
+    const Eigen::Matrix2d r = Eigen::Rotation2Dd(t).toRotationMatrix();
+    std::vector<Segment2d> target;
+    for (const Segment2d& s : tmpl) target.push_back({r * s.a + Eigen::Vector2d(300, -40), r * s.b + Eigen::Vector2d(300, -40)});
+    for (const Segment2d& s : Clutter(10, 300, 300, rng)) target.push_back(s);
+    const auto peaks = SpectrumRotationPeaks(HoughSpectrum(tmpl, {}), HoughSpectrum(target, {}), 4, 0.3);
+    ASSERT_FALSE(peaks.empty());
+    EXPECT_NEAR(RadToDeg(peaks[0].angle_rad), std::fmod(truth_deg, 180.0), 0.5) << "truth " << truth_deg;
+  }
+}
+
+// A map of two buildings at two heights, and the image line segments a nadir camera of known pose would see.
+struct Scene {
+  MapPackage map;
+  Camera camera = Camera::Create(CameraModelId::kSimplePinhole, 1400, 2000, 1500);
+  Rigid3d cam_from_map;
+};
+
+Scene MakeScene(double yaw_deg, double tilt_deg) {
+  Scene s;
+  s.map.levels = {{0, 12.0, 0.5}, {1, 24.0, 0.5}};
+  const auto add_box = [&](const Eigen::Vector2d& o, double w, double h, double angle, int level) {
+    const Eigen::Matrix2d r = Eigen::Rotation2Dd(angle).toRotationMatrix();
+    const Eigen::Vector2d c[4] = {o, o + r * Eigen::Vector2d(w, 0), o + r * Eigen::Vector2d(w, h), o + r * Eigen::Vector2d(0, h)};
+    const int first = static_cast<int>(s.map.segments.size());
+    for (int i = 0; i < 4; ++i) {
+      const int id = static_cast<int>(s.map.segments.size());
+      s.map.planes.push_back(VerticalPlane{});
+      s.map.planes.back().id = id;
+      s.map.planes.back().z_min_m = 0;
+      s.map.planes.back().z_max_m = s.map.levels[static_cast<size_t>(level)].z_m;
+      s.map.planes.back().num_points = 1000;
+      s.map.segments.push_back(LevelSegment{id, level, id, c[i], c[(i + 1) % 4]});
+    }
+    for (int i = 0; i < 4; ++i) {
+      const double z = s.map.levels[static_cast<size_t>(level)].z_m;
+      s.map.corners.push_back(LevelCorner{static_cast<int>(s.map.corners.size()), level, Eigen::Vector3d(c[i].x(), c[i].y(), z),
+                                          first + (i + 3) % 4, first + i});
+    }
+  };
+  add_box({-30, -20}, 25, 40, 0.1, 1);
+  add_box({5, -25}, 30, 18, 0.1, 0);
+  add_box({8, 5}, 20, 20, -0.3, 0);
+  const Eigen::Matrix3d tilt = Eigen::AngleAxisd(DegToRad(tilt_deg), Eigen::Vector3d(0.6, 0.8, 0)).toRotationMatrix();
+  const Eigen::Matrix3d map_from_cam = tilt * NadirMapFromCam(DegToRad(yaw_deg));
+  const Eigen::Vector3d centre(-2, 3, 80);
+  s.cam_from_map = Rigid3d(map_from_cam.transpose(), -(map_from_cam.transpose() * centre));
+  return s;
+}
+
+ImageLines ProjectLines(const Scene& s, std::mt19937& rng) {
+  ImageLines lines;
+  lines.width = s.camera.width;
+  lines.height = s.camera.height;
+  std::normal_distribution<double> noise(0, 0.4);
+  for (const LevelSegment& seg : s.map.segments) {
+    const double z = s.map.levels[static_cast<size_t>(seg.level_id)].z_m;
+    // Each wall top as a few pieces, like a line detector breaks it.
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector2d a = seg.a + (seg.b - seg.a) * (k / 3.0 + 0.02), b = seg.a + (seg.b - seg.a) * ((k + 1) / 3.0 - 0.02);
+      const auto pa = s.camera.Project(s.cam_from_map * Eigen::Vector3d(a.x(), a.y(), z));
+      const auto pb = s.camera.Project(s.cam_from_map * Eigen::Vector3d(b.x(), b.y(), z));
+      if (!pa || !pb) continue;
+      lines.segments.push_back({*pa + Eigen::Vector2d(noise(rng), noise(rng)), *pb + Eigen::Vector2d(noise(rng), noise(rng))});
+    }
+    // The corner ends, so that segment ends meet at the corners.
+    const auto pa = s.camera.Project(s.cam_from_map * Eigen::Vector3d(seg.a.x(), seg.a.y(), z));
+    const auto pb = s.camera.Project(s.cam_from_map * Eigen::Vector3d(seg.b.x(), seg.b.y(), z));
+    if (pa && pb) lines.segments.push_back({*pa + (*pb - *pa) * 0.0, *pa + (*pb - *pa) * 0.3});
+    if (pa && pb) lines.segments.push_back({*pb + (*pa - *pb) * 0.3, *pb});
+  }
+  for (const Segment2d& c : Clutter(150, lines.width, lines.height, rng)) lines.segments.push_back(c);
+  return lines;
+}
+
+TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
+  for (const auto& [yaw, tilt] : std::vector<std::pair<double, double>>{{35, 0}, {200, 3}, {290, 5}}) {
+    const Scene s = MakeScene(yaw, tilt);
+    std::mt19937 rng(11);
+    const ImageLines lines = ProjectLines(s, rng);
+    OverheadPrior prior;
+    prior.camera_z_m = 80.4;  // 0.4 m off
+    prior.camera_z_sigma_m = 1.0;
+    prior.position_xy = Eigen::Vector2d(-2 + 6, 3 - 4);  // 7 m off
+    prior.position_sigma_m = 5;
+    const Eigen::Matrix3d truth = s.cam_from_map.rotation.toRotationMatrix().transpose();
+    prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(4), Eigen::Vector3d::UnitZ()).toRotationMatrix() * truth;  // yaw 4 deg off
+    prior.has_yaw = true;
+    prior.yaw_sigma_deg = 5;
+    const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
+    const LocalizationResult r = loc.Localize(lines, s.camera, prior);
+    ASSERT_TRUE(r.localized) << "yaw " << yaw << " tilt " << tilt << ": " << r.reason;
+    EXPECT_LT((r.CameraCentre() - Eigen::Vector3d(-2, 3, 80)).norm(), 0.1) << "yaw " << yaw;  // 1 px = 5.7 cm here
+    EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.05) << "yaw " << yaw;
+    EXPECT_TRUE(r.has_covariance);
+    EXPECT_LT(r.reprojection_rms_px, 1.0);
+  }
+}
+
+TEST(OverheadLocalizer, HonestFailures) {
+  const Scene s = MakeScene(35, 0);
+  std::mt19937 rng(1);
+  const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
+  OverheadPrior prior;
+  prior.camera_z_m = 80;
+  prior.position_xy = Eigen::Vector2d(-2, 3);
+  // No edges.
+  ImageLines empty;
+  empty.width = 2000;
+  empty.height = 1500;
+  EXPECT_NE(loc.Localize(empty, s.camera, prior).reason.find("no edges"), std::string::npos);
+  // Below the roofs.
+  OverheadPrior low = prior;
+  low.camera_z_m = 20;
+  const ImageLines lines = ProjectLines(s, rng);
+  EXPECT_NE(loc.Localize(lines, s.camera, low).reason.find("below the highest roof"), std::string::npos);
+  // Oblique.
+  OverheadPrior oblique = prior;
+  oblique.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(45), Eigen::Vector3d::UnitX()).toRotationMatrix() * NadirMapFromCam(0);
+  EXPECT_NE(loc.Localize(lines, s.camera, oblique).reason.find("oblique"), std::string::npos);
+  // Clutter only (ground the map does not cover): never localized.
+  ImageLines clutter;
+  clutter.width = 2000;
+  clutter.height = 1500;
+  clutter.segments = Clutter(400, 2000, 1500, rng);
+  const LocalizationResult r = loc.Localize(clutter, s.camera, prior);
+  EXPECT_FALSE(r.localized) << r.reason;
+  // A map without segments.
+  MapPackage bare;
+  bare.levels = s.map.levels;
+  EXPECT_THROW(OverheadLocalizer give_up(bare, OverheadLocalizerOptions()), InputError);
+}
+
+}  // namespace
+}  // namespace geoloc
