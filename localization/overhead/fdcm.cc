@@ -65,6 +65,9 @@ DirectionalChamferMap::DirectionalChamferMap(const std::vector<Segment2d>& edges
     Direction& d = directions_[static_cast<size_t>(i)];
     d.x_major = std::abs(std::cos(phi)) >= std::abs(std::sin(phi));
     d.slope = d.x_major ? std::tan(phi) : std::cos(phi) / std::sin(phi);
+    const int major = d.x_major ? width : height;
+    d.offset.resize(static_cast<size_t>(major));
+    for (int m = 0; m < major; ++m) d.offset[static_cast<size_t>(m)] = RoundToInt(m * d.slope);
   }
   // 1. Edges per channel, distance transform, truncation.
   const size_t plane = static_cast<size_t>(width) * static_cast<size_t>(height);
@@ -89,20 +92,22 @@ DirectionalChamferMap::DirectionalChamferMap(const std::vector<Segment2d>& edges
       for (int x = 0; x < width; ++x) out[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)] = std::min(row[x], trunc);
     }
   }
-  // 2. The 3D distance transform along the circular orientation axis (two sweeps each way cover the wrap).
+  // 2. The 3D distance transform along the circular orientation axis (two sweeps each way cover the wrap), row by
+  // row so that every channel's row is contiguous in memory.
   const float step = static_cast<float>(options_.orientation_cost_px * kPi / n);
-  std::vector<float> v(static_cast<size_t>(n));
-  for (size_t p = 0; p < plane; ++p) {
-    for (int c = 0; c < n; ++c) v[static_cast<size_t>(c)] = integral_[plane * static_cast<size_t>(c) + p];
+  std::vector<float*> row(static_cast<size_t>(n));
+  for (int y = 0; y < height; ++y) {
+    for (int c = 0; c < n; ++c) row[static_cast<size_t>(c)] = integral_.data() + plane * static_cast<size_t>(c) + static_cast<size_t>(y) * static_cast<size_t>(width);
     for (int k = 1; k < 2 * n; ++k) {
-      const size_t i = static_cast<size_t>(k % n), j = static_cast<size_t>((k - 1) % n);
-      v[i] = std::min(v[i], v[j] + step);
+      float* dst = row[static_cast<size_t>(k % n)];
+      const float* src = row[static_cast<size_t>((k - 1) % n)];
+      for (int x = 0; x < width; ++x) dst[x] = std::min(dst[x], src[x] + step);
     }
     for (int k = 2 * n - 2; k >= 0; --k) {
-      const size_t i = static_cast<size_t>(k % n), j = static_cast<size_t>((k + 1) % n);
-      v[i] = std::min(v[i], v[j] + step);
+      float* dst = row[static_cast<size_t>(k % n)];
+      const float* src = row[static_cast<size_t>((k + 1) % n)];
+      for (int x = 0; x < width; ++x) dst[x] = std::min(dst[x], src[x] + step);
     }
-    for (int c = 0; c < n; ++c) integral_[plane * static_cast<size_t>(c) + p] = v[static_cast<size_t>(c)];
   }
   // 3. Cumulative sums along each channel's digital lines, in place (a pixel's predecessor is done before it).
   for (int c = 0; c < n; ++c) {
@@ -110,7 +115,7 @@ DirectionalChamferMap::DirectionalChamferMap(const std::vector<Segment2d>& edges
     const Direction& d = directions_[static_cast<size_t>(c)];
     if (d.x_major) {
       for (int x = 1; x < width; ++x) {
-        const int dy = RoundToInt(x * d.slope) - RoundToInt((x - 1) * d.slope);
+        const int dy = d.offset[static_cast<size_t>(x)] - d.offset[static_cast<size_t>(x - 1)];
         for (int y = 0; y < height; ++y) {
           const int py = y - dy;
           if (py >= 0 && py < height) I[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)] += I[static_cast<size_t>(py) * static_cast<size_t>(width) + static_cast<size_t>(x - 1)];
@@ -118,12 +123,12 @@ DirectionalChamferMap::DirectionalChamferMap(const std::vector<Segment2d>& edges
       }
     } else {
       for (int y = 1; y < height; ++y) {
-        const int dx = RoundToInt(y * d.slope) - RoundToInt((y - 1) * d.slope);
-        float* row = I + static_cast<size_t>(y) * static_cast<size_t>(width);
+        const int dx = d.offset[static_cast<size_t>(y)] - d.offset[static_cast<size_t>(y - 1)];
+        float* out_row = I + static_cast<size_t>(y) * static_cast<size_t>(width);
         const float* prev = I + static_cast<size_t>(y - 1) * static_cast<size_t>(width);
         for (int x = 0; x < width; ++x) {
           const int px = x - dx;
-          if (px >= 0 && px < width) row[x] += prev[px];
+          if (px >= 0 && px < width) out_row[x] += prev[px];
         }
       }
     }
@@ -142,11 +147,11 @@ bool DirectionalChamferMap::Predecessor(int x, int y, int channel, int* px, int*
   if (d.x_major) {
     if (x == 0) return false;
     *px = x - 1;
-    *py = y - (RoundToInt(x * d.slope) - RoundToInt((x - 1) * d.slope));
+    *py = y - (d.offset[static_cast<size_t>(x)] - d.offset[static_cast<size_t>(x - 1)]);
   } else {
     if (y == 0) return false;
     *py = y - 1;
-    *px = x - (RoundToInt(y * d.slope) - RoundToInt((y - 1) * d.slope));
+    *px = x - (d.offset[static_cast<size_t>(y)] - d.offset[static_cast<size_t>(y - 1)]);
   }
   return *px >= 0 && *px < width_ && *py >= 0 && *py < height_;
 }
@@ -171,8 +176,8 @@ double DirectionalChamferMap::PieceSum(const Eigen::Vector2d& a0, const Eigen::V
   const int s = std::clamp(RoundToInt(am), 0, major_size - 1);
   int e = std::clamp(RoundToInt(bm), 0, major_size - 1);
   const int sn = std::clamp(RoundToInt(an), 0, minor_size - 1);
-  const int base = RoundToInt(s * d.slope);
-  const auto minor_at = [&](int m) { return sn + RoundToInt(m * d.slope) - base; };
+  const int base = d.offset[static_cast<size_t>(s)];
+  const auto minor_at = [&](int m) { return sn + d.offset[static_cast<size_t>(m)] - base; };
   // The digital line drifts by at most a pixel from the clipped segment: pull the end back inside.
   while (e > s && (minor_at(e) < 0 || minor_at(e) >= minor_size)) --e;
   const int en = minor_at(e);

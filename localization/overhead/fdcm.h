@@ -23,10 +23,10 @@ struct Segment2d {
 };
 
 struct FdcmOptions {
-  int num_orientations = 36;           // channels over [0, pi)
+  int num_orientations = 36;           // channels over [0, pi) (5 deg: a 30 px piece drifts <= 1.3 px)
   double truncation_px = 20;           // distances are truncated here (cost of a template pixel far from any edge)
   double orientation_cost_px = 12;     // lambda: cost per radian of orientation difference, px
-  double max_piece_px = 25;            // template segments are cut into pieces of at most this length
+  double max_piece_px = 30;            // template segments are cut into pieces of at most this length
   void Check() const;                  // throws InputError naming the bad field
 };
 
@@ -60,6 +60,7 @@ class DirectionalChamferMap {
   struct Direction {
     bool x_major = true;  // |cos| >= |sin|: the digital lines advance one column per step
     double slope = 0;     // dy/dx (x-major) or dx/dy (y-major)
+    std::vector<int> offset;  // round(m * slope) for every major coordinate m: the digital line through the origin
   };
   float Integral(int x, int y, int channel) const {
     return integral_[(static_cast<size_t>(channel) * static_cast<size_t>(height_) + static_cast<size_t>(y)) * static_cast<size_t>(width_) + static_cast<size_t>(x)];

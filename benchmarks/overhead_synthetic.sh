@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Overhead (drone) localization on synthetic scenes with exact ground truth (issue 8's targets), one table per run:
+#   A. procedural campus, altitudes 30-150 m, tilt up to 5 deg, GPS sigma 3 m: with GPS, and without (whole map);
+#   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m;
+#   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over;
+#   D. speed: 4000 x 2250 photos, 3 levels, no GPS, a 200 x 200 m search window, one core;
+#   E. FDCM vs brute-force chamfer matching on the same search (Google Benchmark kernel).
+# Usage: benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 10 minutes on 2 cores)
+set -euo pipefail
+build=${1:-build}; work=${2:-$(mktemp -d)}
+tools="$build/tools"; data="$(cd "$(dirname "$0")/.." && pwd)/../shared/data"
+mkdir -p "$work"
+scene() {  # name, synth options...
+  local name=$1; shift
+  if [ ! -f "$work/$name.gpkg" ]; then
+    "$tools/geoloc-synth" --log-level warning --out "$work/$name" --street-priors 0 --street-queries 0 "$@" >/dev/null
+    "$tools/geoloc-map" --log-level warning build --scans "$work/$name"/scans/*.las --out "$work/$name.gpkg" >/dev/null
+    "$tools/geoloc-map" --log-level warning georef --map "$work/$name.gpkg" --gcp "$work/$name/control_points.csv" >/dev/null
+    "$tools/geoloc-dataset" --log-level warning synthetic --scene "$work/$name" --out "$work/$name.in" >/dev/null
+  fi
+}
+run() {  # scene, label, localize options...
+  local name=$1 label=$2; shift 2
+  rm -rf "$work/$name.$label"
+  local t0=$(date +%s.%N)
+  "$tools/geoloc-localize" --log-level error batch --mode overhead --map "$work/$name.gpkg" --camera "$work/$name.in/drone_cameras.txt" \
+    --images "$work/$name/drone" --out "$work/$name.$label" --workers 1 "$@" >/dev/null || true
+  local t1=$(date +%s.%N)
+  echo "### $name, $label ($(ls "$work/$name/drone" | wc -l) images, $(awk -v a="$t0" -v b="$t1" 'BEGIN{printf "%.1f", b-a}') s on one core)"
+  "$tools/geoloc-localize" eval --results "$work/$name.$label" --ground-truth "$work/$name.in/drone_poses.txt" --map "$work/$name.gpkg" | sed -n '/^localized/,$p'
+  python3 - "$work/$name.$label" <<'EOF'
+import json, glob, sys, statistics
+t = [json.load(open(f))["seconds"].get("total", 0) for f in glob.glob(sys.argv[1] + "/*.json")]
+t = [x for x in t if x > 0]
+if t: print("seconds per image: median %.2f, max %.2f" % (statistics.median(t), max(t)))
+EOF
+  echo
+}
+scene campus --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
+run campus gps
+run campus nogps --no-gps
+scene low --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 30 --drone-altitude 35,50 --drone-tilt 5
+run low multi-level --strategy multi-level
+run low single-scale --strategy single-scale
+if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
+  scene rotterdam --seed 13 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
+  run rotterdam gps
+fi
+scene speed --seed 14 --buildings 10 --stations 30 --levels 6,14,24 --drone-images 5 --drone-width 4000 --drone-height 2250 --drone-tilt 3
+run speed nogps-200m --no-gps --search-radius 100
+"$build/benchmarks/overhead_bench" --benchmark_filter='Search|Build' 2>/dev/null | grep -E "optimum|BM_"
