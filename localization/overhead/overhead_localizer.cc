@@ -927,6 +927,39 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     if (!in.corner_xy.empty()) r.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
     if (options_.refine_focal) r.scores["focal_factor"] = focal_factor;
   }
+  // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
+  // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
+  {
+    int total = 0, explained = 0;
+    for (const MapLine& m : map_lines) {
+      const auto pa = camera.Project(pose * m.a), pb = camera.Project(pose * m.b);
+      if (!pa || !pb) continue;
+      const Eigen::Vector2d d = *pb - *pa;
+      const double len = d.norm();
+      if (len < sample_px) continue;
+      const Eigen::Vector2d dir = d / len;
+      const int pieces = static_cast<int>(len / sample_px);
+      for (int i = 0; i <= pieces; ++i) {
+        const Eigen::Vector2d q = *pa + d * (static_cast<double>(i) / pieces);
+        if (q.x() < 0 || q.y() < 0 || q.x() >= lines.width || q.y() >= lines.height) continue;
+        ++total;
+        for (const ImageSeg& g : segs) {
+          if (std::abs(g.dir.dot(dir)) < line_cos) continue;
+          const double along = g.dir.dot(q - g.a);
+          if (along < -inlier_px || along > g.length + inlier_px) continue;
+          if (std::abs(Eigen::Vector2d(-g.dir.y(), g.dir.x()).dot(q - g.a)) > 2 * inlier_px) continue;
+          ++explained;
+          break;
+        }
+      }
+    }
+    const double share = total > 0 ? static_cast<double>(explained) / total : 0.0;
+    r.scores["explained_wall_share"] = share;
+    if (share < options_.min_explained_share) {
+      return Fail(r, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
+                         Fmt(100 * options_.min_explained_share, 0) + " %)");
+    }
+  }
   const double shift = (pose.InverseTranslation() - centre0).norm();
   r.scores["refinement_shift_m"] = shift;
   if (shift > options_.max_refine_shift_m) return Fail(r, "refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
@@ -939,6 +972,76 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   r.status = "localized";
   r.reason = "ok";
   return r;
+}
+
+PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines& b, double scale, const OverheadLocalizerOptions& o,
+                                          double max_shift) {
+  o.Check();
+  const double w = static_cast<double>(o.working_size_px) / std::max(a.width, a.height);
+  const int ww = std::max(2, static_cast<int>(std::lround(a.width * w))), wh = std::max(2, static_cast<int>(std::lround(a.height * w)));
+  std::vector<Segment2d> target, tmpl;
+  for (const Segment2d& s : a.segments) {
+    if (s.Length() * a.detail_scale >= o.min_segment_px) target.push_back({s.a * w, s.b * w});
+  }
+  const Eigen::Vector2d ca(0.5 * a.width, 0.5 * a.height), cb(0.5 * b.width, 0.5 * b.height);
+  for (const Segment2d& s : b.segments) {
+    if (s.Length() * b.detail_scale >= 2 * o.min_segment_px) tmpl.push_back({(s.a - cb) * w * scale, (s.b - cb) * w * scale});
+  }
+  PairAlignment out;
+  out.scale = scale;
+  if (target.size() < 10 || tmpl.size() < 10) {
+    out.chamfer_px = o.fdcm.truncation_px;
+    return out;
+  }
+  const DirectionalChamferMap dcm(target, ww, wh, o.fdcm);
+  const auto peaks = SpectrumRotationPeaks(HoughSpectrum(tmpl, o.hough), HoughSpectrum(target, o.hough), o.max_rotation_peaks, 0.5);
+  const Eigen::Vector2d cw = ca * w;
+  const double l_min = o.min_template_px * std::max(ww, wh);
+  const auto cost = [&](double theta, const Eigen::Vector2d& t) {
+    const Eigen::Matrix2d r = Eigen::Rotation2Dd(theta).toRotationMatrix();
+    ChamferCost c;
+    for (const Segment2d& s : tmpl) {
+      const Eigen::Vector2d pa = r * s.a + cw + t, pb = r * s.b + cw + t;
+      dcm.AddSegmentCost(pa, pb, dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &c);
+    }
+    return (c.sum + o.fdcm.truncation_px * std::max(0.0, l_min - c.length_px)) / std::max(c.length_px, l_min);
+  };
+  double best = 1e300, best_theta = 0;
+  Eigen::Vector2d best_t = Eigen::Vector2d::Zero();
+  const double rx = max_shift * ww, ry = max_shift * wh, step = 3;
+  for (const RotationPeak& p : peaks) {
+    for (double twin : {0.0, kPi}) {
+      const double theta = p.angle_rad + twin;
+      ++out.rotation_hypotheses;
+      for (double ty = -ry; ty <= ry; ty += step) {
+        for (double tx = -rx; tx <= rx; tx += step) {
+          const double v = cost(theta, Eigen::Vector2d(tx, ty));
+          if (v < best) best = v, best_theta = theta, best_t = Eigen::Vector2d(tx, ty);
+        }
+      }
+    }
+  }
+  // Local descent in translation and rotation.
+  double dt = step, dth = 0.5 * kPi / 180;
+  for (int iter = 0; iter < 200 && dt > 0.1; ++iter) {
+    bool improved = false;
+    for (int dim = 0; dim < 3; ++dim) {
+      for (int sign : {-1, 1}) {
+        Eigen::Vector2d t = best_t;
+        double th = best_theta;
+        if (dim == 0) t.x() += sign * dt;
+        if (dim == 1) t.y() += sign * dt;
+        if (dim == 2) th += sign * dth;
+        const double v = cost(th, t);
+        if (v < best) best = v, best_t = t, best_theta = th, improved = true;
+      }
+    }
+    if (!improved) dt *= 0.5, dth *= 0.5;
+  }
+  out.rotation_rad = WrapTwoPi(best_theta);
+  out.translation_px = best_t / w;
+  out.chamfer_px = best;
+  return out;
 }
 
 }  // namespace geoloc

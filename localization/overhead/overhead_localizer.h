@@ -91,6 +91,7 @@ struct OverheadLocalizerOptions {
   double tilt_sigma_deg = 0.2;           // 1-sigma of the gimbal tilt prior in the adjustment (stabilized gimbal: ~0.1-0.3 deg)
   bool refine_focal = false;             // also adjust the focal length (a factor on the camera's)
   double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
+  double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
   double max_rms_px = 3.0;               // final corner RMS above this (detail px): not localized
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
   double max_tilt_deg = 20;              // gimbal further from nadir: oblique, not localized
@@ -143,5 +144,18 @@ class OverheadLocalizer {
 // world_from_cam of a nadir camera with yaw `yaw_rad` in the map frame: camera x = map (cos, sin, 0), camera
 // y = map (sin, -cos, 0), camera z = straight down.
 Eigen::Matrix3d NadirMapFromCam(double yaw_rad);
+
+// Two overlapping nadir photos: the similarity that maps image B onto image A, x_A = scale R(rotation) (x_B - c_B) +
+// c_A + translation (pixels of A, centres c), found by the overhead localizer's modules alone: the rotation from
+// the Hough spectra of their line segments (with its pi twin), the translation by FDCM of B's segments against A's
+// edges over a window of +- max_shift x A's size. `scale` is known (altitude and focal length ratio).
+struct PairAlignment {
+  double rotation_rad = 0, scale = 1;
+  Eigen::Vector2d translation_px = Eigen::Vector2d::Zero();
+  double chamfer_px = 0;        // mean directional distance at the optimum, working px
+  int rotation_hypotheses = 0;
+};
+PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines& b, double scale, const OverheadLocalizerOptions& options,
+                                          double max_shift = 0.6);
 
 }  // namespace geoloc

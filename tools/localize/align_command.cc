@@ -1,0 +1,116 @@
+#include "tools/localize/align_command.h"
+
+#include <chrono>
+#include <filesystem>
+#include <cmath>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/features2d.hpp>
+
+#include "formats/core/error.h"
+#include "formats/features/features.h"
+#include "formats/geometry/angles.h"
+#include "formats/image/exif.h"
+#include "localization/overhead/overhead_localizer.h"
+#include "tools/common/cli.h"
+
+namespace geoloc::tools {
+namespace {
+
+struct AlignOptions {
+  std::vector<std::string> images;
+  double max_shift = 0.6;
+  OverheadLocalizerOptions overhead;
+};
+
+double Since(std::chrono::steady_clock::time_point t) { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count(); }
+
+// The similarity part of the SIFT homography B -> A: rotation (rad) and where B's centre lands, minus A's centre.
+bool SiftReference(const std::string& pa, const std::string& pb, double* rotation, Eigen::Vector2d* translation, int* inliers) {
+  FeatureOptions fo;
+  fo.max_features = 4000;
+  const ImageFeatures a = ExtractFeaturesFromFile(pa, fo), b = ExtractFeaturesFromFile(pb, fo);
+  if (a.size() < 20 || b.size() < 20) return false;
+  const cv::Mat da(static_cast<int>(a.size()), 128, CV_8U, const_cast<std::uint8_t*>(a.descriptors.data()));
+  const cv::Mat db(static_cast<int>(b.size()), 128, CV_8U, const_cast<std::uint8_t*>(b.descriptors.data()));
+  cv::Mat fa, fb;
+  da.convertTo(fa, CV_32F);
+  db.convertTo(fb, CV_32F);
+  cv::BFMatcher matcher(cv::NORM_L2);
+  std::vector<std::vector<cv::DMatch>> knn;
+  matcher.knnMatch(fb, fa, knn, 2);
+  std::vector<cv::Point2f> xb, xa;
+  for (const auto& m : knn) {
+    if (m.size() == 2 && m[0].distance < 0.8f * m[1].distance) {
+      xb.emplace_back(b.keypoints[static_cast<size_t>(m[0].queryIdx)].x(), b.keypoints[static_cast<size_t>(m[0].queryIdx)].y());
+      xa.emplace_back(a.keypoints[static_cast<size_t>(m[0].trainIdx)].x(), a.keypoints[static_cast<size_t>(m[0].trainIdx)].y());
+    }
+  }
+  if (xb.size() < 8) return false;
+  cv::Mat mask;
+  const cv::Mat h = cv::findHomography(xb, xa, cv::RANSAC, 4.0, mask, 5000, 0.999);
+  if (h.empty()) return false;
+  *inliers = cv::countNonZero(mask);
+  *rotation = std::atan2(h.at<double>(1, 0) - h.at<double>(0, 1), h.at<double>(0, 0) + h.at<double>(1, 1));
+  const double cx = 0.5 * b.width, cy = 0.5 * b.height;
+  const double w = h.at<double>(2, 0) * cx + h.at<double>(2, 1) * cy + h.at<double>(2, 2);
+  const double u = (h.at<double>(0, 0) * cx + h.at<double>(0, 1) * cy + h.at<double>(0, 2)) / w;
+  const double v = (h.at<double>(1, 0) * cx + h.at<double>(1, 1) * cy + h.at<double>(1, 2)) / w;
+  *translation = Eigen::Vector2d(u - 0.5 * a.width, v - 0.5 * a.height);
+  return true;
+}
+
+int RunAlign(const AlignOptions& o) {
+  if (o.images.size() < 2) throw InputError("--image", "count", std::to_string(o.images.size()), "give at least two overlapping nadir photos");
+  std::cout << "pair                        alt A/B m   hough+fdcm rot deg  shift px        sift rot deg  shift px        "
+               "d rot deg  d shift px  gimbal d yaw  fdcm s\n";
+  for (size_t i = 0; i + 1 < o.images.size(); ++i) {
+    const std::string& pa = o.images[i];
+    const std::string& pb = o.images[i + 1];
+    const ImageGeoTags ta = ReadImageGeoTags(pa), tb = ReadImageGeoTags(pb);
+    if (!ta.relative_altitude_m || !tb.relative_altitude_m) throw InputError(ta.relative_altitude_m ? pb : pa, "XMP RelativeAltitude", "missing", "the scale between the photos comes from their altitudes");
+    if (ta.gimbal_pitch_deg && std::abs(*ta.gimbal_pitch_deg + 90) > 10) throw InputError(pa, "GimbalPitchDegree", std::to_string(*ta.gimbal_pitch_deg), "not a nadir photo");
+    // Same camera: the scale from B to A is the altitude ratio (ground at the take-off height).
+    const double scale = *tb.relative_altitude_m / *ta.relative_altitude_m;
+    const auto t0 = std::chrono::steady_clock::now();
+    const ImageLines la = DetectImageLines(pa, o.overhead), lb = DetectImageLines(pb, o.overhead);
+    const PairAlignment al = AlignOverlappingNadirImages(la, lb, scale, o.overhead, o.max_shift);
+    const double seconds = Since(t0);
+    double srot = 0;
+    Eigen::Vector2d st = Eigen::Vector2d::Zero();
+    int inl = 0;
+    const bool have_sift = SiftReference(pa, pb, &srot, &st, &inl);
+    const double rot = RadToDeg(al.rotation_rad);
+    const double drot = WrapDeg180(rot - RadToDeg(srot));
+    std::cout << std::left << std::setw(28) << (std::filesystem::path(pa).filename().string() + "/" + std::filesystem::path(pb).filename().string())
+              << std::fixed << std::setprecision(1) << std::setw(12) << (std::to_string(static_cast<int>(*ta.relative_altitude_m)) + "/" + std::to_string(static_cast<int>(*tb.relative_altitude_m)))
+              << std::setw(20) << WrapDeg180(rot) << std::setw(16) << (std::to_string(static_cast<int>(al.translation_px.x())) + "," + std::to_string(static_cast<int>(al.translation_px.y())));
+    if (have_sift) {
+      std::cout << std::setw(14) << RadToDeg(srot) << std::setw(16) << (std::to_string(static_cast<int>(st.x())) + "," + std::to_string(static_cast<int>(st.y())))
+                << std::setprecision(2) << std::setw(11) << drot << std::setprecision(1) << std::setw(12) << (al.translation_px - st).norm();
+    } else {
+      std::cout << std::setw(14) << "-" << std::setw(16) << "-" << std::setw(11) << "-" << std::setw(12) << "-";
+    }
+    if (ta.gimbal_yaw_deg && tb.gimbal_yaw_deg) std::cout << std::setw(14) << WrapDeg180(*tb.gimbal_yaw_deg - *ta.gimbal_yaw_deg); else std::cout << std::setw(14) << "-";
+    std::cout << std::setprecision(2) << seconds << "\n";
+  }
+  std::cout << "(rotation: of B's content in A's image, positive clockwise on screen; gimbal d yaw = yaw B - yaw A; SIFT: "
+               "the similarity part of a RANSAC homography, the reference)\n";
+  return cli::kExitOk;
+}
+
+}  // namespace
+
+void AddAlignPairCommand(CLI::App& app) {
+  auto o = std::make_shared<AlignOptions>();
+  CLI::App* c = app.add_subcommand("align-pair", "Rotation and translation between consecutive overlapping nadir photos by the overhead "
+                                                 "localizer's Hough + FDCM modules, beside a SIFT homography and the gimbal yaw difference");
+  c->add_option("--image", o->images, "Two or more nadir photos (JPEG with DJI XMP RelativeAltitude); consecutive ones are compared")->required()->check(CLI::ExistingFile);
+  c->add_option("--max-shift", o->max_shift, "Translation search window, fraction of the image size")->capture_default_str();
+  c->add_option("--working-size", o->overhead.working_size_px, "Long side of the chamfer-matching image, px")->capture_default_str();
+  cli::SetRun(c, [o] { return RunAlign(*o); });
+}
+
+}  // namespace geoloc::tools
