@@ -395,7 +395,8 @@ int RunBatch(BatchOptions o) {
       if (r.localized) ++localized;
       {
         std::lock_guard<std::mutex> lock(summary_mutex);
-        ++reasons[r.status + (r.localized ? "" : ": " + r.reason.substr(0, r.reason.find(':')))];
+        // Reasons of one kind are counted together (their details vary); an error keeps its whole message (file, field).
+        ++reasons[r.status + (r.localized ? "" : ": " + (r.status == "error" ? r.reason : r.reason.substr(0, r.reason.find(':'))))];
         if (progress.mode() != ProgressReporter::Mode::kBar) GEOLOC_LOG(kDebug) << ResultLine(todo[i], r);
       }
       progress.Add();
