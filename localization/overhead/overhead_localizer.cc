@@ -897,11 +897,15 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // Lines alone can be matched to a parallel edge one step off (a facade's window rows, a lower roof next to the
   // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
   const int corner_inliers = static_cast<int>(in.corner_xy.size());
-  if (corner_inliers < options_.min_corners && !(corner_inliers >= 3 && spread >= 0.1)) {
-    return Fail(r, "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " +
-                       std::to_string(options_.min_corners) + ", or 3 with walls in two directions), with " + std::to_string(in.line_e.size()) +
-                       " line points");
+  std::string corner_problem;
+  if (corner_inliers < options_.min_corners && !(corner_inliers >= 2 && spread >= options_.min_line_spread)) {
+    corner_problem = "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " +
+                     std::to_string(options_.min_corners) + ", or 2 with wall tops in two directions), with " + std::to_string(in.line_e.size()) +
+                     " line points";
   }
+  // (The pose is still adjusted and verified when the corners are too few, so that the rejected pose and its scores
+  // say how far it got.)
+  if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(r, corner_problem.empty() ? "too few correspondences" : corner_problem);
   if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, inlier_px, options_.refine_focal, &pose, &focal_factor,
                           &r.covariance, &has_cov)) {
     return Fail(r, "refinement diverged (Ceres)");
@@ -927,6 +931,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     if (!in.corner_xy.empty()) r.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
     if (options_.refine_focal) r.scores["focal_factor"] = focal_factor;
   }
+  r.scores["refinement_shift_m"] = (pose.InverseTranslation() - centre0).norm();
   // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
   // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
   {
@@ -955,6 +960,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
     const double share = total > 0 ? static_cast<double>(explained) / total : 0.0;
     r.scores["explained_wall_share"] = share;
+    if (!corner_problem.empty()) return Fail(r, corner_problem);
     if (share < options_.min_explained_share) {
       return Fail(r, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
                          Fmt(100 * options_.min_explained_share, 0) + " %)");

@@ -85,7 +85,8 @@ struct OverheadLocalizerOptions {
   double corner_angle_deg = 12;          // image segment vs projected map segment direction
   double corner_end_px = 12;             // an image corner must lie this close to an end of both segments (detail px)
   double corner_inlier_px = 3.0;         // reprojection error of an inlier corner, px at the detail size
-  int min_corners = 4;                   // inlier corners for a localized status (4 line points count as one beyond this)
+  int min_corners = 4;                   // inlier corners for a localized status ...
+  double min_line_spread = 0.2;          // ... or 2 corners and line points in two directions (min/max eigenvalue of their direction tensor)
   double line_angle_deg = 4;             // image segment vs projected wall top direction, for line residuals
   double line_sample_px = 25;            // image segments give a line residual every this many px (detail px)
   double tilt_sigma_deg = 0.2;           // 1-sigma of the gimbal tilt prior in the adjustment (stabilized gimbal: ~0.1-0.3 deg)
