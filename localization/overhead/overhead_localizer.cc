@@ -536,12 +536,32 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   const auto cost_at = [&](const Hypothesis& h) { return ChamferCostAt(dcm, camera, scale, Eigen::Vector3d(h.xy.x(), h.xy.y(), h.z), h.yaw); };
   std::vector<Hypothesis> minima;
   long evaluations = 0;
+  const bool single = options_.strategy == "single-scale";
+  const double tau = options_.fdcm.truncation_px, l_min = options_.min_template_px * std::max(ww, wh);
   for (double yaw : yaws) {
+    // At a fixed yaw and height the template moves rigidly per level: its image positions are c + s_l A (p - C),
+    // so everything but the offset s_l A C is computed once (the same cost as ChamferCostAt, without its per-call
+    // trigonometry).
+    struct Placed {
+      Eigen::Vector2d a, b;
+      double s;
+      int channel;
+    };
+    std::vector<Placed> placed;
+    const Eigen::Matrix2d a_yaw = NadirA(yaw);
+    for (const TemplateSegment& ts : template_) {
+      const double sl = fv / (z0 - (single ? single_scale_z_ : ts.z_m));
+      const Eigen::Vector2d pa = cv + sl * (a_yaw * ts.a), pb = cv + sl * (a_yaw * ts.b);
+      placed.push_back({pa, pb, sl, dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x()))});
+    }
     std::vector<double> grid(static_cast<size_t>(n) * static_cast<size_t>(n));
     for (int iy = 0; iy < n; ++iy) {
       for (int ix = 0; ix < n; ++ix) {
-        Hypothesis h{centre + Eigen::Vector2d(-half + ix * step, -half + iy * step), yaw, z0, 0};
-        grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] = cost_at(h);
+        const Eigen::Vector2d w = a_yaw * (centre + Eigen::Vector2d(-half + ix * step, -half + iy * step));
+        ChamferCost c;
+        for (const Placed& p : placed) dcm.AddSegmentCost(p.a - p.s * w, p.b - p.s * w, p.channel, &c);
+        grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] =
+            (c.sum + tau * std::max(0.0, l_min - c.length_px)) / std::max(c.length_px, l_min);
       }
     }
     evaluations += static_cast<long>(n) * n;
@@ -970,6 +990,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   r.scores["refinement_shift_m"] = shift;
   if (shift > options_.max_refine_shift_m) return Fail(r, "refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
   if (r.reprojection_rms_px > options_.max_rms_px * k) return Fail(r, "reprojection RMS " + Fmt(r.reprojection_rms_px) + " px is too high");
+  // Accepted on 2-3 corners and lines: the weaker the geometry, the better the fit must be.
+  if (corner_inliers < options_.min_corners && r.reprojection_rms_px > options_.max_rms_few_corners_px * k) {
+    return Fail(r, "reprojection RMS " + Fmt(r.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(corner_inliers) + " corners");
+  }
   if (!has_cov) return Fail(r, "degenerate: the pose covariance is rank-deficient");
   if (r.PositionSigmaM() > options_.max_position_sigma_m) {
     return Fail(r, "poorly constrained: position sigma " + Fmt(r.PositionSigmaM()) + " m (at most " + Fmt(options_.max_position_sigma_m) + ")");

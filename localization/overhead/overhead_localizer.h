@@ -93,7 +93,8 @@ struct OverheadLocalizerOptions {
   bool refine_focal = false;             // also adjust the focal length (a factor on the camera's)
   double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
-  double max_rms_px = 3.0;               // final corner RMS above this (detail px): not localized
+  double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
+  double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
   double max_tilt_deg = 20;              // gimbal further from nadir: oblique, not localized
   double min_clearance_m = 3.0;          // camera must be this far above the highest level
