@@ -162,34 +162,39 @@ float DirectionalChamferMap::Distance(int x, int y, int channel) const {
   return Predecessor(x, y, channel, &px, &py) ? here - Integral(px, py, channel) : here;
 }
 
-double DirectionalChamferMap::PieceSum(const Eigen::Vector2d& a0, const Eigen::Vector2d& b0, int channel, int* num_pixels) const {
+double DirectionalChamferMap::PieceSum(const Eigen::Vector2d& a, const Eigen::Vector2d& b, int channel, int* num_pixels) const {
+  // The hot loop of the search: the points are clipped to the image (non-negative), so rounding is a cast.
   const Direction& d = directions_[static_cast<size_t>(channel)];
-  // Work in (major, minor) coordinates of the channel's digital lines.
-  Eigen::Vector2d a = a0, b = b0;
-  const int major_size = d.x_major ? width_ : height_, minor_size = d.x_major ? height_ : width_;
-  double am = d.x_major ? a.x() : a.y(), bm = d.x_major ? b.x() : b.y();
-  double an = d.x_major ? a.y() : a.x();
+  const bool xm = d.x_major;
+  const int major_size = xm ? width_ : height_, minor_size = xm ? height_ : width_;
+  double am = xm ? a.x() : a.y(), bm = xm ? b.x() : b.y(), an = xm ? a.y() : a.x();
   if (am > bm) {
     std::swap(am, bm);
-    an = d.x_major ? b.y() : b.x();
+    an = xm ? b.y() : b.x();
   }
-  const int s = std::clamp(RoundToInt(am), 0, major_size - 1);
-  int e = std::clamp(RoundToInt(bm), 0, major_size - 1);
-  const int sn = std::clamp(RoundToInt(an), 0, minor_size - 1);
-  const int base = d.offset[static_cast<size_t>(s)];
-  const auto minor_at = [&](int m) { return sn + d.offset[static_cast<size_t>(m)] - base; };
+  const auto round_pos = [](double v) { return v <= 0 ? 0 : static_cast<int>(v + 0.5); };
+  const int s = std::min(round_pos(am), major_size - 1);
+  int e = std::min(round_pos(bm), major_size - 1);
+  const int sn = std::min(round_pos(an), minor_size - 1);
+  const int* off = d.offset.data();
+  const int base = off[s] - sn;  // minor coordinate at major m: off[m] - base
   // The digital line drifts by at most a pixel from the clipped segment: pull the end back inside.
-  while (e > s && (minor_at(e) < 0 || minor_at(e) >= minor_size)) --e;
-  const int en = minor_at(e);
-  if (en < 0 || en >= minor_size) {
+  while (e > s && static_cast<unsigned>(off[e] - base) >= static_cast<unsigned>(minor_size)) --e;
+  const int en = off[e] - base;
+  if (static_cast<unsigned>(en) >= static_cast<unsigned>(minor_size)) {
     *num_pixels = 0;
     return 0;
   }
-  const auto at = [&](int m, int n) { return d.x_major ? Integral(m, n, channel) : Integral(n, m, channel); };
+  const float* plane = integral_.data() + static_cast<size_t>(channel) * static_cast<size_t>(width_) * static_cast<size_t>(height_);
+  const auto at = [&](int m, int n) {
+    return xm ? plane[static_cast<size_t>(n) * static_cast<size_t>(width_) + static_cast<size_t>(m)]
+              : plane[static_cast<size_t>(m) * static_cast<size_t>(width_) + static_cast<size_t>(n)];
+  };
   double sum = at(e, en);
-  int px = 0, py = 0;
-  const int sx = d.x_major ? s : sn, sy = d.x_major ? sn : s;
-  if (Predecessor(sx, sy, channel, &px, &py)) sum -= Integral(px, py, channel);
+  if (s > 0) {
+    const int pn = sn - (off[s] - off[s - 1]);
+    if (static_cast<unsigned>(pn) < static_cast<unsigned>(minor_size)) sum -= at(s - 1, pn);
+  }
   *num_pixels = e - s + 1;
   return sum;
 }

@@ -517,7 +517,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     for (double twin : {0.0, kPi}) {
       const double y = WrapTwoPi(yaw0 + p.angle_rad + twin);
       if (yaw_known && AngleDiff(y, WrapTwoPi(yaw0)) > yaw_window) continue;
-      yaws.push_back(y);
+      // Peaks closer than the descent's reach (3 deg) are one hypothesis: the better one (peaks come best first).
+      bool near = false;
+      for (double other : yaws) near = near || AngleDiff(y, other) < 3 * kPi / 180;
+      if (!near) yaws.push_back(y);
     }
   }
   if (yaw_known && yaws.empty()) yaws.push_back(WrapTwoPi(yaw0));  // the gimbal yaw itself, refined by the descent

@@ -75,7 +75,7 @@ struct OverheadLocalizerOptions {
   int max_rotation_peaks = 4;            // Hough peaks kept (each gives two yaw hypotheses)
   double search_sigmas = 3.0;            // search window = GPS prior +- this x sigma (+ 5 m)
   double search_radius_m = 0;            // without GPS: half-size of the window around the map centre (0: the map's extent)
-  double coarse_step_px = 3.0;           // coarse grid step, working px at the highest level's scale
+  double coarse_step_px = 6.0;           // coarse grid step, working px at the highest level's scale (well inside the truncation)
   int refine_candidates = 6;             // coarse minima refined by local descent
   double min_template_px = 0.4;          // template length in view below this x the working long side is padded with the truncation cost
   double max_chamfer_px = 8.0;           // best mean directional distance above this: no match (working px)
