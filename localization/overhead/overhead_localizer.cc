@@ -1020,6 +1020,9 @@ PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines&
   for (const Segment2d& s : b.segments) {
     if (s.Length() * b.detail_scale >= 2 * o.min_segment_px) tmpl.push_back({(s.a - cb) * w * scale, (s.b - cb) * w * scale});
   }
+  // The longest 300 segments of B are the template (the cost of a placement grows with the template's size).
+  std::sort(tmpl.begin(), tmpl.end(), [](const Segment2d& x, const Segment2d& y) { return x.Length() > y.Length(); });
+  if (tmpl.size() > 300) tmpl.resize(300);
   PairAlignment out;
   out.scale = scale;
   if (target.size() < 10 || tmpl.size() < 10) {
@@ -1041,7 +1044,7 @@ PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines&
   };
   double best = 1e300, best_theta = 0;
   Eigen::Vector2d best_t = Eigen::Vector2d::Zero();
-  const double rx = max_shift * ww, ry = max_shift * wh, step = 3;
+  const double rx = max_shift * ww, ry = max_shift * wh, step = 5;
   for (const RotationPeak& p : peaks) {
     for (double twin : {0.0, kPi}) {
       const double theta = p.angle_rad + twin;

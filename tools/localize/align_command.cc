@@ -6,11 +6,14 @@
 #include <iomanip>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/features2d.hpp>
 
 #include "formats/core/error.h"
+#include "formats/core/log.h"
 #include "formats/features/features.h"
+#include "formats/geodesy/geodesy.h"
 #include "formats/geometry/angles.h"
 #include "formats/image/exif.h"
 #include "localization/overhead/overhead_localizer.h"
@@ -53,6 +56,7 @@ bool SiftReference(const std::string& pa, const std::string& pb, double* rotatio
   const cv::Mat h = cv::findHomography(xb, xa, cv::RANSAC, 4.0, mask, 5000, 0.999);
   if (h.empty()) return false;
   *inliers = cv::countNonZero(mask);
+  GEOLOC_LOG(kDebug) << pa << " <- " << pb << ": " << xb.size() << " ratio-test matches, " << *inliers << " homography inliers, H = " << h;
   *rotation = std::atan2(h.at<double>(1, 0) - h.at<double>(0, 1), h.at<double>(0, 0) + h.at<double>(1, 1));
   const double cx = 0.5 * b.width, cy = 0.5 * b.height;
   const double w = h.at<double>(2, 0) * cx + h.at<double>(2, 1) * cy + h.at<double>(2, 2);
@@ -65,7 +69,7 @@ bool SiftReference(const std::string& pa, const std::string& pb, double* rotatio
 int RunAlign(const AlignOptions& o) {
   if (o.images.size() < 2) throw InputError("--image", "count", std::to_string(o.images.size()), "give at least two overlapping nadir photos");
   std::cout << "pair                        alt A/B m   hough+fdcm rot deg  shift px        sift rot deg  shift px        "
-               "d rot deg  d shift px  gimbal d yaw  fdcm s\n";
+               "d rot deg  d shift px  gimbal d yaw  gps shift px    d gps px    s\n";
   for (size_t i = 0; i + 1 < o.images.size(); ++i) {
     const std::string& pa = o.images[i];
     const std::string& pb = o.images[i + 1];
@@ -82,6 +86,16 @@ int RunAlign(const AlignOptions& o) {
     Eigen::Vector2d st = Eigen::Vector2d::Zero();
     int inl = 0;
     const bool have_sift = SiftReference(pa, pb, &srot, &st, &inl);
+    // The shift the GPS positions predict: B's nadir ground point seen from A (flat ground at the take-off height).
+    std::optional<Eigen::Vector2d> gps_shift;
+    if (ta.gps_lat_deg && ta.gps_lon_deg && tb.gps_lat_deg && tb.gps_lon_deg && ta.gimbal_yaw_deg && ta.focal_length_35mm) {
+      const LocalEnu enu({*ta.gps_lat_deg, *ta.gps_lon_deg, 0.0});
+      const Eigen::Vector3d d = enu.EnuFromGeodetic({*tb.gps_lat_deg, *tb.gps_lon_deg, 0.0});
+      const Eigen::Matrix3d enu_from_cam = EnuFromCamRotation({*ta.gimbal_yaw_deg, ta.gimbal_pitch_deg.value_or(-90.0), ta.gimbal_roll_deg.value_or(0.0)});
+      const Eigen::Vector3d p = enu_from_cam.transpose() * Eigen::Vector3d(d.x(), d.y(), -*ta.relative_altitude_m);
+      const double f_px = *ta.focal_length_35mm / 36.0 * std::max(la.width, la.height);
+      if (p.z() > 0) gps_shift = f_px * p.head<2>() / p.z();
+    }
     const double rot = RadToDeg(al.rotation_rad);
     const double drot = WrapDeg180(rot - RadToDeg(srot));
     std::cout << std::left << std::setw(28) << (std::filesystem::path(pa).filename().string() + "/" + std::filesystem::path(pb).filename().string())
@@ -94,10 +108,17 @@ int RunAlign(const AlignOptions& o) {
       std::cout << std::setw(14) << "-" << std::setw(16) << "-" << std::setw(11) << "-" << std::setw(12) << "-";
     }
     if (ta.gimbal_yaw_deg && tb.gimbal_yaw_deg) std::cout << std::setw(14) << WrapDeg180(*tb.gimbal_yaw_deg - *ta.gimbal_yaw_deg); else std::cout << std::setw(14) << "-";
+    if (gps_shift) {
+      std::cout << std::setw(16) << (std::to_string(static_cast<int>(gps_shift->x())) + "," + std::to_string(static_cast<int>(gps_shift->y())))
+                << std::setw(12) << (al.translation_px - *gps_shift).norm();
+    } else {
+      std::cout << std::setw(16) << "-" << std::setw(12) << "-";
+    }
     std::cout << std::setprecision(2) << seconds << "\n";
   }
   std::cout << "(rotation: of B's content in A's image, positive clockwise on screen; gimbal d yaw = yaw B - yaw A; SIFT: "
-               "the similarity part of a RANSAC homography, the reference)\n";
+               "the similarity part of a RANSAC homography; gps shift: where B's nadir point falls in A from the two GPS fixes, "
+               "the gimbal yaw of A and the altitude, flat ground)\n";
   return cli::kExitOk;
 }
 
