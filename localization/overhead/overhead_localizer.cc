@@ -1008,7 +1008,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
 }
 
 PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines& b, double scale, const OverheadLocalizerOptions& o,
-                                          double max_shift) {
+                                          double max_shift, const PairPriors& priors) {
   o.Check();
   const double w = static_cast<double>(o.working_size_px) / std::max(a.width, a.height);
   const int ww = std::max(2, static_cast<int>(std::lround(a.width * w))), wh = std::max(2, static_cast<int>(std::lround(a.height * w)));
@@ -1045,12 +1045,14 @@ PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines&
   double best = 1e300, best_theta = 0;
   Eigen::Vector2d best_t = Eigen::Vector2d::Zero();
   const double rx = max_shift * ww, ry = max_shift * wh, step = 5;
+  const Eigen::Vector2d t0 = priors.shift_prior_px ? Eigen::Vector2d(*priors.shift_prior_px * w) : Eigen::Vector2d::Zero();
   for (const RotationPeak& p : peaks) {
     for (double twin : {0.0, kPi}) {
       const double theta = p.angle_rad + twin;
+      if (priors.rotation_prior_rad && AngleDiff(WrapTwoPi(theta), WrapTwoPi(*priors.rotation_prior_rad)) > priors.rotation_window_rad) continue;
       ++out.rotation_hypotheses;
-      for (double ty = -ry; ty <= ry; ty += step) {
-        for (double tx = -rx; tx <= rx; tx += step) {
+      for (double ty = t0.y() - ry; ty <= t0.y() + ry; ty += step) {
+        for (double tx = t0.x() - rx; tx <= t0.x() + rx; tx += step) {
           const double v = cost(theta, Eigen::Vector2d(tx, ty));
           if (v < best) best = v, best_theta = theta, best_t = Eigen::Vector2d(tx, ty);
         }

@@ -157,7 +157,14 @@ struct PairAlignment {
   double chamfer_px = 0;        // mean directional distance at the optimum, working px
   int rotation_hypotheses = 0;
 };
+// Optional priors (e.g. from the gimbal yaws and GPS fixes): rotation hypotheses within `rotation_window_rad` of
+// `rotation_prior_rad`, and the translation window centred on `shift_prior_px` (pixels of A).
+struct PairPriors {
+  std::optional<double> rotation_prior_rad;
+  double rotation_window_rad = 0.26;
+  std::optional<Eigen::Vector2d> shift_prior_px;
+};
 PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines& b, double scale, const OverheadLocalizerOptions& options,
-                                          double max_shift = 0.6);
+                                          double max_shift = 0.6, const PairPriors& priors = PairPriors());
 
 }  // namespace geoloc

@@ -25,6 +25,7 @@ namespace {
 struct AlignOptions {
   std::vector<std::string> images;
   double max_shift = 0.6;
+  bool use_priors = false;
   OverheadLocalizerOptions overhead;
 };
 
@@ -66,6 +67,18 @@ bool SiftReference(const std::string& pa, const std::string& pb, double* rotatio
   return true;
 }
 
+// The shift the GPS positions predict: B's nadir ground point seen from A (flat ground at the take-off height).
+std::optional<Eigen::Vector2d> GpsShift(const ImageGeoTags& ta, const ImageGeoTags& tb, const ImageLines& la) {
+  if (!ta.gps_lat_deg || !ta.gps_lon_deg || !tb.gps_lat_deg || !tb.gps_lon_deg || !ta.gimbal_yaw_deg || !ta.focal_length_35mm || !ta.relative_altitude_m) return std::nullopt;
+  const LocalEnu enu({*ta.gps_lat_deg, *ta.gps_lon_deg, 0.0});
+  const Eigen::Vector3d d = enu.EnuFromGeodetic({*tb.gps_lat_deg, *tb.gps_lon_deg, 0.0});
+  const Eigen::Matrix3d enu_from_cam = EnuFromCamRotation({*ta.gimbal_yaw_deg, ta.gimbal_pitch_deg.value_or(-90.0), ta.gimbal_roll_deg.value_or(0.0)});
+  const Eigen::Vector3d p = enu_from_cam.transpose() * Eigen::Vector3d(d.x(), d.y(), -*ta.relative_altitude_m);
+  const double f_px = *ta.focal_length_35mm / 36.0 * std::max(la.width, la.height);
+  if (p.z() <= 0) return std::nullopt;
+  return Eigen::Vector2d(f_px * p.head<2>() / p.z());
+}
+
 int RunAlign(const AlignOptions& o) {
   if (o.images.size() < 2) throw InputError("--image", "count", std::to_string(o.images.size()), "give at least two overlapping nadir photos");
   std::cout << "pair                        alt A/B m   hough+fdcm rot deg  shift px        sift rot deg  shift px        "
@@ -80,22 +93,24 @@ int RunAlign(const AlignOptions& o) {
     const double scale = *tb.relative_altitude_m / *ta.relative_altitude_m;
     const auto t0 = std::chrono::steady_clock::now();
     const ImageLines la = DetectImageLines(pa, o.overhead), lb = DetectImageLines(pb, o.overhead);
-    const PairAlignment al = AlignOverlappingNadirImages(la, lb, scale, o.overhead, o.max_shift);
+    const std::optional<Eigen::Vector2d> gps_shift = GpsShift(ta, tb, la);
+    PairPriors priors;
+    double max_shift = o.max_shift;
+    if (o.use_priors) {
+      // B's content appears in A turned by the yaw difference (image axes x right, y down; checked on the pairs of
+      // ../shared/data/chia-nadir-drone where SIFT agrees with the gimbal).
+      if (ta.gimbal_yaw_deg && tb.gimbal_yaw_deg) priors.rotation_prior_rad = DegToRad(*tb.gimbal_yaw_deg - *ta.gimbal_yaw_deg);
+      if (gps_shift) {
+        priors.shift_prior_px = *gps_shift;
+        max_shift = 0.15;
+      }
+    }
+    const PairAlignment al = AlignOverlappingNadirImages(la, lb, scale, o.overhead, max_shift, priors);
     const double seconds = Since(t0);
     double srot = 0;
     Eigen::Vector2d st = Eigen::Vector2d::Zero();
     int inl = 0;
     const bool have_sift = SiftReference(pa, pb, &srot, &st, &inl);
-    // The shift the GPS positions predict: B's nadir ground point seen from A (flat ground at the take-off height).
-    std::optional<Eigen::Vector2d> gps_shift;
-    if (ta.gps_lat_deg && ta.gps_lon_deg && tb.gps_lat_deg && tb.gps_lon_deg && ta.gimbal_yaw_deg && ta.focal_length_35mm) {
-      const LocalEnu enu({*ta.gps_lat_deg, *ta.gps_lon_deg, 0.0});
-      const Eigen::Vector3d d = enu.EnuFromGeodetic({*tb.gps_lat_deg, *tb.gps_lon_deg, 0.0});
-      const Eigen::Matrix3d enu_from_cam = EnuFromCamRotation({*ta.gimbal_yaw_deg, ta.gimbal_pitch_deg.value_or(-90.0), ta.gimbal_roll_deg.value_or(0.0)});
-      const Eigen::Vector3d p = enu_from_cam.transpose() * Eigen::Vector3d(d.x(), d.y(), -*ta.relative_altitude_m);
-      const double f_px = *ta.focal_length_35mm / 36.0 * std::max(la.width, la.height);
-      if (p.z() > 0) gps_shift = f_px * p.head<2>() / p.z();
-    }
     const double rot = RadToDeg(al.rotation_rad);
     const double drot = WrapDeg180(rot - RadToDeg(srot));
     std::cout << std::left << std::setw(28) << (std::filesystem::path(pa).filename().string() + "/" + std::filesystem::path(pb).filename().string())
@@ -130,6 +145,8 @@ void AddAlignPairCommand(CLI::App& app) {
                                                  "localizer's Hough + FDCM modules, beside a SIFT homography and the gimbal yaw difference");
   c->add_option("--image", o->images, "Two or more nadir photos (JPEG with DJI XMP RelativeAltitude); consecutive ones are compared")->required()->check(CLI::ExistingFile);
   c->add_option("--max-shift", o->max_shift, "Translation search window, fraction of the image size")->capture_default_str();
+  c->add_flag("--use-priors", o->use_priors, "Restrict the rotation to the gimbal yaw difference +- 15 deg and centre the translation window "
+                                             "(+- 15 % of the image) on the GPS-predicted shift, as the localizer does with its priors");
   c->add_option("--working-size", o->overhead.working_size_px, "Long side of the chamfer-matching image, px")->capture_default_str();
   cli::SetRun(c, [o] { return RunAlign(*o); });
 }
