@@ -1046,10 +1046,17 @@ PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines&
   Eigen::Vector2d best_t = Eigen::Vector2d::Zero();
   const double rx = max_shift * ww, ry = max_shift * wh, step = 5;
   const Eigen::Vector2d t0 = priors.shift_prior_px ? Eigen::Vector2d(*priors.shift_prior_px * w) : Eigen::Vector2d::Zero();
+  std::vector<double> thetas;
   for (const RotationPeak& p : peaks) {
     for (double twin : {0.0, kPi}) {
       const double theta = p.angle_rad + twin;
       if (priors.rotation_prior_rad && AngleDiff(WrapTwoPi(theta), WrapTwoPi(*priors.rotation_prior_rad)) > priors.rotation_window_rad) continue;
+      thetas.push_back(theta);
+    }
+  }
+  if (thetas.empty() && priors.rotation_prior_rad) thetas.push_back(*priors.rotation_prior_rad);  // no Hough peak near the prior: the prior itself
+  for (const double theta : thetas) {
+    {
       ++out.rotation_hypotheses;
       for (double ty = t0.y() - ry; ty <= t0.y() + ry; ty += step) {
         for (double tx = t0.x() - rx; tx <= t0.x() + rx; tx += step) {

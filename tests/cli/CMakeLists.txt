@@ -77,3 +77,7 @@ add_test(NAME cli.overhead_localization COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}
   ${PROJECT_SOURCE_DIR}/examples/make-example-scene.sh)
 set_tests_properties(cli.overhead_localization PROPERTIES LABELS "cli")
 geoloc_cli_test(localize_overhead_help 0 "--mode.*overhead" ${LOC} image --help)
+# Real data: two overlapping DJI nadir photos, rotation and translation by the Hough + FDCM modules.
+add_test(NAME integration.drone_pair_alignment COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/drone_pair_alignment.sh ${LOC}
+  ${PROJECT_SOURCE_DIR}/../shared/data)
+set_tests_properties(integration.drone_pair_alignment PROPERTIES LABELS "integration")
