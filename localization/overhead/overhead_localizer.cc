@@ -170,12 +170,12 @@ struct BaObservations {
   std::vector<Eigen::Vector3d> line_a, line_b;
 };
 
-// Returns false if the solver fails. `covariance`: of [w, C] as in LocalizationResult, scaled by the residual
+// Returns false if the solver fails. `covariance` (null: not computed): of [w, C] as in LocalizationResult, scaled by the residual
 // variance of the image observations.
 bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const std::optional<Eigen::Matrix3d>& attitude_prior,
                         bool prior_has_yaw, double tilt_sigma_rad, double yaw_sigma_rad, double loss_px, bool refine_focal,
                         Rigid3d* cam_from_map, double* focal_factor, Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance) {
-  *has_covariance = false;
+  if (has_covariance) *has_covariance = false;
   const Eigen::Matrix3d r0 = cam_from_map->rotation.toRotationMatrix();
   double w[3] = {0, 0, 0};
   const Eigen::Vector3d c0 = cam_from_map->InverseTranslation();
@@ -210,6 +210,7 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   const Eigen::Vector3d centre(c[0], c[1], c[2]);
   *cam_from_map = Rigid3d(r, -(r * centre));
   *focal_factor = f[0];
+  if (covariance == nullptr || has_covariance == nullptr) return true;  // an intermediate round: no covariance wanted
   // Covariance at the solution, scaled by the variance of the image residuals (inliers of the loss).
   double sq = 0;
   int n = 0;
@@ -841,7 +842,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // hold the tilt at the gimbal's (0.05 deg), the later ones give it its own sigma.
     const double round_tilt_sigma = round < 2 ? std::min(tilt_sigma, 0.05 * kPi / 180) : tilt_sigma;
     if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, options_.corner_inlier_px * k, options_.refine_focal && round >= 2,
-                            &refined, &f, &r.covariance, &has_cov)) {
+                            &refined, &f, nullptr, nullptr)) {
       break;
     }
     pose = refined;
