@@ -61,16 +61,21 @@ Eigen::Vector2d Search(bool brute, double* best_cost) {
   const Problem& p = GetProblem();
   const DirectionalChamferMap& m = GetMap();
   std::vector<int> channel;
-  for (const Segment2d& s : p.tmpl) channel.push_back(m.Channel(s.Angle()));
+  std::vector<DirectionalChamferMap::Piece> pieces;
+  for (const Segment2d& s : p.tmpl) {
+    channel.push_back(m.Channel(s.Angle()));
+    m.AppendPieces(s.a, s.b, channel.back(), &pieces);
+  }
   double best = 1e300;
   Eigen::Vector2d arg = Eigen::Vector2d::Zero();
   for (int dy = -40; dy <= 40; ++dy) {
     for (int dx = -40; dx <= 40; ++dx) {
       const Eigen::Vector2d t(dx, dy);
       ChamferCost c;
-      for (size_t i = 0; i < p.tmpl.size(); ++i) {
-        if (brute) m.AddSegmentCostBruteForce(p.tmpl[i].a + t, p.tmpl[i].b + t, channel[i], &c);
-        else m.AddSegmentCost(p.tmpl[i].a + t, p.tmpl[i].b + t, channel[i], &c);
+      if (brute) {
+        for (size_t i = 0; i < p.tmpl.size(); ++i) m.AddSegmentCostBruteForce(p.tmpl[i].a + t, p.tmpl[i].b + t, channel[i], &c);
+      } else {
+        m.AddPiecesCost(pieces.data(), pieces.size(), t, &c);  // the template cut into pieces once, as the localizer does
       }
       const double v = c.Mean(m.options().truncation_px);
       if (v < best) best = v, arg = t;

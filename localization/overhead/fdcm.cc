@@ -216,6 +216,34 @@ void DirectionalChamferMap::AddSegmentCost(const Eigen::Vector2d& a0, const Eige
   }
 }
 
+void DirectionalChamferMap::AppendPieces(const Eigen::Vector2d& a, const Eigen::Vector2d& b, int channel, std::vector<Piece>* pieces) const {
+  const double length = (b - a).norm();
+  if (!(length >= 0.5)) return;
+  const int n = std::max(1, static_cast<int>(std::ceil(length / options_.max_piece_px)));
+  const Eigen::Vector2d step = (b - a) / n;
+  for (int k = 0; k < n; ++k) pieces->push_back({a + k * step, a + (k + 1) * step, length / n, channel});
+}
+
+void DirectionalChamferMap::AddPiecesCost(const Piece* pieces, size_t count, const Eigen::Vector2d& offset, ChamferCost* cost) const {
+  const double xmax = width_ - 1, ymax = height_ - 1;
+  for (size_t i = 0; i < count; ++i) {
+    const Piece& p = pieces[i];
+    Eigen::Vector2d a = p.a + offset, b = p.b + offset;
+    double length = p.length;
+    const bool inside = a.x() >= 0 && a.y() >= 0 && b.x() >= 0 && b.y() >= 0 && a.x() <= xmax && b.x() <= xmax && a.y() <= ymax && b.y() <= ymax;
+    if (!inside) {
+      if (!ClipSegment(width_, height_, &a, &b)) continue;
+      length = (b - a).norm();
+      if (length < 0.5) continue;
+    }
+    int npix = 0;
+    const double sum = PieceSum(a, b, p.channel, &npix);
+    if (npix <= 0) continue;
+    cost->sum += sum / npix * length;
+    cost->length_px += length;
+  }
+}
+
 void DirectionalChamferMap::AddSegmentCostBruteForce(const Eigen::Vector2d& a0, const Eigen::Vector2d& b0, int channel, ChamferCost* cost) const {
   Eigen::Vector2d a = a0, b = b0;
   if (!ClipSegment(width_, height_, &a, &b)) return;

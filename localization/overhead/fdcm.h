@@ -50,6 +50,15 @@ class DirectionalChamferMap {
   // Adds the cost of segment a->b in `channel` (its quantized direction) to `cost`; O(1) per piece. The part of
   // the segment outside the image is clipped away.
   void AddSegmentCost(const Eigen::Vector2d& a, const Eigen::Vector2d& b, int channel, ChamferCost* cost) const;
+  // A template segment cut into its pieces once, for searches that only translate it: AddPiecesCost then costs
+  // two look-ups per piece (pieces that leave the image are clipped).
+  struct Piece {
+    Eigen::Vector2d a, b;
+    double length = 0;
+    int channel = 0;
+  };
+  void AppendPieces(const Eigen::Vector2d& a, const Eigen::Vector2d& b, int channel, std::vector<Piece>* pieces) const;
+  void AddPiecesCost(const Piece* pieces, size_t count, const Eigen::Vector2d& offset, ChamferCost* cost) const;
   // The same cost by summing DT3 pixel by pixel along the segment (brute-force chamfer matching, for comparison).
   void AddSegmentCostBruteForce(const Eigen::Vector2d& a, const Eigen::Vector2d& b, int channel, ChamferCost* cost) const;
   // DT3 at a pixel (truncated directional distance, px).

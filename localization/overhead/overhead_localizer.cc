@@ -547,23 +547,25 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // so everything but the offset s_l A C is computed once (the same cost as ChamferCostAt, without its per-call
     // trigonometry).
     struct Placed {
-      Eigen::Vector2d a, b;
+      size_t first, count;  // its pieces
       double s;
-      int channel;
     };
     std::vector<Placed> placed;
+    std::vector<DirectionalChamferMap::Piece> pieces;
     const Eigen::Matrix2d a_yaw = NadirA(yaw);
     for (const TemplateSegment& ts : template_) {
       const double sl = fv / (z0 - (single ? single_scale_z_ : ts.z_m));
       const Eigen::Vector2d pa = cv + sl * (a_yaw * ts.a), pb = cv + sl * (a_yaw * ts.b);
-      placed.push_back({pa, pb, sl, dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x()))});
+      const size_t first = pieces.size();
+      dcm.AppendPieces(pa, pb, dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &pieces);
+      placed.push_back({first, pieces.size() - first, sl});
     }
     std::vector<double> grid(static_cast<size_t>(n) * static_cast<size_t>(n));
     for (int iy = 0; iy < n; ++iy) {
       for (int ix = 0; ix < n; ++ix) {
         const Eigen::Vector2d w = a_yaw * (centre + Eigen::Vector2d(-half + ix * step, -half + iy * step));
         ChamferCost c;
-        for (const Placed& p : placed) dcm.AddSegmentCost(p.a - p.s * w, p.b - p.s * w, p.channel, &c);
+        for (const Placed& p : placed) dcm.AddPiecesCost(pieces.data() + p.first, p.count, -p.s * w, &c);
         grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] =
             (c.sum + tau * std::max(0.0, l_min - c.length_px)) / std::max(c.length_px, l_min);
       }

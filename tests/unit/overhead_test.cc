@@ -59,6 +59,28 @@ TEST(Fdcm, SegmentCostMatchesBruteForce) {
   }
 }
 
+TEST(Fdcm, PreparedPiecesCostTheSameAsSegments) {
+  std::mt19937 rng(9);
+  std::vector<Segment2d> edges = Clutter(200, 400, 300, rng);
+  const DirectionalChamferMap dcm(edges, 400, 300, FdcmOptions());
+  std::uniform_real_distribution<double> x(-50, 450), y(-50, 350), ang(0, kPi), len(10, 150), off(-30, 30);
+  for (int i = 0; i < 200; ++i) {
+    const Eigen::Vector2d p(x(rng), y(rng));
+    const double a = ang(rng);
+    const Eigen::Vector2d q = p + len(rng) * Eigen::Vector2d(std::cos(a), std::sin(a)), t(off(rng), off(rng));
+    std::vector<DirectionalChamferMap::Piece> pieces;
+    dcm.AppendPieces(p, q, dcm.Channel(a), &pieces);
+    ChamferCost whole, prepared;
+    dcm.AddSegmentCost(p + t, q + t, dcm.Channel(a), &whole);
+    dcm.AddPiecesCost(pieces.data(), pieces.size(), t, &prepared);
+    // Pieces are clipped one by one: a remnant under half a pixel at the border is dropped.
+    EXPECT_NEAR(whole.length_px, prepared.length_px, 0.5 * static_cast<double>(pieces.size()));
+    if (whole.length_px > 5) {
+      EXPECT_NEAR(whole.Mean(20), prepared.Mean(20), 1.5);
+    }
+  }
+}
+
 TEST(Fdcm, TranslationOptimumIsTheTruthForFdcmAndBruteForce) {
   std::mt19937 rng(3);
   const Eigen::Vector2d shift(37, -21);
