@@ -549,6 +549,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     struct Placed {
       size_t first, count;  // its pieces
       double s;
+      Eigen::Vector2d lo, hi;  // bounding box of the segment before the offset
     };
     std::vector<Placed> placed;
     std::vector<DirectionalChamferMap::Piece> pieces;
@@ -558,14 +559,19 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const Eigen::Vector2d pa = cv + sl * (a_yaw * ts.a), pb = cv + sl * (a_yaw * ts.b);
       const size_t first = pieces.size();
       dcm.AppendPieces(pa, pb, dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &pieces);
-      placed.push_back({first, pieces.size() - first, sl});
+      placed.push_back({first, pieces.size() - first, sl, pa.cwiseMin(pb), pa.cwiseMax(pb)});
     }
     std::vector<double> grid(static_cast<size_t>(n) * static_cast<size_t>(n));
     for (int iy = 0; iy < n; ++iy) {
       for (int ix = 0; ix < n; ++ix) {
         const Eigen::Vector2d w = a_yaw * (centre + Eigen::Vector2d(-half + ix * step, -half + iy * step));
         ChamferCost c;
-        for (const Placed& p : placed) dcm.AddPiecesCost(pieces.data() + p.first, p.count, -p.s * w, &c);
+        for (const Placed& p : placed) {
+          const Eigen::Vector2d o = -p.s * w;
+          // Segments entirely outside the image cost nothing: skip them before looking at their pieces.
+          if (p.hi.x() + o.x() < 0 || p.hi.y() + o.y() < 0 || p.lo.x() + o.x() > ww - 1 || p.lo.y() + o.y() > wh - 1) continue;
+          dcm.AddPiecesCost(pieces.data() + p.first, p.count, o, &c);
+        }
         grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] =
             (c.sum + tau * std::max(0.0, l_min - c.length_px)) / std::max(c.length_px, l_min);
       }
