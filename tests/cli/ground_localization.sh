@@ -67,13 +67,25 @@ cat "$dir/batch.txt"
 grep -q "error: .*zero.jpg.*0 bytes" "$dir/batch.txt" || fail "zero-byte file status"
 [ "$(ls "$dir"/batch/*.json | wc -l)" = "$(( $(ls "$dir"/s/street/query_*.jpg | wc -l) + 1 ))" ] || fail "one result per image"
 "$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/batch" | grep -q "done before, 0 localized now" || fail "resume"
-for k in 1 2 3; do
-  "$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/shards" --shard $k/3 >/dev/null || true
+# Four shards at once (as GNU parallel or a Slurm array would run them), each into its own directory, then merged.
+for k in 1 2 3 4; do
+  "$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/shard$k" \
+    --shard $k/4 --workers 1 >/dev/null &
 done
+wait || true
+"$loc" merge --results "$dir"/shard1 "$dir"/shard2 "$dir"/shard3 "$dir"/shard4 --out "$dir/shards" | tee "$dir/merge.txt"
+grep -q "into $(ls "$dir"/batch/*.json | wc -l) images" "$dir/merge.txt" || fail "merged count"
 for f in "$dir"/batch/*.json; do
   cmp -s <(grep -v '"seconds"' "$f" | grep -v '"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":') \
          <(grep -v '"seconds"' "$dir/shards/$(basename "$f")" | grep -v '"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":') \
-    || fail "shard result differs from the single run: $(basename "$f")"
+    || fail "merged shard result differs from the single run: $(basename "$f")"
 done
+# Merging refuses results of another map and the same image with two different outcomes.
+mkdir -p "$dir/other" "$dir/conflict"
+f=$(ls "$dir"/shard1/*.json | head -1)
+sed 's/"map_revision": "[0-9a-f]*"/"map_revision": "0000000000000000"/' "$f" > "$dir/other/$(basename "$f")"
+bash "$(dirname "$0")/expect.sh" 1 "another map" -- "$loc" merge --results "$dir/shard1" "$dir/other" --out "$dir/m2"
+sed 's/"status": "[a-z_]*"/"status": "error"/' "$f" > "$dir/conflict/$(basename "$f")"
+bash "$(dirname "$0")/expect.sh" 1 "different outcomes" -- "$loc" merge --results "$dir/shard1" "$dir/conflict" --out "$dir/m3"
 bash "$(dirname "$0")/expect.sh" 1 "another map" -- "$loc" batch --map "$dir/scan.gpkg" --images "$dir/archive" --out "$dir/batch"
 echo "ok"

@@ -4,14 +4,15 @@
 #include "tools/localize/export_command.h"
 #include "tools/localize/geopose_command.h"
 #include "tools/localize/image_command.h"
+#include "tools/localize/merge_command.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-localize: compute the 6-DoF pose and Earth position of images against a geoloc map.\n"
                "Available in this version: image (ground images against prior images), batch (archives, resumable, "
                "sharded), eval (against ground truth), "
                "export (GeoJSON, KML, GPKG, CSV), geopose (Earth pose of a given cam_from_map pose), image/batch --mode "
-               "overhead (nadir drone photos against the map's wall tops), align-pair (overlapping nadir photos). Merge "
-               "and the photogrammetry exports are not implemented yet."};
+               "overhead (nadir drone photos against the map's wall tops), align-pair (overlapping nadir photos), merge "
+               "(shards). The photogrammetry exports and EXIF write-back are not implemented yet."};
   geoloc::cli::AddCommonOptions(app, "geoloc-localize");
   geoloc::tools::AddGeoposeCommand(app);
   geoloc::tools::AddImageCommand(app);
@@ -19,5 +20,6 @@ int main(int argc, char** argv) {
   geoloc::tools::AddEvalCommand(app);
   geoloc::tools::AddExportCommand(app);
   geoloc::tools::AddAlignPairCommand(app);
+  geoloc::tools::AddMergeCommand(app);
   return geoloc::cli::RunApp(app, argc, argv);
 }
