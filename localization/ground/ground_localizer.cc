@@ -1,4 +1,5 @@
 #include "localization/ground/ground_localizer.h"
+#include "localization/ground/pose_covariance.h"
 
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
@@ -196,24 +197,8 @@ bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points
   }
   if (n <= 3) return true;
   const double sigma2 = sq / std::max(1, 2 * n - 6);
-  ceres::Covariance::Options copt;
-  ceres::Covariance cov(copt);
-  std::vector<std::pair<const double*, const double*>> blocks = {{w2, w2}, {w2, c}, {c, c}};
-  if (!cov.Compute(blocks, &at_solution)) return true;
-  double ww[9], wc[9], cc[9];
-  cov.GetCovarianceBlock(w2, w2, ww);
-  cov.GetCovarianceBlock(w2, c, wc);
-  cov.GetCovarianceBlock(c, c, cc);
-  covariance->setZero();
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) {
-      (*covariance)(i, j) = ww[3 * i + j];
-      (*covariance)(i, 3 + j) = wc[3 * i + j];
-      (*covariance)(3 + j, i) = wc[3 * i + j];
-      (*covariance)(3 + i, 3 + j) = cc[3 * i + j];
-    }
+  if (!internal::ComputePoseCovariance(&at_solution, w2, c, sigma2, ceres::Covariance::Options(), covariance)) return true;
   // w2 rotates map-frame vectors before R (cam_from_map = R exp([w2]x)): it is a perturbation in map axes.
-  *covariance *= sigma2;
   *has_covariance = true;
   return true;
 }

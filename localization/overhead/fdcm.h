@@ -11,6 +11,7 @@
 // at most `max_piece_px` so that the digital line of the channel (its centre direction, at most half a channel
 // from the segment's) stays within ~1 px of the true segment.
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -36,6 +37,11 @@ struct ChamferCost {
   double sum = 0;        // sum over pieces of length x mean DT3, px^2
   double length_px = 0;  // template length inside the image
   double Mean(double truncation_px) const { return length_px > 0 ? sum / length_px : truncation_px; }
+  // The mean with less than `min_length_px` of template in view padded with the truncation cost, so that a
+  // placement seeing little of the template cannot score well by chance.
+  double PaddedMean(double truncation_px, double min_length_px) const {
+    return (sum + truncation_px * std::max(0.0, min_length_px - length_px)) / std::max(length_px, min_length_px);
+  }
 };
 
 class DirectionalChamferMap {

@@ -1,4 +1,5 @@
 #include "localization/overhead/overhead_localizer.h"
+#include "localization/ground/pose_covariance.h"
 
 #include <algorithm>
 #include <chrono>
@@ -72,6 +73,16 @@ struct Hypothesis {
 // attitude prior (tilt and yaw of the camera axes, scaled by their sigmas so that 1 unit = 1 sigma).
 constexpr size_t kMaxParams = 12;
 
+// Models with separate fx, fy (both scale with the focal factor); the others have one f.
+bool HasTwoFocals(CameraModelId id) { return id == CameraModelId::kPinhole || id == CameraModelId::kOpenCV || id == CameraModelId::kFullOpenCV; }
+
+Camera WithFocalFactor(const Camera& camera, double factor) {
+  Camera c = camera;
+  c.params[0] *= factor;
+  if (HasTwoFocals(c.model_id)) c.params[1] *= factor;
+  return c;
+}
+
 template <typename T>
 void ProjectWithFocal(const Camera& camera, const Eigen::Matrix3d& r0, const T* w, const T* c, const T* focal, const Eigen::Vector3d& x,
                       T* px, T* py, bool* in_front) {
@@ -85,8 +96,7 @@ void ProjectWithFocal(const Camera& camera, const Eigen::Matrix3d& r0, const T* 
   T params[kMaxParams];
   for (size_t i = 0; i < camera.params.size(); ++i) params[i] = T(camera.params[i]);
   params[0] *= focal[0];
-  const bool two = camera.model_id == CameraModelId::kPinhole || camera.model_id == CameraModelId::kOpenCV || camera.model_id == CameraModelId::kFullOpenCV;
-  if (two) params[1] *= focal[0];
+  if (HasTwoFocals(camera.model_id)) params[1] *= focal[0];
   ImgFromCam(camera.model_id, params, p[0] / p[2], p[1] / p[2], px, py);
 }
 
@@ -231,23 +241,7 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   const double sigma2 = sq / std::max(1, n - 6 - (refine_focal ? 1 : 0));
   ceres::Covariance::Options copt;
   copt.algorithm_type = ceres::DENSE_SVD;
-  ceres::Covariance cov(copt);
-  std::vector<std::pair<const double*, const double*>> blocks = {{w, w}, {w, c}, {c, c}};
-  if (!cov.Compute(blocks, &problem)) return true;
-  double ww[9], wc[9], cc[9];
-  cov.GetCovarianceBlock(w, w, ww);
-  cov.GetCovarianceBlock(w, c, wc);
-  cov.GetCovarianceBlock(c, c, cc);
-  covariance->setZero();
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) {
-      (*covariance)(i, j) = ww[3 * i + j];
-      (*covariance)(i, 3 + j) = wc[3 * i + j];
-      (*covariance)(3 + j, i) = wc[3 * i + j];
-      (*covariance)(3 + i, 3 + j) = cc[3 * i + j];
-    }
-  }
-  *covariance *= sigma2;
+  if (!internal::ComputePoseCovariance(&problem, w, c, sigma2, copt, covariance)) return true;
   *has_covariance = true;
   return true;
 }
@@ -316,9 +310,13 @@ OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map,
       takeoff = *o.takeoff_z_m;
     } else {
       takeoff = EstimateGroundZ(map);
-      if (!std::isfinite(takeoff)) takeoff = 0;
-      p.warnings.push_back("take-off height assumed at the map's ground, z = " + Fmt(takeoff) +
-                           " m (the point-weighted median of the wall bottoms); give --takeoff-z if the drone started elsewhere");
+      if (std::isfinite(takeoff)) {
+        p.warnings.push_back("take-off height assumed at the map's ground, z = " + Fmt(takeoff) +
+                             " m (the point-weighted median of the wall bottoms); give --takeoff-z if the drone started elsewhere");
+      } else {
+        takeoff = 0;
+        p.warnings.push_back("take-off height assumed at map z = 0 (the map has no walls to find its ground); give --takeoff-z");
+      }
     }
     p.camera_z_m = takeoff + *tags.relative_altitude_m;
     p.altitude_source = "XMP RelativeAltitude " + Fmt(*tags.relative_altitude_m) + " m + take-off z " + Fmt(takeoff) + " m";
@@ -427,7 +425,7 @@ double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const 
   }
   const double tau = options_.fdcm.truncation_px;
   const double l_min = options_.min_template_px * std::max(dcm.width(), dcm.height());
-  return (cost.sum + tau * std::max(0.0, l_min - cost.length_px)) / std::max(cost.length_px, l_min);
+  return cost.PaddedMean(tau, l_min);
 }
 
 LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Camera& camera, const OverheadPrior& prior) const {
@@ -524,7 +522,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       if (!near) yaws.push_back(y);
     }
   }
-  if (yaw_known && yaws.empty()) yaws.push_back(WrapTwoPi(yaw0));  // the gimbal yaw itself, refined by the descent
+  if (yaw_known && yaws.empty()) {
+    yaws.push_back(WrapTwoPi(yaw0));  // the gimbal yaw itself, refined by the descent; said in the scores
+    r.scores["rotation_from_gimbal_prior"] = 1;
+  }
   r.scores["rotation_hypotheses"] = static_cast<double>(yaws.size());
   r.seconds["rotation"] = Since(t);
   // 4. Translation: FDCM on a coarse grid per yaw hypothesis, then local descent of the best minima.
@@ -572,8 +573,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
           if (p.hi.x() + o.x() < 0 || p.hi.y() + o.y() < 0 || p.lo.x() + o.x() > ww - 1 || p.lo.y() + o.y() > wh - 1) continue;
           dcm.AddPiecesCost(pieces.data() + p.first, p.count, o, &c);
         }
-        grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] =
-            (c.sum + tau * std::max(0.0, l_min - c.length_px)) / std::max(c.length_px, l_min);
+        grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] = c.PaddedMean(tau, l_min);
       }
     }
     evaluations += static_cast<long>(n) * n;
@@ -857,12 +857,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     focal_factor = f;
   }
   // The inliers of the last association, and a last adjustment on them alone.
-  const Camera adjusted = [&] {
-    Camera c = camera;
-    c.params[0] *= focal_factor;
-    if (c.model_id == CameraModelId::kPinhole || c.model_id == CameraModelId::kOpenCV || c.model_id == CameraModelId::kFullOpenCV) c.params[1] *= focal_factor;
-    return c;
-  }();
+  const Camera adjusted = WithFocalFactor(camera, focal_factor);
   const double inlier_px = options_.corner_inlier_px * k;
   BaObservations in;
   const auto line_error = [&](const Camera& cam, const Rigid3d& p, size_t i) {
@@ -945,12 +940,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   r.has_covariance = has_cov;
   r.cam_from_map = pose;
   {
-    const Camera fin = [&] {
-      Camera c = camera;
-      c.params[0] *= focal_factor;
-      if (c.model_id == CameraModelId::kPinhole || c.model_id == CameraModelId::kOpenCV || c.model_id == CameraModelId::kFullOpenCV) c.params[1] *= focal_factor;
-      return c;
-    }();
+    const Camera fin = WithFocalFactor(camera, focal_factor);
     double sq = 0, sq_corner = 0;
     for (size_t i = 0; i < in.corner_xy.size(); ++i) {
       const auto q = fin.Project(pose * in.corner_x[i]);
@@ -1049,7 +1039,7 @@ PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines&
       const Eigen::Vector2d pa = r * s.a + cw + t, pb = r * s.b + cw + t;
       dcm.AddSegmentCost(pa, pb, dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &c);
     }
-    return (c.sum + o.fdcm.truncation_px * std::max(0.0, l_min - c.length_px)) / std::max(c.length_px, l_min);
+    return c.PaddedMean(o.fdcm.truncation_px, l_min);
   };
   double best = 1e300, best_theta = 0;
   Eigen::Vector2d best_t = Eigen::Vector2d::Zero();
@@ -1063,7 +1053,10 @@ PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines&
       thetas.push_back(theta);
     }
   }
-  if (thetas.empty() && priors.rotation_prior_rad) thetas.push_back(*priors.rotation_prior_rad);  // no Hough peak near the prior: the prior itself
+  if (thetas.empty() && priors.rotation_prior_rad) {  // no Hough peak near the prior: the prior itself, said in the result
+    thetas.push_back(*priors.rotation_prior_rad);
+    out.rotation_from_prior = true;
+  }
   for (const double theta : thetas) {
     {
       ++out.rotation_hypotheses;

@@ -156,6 +156,7 @@ struct PairAlignment {
   Eigen::Vector2d translation_px = Eigen::Vector2d::Zero();
   double chamfer_px = 0;        // mean directional distance at the optimum, working px
   int rotation_hypotheses = 0;
+  bool rotation_from_prior = false;  // no Hough peak near the rotation prior: the prior itself was refined
 };
 // Optional priors (e.g. from the gimbal yaws and GPS fixes): rotation hypotheses within `rotation_window_rad` of
 // `rotation_prior_rad`, and the translation window centred on `shift_prior_px` (pixels of A).

@@ -129,7 +129,7 @@ int RunAlign(const AlignOptions& o) {
     } else {
       std::cout << std::setw(16) << "-" << std::setw(12) << "-";
     }
-    std::cout << std::setprecision(2) << seconds << "\n";
+    std::cout << std::setprecision(2) << seconds << (al.rotation_from_prior ? "  (rotation: no Hough peak near the gimbal prior, the prior refined)" : "") << "\n";
   }
   std::cout << "(rotation: of B's content in A's image, positive clockwise on screen; gimbal d yaw = yaw B - yaw A; SIFT: "
                "the similarity part of a RANSAC homography; gps shift: where B's nadir point falls in A from the two GPS fixes, "

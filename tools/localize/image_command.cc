@@ -122,6 +122,15 @@ struct LocalizeContext {
   ImageCliOptions cli;
 };
 
+// The EXIF/XMP tags of an image; formats Exiv2 does not know (e.g. PGM) carry none: empty tags.
+ImageGeoTags TagsOrNone(const std::string& path) {
+  try {
+    return ReadImageGeoTags(path);
+  } catch (const InputError&) {
+    return ImageGeoTags();
+  }
+}
+
 // The camera of an image of `width` x `height` px: the camera file's (checked against the size), or from the EXIF
 // 35 mm equivalent focal length with a warning.
 Camera CameraOfImage(const std::string& path, int width, int height, const ImageGeoTags& tags, const LocalizeContext& ctx,
@@ -150,11 +159,7 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   const auto t0 = Clock::now();
   const ImageLines lines = DetectImageLines(path, ctx.cli.overhead);
   const double seconds_lines = std::chrono::duration<double>(Clock::now() - t0).count();
-  ImageGeoTags tags;
-  try {
-    tags = ReadImageGeoTags(path);
-  } catch (const InputError&) {
-  }
+  const ImageGeoTags tags = TagsOrNone(path);
   std::string camera_source;
   const Camera camera = CameraOfImage(path, lines.width, lines.height, tags, ctx, &camera_source, 8);
   OverheadPriorOptions po = ctx.cli.prior;
@@ -188,12 +193,7 @@ nlohmann::ordered_json LocalizeImageFile(const std::string& path, const Localize
     if (ctx.overhead) return LocalizeOverheadFile(path, ctx, r);
     ImageFeatures f = ExtractFeaturesFromFile(path, ctx.cli.loc.features);
     const double seconds_features = std::chrono::duration<double>(Clock::now() - t0).count();
-    ImageGeoTags tags;
-    try {
-      tags = ReadImageGeoTags(path);
-    } catch (const InputError&) {
-      // Formats Exiv2 does not know (e.g. PGM) carry no EXIF.
-    }
+    const ImageGeoTags tags = TagsOrNone(path);
     std::string camera_source;
     const Camera camera = CameraOfImage(path, f.width, f.height, tags, ctx, &camera_source);
     // EXIF GPS restricts the search when the map is georeferenced and the fix has an altitude (the test is 3D).
