@@ -17,17 +17,17 @@ for p in "$p1" "$p2"; do
   "$map" --log-level warning add-images --map "$s/scan.gpkg" --out "$s/map.gpkg" --input-frame scans --images "$s/street" \
     --image-list "$s/in/street-prior_images.txt" --poses "$s/in/street-prior_poses.txt" --camera "$s/in/street_cameras.txt" \
     --cloud "$s"/scans/*.las --stations "$s/in/stations.csv" | head -1
-  rm -rf "$s/res"
+  rm -f "$s/res.sqlite"
   mkdir -p "$s/q"; while read -r n; do ln -sf "$s/street/$n" "$s/q/$n"; done < "$s/in/street-query_images.txt"
   /usr/bin/time -f "peak memory %M KB, %e s wall" env OPENCV_FOR_THREADS_NUM=1 taskset -c 0 \
-    "$loc" --log-level warning batch --map "$s/map.gpkg" --images "$s/q" --camera "$s/in/street_cameras.txt" --out "$s/res" --workers 1 | tail -4 || true
-  python3 - "$s/res" "$p" <<'PY'
-import json, os, sys
-d = sys.argv[1]; tot = {}
-for f in sorted(os.listdir(d)):
-    j = json.load(open(os.path.join(d, f)))
+    "$loc" --log-level warning batch --map "$s/map.gpkg" --images "$s/q" --camera "$s/in/street_cameras.txt" --out "$s/res.sqlite" --workers 1 | tail -4 || true
+  python3 - "$s/res.sqlite" "$p" <<'PY'
+import json, sqlite3, sys
+tot = {}
+for (text,) in sqlite3.connect(sys.argv[1]).execute("SELECT json FROM geoloc_results"):
+    j = json.loads(text)
     for k, v in j.get("seconds", {}).items(): tot.setdefault(k, []).append(v)
 print(f"{sys.argv[2]} priors, one core, mean s/query: " + ", ".join(f"{k} {sum(v)/len(v):.3f}" for k, v in sorted(tot.items())))
 PY
-  "$loc" eval --results "$s/res" --ground-truth "$s/in/street-query_poses.txt" | tail -5
+  "$loc" eval --results "$s/res.sqlite" --ground-truth "$s/in/street-query_poses.txt" | tail -5
 done

@@ -21,16 +21,17 @@ scene() {  # name, synth options...
 }
 run() {  # scene, label, localize options...
   local name=$1 label=$2; shift 2
-  rm -rf "$work/$name.$label"
+  rm -f "$work/$name.$label.sqlite"
   local t0=$(date +%s.%N)
   "$tools/geoloc-localize" --log-level error batch --mode overhead --map "$work/$name.gpkg" --camera "$work/$name.in/drone_cameras.txt" \
-    --images "$work/$name/drone" --out "$work/$name.$label" --workers 1 "$@" >/dev/null || true
+    --images "$work/$name/drone" --out "$work/$name.$label.sqlite" --workers 1 "$@" >/dev/null || true
   local t1=$(date +%s.%N)
   echo "### $name, $label ($(ls "$work/$name/drone" | wc -l) images, $(awk -v a="$t0" -v b="$t1" 'BEGIN{printf "%.1f", b-a}') s on one core)"
-  "$tools/geoloc-localize" eval --results "$work/$name.$label" --ground-truth "$work/$name.in/drone_poses.txt" --map "$work/$name.gpkg" | sed -n '/^localized/,$p'
-  python3 - "$work/$name.$label" <<'EOF'
-import json, glob, sys, statistics
-t = [json.load(open(f))["seconds"].get("total", 0) for f in glob.glob(sys.argv[1] + "/*.json")]
+  "$tools/geoloc-localize" eval --results "$work/$name.$label.sqlite" --ground-truth "$work/$name.in/drone_poses.txt" --map "$work/$name.gpkg" | sed -n '/^localized/,$p'
+  python3 - "$work/$name.$label.sqlite" <<'EOF'
+import json, sqlite3, sys, statistics
+rows = sqlite3.connect(sys.argv[1]).execute("SELECT json FROM geoloc_results").fetchall()
+t = [json.loads(r[0])["seconds"].get("total", 0) for r in rows]
 t = [x for x in t if x > 0]
 if t: print("seconds per image: median %.2f, max %.2f" % (statistics.median(t), max(t)))
 EOF

@@ -54,6 +54,13 @@ geoloc_add_library(NAME map_package
   PUBLIC_DEPS geoloc::core geoloc::camera geoloc::geometry geoloc::geodesy
   PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3 nlohmann_json::nlohmann_json)
 
+# Localization results: one SQLite file per batch run (docs/formats/results.md).
+geoloc_add_library(NAME results
+  SRCS results/results_store.cc
+  HDRS results/results_store.h
+  PUBLIC_DEPS geoloc::core
+  PRIVATE_DEPS SQLite::SQLite3 nlohmann_json::nlohmann_json)
+
 # SIFT features of prior and query images (OpenCV features2d, private).
 geoloc_add_library(NAME features
   SRCS features/features.cc

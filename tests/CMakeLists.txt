@@ -23,6 +23,7 @@ geoloc_add_test(NAME geodesy_test SRCS unit/geodesy_test.cc DEPS geoloc::geodesy
 geoloc_add_test(NAME crs_test SRCS unit/crs_test.cc DEPS geoloc::geodesy)
 geoloc_add_test(NAME georeference_test SRCS unit/georeference_test.cc DEPS geoloc::geodesy)
 geoloc_add_test(NAME similarity_fit_test SRCS unit/similarity_fit_test.cc DEPS geoloc::geodesy)
+geoloc_add_test(NAME results_store_test SRCS unit/results_store_test.cc DEPS geoloc::results SQLite::SQLite3)
 geoloc_add_test(NAME map_package_test SRCS unit/map_package_test.cc DEPS geoloc::map_package SQLite::SQLite3)
 target_compile_definitions(map_package_test PRIVATE GEOLOC_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)

@@ -18,8 +18,8 @@ geoloc_add_executable(NAME geoloc-map
        opencv_features2d)
 
 geoloc_add_executable(NAME geoloc-localize
-  SRCS localize/main.cc localize/geopose_command.cc localize/image_command.cc localize/export_command.cc localize/align_command.cc localize/merge_command.cc
-  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::overhead_localizer geoloc::features geoloc::image_meta geoloc::map_package geoloc::gdal_export nlohmann_json::nlohmann_json GDAL::GDAL
+  SRCS localize/main.cc localize/geopose_command.cc localize/image_command.cc localize/export_command.cc localize/align_command.cc localize/merge_command.cc localize/plots.cc
+  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::overhead_localizer geoloc::features geoloc::image_meta geoloc::map_package geoloc::results geoloc::gdal_export nlohmann_json::nlohmann_json GDAL::GDAL PkgConfig::Cairo
        opencv_calib3d opencv_features2d opencv_core)
 
 # The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.

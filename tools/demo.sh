@@ -52,14 +52,20 @@ ds="$build/tools/geoloc-dataset"
   --cloud "$out"/scene/scans/*.las --stations "$out/inputs/stations.csv"
 
 echo
-echo "== 5. The street query photos localized against the map (6-DoF pose, position on Earth), checked against"
-echo "      the ground truth, and written for GIS (GeoJSON, KML) and as one JSON per image"
-rm -rf "$out/results"
-"$loc" image --map "$out/scene_images.gpkg" --camera "$out/inputs/street_cameras.txt" \
-  --image $(sed "s|^|$out/scene/street/|" "$out/inputs/street-query_images.txt") --out-dir "$out/results" || true
-"$loc" eval --results "$out/results" --ground-truth "$out/inputs/street-query_poses.txt"
-"$loc" export --results "$out/results" --format GeoJSON --out "$out/street_poses.geojson"
-"$loc" export --results "$out/results" --format KML --out "$out/street_poses.kml"
+echo "== 5. The street query photos localized against the map as a batch (6-DoF pose, position on Earth, one"
+echo "      SQLite results file, resumable), checked against the ground truth with plots, and written for GIS"
+echo "      (GeoJSON, KML with camera views), photogrammetry (COLMAP, OPK) and back into the images (EXIF/XMP)"
+rm -rf "$out/street.sqlite" "$out/plots"
+sed "s|^|$out/scene/street/|" "$out/inputs/street-query_images.txt" > "$out/street_queries.txt"
+"$loc" batch --map "$out/scene_images.gpkg" --camera "$out/inputs/street_cameras.txt" \
+  --images "$out/street_queries.txt" --out "$out/street.sqlite" || true
+"$loc" eval --results "$out/street.sqlite" --ground-truth "$out/inputs/street-query_poses.txt" --map "$out/scene_images.gpkg" \
+  --plots "$out/plots"
+"$loc" export --results "$out/street.sqlite" --format GeoJSON --out "$out/street_poses.geojson"
+"$loc" export --results "$out/street.sqlite" --format KML --out "$out/street_poses.kml"
+"$loc" export --results "$out/street.sqlite" --format OPK --out "$out/street_poses.opk"
+"$loc" export --results "$out/street.sqlite" --format COLMAP --out "$out/street_colmap"
+"$loc" export --results "$out/street.sqlite" --format EXIF --out "$out/street_tagged"
 ogrinfo -so "$out/street_poses.geojson" camera_poses | grep -E "Feature Count|Extent" || true
 
 echo
@@ -78,5 +84,5 @@ echo "== 7. Earth pose of a nadir camera 80 m above the map origin (the last ste
   --cam-from-map 0,0.965925826289068,-0.258819045102521,0,0,0,80 | tee "$out/geopose.json"
 
 echo
-echo "Not implemented yet in this version: SfM map building (geoloc-map build-sfm), the photogrammetry exports"
-echo "(COLMAP/kapture/OPK) and EXIF write-back. See docs/architecture.md. Outputs: $out"
+echo "Not implemented yet in this version: SfM map building (geoloc-map build-sfm). See docs/architecture.md."
+echo "Outputs: $out"

@@ -24,6 +24,8 @@ PACKAGES=(
   libcli11-dev nlohmann-json3-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev libimage-exiftool-perl
+  # batch over several hosts (examples/batch, the shard test)
+  parallel
 )
 
 if [ ! -r /etc/debian_version ] || ! command -v apt-get >/dev/null 2>&1; then

@@ -35,7 +35,8 @@ ProgressReporter::ProgressReporter(std::string label, std::uint64_t total, Optio
 ProgressReporter::~ProgressReporter() { Finish(); }
 
 std::string ProgressReporter::FormatLine(const std::string& label, std::uint64_t done, std::uint64_t total,
-                                         double elapsed_s, const std::string& unit) {
+                                         double elapsed_s, const std::string& unit, const std::string& share_label,
+                                         std::uint64_t hits) {
   std::ostringstream out;
   out.setf(std::ios::fixed);
   out.precision(1);
@@ -48,10 +49,12 @@ std::string ProgressReporter::FormatLine(const std::string& label, std::uint64_t
   } else if (done >= total && total > 0) {
     out << "  in " << FormatDuration(elapsed_s);
   }
+  if (!share_label.empty() && done > 0) out << "  " << share_label << " " << 100.0 * static_cast<double>(hits) / static_cast<double>(done) << " %";
   return out.str();
 }
 
-void ProgressReporter::Add(std::uint64_t n) {
+void ProgressReporter::Add(std::uint64_t n, std::uint64_t hits) {
+  hits_ += hits;
   done_ += n;
   MaybeReport(false);
 }
@@ -66,7 +69,7 @@ void ProgressReporter::MaybeReport(bool force) {
   if (!force && Seconds(now - last_report_) < interval) return;
   last_report_ = now;
   const std::uint64_t done = done_.load();
-  const std::string line = FormatLine(label_, done, total_, Seconds(now - start_), options_.unit);
+  const std::string line = FormatLine(label_, done, total_, Seconds(now - start_), options_.unit, options_.share_label, hits_.load());
   if (mode_ == Mode::kBar) {
     std::string bar;
     if (total_ > 0) {

@@ -459,4 +459,29 @@ Eigen::Vector3d CrsTransformer::Transform(const Eigen::Vector3d& p) const {
   throw InternalError("CrsTransformer: unreachable target kind");
 }
 
+double Egm96HeightFromEllipsoidal(const Geodetic& g) {
+  CheckGeodetic(g, "EGM96 height");
+  struct Op {
+    PJ_CONTEXT* ctx = proj_context_create();
+    PjPtr op;
+    Op() {
+      PjPtr raw(proj_create_crs_to_crs(ctx, "EPSG:4979", "EPSG:4326+5773", nullptr));
+      if (raw) op.reset(proj_normalize_for_visualization(ctx, raw.get()));
+    }
+    ~Op() {
+      op.reset();
+      proj_context_destroy(ctx);
+    }
+  };
+  thread_local Op op;  // PROJ objects are not shared between threads
+  if (!op.op) throw InputError("EGM96 height", "PROJ operation", "EPSG:4979 -> EPSG:4326+5773", "PROJ found no transformation");
+  proj_errno_reset(op.op.get());
+  const PJ_COORD r = proj_trans(op.op.get(), PJ_FWD, proj_coord(g.lon_deg, g.lat_deg, g.h_m, 0));
+  if (!std::isfinite(r.v[2]) || r.v[2] == g.h_m || std::abs(r.v[2] - g.h_m) > 200) {
+    throw InputError("EGM96 height", "geoid grid", "egm96_15.gtx",
+                     "PROJ could not apply the EGM96 geoid here (is proj-data installed?): heights above sea level are unknown");
+  }
+  return r.v[2];
+}
+
 }  // namespace geoloc

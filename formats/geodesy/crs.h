@@ -120,4 +120,9 @@ class CrsTransformer {
   std::unique_ptr<Impl> impl_;
 };
 
+// Height above the EGM96 geoid (metres, "above sea level" as EXIF GPSAltitude and most GIS expect it) of a WGS84
+// point with an ellipsoidal height, through PROJ and the EGM96 grid of proj-data (egm96_15.gtx). Throws
+// InputError when PROJ cannot apply the grid (a height that passed through unchanged is never returned).
+double Egm96HeightFromEllipsoidal(const Geodetic& g);
+
 }  // namespace geoloc

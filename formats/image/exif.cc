@@ -13,16 +13,19 @@ namespace geoloc {
 namespace {
 
 constexpr const char* kDjiNs = "http://www.dji.com/drone-dji/1.0/";
+constexpr const char* kGeolocNs = "http://geoloc.dev/xmp/1.0/";
 
 void InitExiv2() {
   static std::once_flag once;
   std::call_once(once, [] {
     Exiv2::XmpParser::initialize();
     Exiv2::LogMsg::setLevel(Exiv2::LogMsg::mute);
-    try {
-      Exiv2::XmpProperties::registerNs(kDjiNs, "drone-dji");
-    } catch (const Exiv2::AnyError&) {
-      // already registered
+    for (const auto& [ns, prefix] : {std::pair{kDjiNs, "drone-dji"}, std::pair{kGeolocNs, "geoloc"}}) {
+      try {
+        Exiv2::XmpProperties::registerNs(ns, prefix);
+      } catch (const Exiv2::AnyError&) {
+        // already registered
+      }
     }
   });
 }
@@ -155,6 +158,41 @@ void WriteImageGeoTags(const std::string& path, const ImageGeoTags& t) {
     put_xmp("Xmp.drone-dji.FlightYawDegree", t.flight_yaw_deg, 2);
     put_xmp("Xmp.drone-dji.FlightPitchDegree", t.flight_pitch_deg, 2);
     put_xmp("Xmp.drone-dji.FlightRollDegree", t.flight_roll_deg, 2);
+    image->writeMetadata();
+  } catch (const Exiv2::AnyError& e) {
+    throw InputError(path, "image metadata", "", std::string("Exiv2 cannot write it: ") + e.what());
+  }
+}
+
+void WritePoseGeoTags(const std::string& path, const PoseGeoTags& t) {
+  InitExiv2();
+  for (const double v : {t.lat_deg, t.lon_deg, t.altitude_msl_m, t.h_ellipsoidal_m, t.heading_deg, t.pitch_deg, t.roll_deg}) {
+    if (!std::isfinite(v)) throw InputError(path, "pose", "NaN", "refusing to write a non-finite pose into the image");
+  }
+  try {
+    auto image = Exiv2::ImageFactory::open(path);
+    image->readMetadata();
+    Exiv2::ExifData& exif = image->exifData();
+    Exiv2::XmpData& xmp = image->xmpData();
+    exif["Exif.GPSInfo.GPSVersionID"] = "2 3 0 0";
+    exif["Exif.GPSInfo.GPSLatitudeRef"] = t.lat_deg < 0 ? "S" : "N";
+    exif["Exif.GPSInfo.GPSLatitude"] = DmsRational(t.lat_deg);
+    exif["Exif.GPSInfo.GPSLongitudeRef"] = t.lon_deg < 0 ? "W" : "E";
+    exif["Exif.GPSInfo.GPSLongitude"] = DmsRational(t.lon_deg);
+    exif["Exif.GPSInfo.GPSMapDatum"] = "WGS-84";
+    exif["Exif.GPSInfo.GPSAltitudeRef"] = Exiv2::byte(t.altitude_msl_m < 0 ? 1 : 0);
+    exif["Exif.GPSInfo.GPSAltitude"] = Exiv2::URational(static_cast<std::uint32_t>(std::llround(std::abs(t.altitude_msl_m) * 1000)), 1000);
+    double heading = std::fmod(t.heading_deg, 360.0);
+    if (heading < 0) heading += 360.0;
+    exif["Exif.GPSInfo.GPSImgDirectionRef"] = "T";
+    exif["Exif.GPSInfo.GPSImgDirection"] = Rational(heading, 100);
+    if (t.sigma_position_m) exif["Exif.GPSInfo.GPSHPositioningError"] = Rational(*t.sigma_position_m);
+    xmp["Xmp.geoloc.Yaw"] = SignedText(heading, 4);
+    xmp["Xmp.geoloc.Pitch"] = SignedText(t.pitch_deg, 4);
+    xmp["Xmp.geoloc.Roll"] = SignedText(t.roll_deg, 4);
+    xmp["Xmp.geoloc.EllipsoidalHeight"] = SignedText(t.h_ellipsoidal_m, 3);
+    if (t.sigma_position_m) xmp["Xmp.geoloc.PositionSigma"] = SignedText(*t.sigma_position_m, 3);
+    if (!t.map_revision.empty()) xmp["Xmp.geoloc.MapRevision"] = t.map_revision;
     image->writeMetadata();
   } catch (const Exiv2::AnyError& e) {
     throw InputError(path, "image metadata", "", std::string("Exiv2 cannot write it: ") + e.what());

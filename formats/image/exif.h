@@ -28,4 +28,20 @@ ImageGeoTags ReadImageGeoTags(const std::string& path);
 // Writes the given (non-empty) tags into an existing image file in place, keeping its other metadata.
 void WriteImageGeoTags(const std::string& path, const ImageGeoTags& tags);
 
+// A localized pose, written back into an image (geoloc-localize export --format exif). XMP namespace
+// "http://geoloc.dev/xmp/1.0/" (prefix geoloc): Yaw/Pitch/Roll, EllipsoidalHeight, PositionSigma, MapRevision.
+struct PoseGeoTags {
+  double lat_deg = 0, lon_deg = 0;  // WGS84
+  double altitude_msl_m = 0;        // above the EGM96 geoid (EXIF GPSAltitude is "above sea level")
+  double h_ellipsoidal_m = 0;       // above the WGS84 ellipsoid
+  double heading_deg = 0;           // yaw: true north = 0, clockwise (also EXIF GPSImgDirection, ref T)
+  double pitch_deg = 0;             // 0 = optical axis horizontal, -90 = nadir (the DJI gimbal convention)
+  double roll_deg = 0;              // about the optical axis, positive = clockwise as seen from behind the camera
+  std::optional<double> sigma_position_m;  // 1-sigma, also EXIF GPSHPositioningError
+  std::string map_revision;
+};
+// Writes the pose tags into an existing image file in place (other metadata kept); throws InputError naming the
+// file when Exiv2 cannot write it.
+void WritePoseGeoTags(const std::string& path, const PoseGeoTags& tags);
+
 }  // namespace geoloc

@@ -66,6 +66,8 @@ set_tests_properties(integration.delft_scan_build PROPERTIES LABELS "integration
 set(DATASET $<TARGET_FILE:geoloc-dataset>)
 add_test(NAME cli.ground_localization COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/ground_localization.sh ${SYNTH} ${MAP} ${LOC} ${DATASET})
 set_tests_properties(cli.ground_localization PROPERTIES LABELS "cli")
+add_test(NAME cli.batch_kill_resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/batch_kill_resume.sh ${SYNTH} ${MAP} ${LOC} ${DATASET})
+set_tests_properties(cli.batch_kill_resume PROPERTIES LABELS "cli")
 geoloc_cli_test(localize_image_help 0 "--method.*kim2015" ${LOC} image --help)
 geoloc_cli_test(dataset_kitti_missing 1 "Directory does not exist" ${DATASET} kitti --root /nonexistent --out ${CMAKE_CURRENT_BINARY_DIR}/k)
 # Real data: KITTI drive 0009, laser ray casting map and ground localization of the every-5th-frame queries.

@@ -10,6 +10,7 @@ fail() { echo "FAIL: $*"; exit 1; }
 "$synth" --log-level warning --out "$dir/s" --seed 11 --buildings 3 --stations 12 --drone-images 0 \
   --street-priors 12 --street-queries 6 >/dev/null
 "$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/scan.gpkg" >/dev/null
+"$map" --log-level warning georef --map "$dir/scan.gpkg" --gcp "$dir/s/control_points.csv" >/dev/null
 "$ds" synthetic --scene "$dir/s" --out "$dir/in" >/dev/null
 "$map" --log-level warning add-images --map "$dir/scan.gpkg" --out "$dir/map.gpkg" --input-frame scans \
   --images "$dir/s/street" --image-list "$dir/in/street-prior_images.txt" --poses "$dir/in/street-prior_poses.txt" \
@@ -36,7 +37,7 @@ n=$(ls "$dir"/res/*.json | wc -l)
 ogrinfo -so "$dir/poses.geojson" camera_poses | grep -q "Feature Count: $n" || fail "GeoJSON feature count"
 ogrinfo -so "$dir/poses.geojson" camera_poses | grep -q 'WGS 84' || fail "GeoJSON CRS"
 "$loc" export --results "$dir/res" --format KML --out "$dir/poses.kml" >/dev/null
-ogrinfo -al "$dir/poses.kml" | grep -q "status (String) = localized" || fail "KML status field"
+ogrinfo -al "$dir/poses.kml" > "$dir/kml.txt"; grep -q "status (String) = localized" "$dir/kml.txt" || fail "KML status field"
 
 # Bad input: clear messages, no crash.
 bash "$(dirname "$0")/expect.sh" 1 "without a pose" -- "$map" add-images --map "$dir/scan.gpkg" --out "$dir/x.gpkg" \
@@ -59,33 +60,73 @@ bash "$(dirname "$0")/expect.sh" 2 "0 bytes" -- "$loc" image --map "$dir/map.gpk
 mkdir -p "$dir/archive"
 cp "$dir"/s/street/query_*.jpg "$dir/archive/"; : > "$dir/archive/zero.jpg"; echo "notes" > "$dir/archive/readme.txt"
 set +e
-"$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/batch" --workers 2 > "$dir/batch.txt"
+"$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/batch.sqlite" --workers 2 > "$dir/batch.txt"
 code=$?
 set -e
 cat "$dir/batch.txt"
 [ "$code" = 2 ] || fail "batch exit code $code (expected 2: the zero-byte file)"
 grep -q "error: .*zero.jpg.*0 bytes" "$dir/batch.txt" || fail "zero-byte file status"
-[ "$(ls "$dir"/batch/*.json | wc -l)" = "$(( $(ls "$dir"/s/street/query_*.jpg | wc -l) + 1 ))" ] || fail "one result per image"
-"$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/batch" | grep -q "done before, 0 localized now" || fail "resume"
-# Four shards at once (as GNU parallel or a Slurm array would run them), each into its own directory, then merged.
-for k in 1 2 3 4; do
-  "$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/shard$k" \
-    --shard $k/4 --workers 1 >/dev/null &
-done
-wait || true
-"$loc" merge --results "$dir"/shard1 "$dir"/shard2 "$dir"/shard3 "$dir"/shard4 --out "$dir/shards" | tee "$dir/merge.txt"
-grep -q "into $(ls "$dir"/batch/*.json | wc -l) images" "$dir/merge.txt" || fail "merged count"
-for f in "$dir"/batch/*.json; do
-  cmp -s <(grep -v '"seconds"' "$f" | grep -v '"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":') \
-         <(grep -v '"seconds"' "$dir/shards/$(basename "$f")" | grep -v '"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":') \
-    || fail "merged shard result differs from the single run: $(basename "$f")"
-done
+nimg=$(( $(ls "$dir"/s/street/query_*.jpg | wc -l) + 1 ))
+[ "$(sqlite3 "$dir/batch.sqlite" 'SELECT count(DISTINCT key) FROM geoloc_results')" = "$nimg" ] || fail "one result per image"
+[ "$(sqlite3 "$dir/batch.sqlite" "SELECT value FROM geoloc_results_meta WHERE key = 'format_version'")" = "1.0" ] || fail "format version"
+"$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --images "$dir/archive" --out "$dir/batch.sqlite" | grep -q "done before, 0 localized now" || fail "resume"
+# Four shards through GNU parallel (as on several hosts with --sshlogin), each into its own file, then merged:
+# the merged results equal the single run's, timings aside.
+command -v parallel >/dev/null || fail "GNU parallel is not installed (tools/install-deps.sh installs it)"
+parallel --will-cite -j 4 "$loc" --log-level warning batch --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" \
+  --images "$dir/archive" --out "$dir/shard{}.sqlite" --shard {}/4 --workers 1 ">/dev/null" ::: 1 2 3 4 || true
+"$loc" merge --results "$dir"/shard1.sqlite "$dir"/shard2.sqlite "$dir"/shard3.sqlite "$dir"/shard4.sqlite --out "$dir/shards.sqlite" | tee "$dir/merge.txt"
+grep -q "into $nimg images" "$dir/merge.txt" || fail "merged count"
+strip() { sqlite3 "$1" "SELECT key, status, json FROM geoloc_results ORDER BY key" | grep -v '"seconds"\|"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":\|"lines":'; }
+cmp -s <(strip "$dir/batch.sqlite") <(strip "$dir/shards.sqlite") || { diff <(strip "$dir/batch.sqlite") <(strip "$dir/shards.sqlite") | head; fail "merged shards differ from the single run"; }
 # Merging refuses results of another map and the same image with two different outcomes.
-mkdir -p "$dir/other" "$dir/conflict"
-f=$(ls "$dir"/shard1/*.json | head -1)
-sed 's/"map_revision": "[0-9a-f]*"/"map_revision": "0000000000000000"/' "$f" > "$dir/other/$(basename "$f")"
-bash "$(dirname "$0")/expect.sh" 1 "another map" -- "$loc" merge --results "$dir/shard1" "$dir/other" --out "$dir/m2"
-sed 's/"status": "[a-z_]*"/"status": "error"/' "$f" > "$dir/conflict/$(basename "$f")"
-bash "$(dirname "$0")/expect.sh" 1 "different outcomes" -- "$loc" merge --results "$dir/shard1" "$dir/conflict" --out "$dir/m3"
-bash "$(dirname "$0")/expect.sh" 1 "another map" -- "$loc" batch --map "$dir/scan.gpkg" --images "$dir/archive" --out "$dir/batch"
+cp "$dir/shard1.sqlite" "$dir/other.sqlite"
+sqlite3 "$dir/other.sqlite" "UPDATE geoloc_results SET json = replace(json, (SELECT value FROM geoloc_results_meta WHERE key='map_revision'), '0000000000000000'); UPDATE geoloc_results_meta SET value = '0000000000000000' WHERE key = 'map_revision'"
+bash "$(dirname "$0")/expect.sh" 1 "another map" -- "$loc" merge --results "$dir/shard1.sqlite" "$dir/other.sqlite" --out "$dir/m2.sqlite"
+cp "$dir/shard1.sqlite" "$dir/conflict.sqlite"
+sqlite3 "$dir/conflict.sqlite" "UPDATE geoloc_results SET status = 'error', json = replace(json, '\"status\": \"localized\"', '\"status\": \"error\"') WHERE status = 'localized'"
+bash "$(dirname "$0")/expect.sh" 1 "different outcomes" -- "$loc" merge --results "$dir/shard1.sqlite" "$dir/conflict.sqlite" --out "$dir/m3.sqlite"
+bash "$(dirname "$0")/expect.sh" 1 "another map" -- "$loc" batch --map "$dir/scan.gpkg" --images "$dir/archive" --out "$dir/batch.sqlite"
+sqlite3 "$dir/newer.sqlite" "PRAGMA application_id = 1196184147; CREATE TABLE geoloc_results_meta (key TEXT PRIMARY KEY, value TEXT); CREATE TABLE geoloc_results (key TEXT PRIMARY KEY, image TEXT, status TEXT, json TEXT, written_utc TEXT); INSERT INTO geoloc_results_meta VALUES ('format', 'geoloc-results'), ('format_version', '2.0'), ('map_revision', 'abc');"
+bash "$(dirname "$0")/expect.sh" 1 "newer.sqlite.*format_version.*2.0.*newer geoloc" -- "$loc" export --results "$dir/newer.sqlite" --format CSV --out "$dir/x.csv"
+echo "not sqlite" > "$dir/notes.sqlite"
+bash "$(dirname "$0")/expect.sh" 1 "notes.sqlite.*not a geoloc results file" -- "$loc" batch --map "$dir/map.gpkg" --images "$dir/archive" --out "$dir/notes.sqlite"
+
+# Exports of the batch for GIS and photogrammetry tools, each read back by the tool that imports it.
+"$loc" export --results "$dir/batch.sqlite" --format Shapefile --out "$dir/shp" >/dev/null
+ogrinfo -so "$dir/shp" camera_poses | grep -q "Feature Count: $nimg" || fail "Shapefile feature count"
+ogrinfo -so "$dir/shp" camera_poses | grep -q "sigma_pos: Real" || fail "Shapefile sigma field"
+"$loc" export --results "$dir/batch.sqlite" --format GPKG --crs UTM:31N --out "$dir/poses.gpkg" >/dev/null
+ogrinfo -so "$dir/poses.gpkg" camera_poses | grep -q "UTM zone 31N" || fail "GPKG CRS"
+bash "$(dirname "$0")/expect.sh" 1 "cannot hold camera" -- "$loc" export --results "$dir/batch.sqlite" --format GPKG --crs UTM:35N --out "$dir/far.gpkg"
+"$loc" export --results "$dir/batch.sqlite" --format KML --out "$dir/batch.kml" >/dev/null
+grep -q "<Camera>" "$dir/batch.kml" && grep -q "<tilt>" "$dir/batch.kml" || fail "KML camera views"
+ogrinfo -so "$dir/batch.kml" camera_poses | grep -q "Feature Count: $nimg" || fail "KML feature count"
+nloc=$(sqlite3 "$dir/batch.sqlite" "SELECT count(*) FROM geoloc_results WHERE status = 'localized'")
+"$loc" export --results "$dir/batch.sqlite" --format COLMAP --out "$dir/colmap" >/dev/null
+mkdir -p "$dir/colmap_bin"
+QT_QPA_PLATFORM=offscreen colmap model_converter --input_path "$dir/colmap" --output_path "$dir/colmap_bin" --output_type BIN >/dev/null 2>&1 \
+  || fail "colmap model_converter cannot read the COLMAP export"
+[ -s "$dir/colmap_bin/images.bin" ] || fail "COLMAP binary images"
+"$loc" eval --results "$dir/colmap" --ground-truth "$dir/in/street-query_poses.txt" | grep -q "localized $nloc/" || fail "COLMAP export re-read by eval"
+"$loc" export --results "$dir/batch.sqlite" --format kapture --out "$dir/kapture" >/dev/null
+head -1 "$dir/kapture/sensors/trajectories.txt" | grep -q "# kapture format: 1.1" || fail "kapture header"
+[ "$(grep -vc '^#' "$dir/kapture/sensors/trajectories.txt")" = "$nloc" ] || fail "kapture trajectories"
+"$loc" export --results "$dir/batch.sqlite" --format OPK --out "$dir/poses.opk" >/dev/null
+head -1 "$dir/poses.opk" | grep -q "^imageName X Y Z Omega Phi Kappa$" || fail "OPK header"
+[ "$(( $(wc -l < "$dir/poses.opk") - 1 ))" = "$nloc" ] || fail "OPK rows"
+# EXIF write-back into copies: originals untouched, the copies carry GPS and yaw/pitch/roll (read by exiftool).
+before=$(sha256sum "$dir"/archive/query_*.jpg)
+"$loc" export --results "$dir/batch.sqlite" --format EXIF --out "$dir/tagged" >/dev/null
+[ "$before" = "$(sha256sum "$dir"/archive/query_*.jpg)" ] || fail "originals changed by the EXIF export"
+img=$(sqlite3 "$dir/batch.sqlite" "SELECT key FROM geoloc_results WHERE status = 'localized' ORDER BY key LIMIT 1")
+lat=$(sqlite3 "$dir/batch.sqlite" "SELECT json_extract(json, '$.geo.lat_deg') FROM geoloc_results WHERE key = '$img'")
+exiftool -n -s3 -GPSLatitude "$dir/tagged/$img" | awk -v l="$lat" '{ d = $1 - l; if (d < 0) d = -d; exit !(d < 1e-7) }' || fail "EXIF GPSLatitude"
+exiftool -s3 -GPSImgDirectionRef -XMP-geoloc:Yaw -XMP-geoloc:Pitch "$dir/tagged/$img" | head -1 | grep -q "True North" || fail "EXIF GPSImgDirectionRef"
+[ "$(exiftool -s3 -XMP-geoloc:Pitch "$dir/tagged/$img")" != "" ] || fail "XMP pitch"
+bash "$(dirname "$0")/expect.sh" 1 "would overwrite the originals" -- "$loc" export --results "$dir/batch.sqlite" --format EXIF --out "$dir/archive"
+# Evaluation plots: an error CDF and a plan view (PNG and SVG).
+"$loc" eval --results "$dir/batch.sqlite" --ground-truth "$dir/in/street-query_poses.txt" --map "$dir/map.gpkg" --plots "$dir/plots" > "$dir/eval2.txt"
+for f in error_cdf.png error_cdf.svg plan_view.png plan_view.svg; do [ -s "$dir/plots/$f" ] || fail "plot $f"; done
+grep -q "<svg" "$dir/plots/plan_view.svg" || fail "SVG plan view"
 echo "ok"

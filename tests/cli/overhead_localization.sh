@@ -42,11 +42,11 @@ grep -q '"method": "overhead-single-scale"' "$dir"/res_single/*.json || fail "si
 
 # Batch (two workers, resumable) and export for GIS.
 "$loc" --log-level warning batch --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
-  --images "$dir/s/drone" --out "$dir/batch" --workers 2 >/dev/null || true
-[ "$(ls "$dir"/batch/*.json | wc -l)" = 3 ] || fail "batch results"
+  --images "$dir/s/drone" --out "$dir/batch.sqlite" --workers 2 >/dev/null || true
+[ "$(sqlite3 "$dir/batch.sqlite" 'SELECT count(*) FROM geoloc_results')" = 3 ] || fail "batch results"
 "$loc" --log-level warning batch --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
-  --images "$dir/s/drone" --out "$dir/batch" | grep -q "3 done before, 0 localized now" || fail "batch resume"
-"$loc" export --results "$dir/batch" --format GeoJSON --out "$dir/drone.geojson" >/dev/null
+  --images "$dir/s/drone" --out "$dir/batch.sqlite" | grep -q "3 done before, 0 localized now" || fail "batch resume"
+"$loc" export --results "$dir/batch.sqlite" --format GeoJSON --out "$dir/drone.geojson" >/dev/null
 ogrinfo -so "$dir/drone.geojson" camera_poses | grep -q "Feature Count: 3" || fail "GeoJSON feature count"
 
 # Honest failure: the same photos against the map of another campus (same place on Earth) are never localized.

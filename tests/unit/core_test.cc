@@ -71,6 +71,8 @@ TEST(ProgressTest, FormatsCountPercentRateAndEta) {
   EXPECT_NE(done.find("in 2 min 5 s"), std::string::npos) << done;
   const std::string unknown = ProgressReporter::FormatLine("reading", 7, 0, 1.0, "files");
   EXPECT_EQ(unknown.find("ETA"), std::string::npos) << unknown;
+  const std::string share = ProgressReporter::FormatLine("localizing", 40, 100, 4.0, "images", "localized", 30);
+  EXPECT_NE(share.find("localized 75.0 %"), std::string::npos) << share;
 }
 
 TEST(ProgressTest, CountsConcurrentAdds) {

@@ -159,3 +159,14 @@ TEST(CrsTest, CompoundCrsTransformsItsHorizontalPartAndKeepsHeights) {
 }
 }  // namespace
 }  // namespace geoloc
+
+namespace geoloc {
+namespace {
+// EGM96 heights through PROJ and proj-data's grid: cs2cs EPSG:4979 EPSG:4326+5773 gives 6.52 m for 50 m
+// ellipsoidal at (52.0 N, 4.35 E): the geoid is about 43.5 m above the ellipsoid in the Netherlands.
+TEST(CrsTest, Egm96HeightFromEllipsoidal) {
+  EXPECT_NEAR(Egm96HeightFromEllipsoidal({52.0, 4.35, 50.0}), 6.52, 0.05);
+  EXPECT_THROW(Egm96HeightFromEllipsoidal({std::nan(""), 4.35, 50.0}), InputError);
+}
+}  // namespace
+}  // namespace geoloc

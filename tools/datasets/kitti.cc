@@ -215,7 +215,7 @@ int RunKitti(const KittiOptions& o) {
   size_t scans = 0;
   std::ostringstream stations;  // the velodyne at each scan's forward time (the range image centre)
   stations << std::setprecision(12) << "id,x,y,z\n";
-  ProgressReporter progress("velodyne scans", frames.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "scans"});
+  ProgressReporter progress("velodyne scans", frames.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "scans", ""});
   const Rigid3d imu_from_velo = velo_from_imu.Inverse();
   constexpr double kPi = 3.14159265358979323846;
   for (int f : frames) {

@@ -25,9 +25,11 @@
 #include "formats/features/features.h"
 #include "formats/image/exif.h"
 #include "formats/map_package/map_package_io.h"
+#include "formats/results/results_store.h"
 #include "localization/ground/ground_localizer.h"
 #include "localization/overhead/overhead_localizer.h"
 #include "tools/common/cli.h"
+#include "tools/localize/plots.h"
 
 namespace geoloc::tools {
 namespace {
@@ -62,7 +64,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
           {"equalization", o.features.equalization}, {"max_features", o.features.max_features}};
 }
 
-nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage& map, const std::string& image,
+nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage& map, const std::string& image, const Camera& camera,
                                   const std::string& camera_source, const nlohmann::ordered_json& options) {
   nlohmann::ordered_json j;
   j["image"] = image;
@@ -72,6 +74,7 @@ nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage&
   j["map_revision"] = map.revision;
   j["tool"] = std::string("geoloc-localize ") + kVersionString;
   j["camera_source"] = camera_source;
+  j["camera"] = {{"model", CameraModelName(camera.model_id)}, {"width", camera.width}, {"height", camera.height}, {"params", camera.params}};
   j["num_features"] = r.num_features;
   j["num_matches"] = r.num_matches;
   j["num_inliers"] = r.num_inliers;
@@ -176,7 +179,7 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   *r = ctx.overhead->Localize(lines, camera, prior);
   r->seconds["lines"] = seconds_lines;
   r->seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
-  nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera_source, OptionsJson(ctx.cli));
+  nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera, camera_source, OptionsJson(ctx.cli));
   j["altitude_source"] = prior.altitude_source;
   j["prior_camera_z_m"] = *prior.camera_z_m;
   j["gps_prior_used"] = prior.position_xy.has_value();
@@ -204,7 +207,7 @@ nlohmann::ordered_json LocalizeImageFile(const std::string& path, const Localize
     *r = ctx.localizer->Localize(f, camera, gps);
     r->seconds["features"] = seconds_features;
     r->seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
-    nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera_source, OptionsJson(ctx.cli));
+    nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera, camera_source, OptionsJson(ctx.cli));
     j["gps_prior_used"] = gps.has_value();
     return j;
   } catch (const InputError& e) {
@@ -312,34 +315,36 @@ struct BatchOptions {
 };
 
 int RunBatch(BatchOptions o) {
-  if (o.image.out_dir.empty()) throw InputError("--out", "value", "", "batch needs a results directory");
-  // The archive: every image file of a directory (recursively) or the lines of a list file, sorted.
-  std::vector<std::string> images;
+  if (o.image.out_dir.empty()) throw InputError("--out", "value", "", "batch needs a results file");
+  // The archive: every image file of a directory (recursively) or the lines of a list file, sorted. Each image's
+  // key in the results file is its path relative to the archive directory (or the list line as given).
+  struct ArchiveImage {
+    std::string key, path;
+  };
+  std::vector<ArchiveImage> images;
   size_t skipped_non_images = 0;
   if (fs::is_directory(o.input)) {
     for (const auto& e : fs::recursive_directory_iterator(o.input)) {
       if (!e.is_regular_file()) continue;
-      if (HasImageExtension(e.path().string())) images.push_back(e.path().string()); else ++skipped_non_images;
+      if (HasImageExtension(e.path().string())) {
+        images.push_back({fs::relative(e.path(), o.input).generic_string(), e.path().string()});
+      } else {
+        ++skipped_non_images;
+      }
     }
   } else {
     std::ifstream in(o.input);
     if (!in) throw InputError(o.input, "file", "unreadable", "expected a directory of images or a list of image paths");
     for (std::string line; std::getline(in, line);) {
       line.erase(line.find_last_not_of(" \t\r") + 1);
-      if (!line.empty() && line[0] != '#') images.push_back(line);
+      if (!line.empty() && line[0] != '#') images.push_back({line, line});
     }
   }
-  std::sort(images.begin(), images.end());
-  images.erase(std::unique(images.begin(), images.end()), images.end());
+  std::sort(images.begin(), images.end(), [](const ArchiveImage& a, const ArchiveImage& b) { return a.key < b.key; });
+  const size_t listed = images.size();
+  images.erase(std::unique(images.begin(), images.end(), [](const ArchiveImage& a, const ArchiveImage& b) { return a.key == b.key; }), images.end());
+  if (images.size() < listed) GEOLOC_LOG(kWarning) << o.input << ": " << listed - images.size() << " images listed twice: each is localized once";
   if (images.empty()) throw InputError(o.input, "images", "0", "no image file found");
-  {
-    std::map<std::string, std::string> stems;
-    for (const std::string& p : images) {
-      const std::string stem = fs::path(p).stem().string();
-      const auto [it, fresh] = stems.emplace(stem, p);
-      if (!fresh) throw InputError(o.input, "image names", it->second + " and " + p, "two images with the same name would share a result file");
-    }
-  }
   // Shard K/N: a deterministic split of the sorted archive, for several machines.
   if (!o.shard.empty()) {
     int k = 0, n = 0;
@@ -347,7 +352,7 @@ int RunBatch(BatchOptions o) {
     if (std::sscanf(o.shard.c_str(), "%d/%d%c", &k, &n, &tail) != 2 || n < 1 || k < 1 || k > n) {
       throw InputError("--shard", "value", o.shard, "expected K/N with 1 <= K <= N, e.g. 2/4");
     }
-    std::vector<std::string> mine;
+    std::vector<ArchiveImage> mine;
     for (size_t i = 0; i < images.size(); ++i) {
       if (static_cast<int>(i % static_cast<size_t>(n)) == k - 1) mine.push_back(images[i]);
     }
@@ -355,29 +360,19 @@ int RunBatch(BatchOptions o) {
   }
   // The map's revision first (cheap: without keypoints), so that a refused resume costs no index build.
   const std::string revision = ReadMapPackage(o.image.map, MapReadOptions{false, true}).revision;
-  fs::create_directories(o.image.out_dir);
-  // Resume: results already written for this map revision are kept; results of another map are not mixed in.
-  std::vector<std::string> todo;
-  size_t done_before = 0;
-  for (const std::string& p : images) {
-    const fs::path f = fs::path(o.image.out_dir) / (fs::path(p).stem().string() + ".json");
-    if (!fs::exists(f)) {
-      todo.push_back(p);
-      continue;
-    }
-    std::ifstream in(f);
-    const auto j = nlohmann::json::parse(in, nullptr, false);
-    if (j.is_discarded() || !j.contains("map_revision")) {
-      todo.push_back(p);  // a result file that cannot be read is redone
-      continue;
-    }
-    if (j["map_revision"] != revision) {
-      throw InputError(f.string(), "map_revision", j["map_revision"].get<std::string>().substr(0, 12),
-                       "these results come from another map (this one is " + revision.substr(0, 12) +
-                           "): refusing to resume into them; use another --out");
-    }
-    ++done_before;
+  const std::string options = OptionsJson(o.image).dump();
+  ResultsStore store = ResultsStore::OpenForWriting(o.image.out_dir, revision, options);
+  if (store.options_json() != options) {
+    GEOLOC_LOG(kWarning) << o.image.out_dir << ": resuming with other options than the file was started with (" << store.options_json()
+                         << " -> " << options << "); each result records its own options";
   }
+  // Resume: results already stored (same map revision, checked on open) are kept.
+  const std::set<std::string> done = store.Keys();
+  std::vector<ArchiveImage> todo;
+  for (const ArchiveImage& im : images) {
+    if (!done.count(im.key)) todo.push_back(im);
+  }
+  const size_t done_before = images.size() - todo.size();
   const auto lm = LoadForLocalization(o.image);
   GEOLOC_LOG(kInfo) << images.size() << " images" << (o.shard.empty() ? "" : " in shard " + o.shard) << ": " << done_before
                     << " already done, " << todo.size() << " to localize" << (skipped_non_images ? ", " + std::to_string(skipped_non_images) + " non-image files skipped" : "");
@@ -386,20 +381,21 @@ int RunBatch(BatchOptions o) {
   std::map<std::string, int> reasons;
   ProgressReporter::Options popt;
   popt.unit = "images";
+  popt.share_label = "localized";
   ProgressReporter progress("localizing", todo.size(), popt);
   const auto work = [&] {
     for (size_t i; (i = next.fetch_add(1)) < todo.size();) {
       LocalizationResult r;
-      const nlohmann::ordered_json j = LocalizeImageFile(todo[i], lm->ctx, &r);
-      WriteFileAtomically((fs::path(o.image.out_dir) / (fs::path(todo[i]).stem().string() + ".json")).string(), j.dump(2) + "\n");
+      const nlohmann::ordered_json j = LocalizeImageFile(todo[i].path, lm->ctx, &r);
+      store.Put({todo[i].key, todo[i].path, j["status"].get<std::string>(), j.dump(2) + "\n"});
       if (r.localized) ++localized;
       {
         std::lock_guard<std::mutex> lock(summary_mutex);
         // Reasons of one kind are counted together (their details vary); an error keeps its whole message (file, field).
         ++reasons[r.status + (r.localized ? "" : ": " + (r.status == "error" ? r.reason : r.reason.substr(0, r.reason.find(':'))))];
-        if (progress.mode() != ProgressReporter::Mode::kBar) GEOLOC_LOG(kDebug) << ResultLine(todo[i], r);
+        if (progress.mode() != ProgressReporter::Mode::kBar) GEOLOC_LOG(kDebug) << ResultLine(todo[i].path, r);
       }
-      progress.Add();
+      progress.Add(1, r.localized ? 1 : 0);
     }
   };
   const int n_threads = o.workers > 0 ? o.workers : std::max(1u, std::thread::hardware_concurrency());
@@ -411,14 +407,14 @@ int RunBatch(BatchOptions o) {
   std::cout << "batch: " << images.size() << " images, " << done_before << " done before, " << todo.size() << " localized now by "
             << n_threads << " workers: " << localized << " localized\n";
   for (const auto& [reason, n] : reasons) std::cout << "  " << n << " x " << reason << "\n";
-  std::cout << "results in " << o.image.out_dir << " (one JSON per image, map revision " << lm->map.revision.substr(0, 12) << ")\n";
+  std::cout << "results in " << o.image.out_dir << " (" << store.Count() << " images, map revision " << lm->map.revision.substr(0, 12) << ")\n";
   return localized == todo.size() ? cli::kExitOk : cli::kExitPartial;
 }
 
 // ---- eval ----
 
 struct EvalOptions {
-  std::string results, ground_truth, map, only;
+  std::string results, ground_truth, map, only, plots;
 };
 
 int RunEval(const EvalOptions& o) {
@@ -428,8 +424,10 @@ int RunEval(const EvalOptions& o) {
   // GT poses are in the frame the map was created from (--input-crs frame): the map's georeference undoes the
   // shift, when there was one.
   Sim3d map_from_gt;
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> walls;  // for the plan view
   if (!o.map.empty()) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
+    for (const VerticalPlane& p : m.planes) walls.emplace_back(p.a, p.b);
     if (m.georeference_quality.method == "input-crs") {
       map_from_gt = m.georeference.crs_from_map().Inverse();
     } else if (const auto s = MapFromScanFrame(m)) {
@@ -459,11 +457,12 @@ int RunEval(const EvalOptions& o) {
     bool pose_line = true;
     for (std::string line; std::getline(in, line);) {
       ++line_no;
-      if (line.empty() || line[0] == '#') continue;
-      if (!pose_line) {  // the POINTS2D line that follows each pose line
+      if (!line.empty() && line[0] == '#') continue;
+      if (!pose_line) {  // the POINTS2D line that follows each pose line (empty for an image without points)
         pose_line = true;
         continue;
       }
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
       pose_line = false;
       std::istringstream f(line);
       int id = 0, cam = 0;
@@ -480,16 +479,9 @@ int RunEval(const EvalOptions& o) {
       if (!seen.count(s)) entries.push_back({s, "not_localized", "not registered by COLMAP", std::nullopt});
     }
   } else {
-    std::vector<fs::path> files;
-    for (const auto& e : fs::directory_iterator(o.results)) {
-      if (e.path().extension() == ".json") files.push_back(e.path());
-    }
-    std::sort(files.begin(), files.end());
-    if (files.empty()) throw InputError(o.results, "results", "0 JSON files", "expected the --out-dir of geoloc-localize image, or a COLMAP text model");
-    for (const fs::path& f : files) {
-      std::ifstream in(f);
-      const auto j = nlohmann::json::parse(in, nullptr, false);
-      if (j.is_discarded() || !j.contains("status") || !j.contains("image")) throw InputError(f.string(), "JSON", "unparsable", "expected a geoloc-localize result");
+    for (const StoredResult& sr : ReadResults(o.results)) {
+      const auto j = nlohmann::json::parse(sr.json, nullptr, false);
+      if (j.is_discarded() || !j.contains("status") || !j.contains("image")) throw InputError(o.results + ": " + sr.key, "JSON", "unparsable", "expected a geoloc-localize result");
       Entry e{fs::path(j["image"].get<std::string>()).stem().string(), j["status"], j.value("reason", ""), std::nullopt};
       if (e.status == "localized") {
         const auto& q = j["pose"]["cam_from_map"]["qvec_wxyz"];
@@ -505,6 +497,7 @@ int RunEval(const EvalOptions& o) {
   int localized = 0, total = 0, without_gt = 0;
   std::map<std::string, int> reasons;
   std::vector<double> horiz, vert, yaw_err;
+  std::vector<PlanViewCamera> plan;
   std::cout << "image              status           position error m   rotation error deg   horizontal m   height m   yaw deg\n";
   for (const Entry& e : entries) {
     if (!only.empty() && !only.count(e.stem)) continue;
@@ -514,6 +507,9 @@ int RunEval(const EvalOptions& o) {
       continue;
     }
     ++total;
+    const Rigid3d gt_cam_from_map(it->second.rotation * map_from_gt.rotation.conjugate(),
+                                  it->second.translation - it->second.rotation * map_from_gt.rotation.conjugate() * map_from_gt.translation);
+    plan.push_back({gt_cam_from_map.InverseTranslation().head<2>(), std::nullopt});
     if (e.status != "localized") {
       ++reasons[e.reason.substr(0, e.reason.find(':'))];
       std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << "-                  -\n";
@@ -521,8 +517,7 @@ int RunEval(const EvalOptions& o) {
     }
     ++localized;
     const Rigid3d& est = *e.cam_from_map;
-    const Rigid3d gt_cam_from_map(it->second.rotation * map_from_gt.rotation.conjugate(),
-                                  it->second.translation - it->second.rotation * map_from_gt.rotation.conjugate() * map_from_gt.translation);
+    plan.back().estimate = est.InverseTranslation().head<2>();
     const double pe = (est.InverseTranslation() - gt_cam_from_map.InverseTranslation()).norm();
     const double re = RotationAngleBetween(est.rotation, gt_cam_from_map.rotation) * 180 / 3.14159265358979323846;
     pos.push_back(pe);
@@ -558,6 +553,13 @@ int RunEval(const EvalOptions& o) {
             << "; height error m: median " << stat(vert, 0.5) << "; yaw error deg: median " << stat(yaw_err, 0.5) << ", 90 % " << stat(yaw_err, 0.9)
             << "\n" << std::setprecision(1) << "recall (0.25 m, 2 deg) " << recall(0.25, 2)
             << " %, (0.5 m, 5 deg) " << recall(0.5, 5) << " %, (5 m, 10 deg) " << recall(5, 10) << " %\n";
+  if (!o.plots.empty()) {
+    const std::string label = fs::path(o.results).filename().string();
+    WriteErrorCdfPlot((fs::path(o.plots) / "error_cdf").string(), {{label, pos, total}}, {{label, rot, total}});
+    WritePlanViewPlot((fs::path(o.plots) / "plan_view").string(), walls, plan);
+    std::cout << "plots: " << (fs::path(o.plots) / "error_cdf").string() << ".png/.svg, " << (fs::path(o.plots) / "plan_view").string()
+              << ".png/.svg" << (walls.empty() ? " (no --map: no walls drawn)" : "") << "\n";
+  }
   return cli::kExitOk;
 }
 
@@ -614,11 +616,13 @@ void AddImageCommand(CLI::App& app) {
 
 void AddBatchCommand(CLI::App& app) {
   auto o = std::make_shared<BatchOptions>();
-  CLI::App* c = app.add_subcommand("batch", "Localize an archive of street images with N workers sharing one map index; one JSON per "
-                                            "image written as it finishes (atomically); a rerun resumes where it stopped");
+  CLI::App* c = app.add_subcommand("batch", "Localize an archive of images with N workers sharing one map index; each result is stored "
+                                            "in one SQLite results file as it finishes (one durable transaction); a rerun resumes where "
+                                            "it stopped");
   c->add_option("--map", o->image.map, "Map package with prior images and keypoints")->required()->check(CLI::ExistingFile);
   c->add_option("--images", o->input, "Directory of images (searched recursively) or a file listing image paths")->required()->check(CLI::ExistingPath);
-  c->add_option("--out", o->image.out_dir, "Results directory (created; resumed when it holds results of the same map revision)")->required();
+  c->add_option("--out", o->image.out_dir, "Results file (one SQLite file, docs/formats/results.md; created, or resumed when it holds results "
+                                           "of the same map revision)")->required();
   c->add_option("--camera", o->image.camera, "COLMAP cameras.txt with the camera (default: from EXIF, with a warning)")->check(CLI::ExistingFile);
   c->add_option("--camera-id", o->image.camera_id, "Camera of --camera when it holds several");
   c->add_option("--workers", o->workers, "Parallel workers (0 = all cores)")->capture_default_str();
@@ -633,10 +637,12 @@ void AddEvalCommand(CLI::App& app) {
   auto o = std::make_shared<EvalOptions>();
   CLI::App* c = app.add_subcommand("eval", "Compare localization results (JSON directory) with ground-truth poses: per-image errors, "
                                            "medians, recall at (0.25 m, 2 deg), (0.5 m, 5 deg), (5 m, 10 deg)");
-  c->add_option("--results", o->results, "Directory of result JSON files (geoloc-localize image --out-dir), or a COLMAP text model (images.txt)")->required()->check(CLI::ExistingDirectory);
+  c->add_option("--results", o->results, "Results file (geoloc-localize batch --out), a directory of result JSON files (image --out-dir), or a COLMAP text "
+                                  "model directory (images.txt)")->required()->check(CLI::ExistingPath);
   c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) in the frame the map was created from (the scans' frame for a scan-built map)")->required()->check(CLI::ExistingFile);
   c->add_option("--map", o->map, "The map: its georeference says how that frame relates to the map frame (default: the same)")->check(CLI::ExistingFile);
   c->add_option("--only", o->only, "Evaluate only these images (one name per line); with a COLMAP model, the ones missing count as not localized")->check(CLI::ExistingFile);
+  c->add_option("--plots", o->plots, "Directory for the plots: error_cdf and plan_view (walls from --map), each as PNG and SVG");
   cli::SetRun(c, [o] { return RunEval(*o); });
 }
 

@@ -46,7 +46,7 @@ struct BuildOptions {
 int RunBuild(const BuildOptions& o) {
   std::vector<PointCloud> stations;
   {
-    ProgressReporter progress("reading scans", o.scans.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "files"});
+    ProgressReporter progress("reading scans", o.scans.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "files", ""});
     for (const std::string& f : o.scans) {
       stations.push_back(ReadScan(f, o.columns));
       if (stations.back().size() == 0) GEOLOC_LOG(kWarning) << f << ": the scan is empty";

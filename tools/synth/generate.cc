@@ -217,7 +217,7 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   }
   nlohmann::ordered_json stations_json = nlohmann::ordered_json::array();
   {
-    ProgressReporter progress("scanning", stations.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "stations"});
+    ProgressReporter progress("scanning", stations.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "stations", ""});
     for (size_t i = 0; i < stations.size(); ++i) {
       const ScanStation st = SimulateScan(raycaster, scene, static_cast<int>(i), stations[i], o.scanner, o.seed);
       LasPoints las;
@@ -270,7 +270,7 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   nlohmann::ordered_json images = nlohmann::ordered_json::array();
   Rng drone_rng(o.seed, "drone");
   {
-    ProgressReporter progress("drone images", static_cast<std::uint64_t>(o.drone.num_images), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images"});
+    ProgressReporter progress("drone images", static_cast<std::uint64_t>(o.drone.num_images), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", ""});
     for (int i = 0; i < o.drone.num_images; ++i) {
       // Above a random roof, offset by up to a quarter of the ground footprint of the image, so that every image
       // sees buildings even where they are sparse.
@@ -385,7 +385,7 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
     queries.push_back(q);
   }
   {
-    ProgressReporter progress("street images", priors.size() + queries.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images"});
+    ProgressReporter progress("street images", priors.size() + queries.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", ""});
     for (int set = 0; set < 2; ++set) {
       const std::vector<StreetPose>& poses = set == 0 ? priors : queries;
       for (size_t i = 0; i < poses.size(); ++i) {
