@@ -56,7 +56,8 @@ std::vector<Row> ReadRows(const std::string& path) {
       throw InputError(path + ": " + r.key, "JSON", "unparsable", "expected a geoloc-localize result");
     }
     if (row.image.empty()) row.image = row.j.value("image", "");
-    row.name = fs::path(r.key).has_extension() ? r.key : fs::path(row.image).filename().string();
+    // An archive-relative key keeps its folders; an absolute one (a list file of full paths) gives the file name.
+    row.name = fs::path(r.key).has_extension() && fs::path(r.key).is_relative() ? r.key : fs::path(row.image).filename().string();
     row.localized = row.j["status"] == "localized" && row.j.contains("pose");
     if (row.localized) {
       const Json& q = row.j["pose"]["cam_from_map"]["qvec_wxyz"];

@@ -13,6 +13,7 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utility.hpp>
 #include <set>
 #include <sstream>
 
@@ -399,6 +400,8 @@ int RunBatch(BatchOptions o) {
     }
   };
   const int n_threads = o.workers > 0 ? o.workers : std::max(1u, std::thread::hardware_concurrency());
+  // Parallelism is over images: OpenCV's own threads inside each worker would only oversubscribe the cores.
+  if (n_threads > 1) cv::setNumThreads(1);
   std::vector<std::thread> pool;
   for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
   work();
