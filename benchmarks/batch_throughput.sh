@@ -29,7 +29,7 @@ run() {  # images workers
   rm -f "$out"*
   /usr/bin/time -f "%e %M" -o "$work/time.txt" env OPENCV_FOR_THREADS_NUM=1 "$loc" --log-level warning batch --map "$s/map.gpkg" \
     --camera "$s/in/street_cameras.txt" --images "$work/archive$n" --out "$out" --workers "$w" > "$work/out.txt" || true
-  read -r wall kb < "$work/time.txt"
+  read -r wall kb < <(tail -1 "$work/time.txt")
   local loc_n; loc_n=$(sqlite3 "$out" "SELECT count(*) FROM geoloc_results WHERE status = 'localized'")
   awk -v n="$n" -v w="$w" -v t="$wall" -v kb="$kb" -v l="$loc_n" 'BEGIN { printf "| %d | %d | %.1f | %.2f | %d/%d | %.0f |\n", n, w, t, n / t, l, n, kb / 1024 }'
 }

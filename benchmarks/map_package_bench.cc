@@ -81,6 +81,34 @@ void BM_OpenAndIndex(benchmark::State& state) {
 }
 BENCHMARK(BM_OpenAndIndex)->Args({200, 5000, 4})->Args({200, 5000, 1})->Unit(benchmark::kMillisecond)->Iterations(2);
 
+// The same with the index stored in the package (geoloc-map add-images / geoloc-map index): open with full
+// validation (including the index's checksum), then read the trees instead of building them.
+void BM_OpenAndStoredIndex(benchmark::State& state) {
+  MapPackage m = BigMap(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+  DescriptorIndexOptions o;
+  o.num_trees = static_cast<int>(state.range(2));
+  {
+    const DescriptorIndex built(m.keypoints, o);
+    StoredDescriptorIndex stored = built.Serialize();
+    stored.keypoints_sha256 = KeypointsLayerChecksum(m);
+    m.descriptor_index = std::move(stored);
+  }
+  WriteMapPackage(BenchPath(), &m);
+  size_t indexed = 0;
+  bool loaded = false;
+  for (auto _ : state) {
+    const MapPackage r = ReadMapPackage(BenchPath());
+    const DescriptorIndex index(r.keypoints, o, r.descriptor_index ? &*r.descriptor_index : nullptr);
+    indexed = index.size();
+    loaded = index.loaded_from_storage();
+    benchmark::DoNotOptimize(indexed);
+  }
+  if (!loaded) state.SkipWithError("the stored index was not used");
+  state.counters["indexed"] = static_cast<double>(indexed);
+  state.counters["stored_MB"] = static_cast<double>(m.descriptor_index->data.size()) / 1e6;
+}
+BENCHMARK(BM_OpenAndStoredIndex)->Args({200, 5000, 4})->Args({200, 5000, 1})->Unit(benchmark::kMillisecond)->Iterations(2);
+
 }  // namespace
 }  // namespace geoloc
 

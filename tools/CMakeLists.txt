@@ -14,7 +14,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(Cairo REQUIRED IMPORTED_TARGET cairo>=1.16 cairo-svg cairo-png)
 geoloc_add_executable(NAME geoloc-map
   SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc map/image_commands.cc map/provenance.cc
-  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::image_mapping geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta geoloc::gdal_export GDAL::GDAL nlohmann_json::nlohmann_json
+  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::image_mapping geoloc::descriptor_index geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta geoloc::gdal_export GDAL::GDAL nlohmann_json::nlohmann_json
        opencv_features2d)
 
 geoloc_add_executable(NAME geoloc-localize

@@ -16,7 +16,7 @@ namespace geoloc {
 
 // The on-disk format version this build writes. Readers accept every minor version of the same major.
 inline constexpr int kMapFormatMajor = 1;
-inline constexpr int kMapFormatMinor = 0;
+inline constexpr int kMapFormatMinor = 1;  // 1.1: the optional stored descriptor index
 
 struct VerticalPlane {
   int id = 0;
@@ -94,6 +94,15 @@ struct GeoreferenceQuality {
   std::string residuals_json = "[]";
 };
 
+// A built descriptor index stored with the map (`geoloc-map index`): derived data, not part of the revision, valid
+// only for the keypoints layer whose checksum it names (a stale one is ignored with a warning, never used).
+struct StoredDescriptorIndex {
+  std::string kind;              // what built it and how it is read back, e.g. "cvflann-kdtree-1"
+  std::string params;            // the build options as JSON (trees, seed, which keypoints)
+  std::string keypoints_sha256;  // checksum of the keypoints layer it indexes
+  std::vector<std::uint8_t> data;
+};
+
 struct MapPackage {
   int format_major = kMapFormatMajor;
   int format_minor = kMapFormatMinor;
@@ -110,6 +119,7 @@ struct MapPackage {
   std::vector<PriorImage> images;
   std::vector<ImageKeypoints> keypoints;
   std::vector<LayerProvenance> provenance;
+  std::optional<StoredDescriptorIndex> descriptor_index;  // read with the keypoints; see StoredDescriptorIndex
 
   // Throws InputError naming `source`, the layer, the record and the field for broken references (a segment of
   // an unknown level, keypoints of an unknown image, descriptor sizes that disagree), duplicate ids and

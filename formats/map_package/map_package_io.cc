@@ -4,9 +4,11 @@
 #include <gdal_priv.h>
 #include <ogrsf_frmts.h>
 #include <sqlite3.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -24,6 +26,12 @@ namespace geoloc {
 namespace {
 
 constexpr const char* kFormatName = "geoloc-map-package";
+
+std::string Sha256Hex(const void* data, size_t bytes) {
+  Sha256 h;
+  h.Update(data, bytes);
+  return h.Hex();
+}
 
 // ------------------------------------------------------------------------------------------------------------
 // Canonical serialization and hashing.
@@ -209,6 +217,8 @@ void FsyncFile(const std::string& path, bool dir) {
 }  // namespace
 
 std::string ComputeMapRevision(const MapPackage& m) { return RevisionFromChecksums(LayerChecksums(m), m); }
+
+std::string KeypointsLayerChecksum(const MapPackage& m) { return LayerChecksums(m).at("keypoints"); }
 
 void WriteMapPackage(const std::string& path, MapPackage* m) {
   m->Check(path);
@@ -476,6 +486,29 @@ void WriteMapPackage(const std::string& path, MapPackage* m) {
       }
     }
   });
+  if (m->descriptor_index && m->descriptor_index->keypoints_sha256 != sums.at("keypoints")) {
+    GEOLOC_LOG(kWarning) << path << ": the stored descriptor index was built from other keypoints: not written (rebuild it with geoloc-map index)";
+    m->descriptor_index.reset();
+  }
+  if (m->descriptor_index) {
+    // Derived data (docs/formats/map-package.md, "Stored descriptor index"): its own checksum, not in the revision.
+    const StoredDescriptorIndex& di = *m->descriptor_index;
+    OGRLayer* dl = CreateLayer(ds, "geoloc_descriptor_index", nullptr, wkbNone,
+                               {{"kind", OFTString}, {"params", OFTString}, {"keypoints_sha256", OFTString}, {"sha256", OFTString},
+                                {"num_bytes", OFTInteger64}, {"data", OFTBinary}},
+                               path);
+    in_transaction([&] {
+      FeatureWriter w(dl, path);
+      OGRFeature* f = w.f();
+      f->SetField("kind", di.kind.c_str());
+      f->SetField("params", di.params.c_str());
+      f->SetField("keypoints_sha256", di.keypoints_sha256.c_str());
+      f->SetField("sha256", Sha256Hex(di.data.data(), di.data.size()).c_str());
+      f->SetField("num_bytes", static_cast<GIntBig>(di.data.size()));
+      f->SetField(f->GetFieldIndex("data"), static_cast<int>(di.data.size()), di.data.data());
+      w.Commit();
+    });
+  }
   OGRLayer* prov = CreateLayer(ds, "provenance", nullptr, wkbNone,
                                {{"layer", OFTString}, {"tool", OFTString}, {"command_line", OFTString},
                                 {"parameters_json", OFTString}, {"inputs_json", OFTString}, {"time_utc", OFTString}},
@@ -521,6 +554,9 @@ class Db {
       db_ = nullptr;
       throw InputError(path, "file", path, "SQLite cannot open it: " + msg);
     }
+    // Pages read through a memory map (no read call per 4 kB page): the keypoint and index BLOBs span tens of
+    // thousands of overflow pages.
+    sqlite3_exec(db_, "PRAGMA mmap_size = 4294967296", nullptr, nullptr, nullptr);
   }
   ~Db() { sqlite3_close(db_); }
   Db(const Db&) = delete;
@@ -545,10 +581,17 @@ class Db {
       throw InputError(db_.path_, "SQLite", sqlite3_errmsg(db_.db_), "the file is corrupt or truncated");
     }
     int Int(int c) const { return sqlite3_column_int(s_, c); }
+    long long Int64(int c) const { return sqlite3_column_int64(s_, c); }
     double Real(int c) const { return sqlite3_column_double(s_, c); }
     std::string Text(int c) const {
       const unsigned char* t = sqlite3_column_text(s_, c);
       return t ? reinterpret_cast<const char*>(t) : "";
+    }
+    // The column's bytes without a copy (valid until the next Step); size in *bytes.
+    const std::uint8_t* BlobView(int c, size_t* bytes) const {
+      const void* p = sqlite3_column_blob(s_, c);
+      *bytes = p ? static_cast<size_t>(sqlite3_column_bytes(s_, c)) : 0;
+      return static_cast<const std::uint8_t*>(p);
     }
     std::string Blob(int c) const {
       const void* p = sqlite3_column_blob(s_, c);
@@ -559,6 +602,31 @@ class Db {
     Db& db_;
     sqlite3_stmt* s_ = nullptr;
   };
+
+  // Reads a BLOB cell straight into *out (SQLite's incremental I/O: no intermediate copy of a large BLOB). The
+  // buffer is advised to use transparent huge pages before it is first touched: far fewer page faults.
+  void ReadBlob(const char* table, const char* column, long long rowid, std::vector<std::uint8_t>* out) {
+    sqlite3_blob* blob = nullptr;
+    if (sqlite3_blob_open(db_, "main", table, column, rowid, 0, &blob) != SQLITE_OK) {
+      const std::string msg = sqlite3_errmsg(db_);
+      sqlite3_blob_close(blob);
+      throw InputError(path_, std::string(table) + "." + column, "row " + std::to_string(rowid), "cannot read the BLOB: " + msg);
+    }
+    const size_t n = static_cast<size_t>(sqlite3_blob_bytes(blob));
+    out->clear();
+    out->shrink_to_fit();
+    out->reserve(n);
+#ifdef MADV_HUGEPAGE
+    constexpr std::uintptr_t kHuge = 2u << 20;
+    const std::uintptr_t begin = (reinterpret_cast<std::uintptr_t>(out->data()) + kHuge - 1) & ~(kHuge - 1);
+    const std::uintptr_t end = (reinterpret_cast<std::uintptr_t>(out->data()) + n) & ~(kHuge - 1);
+    if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#endif
+    out->resize(n);
+    const int rc = n > 0 ? sqlite3_blob_read(blob, out->data(), static_cast<int>(n), 0) : SQLITE_OK;
+    sqlite3_blob_close(blob);
+    if (rc != SQLITE_OK) throw InputError(path_, std::string(table) + "." + column, std::to_string(n) + " bytes", "the file is corrupt or truncated");
+  }
 
   bool HasTable(const std::string& name) {
     Stmt s(*this, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='" + name + "'");
@@ -767,18 +835,25 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
       k.image_id = s.Int(0);
       k.descriptor_type = s.Text(1);
       const size_t n = static_cast<size_t>(s.Int(2));
-      const std::string kp = s.Blob(3), desc = s.Blob(4), pts = s.Blob(5);
-      if (kp.size() != n * sizeof(Eigen::Vector4f) || desc.size() != n * 128 || pts.size() != n * sizeof(Eigen::Vector3d)) {
+      // Copied straight from SQLite's buffers (the largest layer: no intermediate copy, no zero-filling).
+      size_t kp_bytes = 0, desc_bytes = 0, pts_bytes = 0;
+      const std::uint8_t* kp = s.BlobView(3, &kp_bytes);
+      const std::uint8_t* desc = s.BlobView(4, &desc_bytes);
+      const std::uint8_t* pts = s.BlobView(5, &pts_bytes);
+      if (kp_bytes != n * sizeof(Eigen::Vector4f) || desc_bytes != n * 128 || pts_bytes != n * sizeof(Eigen::Vector3d)) {
         throw InputError(path, "keypoints[image " + std::to_string(k.image_id) + "]", std::to_string(n) + " keypoints",
-                         "BLOB sizes disagree with num_keypoints (" + std::to_string(kp.size()) + ", " +
-                             std::to_string(desc.size()) + ", " + std::to_string(pts.size()) + " bytes)");
+                         "BLOB sizes disagree with num_keypoints (" + std::to_string(kp_bytes) + ", " +
+                             std::to_string(desc_bytes) + ", " + std::to_string(pts_bytes) + " bytes)");
       }
-      k.keypoints.resize(n);
-      k.descriptors.resize(n * 128);
-      k.points.resize(n);
-      std::memcpy(static_cast<void*>(k.keypoints.data()), kp.data(), kp.size());
-      std::memcpy(k.descriptors.data(), desc.data(), desc.size());
-      std::memcpy(static_cast<void*>(k.points.data()), pts.data(), pts.size());
+      if (n > 0) {
+        // Eigen's default constructors leave the values uninitialized: resize + memcpy is one pass (and SQLite's
+        // buffers need not be aligned for Eigen's types, so they are not read as such).
+        k.keypoints.resize(n);
+        k.points.resize(n);
+        std::memcpy(static_cast<void*>(k.keypoints.data()), kp, kp_bytes);
+        std::memcpy(static_cast<void*>(k.points.data()), pts, pts_bytes);
+        k.descriptors.assign(desc, desc + desc_bytes);
+      }
       m.keypoints.push_back(std::move(k));
     }
   }
@@ -787,11 +862,14 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
     while (s.Step()) m.provenance.push_back(LayerProvenance{s.Text(0), s.Text(1), s.Text(2), s.Text(3), s.Text(4), s.Text(5)});
   }
   m.Check(path);
-  if (options.verify_checksums) {
-    std::map<std::string, std::string> stored;
+  std::map<std::string, std::string> stored;
+  {
     Db::Stmt s(db, "SELECT layer, sha256 FROM geoloc_checksums");
     while (s.Step()) stored[s.Text(0)] = s.Text(1);
-    const std::map<std::string, std::string> actual = LayerChecksums(m);
+  }
+  std::map<std::string, std::string> actual;
+  if (options.verify_checksums) {
+    actual = LayerChecksums(m);
     for (const auto& [layer, sum] : actual) {
       if (layer == "keypoints" && !options.load_keypoints) continue;
       const auto it = stored.find(layer);
@@ -803,6 +881,31 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
     }
     if (options.load_keypoints && RevisionFromChecksums(actual, m) != m.revision) {
       throw InputError(path, "geoloc_metadata.revision", m.revision.substr(0, 12) + "...", "does not match the content");
+    }
+  }
+  if (options.load_keypoints && options.load_descriptor_index && db.HasTable("geoloc_descriptor_index")) {
+    Db::Stmt s(db, "SELECT kind, params, keypoints_sha256, sha256, num_bytes, rowid FROM geoloc_descriptor_index");
+    if (s.Step()) {
+      StoredDescriptorIndex di;
+      di.kind = s.Text(0);
+      di.params = s.Text(1);
+      di.keypoints_sha256 = s.Text(2);
+      const std::string sha = s.Text(3);
+      db.ReadBlob("geoloc_descriptor_index", "data", s.Int64(5), &di.data);
+      const size_t blob_bytes = di.data.size();
+      if (static_cast<long long>(blob_bytes) != s.Int64(4)) {
+        throw InputError(path, "geoloc_descriptor_index.data", std::to_string(blob_bytes) + " bytes", "expected " + std::to_string(s.Int64(4)) + " (truncated?)");
+      }
+      if (options.verify_checksums && Sha256Hex(di.data.data(), blob_bytes) != sha) {
+        throw InputError(path, "geoloc_descriptor_index.sha256", sha.substr(0, 12) + "...", "does not match the stored index: corrupt package");
+      }
+      const std::string keypoints_sum = options.verify_checksums ? actual.at("keypoints") : (stored.count("keypoints") ? stored.at("keypoints") : "");
+      if (di.keypoints_sha256 != keypoints_sum) {
+        GEOLOC_LOG(kWarning) << path << ": the stored descriptor index was built from other keypoints (" << di.keypoints_sha256.substr(0, 12)
+                             << " vs " << keypoints_sum.substr(0, 12) << "): ignored; rebuild it with geoloc-map index";
+      } else {
+        m.descriptor_index = std::move(di);
+      }
     }
   }
   return m;

@@ -12,6 +12,7 @@ namespace geoloc {
 struct MapReadOptions {
   bool load_keypoints = true;    // the largest layer; skip it for inspection commands
   bool verify_checksums = true;  // recompute every layer's checksum and the revision
+  bool load_descriptor_index = true;  // the stored descriptor index, if any (only with load_keypoints)
 };
 
 // Writes `map` to `path` atomically (temporary file, fsync, rename): an interrupted write leaves the previous file
@@ -26,6 +27,9 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
 // The content revision of a map: SHA-256 over a canonical serialization of every layer, the georeference, the
 // parent revision and the title (independent of SQLite's file layout). 64 hex digits.
 std::string ComputeMapRevision(const MapPackage& map);
+
+// The checksum of the keypoints layer (the one a StoredDescriptorIndex names).
+std::string KeypointsLayerChecksum(const MapPackage& map);
 
 // The format version stored in a package without reading the rest ("1.0"); throws InputError if unreadable.
 std::string ReadMapFormatVersion(const std::string& path);

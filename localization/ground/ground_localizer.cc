@@ -16,6 +16,7 @@
 #include <set>
 
 #include "formats/core/error.h"
+#include "formats/core/log.h"
 
 namespace geoloc {
 
@@ -215,7 +216,14 @@ GroundLocalizer::GroundLocalizer(const MapPackage& map, const GroundLocalizerOpt
   if (options_.method == "default") {
     DescriptorIndexOptions io = options_.index;
     io.only_with_points = true;
-    index_ = std::make_unique<DescriptorIndex>(map_.keypoints, io);
+    const StoredDescriptorIndex* stored = map_.descriptor_index ? &*map_.descriptor_index : nullptr;
+    index_ = std::make_unique<DescriptorIndex>(map_.keypoints, io, stored);
+    if (index_->loaded_from_storage()) {
+      GEOLOC_LOG(kDebug) << "descriptor index read from the map (" << index_->size() << " descriptors)";
+    } else {
+      GEOLOC_LOG(kInfo) << "descriptor index built (" << index_->size() << " descriptors, " << io.num_trees << " trees)"
+                        << (stored ? ": the map's stored index has other build options" : ": the map stores none (geoloc-map index)");
+    }
   }
 }
 

@@ -27,12 +27,21 @@ struct DescriptorMatch {
 class DescriptorIndex {
  public:
   // Throws InputError if the keypoints hold no descriptor to index, or descriptors are not SIFT-128-uint8.
-  DescriptorIndex(const std::vector<ImageKeypoints>& keypoints, const DescriptorIndexOptions& options = DescriptorIndexOptions());
+  // With `stored` (a map's StoredDescriptorIndex) of the same kind and build options, the trees are read from it
+  // instead of being built (the same index, in a fraction of the time); otherwise they are built.
+  DescriptorIndex(const std::vector<ImageKeypoints>& keypoints, const DescriptorIndexOptions& options = DescriptorIndexOptions(),
+                  const StoredDescriptorIndex* stored = nullptr);
   ~DescriptorIndex();
   DescriptorIndex(const DescriptorIndex&) = delete;
   DescriptorIndex& operator=(const DescriptorIndex&) = delete;
 
   size_t size() const { return refs_.size(); }
+  // True when the trees were read from a stored index rather than built.
+  bool loaded_from_storage() const { return loaded_; }
+  // The trees for the map package (kind kStoredKind, params = StoredParams(options)); keypoints_sha256 left empty.
+  StoredDescriptorIndex Serialize() const;
+  static constexpr const char* kStoredKind = "cvflann-kdtree-1";
+  static std::string StoredParams(const DescriptorIndexOptions& options);
   // The k nearest map descriptors of each of the n query descriptors (row-major n x 128), nearest first.
   // Thread-safe for concurrent searches.
   std::vector<std::vector<DescriptorMatch>> Search(const std::uint8_t* descriptors, size_t n, int k) const;
@@ -42,6 +51,7 @@ class DescriptorIndex {
   DescriptorIndexOptions options_;
   std::vector<std::pair<int, int>> refs_;  // (image id, keypoint) of every indexed row
   std::unique_ptr<Impl> impl_;
+  bool loaded_ = false;
 };
 
 }  // namespace geoloc

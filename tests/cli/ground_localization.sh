@@ -16,6 +16,14 @@ fail() { echo "FAIL: $*"; exit 1; }
   --images "$dir/s/street" --image-list "$dir/in/street-prior_images.txt" --poses "$dir/in/street-prior_poses.txt" \
   --camera "$dir/in/street_cameras.txt" --cloud "$dir"/s/scans/*.las --stations "$dir/in/stations.csv" > "$dir/add.txt"
 grep -q "with a 3D point" "$dir/add.txt" || fail "add-images summary"; cat "$dir/add.txt"
+# The descriptor index is stored in the map (format 1.1) and read, not built, by the localizer.
+grep -q "with the descriptor index" "$dir/add.txt" || fail "add-images stores the descriptor index"
+[ "$(sqlite3 "$dir/map.gpkg" 'SELECT num_bytes > 0 FROM geoloc_descriptor_index')" = 1 ] || fail "stored index"
+"$loc" --log-level debug image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg" > "$dir/idx.txt" 2>&1 || true
+grep -q "descriptor index read from the map" "$dir/idx.txt" || fail "the localizer did not read the stored index"
+"$map" --log-level warning index --map "$dir/map.gpkg" --trees 2 --out "$dir/map2.gpkg" | grep -q "unchanged" || fail "index keeps the revision"
+"$loc" --log-level info image --map "$dir/map2.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg" > "$dir/idx2.txt" 2>&1 || true
+grep -q "descriptor index built.*other build options" "$dir/idx2.txt" || fail "an index of other options must be rebuilt"
 set +e
 "$loc" --log-level warning image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" \
   --image $(sed "s|^|$dir/s/street/|" "$dir/in/street-query_images.txt") --out-dir "$dir/res"

@@ -50,6 +50,36 @@ TEST(DescriptorIndexTest, FindsTheIndexedDescriptorsAndSkipsKeypointsWithoutPoin
   EXPECT_GE(correct, static_cast<int>(0.95 * static_cast<double>(truth.size())));
 }
 
+// A serialized index read back gives exactly the searches of the built one; other build options are not read.
+TEST(DescriptorIndexTest, StoredTreesGiveTheSameSearches) {
+  std::mt19937 rng(5);
+  const std::vector<ImageKeypoints> kps = RandomKeypoints(4, 300, &rng);
+  DescriptorIndexOptions o;
+  o.num_trees = 2;
+  const DescriptorIndex built(kps, o);
+  EXPECT_FALSE(built.loaded_from_storage());
+  const StoredDescriptorIndex stored = built.Serialize();
+  EXPECT_EQ(stored.kind, DescriptorIndex::kStoredKind);
+  EXPECT_GT(stored.data.size(), 1000u);
+  const DescriptorIndex loaded(kps, o, &stored);
+  EXPECT_TRUE(loaded.loaded_from_storage());
+  std::vector<std::uint8_t> queries(50 * 128);
+  for (std::uint8_t& q : queries) q = static_cast<std::uint8_t>(rng() % 120);
+  const auto a = built.Search(queries.data(), 50, 3), b = loaded.Search(queries.data(), 50, 3);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i].size(), b[i].size());
+    for (size_t j = 0; j < a[i].size(); ++j) {
+      EXPECT_EQ(a[i][j].image_id, b[i][j].image_id);
+      EXPECT_EQ(a[i][j].keypoint, b[i][j].keypoint);
+      EXPECT_EQ(a[i][j].distance_sq, b[i][j].distance_sq);
+    }
+  }
+  DescriptorIndexOptions other = o;
+  other.num_trees = 3;
+  EXPECT_FALSE(DescriptorIndex(kps, other, &stored).loaded_from_storage());
+}
+
 TEST(DescriptorIndexTest, EmptyMapsAndForeignDescriptorsAreInputErrors) {
   EXPECT_THROW(DescriptorIndex(std::vector<ImageKeypoints>{}), InputError);
   std::mt19937 rng(4);

@@ -133,6 +133,48 @@ TEST(MapPackageTest, EveryTableRoundTripsExactly) {
   EXPECT_NE(m2.revision, m.revision);
 }
 
+// Format 1.1: the stored descriptor index is opaque derived data: it round-trips byte for byte, stays out of the
+// revision, is ignored when built from other keypoints and refused when its bytes do not match their checksum.
+TEST(MapPackageTest, StoredDescriptorIndexRoundTripsOutsideTheRevision) {
+  const std::string plain = Temp("noindex.gpkg"), path = Temp("index.gpkg");
+  MapPackage m0 = MakeMap();
+  WriteMapPackage(plain, &m0);
+  MapPackage m = MakeMap();
+  StoredDescriptorIndex di;
+  di.kind = "test-kind";
+  di.params = "{\"num_trees\": 2}";
+  di.keypoints_sha256 = KeypointsLayerChecksum(m);
+  for (int i = 0; i < 100000; ++i) di.data.push_back(static_cast<std::uint8_t>(i * 7));
+  m.descriptor_index = di;
+  WriteMapPackage(path, &m);
+  EXPECT_EQ(m.revision, m0.revision);
+  const MapPackage r = ReadMapPackage(path);
+  ASSERT_TRUE(r.descriptor_index.has_value());
+  EXPECT_EQ(r.descriptor_index->kind, "test-kind");
+  EXPECT_EQ(r.descriptor_index->params, di.params);
+  EXPECT_EQ(r.descriptor_index->data, di.data);
+  EXPECT_FALSE(ReadMapPackage(path, MapReadOptions{true, true, false}).descriptor_index.has_value());
+  EXPECT_FALSE(ReadMapPackage(plain).descriptor_index.has_value());
+  // Built from other keypoints: dropped on write, ignored on read.
+  MapPackage stale = MakeMap();
+  stale.descriptor_index = di;
+  stale.descriptor_index->keypoints_sha256 = std::string(64, '0');
+  WriteMapPackage(Temp("stale.gpkg"), &stale);
+  EXPECT_FALSE(stale.descriptor_index.has_value());
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "UPDATE geoloc_descriptor_index SET keypoints_sha256 = 'feed'", nullptr, nullptr, nullptr), SQLITE_OK);
+  EXPECT_FALSE(ReadMapPackage(path).descriptor_index.has_value());
+  ASSERT_EQ(sqlite3_exec(db, ("UPDATE geoloc_descriptor_index SET keypoints_sha256 = '" + di.keypoints_sha256 + "', sha256 = 'beef'").c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  try {
+    ReadMapPackage(path);
+    FAIL() << "a corrupt stored index was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("geoloc_descriptor_index.sha256"), std::string::npos) << e.what();
+  }
+}
+
 TEST(MapPackageTest, UnreferencedMapsAndSkippedKeypoints) {
   const std::string path = Temp("local.gpkg");
   MapPackage m = MakeMap(false);

@@ -308,11 +308,17 @@ int RunImage(ImageCliOptions o) {
 
 // ---- batch ----
 
+struct EvalOptions {
+  std::string results, ground_truth, map, only, plots;
+};
+int RunEval(const EvalOptions& o);
+
 struct BatchOptions {
   ImageCliOptions image;
   std::string input;      // directory or list file
   std::string shard;      // "K/N"
   int workers = 0;
+  std::string ground_truth, plots;  // optional: evaluate the whole results file at the end
 };
 
 int RunBatch(BatchOptions o) {
@@ -380,6 +386,8 @@ int RunBatch(BatchOptions o) {
   std::atomic<size_t> next{0}, localized{0};
   std::mutex summary_mutex;
   std::map<std::string, int> reasons;
+  std::map<std::string, double> stage_seconds;  // summed over the images of this run
+  const auto t_start = Clock::now();
   ProgressReporter::Options popt;
   popt.unit = "images";
   popt.share_label = "localized";
@@ -392,6 +400,7 @@ int RunBatch(BatchOptions o) {
       if (r.localized) ++localized;
       {
         std::lock_guard<std::mutex> lock(summary_mutex);
+        for (const auto& [stage, t] : r.seconds) stage_seconds[stage] += t;
         // Reasons of one kind are counted together (their details vary); an error keeps its whole message (file, field).
         ++reasons[r.status + (r.localized ? "" : ": " + (r.status == "error" ? r.reason : r.reason.substr(0, r.reason.find(':'))))];
         if (progress.mode() != ProgressReporter::Mode::kBar) GEOLOC_LOG(kDebug) << ResultLine(todo[i].path, r);
@@ -410,15 +419,22 @@ int RunBatch(BatchOptions o) {
   std::cout << "batch: " << images.size() << " images, " << done_before << " done before, " << todo.size() << " localized now by "
             << n_threads << " workers: " << localized << " localized\n";
   for (const auto& [reason, n] : reasons) std::cout << "  " << n << " x " << reason << "\n";
+  const double wall = std::chrono::duration<double>(Clock::now() - t_start).count();
+  if (!todo.empty()) {
+    std::cout << std::fixed << std::setprecision(2) << "timings: " << wall << " s wall, " << static_cast<double>(todo.size()) / wall
+              << " images/s; mean per image:";
+    for (const auto& [stage, t] : stage_seconds) std::cout << " " << stage << " " << std::setprecision(3) << t / static_cast<double>(todo.size()) << " s";
+    std::cout << "\n" << std::defaultfloat;
+  }
   std::cout << "results in " << o.image.out_dir << " (" << store.Count() << " images, map revision " << lm->map.revision.substr(0, 12) << ")\n";
+  if (!o.ground_truth.empty()) {
+    std::cout << "\nevaluation of " << o.image.out_dir << " against " << o.ground_truth << ":\n";
+    RunEval({o.image.out_dir, o.ground_truth, o.image.map, "", o.plots});
+  }
   return localized == todo.size() ? cli::kExitOk : cli::kExitPartial;
 }
 
 // ---- eval ----
-
-struct EvalOptions {
-  std::string results, ground_truth, map, only, plots;
-};
 
 int RunEval(const EvalOptions& o) {
   const std::vector<NamedPose> gt = ReadPosesFile(o.ground_truth);
@@ -630,6 +646,8 @@ void AddBatchCommand(CLI::App& app) {
   c->add_option("--camera-id", o->image.camera_id, "Camera of --camera when it holds several");
   c->add_option("--workers", o->workers, "Parallel workers (0 = all cores)")->capture_default_str();
   c->add_option("--shard", o->shard, "K/N: only the K-th of N deterministic parts of the sorted archive (several machines)");
+  c->add_option("--ground-truth", o->ground_truth, "Poses file: print the error statistics of the whole results file at the end (as eval --map M)")->check(CLI::ExistingFile);
+  c->add_option("--plots", o->plots, "With --ground-truth: the plots of eval --plots into this directory");
   c->add_option("--method", o->image.loc.method, "default or kim2015")->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
   c->add_option("--gps-radius", o->image.gps_radius_m, "With EXIF GPS: ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
   AddOverheadOptions(c, o->image);

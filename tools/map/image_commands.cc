@@ -1,6 +1,7 @@
 #include "tools/map/image_commands.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -22,6 +23,7 @@
 #include "formats/geodesy/crs.h"
 #include "formats/map_package/map_package_io.h"
 #include "formats/pointcloud/cloud_file.h"
+#include "localization/retrieval/descriptor_index.h"
 #include "mapping/image_mapping/posed_images.h"
 #include "tools/common/cli.h"
 #include "tools/map/provenance.h"
@@ -37,9 +39,25 @@ struct AddImagesCliOptions {
   std::vector<std::string> clouds;
   bool create = false;
   int camera_id = -1;
+  int index_trees = DescriptorIndexOptions().num_trees;  // 0 = store no descriptor index
   PosedImagesOptions mapping;
   PointRaycasterOptions raycaster;
 };
+
+// Builds the ground localizer's descriptor index over the keypoints with a 3D point and stores it in the map, so
+// that opening the map reads the trees instead of building them (docs/formats/map-package.md).
+void StoreDescriptorIndex(MapPackage* m, int num_trees) {
+  DescriptorIndexOptions io;
+  io.num_trees = num_trees;
+  io.only_with_points = true;  // as GroundLocalizer builds it
+  const auto t0 = std::chrono::steady_clock::now();
+  const DescriptorIndex index(m->keypoints, io);
+  StoredDescriptorIndex stored = index.Serialize();
+  stored.keypoints_sha256 = KeypointsLayerChecksum(*m);
+  GEOLOC_LOG(kInfo) << "descriptor index: " << index.size() << " descriptors, " << num_trees << " trees, " << stored.data.size() / 1e6
+                    << " MB, built in " << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s";
+  m->descriptor_index = std::move(stored);
+}
 
 // scan frame -> map frame of a map built by `geoloc-map build`.
 Sim3d MapFromScans(const MapPackage& m, const std::string& map_path) {
@@ -208,8 +226,10 @@ int RunAddImages(const AddImagesCliOptions& o) {
   for (const auto& [file, sha] : inputs) in.push_back({{"file", file}, {"sha256", sha}});
   m.provenance.push_back(MakeProvenance("prior_images, keypoints", params, in));
   m.parent_revision = parent;
+  if (o.index_trees > 0) StoreDescriptorIndex(&m, o.index_trees);
   WriteMapPackage(out, &m);
-  std::cout << "wrote " << out << " revision " << m.revision << ": " << m.images.size() << " prior images\n";
+  std::cout << "wrote " << out << " revision " << m.revision << ": " << m.images.size() << " prior images"
+            << (m.descriptor_index ? ", with the descriptor index" : "") << "\n";
   return cli::kExitOk;
 }
 
@@ -345,7 +365,35 @@ void AddImageCommands(CLI::App& app) {
   c->add_option("--contradict-px", o->mapping.contradict_px, "Reprojection error in another view that contradicts a point (dropped unless confirmed elsewhere), px")->capture_default_str();
   c->add_option("--verify-neighbours", o->mapping.verify_neighbours, "Nearest prior images each point is checked in")->capture_default_str();
   c->add_option("--threads", o->mapping.threads, "Worker threads (0 = all cores)")->capture_default_str();
+  c->add_option("--index-trees", o->index_trees, "Store the ground localizer's descriptor index with this many kd-trees (as geoloc-localize "
+                                                 "--index-trees; 0 = none: the localizer then builds it at every start)")->capture_default_str();
   cli::SetRun(c, [o] { return RunAddImages(*o); });
+
+  auto index_map = std::make_shared<std::string>();
+  auto index_out = std::make_shared<std::string>();
+  auto trees = std::make_shared<int>(DescriptorIndexOptions().num_trees);
+  CLI::App* ix = app.add_subcommand("index", "Build the ground localizer's descriptor index (FLANN kd-trees over the keypoints with a 3D "
+                                             "point) and store it in the map, so that opening the map only reads it. Derived data: the "
+                                             "map's revision does not change");
+  ix->add_option("--map", *index_map, "Map package with keypoints")->required()->check(CLI::ExistingFile);
+  ix->add_option("--out", *index_out, "Package to write (default: --map, replaced atomically)");
+  ix->add_option("--trees", *trees, "Randomized kd-trees (as geoloc-localize --index-trees)")->capture_default_str()->check(CLI::Range(1, 64));
+  cli::SetRun(ix, [index_map, index_out, trees] {
+    MapPackage m = ReadMapPackage(*index_map, MapReadOptions{true, true, false});
+    if (m.keypoints.empty()) throw InputError(*index_map, "keypoints", "0", "the map has no keypoints to index (geoloc-map add-images)");
+    StoreDescriptorIndex(&m, *trees);
+    const std::string out = index_out->empty() ? *index_map : *index_out;
+    const std::string revision = m.revision;
+    const int minor = m.format_minor, major = m.format_major;
+    WriteMapPackage(out, &m);
+    const bool upgraded = minor != m.format_minor || major != m.format_major;
+    if (m.revision != revision && !upgraded) throw InternalError("storing the descriptor index changed the map revision");
+    std::cout << "wrote " << out << " (revision " << m.revision.substr(0, 12)
+              << (upgraded ? ", new: the package was upgraded to format " + std::to_string(m.format_major) + "." + std::to_string(m.format_minor)
+                           : ", unchanged")
+              << ") with a descriptor index of " << m.descriptor_index->data.size() / 1e6 << " MB\n";
+    return cli::kExitOk;
+  });
 
   auto map = std::make_shared<std::string>();
   auto gap = std::make_shared<int>(1);
