@@ -106,6 +106,40 @@ void WritePosesFile(const std::string& path, const std::vector<NamedPose>& poses
   WriteFileAtomically(path, out.str());
 }
 
+std::vector<NamedPose> ReadColmapImagesFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "file", "unreadable", "expected a COLMAP images.txt");
+  std::vector<NamedPose> out;
+  int line_no = 0;
+  bool pose_line = true;
+  for (std::string line; std::getline(in, line);) {
+    ++line_no;
+    if (!line.empty() && line[0] == '#') continue;
+    if (!pose_line) {  // the POINTS2D line that follows each pose line (empty for an image without points)
+      pose_line = true;
+      continue;
+    }
+    if (Trim(line).empty()) continue;
+    pose_line = false;
+    std::istringstream f(line);
+    long long id = 0, cam = 0;
+    double q[4], t[3];
+    std::string name;
+    const std::string where = path + ":" + std::to_string(line_no);
+    if (!(f >> id >> q[0] >> q[1] >> q[2] >> q[3] >> t[0] >> t[1] >> t[2] >> cam >> name)) {
+      throw InputError(where, "pose line", line.substr(0, 60), "expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME");
+    }
+    const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    if (!std::isfinite(norm) || std::abs(norm - 1.0) > 1e-3) throw InputError(where, "quaternion norm", std::to_string(norm), "expected 1");
+    NamedPose p;
+    p.name = name;
+    p.cam_from_world = Rigid3d(Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized(), Eigen::Vector3d(t[0], t[1], t[2]));
+    p.line = line_no;
+    out.push_back(p);
+  }
+  return out;
+}
+
 std::map<int, Camera> ReadCamerasFile(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw InputError(path, "file", "unreadable", "expected a COLMAP cameras.txt file");

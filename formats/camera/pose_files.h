@@ -30,6 +30,11 @@ void WritePosesFile(const std::string& path, const std::vector<NamedPose>& poses
 // COLMAP cameras.txt: camera id -> camera. Throws InputError naming file:line for unknown models (listing the
 // known ones), wrong parameter counts, non-finite values, duplicate ids, or no camera at all.
 std::map<int, Camera> ReadCamerasFile(const std::string& path);
+
+// The poses of a COLMAP text model's images.txt (IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, then one POINTS2D
+// line per image, possibly empty; COLMAP's doc/format.rst): cam_from_world, named by NAME. Throws InputError naming
+// file:line for a malformed pose line.
+std::vector<NamedPose> ReadColmapImagesFile(const std::string& path);
 void WriteCamerasFile(const std::string& path, const std::map<int, Camera>& cameras);
 
 }  // namespace geoloc

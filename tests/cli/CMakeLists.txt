@@ -74,7 +74,7 @@ geoloc_cli_test(dataset_kitti_missing 1 "Directory does not exist" ${DATASET} ki
 add_test(NAME integration.kitti_ground COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kitti_ground.sh $<TARGET_FILE_DIR:geoloc-map>
   ${PROJECT_SOURCE_DIR}/../shared/data)
 set_tests_properties(integration.kitti_ground PROPERTIES LABELS "integration")
-geoloc_cli_test(localize_export_bad_format 1 "expected GeoJSON, KML, GPKG or CSV" ${LOC} export --results ${CMAKE_CURRENT_SOURCE_DIR} --format DXF --out ${CMAKE_CURRENT_BINARY_DIR}/x.dxf)
+geoloc_cli_test(localize_export_bad_format 1 "expected GeoJSON, KML, GPKG, CSV, Shapefile, COLMAP, kapture, OPK or EXIF" ${LOC} export --results ${CMAKE_CURRENT_SOURCE_DIR} --format DXF --out ${CMAKE_CURRENT_BINARY_DIR}/x.dxf)
 add_test(NAME cli.overhead_localization COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/overhead_localization.sh ${SYNTH} ${MAP} ${LOC} ${DATASET}
   ${PROJECT_SOURCE_DIR}/examples/make-example-scene.sh)
 set_tests_properties(cli.overhead_localization PROPERTIES LABELS "cli")

@@ -117,6 +117,9 @@ QT_QPA_PLATFORM=offscreen colmap model_converter --input_path "$dir/colmap" --ou
   || fail "colmap model_converter cannot read the COLMAP export"
 [ -s "$dir/colmap_bin/images.bin" ] || fail "COLMAP binary images"
 "$loc" eval --results "$dir/colmap" --ground-truth "$dir/in/street-query_poses.txt" | grep -q "localized $nloc/" || fail "COLMAP export re-read by eval"
+# A COLMAP model as ground truth: the export evaluated against itself has zero errors.
+"$loc" eval --results "$dir/batch.sqlite" --ground-truth "$dir/colmap" > "$dir/selfeval.txt"
+grep -q "position error m: median 0\.0000, mean 0\.0000" "$dir/selfeval.txt" || { cat "$dir/selfeval.txt"; fail "COLMAP model as ground truth"; }
 "$loc" export --results "$dir/batch.sqlite" --format kapture --out "$dir/kapture" >/dev/null
 head -1 "$dir/kapture/sensors/trajectories.txt" | grep -q "# kapture format: 1.1" || fail "kapture header"
 [ "$(grep -vc '^#' "$dir/kapture/sensors/trajectories.txt")" = "$nloc" ] || fail "kapture trajectories"
@@ -132,6 +135,10 @@ lat=$(sqlite3 "$dir/batch.sqlite" "SELECT json_extract(json, '$.geo.lat_deg') FR
 exiftool -n -s3 -GPSLatitude "$dir/tagged/$img" | awk -v l="$lat" '{ d = $1 - l; if (d < 0) d = -d; exit !(d < 1e-7) }' || fail "EXIF GPSLatitude"
 exiftool -s3 -GPSImgDirectionRef -XMP-geoloc:Yaw -XMP-geoloc:Pitch "$dir/tagged/$img" | head -1 | grep -q "True North" || fail "EXIF GPSImgDirectionRef"
 [ "$(exiftool -s3 -XMP-geoloc:Pitch "$dir/tagged/$img")" != "" ] || fail "XMP pitch"
+# --in-place: the archive's own files get the tags (each replaced atomically).
+"$loc" export --results "$dir/batch.sqlite" --format EXIF --in-place >/dev/null
+[ "$before" != "$(sha256sum "$dir"/archive/query_*.jpg)" ] || fail "--in-place wrote nothing"
+exiftool -n -s3 -GPSLatitude "$dir/archive/$img" | awk -v l="$lat" '{ d = $1 - l; if (d < 0) d = -d; exit !(d < 1e-7) }' || fail "in-place GPSLatitude"
 bash "$(dirname "$0")/expect.sh" 1 "would overwrite the originals" -- "$loc" export --results "$dir/batch.sqlite" --format EXIF --out "$dir/archive"
 # Evaluation plots: an error CDF and a plan view (PNG and SVG).
 "$loc" eval --results "$dir/batch.sqlite" --ground-truth "$dir/in/street-query_poses.txt" --map "$dir/map.gpkg" --plots "$dir/plots" > "$dir/eval2.txt"

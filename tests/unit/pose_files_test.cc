@@ -86,3 +86,29 @@ TEST(CamerasFile, RoundTripAndErrors) {
 
 }  // namespace
 }  // namespace geoloc
+
+namespace geoloc {
+namespace {
+// COLMAP's images.txt: comments, a pose line then a POINTS2D line, which is empty for an image without points.
+TEST(PoseFiles, ColmapImagesFileWithEmptyPoints2dLines) {
+  const std::string path = TempPath("images.txt");
+  std::ofstream(path) << "# Image list with two lines of data per image:\n"
+                      << "1 1 0 0 0 1 2 3 1 a.jpg\n\n"
+                      << "2 0.7071067811865476 0.7071067811865476 0 0 -1 0 0 1 b.jpg\n"
+                      << "10.5 20.5 -1 30 40 7\n"
+                      << "3 1 0 0 0 0 0 5 2 sub/c.png\n\n";
+  const std::vector<NamedPose> p = ReadColmapImagesFile(path);
+  ASSERT_EQ(p.size(), 3u);
+  EXPECT_EQ(p[0].name, "a.jpg");
+  EXPECT_EQ(p[0].cam_from_world.translation, Eigen::Vector3d(1, 2, 3));
+  EXPECT_EQ(p[1].name, "b.jpg");
+  EXPECT_NEAR(p[1].cam_from_world.rotation.x(), 0.7071067811865476, 1e-15);
+  EXPECT_EQ(p[2].name, "sub/c.png");
+  EXPECT_EQ(p[2].line, 6);
+  std::ofstream(path) << "1 1 0 0 0 1 2\n";
+  EXPECT_THROW(ReadColmapImagesFile(path), InputError);
+  std::ofstream(path) << "1 2 0 0 0 1 2 3 1 a.jpg\n\n";
+  EXPECT_THROW(ReadColmapImagesFile(path), InputError);  // not a unit quaternion
+}
+}  // namespace
+}  // namespace geoloc

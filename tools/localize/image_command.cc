@@ -437,16 +437,20 @@ int RunBatch(BatchOptions o) {
 // ---- eval ----
 
 int RunEval(const EvalOptions& o) {
-  const std::vector<NamedPose> gt = ReadPosesFile(o.ground_truth);
+  // Ground truth: a poses file, or a COLMAP text model (its images.txt; e.g. a reference reconstruction).
+  const std::vector<NamedPose> gt = fs::is_directory(o.ground_truth) ? ReadColmapImagesFile((fs::path(o.ground_truth) / "images.txt").string())
+                                                                     : ReadPosesFile(o.ground_truth);
   std::map<std::string, Rigid3d> gt_by_stem;
   for (const NamedPose& p : gt) gt_by_stem[fs::path(p.name).stem().string()] = p.cam_from_world;
   // GT poses are in the frame the map was created from (--input-crs frame): the map's georeference undoes the
   // shift, when there was one.
   Sim3d map_from_gt;
   std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> walls;  // for the plan view
+  std::vector<Eigen::Vector2d> priors;
   if (!o.map.empty()) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
     for (const VerticalPlane& p : m.planes) walls.emplace_back(p.a, p.b);
+    for (const PriorImage& im : m.images) priors.push_back(im.cam_from_map.InverseTranslation().head<2>());
     if (m.georeference_quality.method == "input-crs") {
       map_from_gt = m.georeference.crs_from_map().Inverse();
     } else if (const auto s = MapFromScanFrame(m)) {
@@ -469,28 +473,9 @@ int RunEval(const EvalOptions& o) {
     }
   }
   if (fs::exists(fs::path(o.results) / "images.txt")) {
-    const fs::path images = fs::path(o.results) / "images.txt";
-    std::ifstream in(images);
     std::set<std::string> seen;
-    int line_no = 0;
-    bool pose_line = true;
-    for (std::string line; std::getline(in, line);) {
-      ++line_no;
-      if (!line.empty() && line[0] == '#') continue;
-      if (!pose_line) {  // the POINTS2D line that follows each pose line (empty for an image without points)
-        pose_line = true;
-        continue;
-      }
-      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-      pose_line = false;
-      std::istringstream f(line);
-      int id = 0, cam = 0;
-      double q[4], t[3];
-      std::string name;
-      if (!(f >> id >> q[0] >> q[1] >> q[2] >> q[3] >> t[0] >> t[1] >> t[2] >> cam >> name)) {
-        throw InputError(images.string() + ":" + std::to_string(line_no), "pose line", line.substr(0, 60), "expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME");
-      }
-      Entry e{fs::path(name).stem().string(), "localized", "registered by COLMAP", Rigid3d(Eigen::Quaterniond(q[0], q[1], q[2], q[3]), Eigen::Vector3d(t[0], t[1], t[2]))};
+    for (const NamedPose& p : ReadColmapImagesFile((fs::path(o.results) / "images.txt").string())) {
+      Entry e{fs::path(p.name).stem().string(), "localized", "registered by COLMAP", p.cam_from_world};
       seen.insert(e.stem);
       entries.push_back(e);
     }
@@ -566,8 +551,13 @@ int RunEval(const EvalOptions& o) {
   if (without_gt) std::cout << "; " << without_gt << " results without ground truth ignored";
   std::cout << "\n";
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
-  std::cout << std::setprecision(4) << "position error m: median " << stat(pos, 0.5) << ", 90 % " << stat(pos, 0.9)
-            << ", max " << stat(pos, 1.0) << "\nrotation error deg: median " << stat(rot, 0.5) << ", 90 % " << stat(rot, 0.9)
+  const auto mean = [](const std::vector<double>& v) {
+    double sum = 0;
+    for (const double x : v) sum += x;
+    return v.empty() ? std::nan("") : sum / static_cast<double>(v.size());
+  };
+  std::cout << std::setprecision(4) << "position error m: median " << stat(pos, 0.5) << ", mean " << mean(pos) << ", 90 % " << stat(pos, 0.9)
+            << ", max " << stat(pos, 1.0) << "\nrotation error deg: median " << stat(rot, 0.5) << ", mean " << mean(rot) << ", 90 % " << stat(rot, 0.9)
             << ", max " << stat(rot, 1.0) << "\nhorizontal error m: median " << stat(horiz, 0.5) << ", 90 % " << stat(horiz, 0.9)
             << "; height error m: median " << stat(vert, 0.5) << "; yaw error deg: median " << stat(yaw_err, 0.5) << ", 90 % " << stat(yaw_err, 0.9)
             << "\n" << std::setprecision(1) << "recall (0.25 m, 2 deg) " << recall(0.25, 2)
@@ -575,9 +565,9 @@ int RunEval(const EvalOptions& o) {
   if (!o.plots.empty()) {
     const std::string label = fs::path(o.results).filename().string();
     WriteErrorCdfPlot((fs::path(o.plots) / "error_cdf").string(), {{label, pos, total}}, {{label, rot, total}});
-    WritePlanViewPlot((fs::path(o.plots) / "plan_view").string(), walls, plan);
+    WritePlanViewPlot((fs::path(o.plots) / "plan_view").string(), walls, priors, plan);
     std::cout << "plots: " << (fs::path(o.plots) / "error_cdf").string() << ".png/.svg, " << (fs::path(o.plots) / "plan_view").string()
-              << ".png/.svg" << (walls.empty() ? " (no --map: no walls drawn)" : "") << "\n";
+              << ".png/.svg" << (o.map.empty() ? " (no --map: no walls drawn)" : walls.empty() ? " (the map has no walls)" : "") << "\n";
   }
   return cli::kExitOk;
 }
@@ -660,7 +650,8 @@ void AddEvalCommand(CLI::App& app) {
                                            "medians, recall at (0.25 m, 2 deg), (0.5 m, 5 deg), (5 m, 10 deg)");
   c->add_option("--results", o->results, "Results file (geoloc-localize batch --out), a directory of result JSON files (image --out-dir), or a COLMAP text "
                                   "model directory (images.txt)")->required()->check(CLI::ExistingPath);
-  c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) in the frame the map was created from (the scans' frame for a scan-built map)")->required()->check(CLI::ExistingFile);
+  c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) or COLMAP text model directory (images.txt), in the frame the map was created "
+                                            "from (the scans' frame for a scan-built map)")->required()->check(CLI::ExistingPath);
   c->add_option("--map", o->map, "The map: its georeference says how that frame relates to the map frame (default: the same)")->check(CLI::ExistingFile);
   c->add_option("--only", o->only, "Evaluate only these images (one name per line); with a COLMAP model, the ones missing count as not localized")->check(CLI::ExistingFile);
   c->add_option("--plots", o->plots, "Directory for the plots: error_cdf and plan_view (walls from --map), each as PNG and SVG");

@@ -134,7 +134,7 @@ void WriteErrorCdfPlot(const std::string& stem, const std::vector<ErrorSeries>& 
 }
 
 void WritePlanViewPlot(const std::string& stem, const std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>>& walls,
-                       const std::vector<PlanViewCamera>& cameras) {
+                       const std::vector<Eigen::Vector2d>& prior_cameras, const std::vector<PlanViewCamera>& cameras) {
   Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
   const auto grow = [&](const Eigen::Vector2d& p) {
     lo = lo.cwiseMin(p);
@@ -144,6 +144,7 @@ void WritePlanViewPlot(const std::string& stem, const std::vector<std::pair<Eige
     grow(a);
     grow(b);
   }
+  for (const Eigen::Vector2d& p : prior_cameras) grow(p);
   std::vector<double> errors;
   for (const PlanViewCamera& c : cameras) {
     grow(c.truth);
@@ -178,6 +179,12 @@ void WritePlanViewPlot(const std::string& stem, const std::vector<std::pair<Eige
       cairo_line_to(cr, pb.x(), pb.y());
     }
     cairo_stroke(cr);
+    cairo_set_source_rgb(cr, 0.7, 0.75, 0.85);  // the map's prior images
+    for (const Eigen::Vector2d& p : prior_cameras) {
+      const Eigen::Vector2d q = P(p);
+      cairo_rectangle(cr, q.x() - 1.5, q.y() - 1.5, 3, 3);
+    }
+    cairo_fill(cr);
     for (const PlanViewCamera& c : cameras) {
       const Eigen::Vector2d t = P(c.truth);
       if (c.estimate) {
@@ -209,7 +216,7 @@ void WritePlanViewPlot(const std::string& stem, const std::vector<std::pair<Eige
     cairo_move_to(cr, 50, y);
     cairo_line_to(cr, 50 + bar_m * scale, y);
     cairo_stroke(cr);
-    Text(cr, 60 + bar_m * scale, y, Number(bar_m) + " m (map frame x right, y up; grey dots: not localized)", 12, 0.0, 0.5);
+    Text(cr, 60 + bar_m * scale, y, Number(bar_m) + " m (map frame x right, y up; grey dots: not localized; pale squares: the map's prior images)", 12, 0.0, 0.5);
   });
 }
 

@@ -23,10 +23,10 @@ struct PlanViewCamera {
   std::optional<Eigen::Vector2d> estimate;         // when localized
 };
 
-// Plan view (map xy, +y up, metres): the map's wall footprints, true camera positions, estimates and the
-// error vectors between them (with a magnified copy so that centimetre errors are visible). Writes `<stem>.png`
-// and `<stem>.svg`.
+// Plan view (map xy, +y up, metres): the map's wall footprints and prior camera positions, true camera positions,
+// estimates and the error vectors between them (magnified so that centimetre errors are visible). Writes
+// `<stem>.png` and `<stem>.svg`.
 void WritePlanViewPlot(const std::string& stem, const std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>>& walls,
-                       const std::vector<PlanViewCamera>& cameras);
+                       const std::vector<Eigen::Vector2d>& prior_cameras, const std::vector<PlanViewCamera>& cameras);
 
 }  // namespace geoloc::tools
