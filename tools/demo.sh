@@ -2,8 +2,9 @@
 # README command 1: installs the dependencies, builds geoloc and runs the main job on the embedded example.
 # What runs today (geoloc 0.1): the synthetic example scene, map building from its laser scans (first version),
 # georeferencing, prior street images ray-cast into the scans, localization of the street query images against
-# that map, localization of the nadir drone photos by shape matching (first version), evaluation against the exact
-# ground truth, and geo-tagged GIS output. What is not implemented yet is said at the end, not pretended.
+# that map as a batch (one resumable results file), localization of the nadir drone photos by shape matching (first
+# version), evaluation against the exact ground truth with plots, and geo-tagged output for GIS (GeoJSON, KML),
+# photogrammetry (OPK, COLMAP) and the images themselves (EXIF/XMP). What is not implemented yet is said at the end, not pretended.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/install-deps.sh
