@@ -221,4 +221,13 @@ std::optional<Eigen::Vector2d> Camera::UndistortPixel(const Eigen::Vector2d& xy)
   return UndistortedPinhole().ImgFromCam(*uv);
 }
 
+Camera Camera::WithFocalScaled(double factor) const {
+  Camera c = *this;
+  c.params[0] *= factor;
+  if (model_id == CameraModelId::kPinhole || model_id == CameraModelId::kOpenCV || model_id == CameraModelId::kFullOpenCV) {
+    c.params[1] *= factor;
+  }
+  return c;
+}
+
 }  // namespace geoloc

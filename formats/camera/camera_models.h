@@ -144,6 +144,8 @@ struct Camera {
   std::optional<Eigen::Vector2d> UndistortPixel(const Eigen::Vector2d& xy) const;
   // The PINHOLE camera with the same fx, fy, cx, cy and size: the target of UndistortPixel.
   Camera UndistortedPinhole() const;
+  // The same camera with its focal length(s) multiplied by `factor` (fx and fy for the models that have both).
+  Camera WithFocalScaled(double factor) const;
 };
 
 }  // namespace geoloc

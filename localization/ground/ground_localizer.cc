@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
@@ -120,6 +121,7 @@ void GroundLocalizerOptions::Check() const {
   index.Check();
   ErrorCollector e("ground localizer options");
   if (method != "default" && method != "kim2015") e.Add("method", method, "expected default or kim2015");
+  if (estimate_focal && method != "default") e.Add("estimate_focal", "true", "only the default method estimates the focal length");
   if (knn < 2) e.Add("knn", std::to_string(knn), "expected >= 2");
   if (!(ratio > 0 && ratio <= 1)) e.Add("ratio", FormatValue(ratio), "expected in (0, 1]");
   if (!(same_point_m >= 0)) e.Add("same_point_m", FormatValue(same_point_m), "expected >= 0 m");
@@ -249,7 +251,7 @@ LocalizationResult GroundLocalizer::Localize(const ImageFeatures& query, const C
   return r;
 }
 
-LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, const Camera& camera,
+LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, Camera camera,
                                                     const std::optional<Eigen::Vector3d>& gps_prior) const {
   LocalizationResult r;
   if (query.size() < static_cast<size_t>(options_.min_inliers)) return Fail(r, "too few features");
@@ -341,15 +343,22 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
   std::vector<cv::Point3d> obj;
   std::vector<cv::Point2d> img;
   std::vector<size_t> used;
-  for (size_t i = 0; i < matches.size(); ++i) {
-    if (!refs.count(matches[i].image_id)) continue;
-    cv::Point2d u;
-    if (!Undistorted(camera, query.keypoints[static_cast<size_t>(matches[i].query)], &u)) continue;
-    const Eigen::Vector3d& x = matches[i].point;
-    obj.emplace_back(x.x(), x.y(), x.z());
-    img.push_back(u);
-    used.push_back(i);
-  }
+  // The PnP input: 2D-3D matches of the reference images, keypoints undistorted with `cam`.
+  const auto collect = [&](const Camera& cam) {
+    obj.clear();
+    img.clear();
+    used.clear();
+    for (size_t i = 0; i < matches.size(); ++i) {
+      if (!refs.count(matches[i].image_id)) continue;
+      cv::Point2d u;
+      if (!Undistorted(cam, query.keypoints[static_cast<size_t>(matches[i].query)], &u)) continue;
+      const Eigen::Vector3d& x = matches[i].point;
+      obj.emplace_back(x.x(), x.y(), x.z());
+      img.push_back(u);
+      used.push_back(i);
+    }
+  };
+  collect(camera);
   for (int id : refs) r.reference_images.push_back(map_.images[image_index_.at(id)].name);
   if (obj.size() < static_cast<size_t>(options_.min_inliers)) return Fail(r, "too few 2D-3D matches");
 
@@ -365,6 +374,109 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
   usac.sampler = cv::SAMPLING_UNIFORM;
   usac.randomGeneratorState = 1234567u;  // reproducible
   usac.isParallel = false;
+  if (options_.estimate_focal) {
+    // MSAC cost (sum of min(e^2, t^2) over every match) of the PnP pose found with the focal scaled by `factor`.
+    const double t2 = options_.ransac_threshold_px * options_.ransac_threshold_px;
+    const auto cost = [&](double factor) {
+      const Camera c = camera.WithFocalScaled(factor);
+      collect(c);
+      cv::Mat rv, tv;
+      std::vector<int> inl;
+      bool found = false;
+      try {
+        found = obj.size() >= 6 && cv::solvePnPRansac(obj, img, PinholeMatrix(c), cv::noArray(), rv, tv, inl, usac);
+      } catch (const cv::Exception&) {
+        found = false;
+      }
+      if (!found) return t2 * static_cast<double>(matches.size());
+      const Rigid3d pose_k = FromRvecTvec(rv, tv);
+      double sum = 0;
+      for (size_t i : used) {
+        const Match2d3d& m = matches[i];
+        const double e = ReprojectionError(c, pose_k, query.keypoints[static_cast<size_t>(m.query)].head<2>().cast<double>(), m.point);
+        sum += std::min(e * e, t2);
+      }
+      return sum + t2 * static_cast<double>(matches.size() - used.size());  // matches lost to undistortion count as outliers
+    };
+    const auto search = [&](double centre, double step, int half) {  // log-grid around `centre`: (best factor, costs)
+      std::vector<double> costs;
+      int best = 0;
+      for (int k = -half; k <= half; ++k) {
+        costs.push_back(cost(centre * std::pow(step, k)));
+        if (costs.back() < costs[static_cast<size_t>(best)]) best = static_cast<int>(costs.size()) - 1;
+      }
+      return std::make_pair(best - half, costs);
+    };
+    const auto [coarse, coarse_costs] = search(1.0, std::pow(2.0, 0.25), 8);
+    const double centre = std::pow(2.0, coarse / 4.0);
+    const double fine_step = std::pow(2.0, 1.0 / 32.0);
+    const auto [fine, c] = search(centre, fine_step, 8);
+    double k = fine;
+    const size_t j = static_cast<size_t>(fine + 8);
+    if (j > 0 && j + 1 < c.size()) {  // the parabola through the best step and its neighbours
+      const double denom = c[j - 1] - 2 * c[j] + c[j + 1];
+      if (denom > 0) k += std::clamp(0.5 * (c[j - 1] - c[j + 1]) / denom, -0.5, 0.5);
+    }
+    double factor = centre * std::pow(fine_step, k);
+    // Last, the focal that minimizes the robust cost of the refined pose on a fixed set of matches (the PnP inliers
+    // at the grid's best focal): golden-section search over log(focal) within one fine step either side.
+    {
+      const Camera c0 = camera.WithFocalScaled(factor);
+      collect(c0);
+      cv::Mat rv, tv;
+      std::vector<int> inl;
+      bool found = false;
+      try {
+        found = cv::solvePnPRansac(obj, img, PinholeMatrix(c0), cv::noArray(), rv, tv, inl, usac);
+      } catch (const cv::Exception&) {
+        found = false;
+      }
+      if (found && static_cast<int>(inl.size()) >= options_.min_inliers) {
+        const Rigid3d pose0 = FromRvecTvec(rv, tv);
+        std::vector<Eigen::Vector2d> q2;
+        std::vector<Eigen::Vector3d> q3;
+        for (int i : inl) {
+          const Match2d3d& m = matches[used[static_cast<size_t>(i)]];
+          q2.push_back(query.keypoints[static_cast<size_t>(m.query)].head<2>().cast<double>());
+          q3.push_back(m.point);
+        }
+        const double b2 = options_.refine_loss_px * options_.refine_loss_px;
+        const auto refined_cost = [&](double log_f) {
+          const Camera cf = camera.WithFocalScaled(std::exp(log_f));
+          Rigid3d p = pose0;
+          Eigen::Matrix<double, 6, 6> cov;
+          bool has = false;
+          if (!RefinePose(cf, q2, q3, options_.refine_loss_px, &p, &cov, &has)) return std::numeric_limits<double>::infinity();
+          double sum = 0;
+          for (size_t i = 0; i < q2.size(); ++i) {
+            const double e = ReprojectionError(cf, p, q2[i], q3[i]);
+            sum += b2 * std::log1p(e * e / b2);  // the Cauchy loss of the refinement
+          }
+          return sum;
+        };
+        double a = std::log(factor) - std::log(fine_step), bb = std::log(factor) + std::log(fine_step);
+        const double g = (std::sqrt(5.0) - 1) / 2;
+        double x1 = bb - g * (bb - a), x2 = a + g * (bb - a), f1 = refined_cost(x1), f2 = refined_cost(x2);
+        for (int it = 0; it < 20; ++it) {
+          if (f1 < f2) {
+            bb = x2, x2 = x1, f2 = f1, x1 = bb - g * (bb - a), f1 = refined_cost(x1);
+          } else {
+            a = x1, x1 = x2, f1 = f2, x2 = a + g * (bb - a), f2 = refined_cost(x2);
+          }
+        }
+        if (std::isfinite(std::min(f1, f2))) factor = std::exp(0.5 * (a + bb));
+      }
+    }
+    r.scores["focal_factor"] = factor;
+    r.scores["focal_px"] = camera.params[0] * factor;
+    if (std::abs(coarse) == 8) {
+      r.warnings.push_back("focal length at the edge of the search (" + std::to_string(factor) + " x the given one): the intrinsics are far off");
+    }
+    camera = camera.WithFocalScaled(factor);
+    r.estimated_camera = camera;
+    collect(camera);
+    if (obj.size() < static_cast<size_t>(options_.min_inliers)) return Fail(r, "too few 2D-3D matches");
+  }
   bool ok = false;
   try {
     ok = cv::solvePnPRansac(obj, img, PinholeMatrix(camera), cv::noArray(), rvec, tvec, inliers, usac);

@@ -56,6 +56,9 @@ struct GroundLocalizerOptions {
   int kim_min_candidates = 2;        // fewer agreeing candidates: not localized
   // optional prior (from EXIF GPS), in the map frame
   double gps_radius_m = 0;           // > 0: prior images and candidate poses farther than this from the prior are ignored
+  // Unknown focal length (default method): PnP over focal lengths 1/4x-4x the given one (coarse steps of 2^(1/4),
+  // then 2^(1/32) and a parabola), scored by the MSAC cost of all 2D-3D matches; the best focal replaces the camera's.
+  bool estimate_focal = false;
   void Check() const;                // throws InputError naming the bad field
 };
 
@@ -77,6 +80,7 @@ struct LocalizationResult {
   std::map<std::string, double> seconds;       // per stage: features, matching, pnp, refinement, total
   std::map<std::string, double> scores;        // method-specific measures (overhead: chamfer cost, coverage, ...)
   std::vector<std::string> warnings;           // what was assumed (e.g. intrinsics or take-off height)
+  std::optional<Camera> estimated_camera;      // the intrinsics when the localizer estimated them (estimate_focal)
   Eigen::Vector3d CameraCentre() const { return cam_from_map.InverseTranslation(); }
   double PositionSigmaM() const;               // sqrt(trace(cov(C)) / 3): RMS per axis, metres
   double RotationSigmaDeg() const;             // sqrt(trace(cov(w)) / 3), degrees
@@ -97,7 +101,7 @@ class GroundLocalizer {
   const GroundLocalizerOptions& options() const { return options_; }
 
  private:
-  LocalizationResult LocalizeDefault(const ImageFeatures& query, const Camera& camera,
+  LocalizationResult LocalizeDefault(const ImageFeatures& query, Camera camera,
                                      const std::optional<Eigen::Vector3d>& gps_prior) const;
   LocalizationResult LocalizeKim2015(const ImageFeatures& query, const Camera& camera,
                                      const std::optional<Eigen::Vector3d>& gps_prior) const;

@@ -76,12 +76,7 @@ constexpr size_t kMaxParams = 12;
 // Models with separate fx, fy (both scale with the focal factor); the others have one f.
 bool HasTwoFocals(CameraModelId id) { return id == CameraModelId::kPinhole || id == CameraModelId::kOpenCV || id == CameraModelId::kFullOpenCV; }
 
-Camera WithFocalFactor(const Camera& camera, double factor) {
-  Camera c = camera;
-  c.params[0] *= factor;
-  if (HasTwoFocals(c.model_id)) c.params[1] *= factor;
-  return c;
-}
+Camera WithFocalFactor(const Camera& camera, double factor) { return camera.WithFocalScaled(factor); }
 
 template <typename T>
 void ProjectWithFocal(const Camera& camera, const Eigen::Matrix3d& r0, const T* w, const T* c, const T* focal, const Eigen::Vector3d& x,

@@ -35,6 +35,24 @@ set -e
 awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++; if ($3 < 0.05) good++ }
      END { if (bad > 0) { print "wrong poses reported as localized: " bad; exit 1 }
            if (good < 2) { print "fewer than 2 queries localized within 5 cm: " good+0; exit 1 } }' "$dir/eval.txt"
+# Unknown focal length: a camera file 25 % off, --estimate-focal recovers it (within 5 %) and every localized pose
+# stays within 0.5 m.
+awk '/^#/ { print; next } { $5 *= 1.25; $6 *= 1.25; print }' "$dir/in/street_cameras.txt" > "$dir/badfocal.txt"
+"$loc" --log-level warning image --map "$dir/map.gpkg" --camera "$dir/badfocal.txt" --estimate-focal \
+  --image $(sed "s|^|$dir/s/street/|" "$dir/in/street-query_images.txt") --out-dir "$dir/res_focal" >/dev/null || true
+"$loc" eval --results "$dir/res_focal" --ground-truth "$dir/in/street-query_poses.txt" > "$dir/eval_focal.txt"
+awk '$2 == "localized" { n++; if ($3 > 0.5) bad++ } END { if (n < 2 || bad > 0) { print "estimate-focal: " n+0 " localized, " bad+0 " off"; exit 1 } }' "$dir/eval_focal.txt"
+python3 - "$dir/res_focal" "$(awk '!/^#/ { print $5; exit }' "$dir/in/street_cameras.txt")" <<'PY'
+import glob, json, sys
+f_true = float(sys.argv[2])
+for path in glob.glob(sys.argv[1] + "/*.json"):
+    j = json.load(open(path))
+    if j["status"] != "localized": continue
+    f = j["scores"]["focal_px"]
+    assert abs(f / f_true - 1) < 0.05, f"{path}: focal {f:.1f} px, true {f_true}"
+    assert abs(j["camera"]["params"][0] - f) < 1e-6 and "estimated" in j["camera_source"], path
+PY
+
 # The JSON result carries status, reason, map revision, covariance and the Earth pose.
 f=$(ls "$dir"/res/*.json | head -1)
 for key in status reason map_revision num_inliers reference_images seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done

@@ -62,7 +62,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"ratio", o.ratio}, {"knn", o.knn}, {"num_references", o.num_references},
           {"ransac_threshold_px", o.ransac_threshold_px}, {"min_inliers", o.min_inliers},
-          {"equalization", o.features.equalization}, {"max_features", o.features.max_features}};
+          {"equalization", o.features.equalization}, {"max_features", o.features.max_features}, {"estimate_focal", o.estimate_focal}};
 }
 
 nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage& map, const std::string& image, const Camera& camera,
@@ -75,7 +75,9 @@ nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage&
   j["map_revision"] = map.revision;
   j["tool"] = std::string("geoloc-localize ") + kVersionString;
   j["camera_source"] = camera_source;
-  j["camera"] = {{"model", CameraModelName(camera.model_id)}, {"width", camera.width}, {"height", camera.height}, {"params", camera.params}};
+  const Camera& used = r.estimated_camera ? *r.estimated_camera : camera;
+  if (r.estimated_camera) j["camera_source"] = camera_source + "; focal length estimated by the localizer";
+  j["camera"] = {{"model", CameraModelName(used.model_id)}, {"width", used.width}, {"height", used.height}, {"params", used.params}};
   j["num_features"] = r.num_features;
   j["num_matches"] = r.num_matches;
   j["num_inliers"] = r.num_inliers;
@@ -155,7 +157,12 @@ Camera CameraOfImage(const std::string& path, int width, int height, const Image
                          << " mm -> " << f_px << " px), principal point at the centre, no distortion";
     return Camera::Create(CameraModelId::kSimpleRadial, f_px, width, height);
   }
-  throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt): the image has no EXIF focal length");
+  if (ctx.cli.mode == "ground" && ctx.cli.loc.estimate_focal) {
+    *camera_source = "nominal (focal = long image side), focal length estimated by the localizer";
+    GEOLOC_LOG(kWarning) << path << ": no intrinsics: the focal length search starts from the long image side, principal point at the centre, no distortion";
+    return Camera::Create(CameraModelId::kSimpleRadial, std::max(width, height), width, height);
+  }
+  throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt) or --estimate-focal: the image has no EXIF focal length");
 }
 
 // Overhead mode: line segments, the sensor prior from EXIF/XMP, the shape-matching localizer.
@@ -610,6 +617,8 @@ void AddImageCommand(CLI::App& app) {
   auto& l = o->loc;
   c->add_option("--method", l.method, "default (global index, LO-RANSAC PnP, Ceres refinement) or kim2015 (the seed 001 pipeline)")
       ->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
+  c->add_flag("--estimate-focal", l.estimate_focal, "Unknown focal length: search it (1/4x-4x the camera's or EXIF's; 1.0 x the long image "
+                                                   "side when neither gives one) by PnP over a focal grid; the result carries the estimate");
   c->add_option("--equalization", l.features.equalization, "Contrast normalization before SIFT: none, global or clahe (kim2015: global unless given)")->capture_default_str();
   c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
   c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
@@ -639,6 +648,7 @@ void AddBatchCommand(CLI::App& app) {
   c->add_option("--ground-truth", o->ground_truth, "Poses file: print the error statistics of the whole results file at the end (as eval --map M)")->check(CLI::ExistingFile);
   c->add_option("--plots", o->plots, "With --ground-truth: the plots of eval --plots into this directory");
   c->add_option("--method", o->image.loc.method, "default or kim2015")->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
+  c->add_flag("--estimate-focal", o->image.loc.estimate_focal, "Unknown focal length: search it per image (as image --estimate-focal)");
   c->add_option("--gps-radius", o->image.gps_radius_m, "With EXIF GPS: ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
   AddOverheadOptions(c, o->image);
   cli::SetRun(c, [o] { return RunBatch(*o); });
