@@ -122,6 +122,7 @@ void GroundLocalizerOptions::Check() const {
   ErrorCollector e("ground localizer options");
   if (method != "default" && method != "kim2015") e.Add("method", method, "expected default or kim2015");
   if (estimate_focal && method != "default") e.Add("estimate_focal", "true", "only the default method estimates the focal length");
+  if (!(focal_check_ratio >= 0 && focal_check_ratio < 1)) e.Add("focal_check_ratio", FormatValue(focal_check_ratio), "expected in [0, 1)");
   if (knn < 2) e.Add("knn", std::to_string(knn), "expected >= 2");
   if (!(ratio > 0 && ratio <= 1)) e.Add("ratio", FormatValue(ratio), "expected in (0, 1]");
   if (!(same_point_m >= 0)) e.Add("same_point_m", FormatValue(same_point_m), "expected >= 0 m");
@@ -574,6 +575,31 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     return Fail(r, "inlier ratio below min_inlier_ratio");
   }
   if (r.reprojection_rms_px > options_.max_refined_rms_px) return Fail(r, "refined reprojection RMS above max_refined_rms_px");
+  if (!options_.estimate_focal && options_.focal_check_ratio > 0) {
+    const double b2 = options_.refine_loss_px * options_.refine_loss_px;
+    const auto refined_cost = [&](const Camera& cf) {
+      Rigid3d p = pose;
+      Eigen::Matrix<double, 6, 6> cov;
+      bool has = false;
+      if (!RefinePose(cf, p2, p3, options_.refine_loss_px, &p, &cov, &has)) return std::numeric_limits<double>::infinity();
+      double sum = 0;
+      for (size_t i = 0; i < p2.size(); ++i) {
+        const double e = ReprojectionError(cf, p, p2[i], p3[i]);
+        sum += b2 * std::log1p(e * e / b2);
+      }
+      return sum;
+    };
+    const double c0 = refined_cost(camera);
+    const double step = std::pow(2.0, 1.0 / 8.0);
+    const double c_long = refined_cost(camera.WithFocalScaled(step)), c_short = refined_cost(camera.WithFocalScaled(1 / step));
+    const double ratio = c0 > 0 ? std::min(c_long, c_short) / c0 : 1.0;
+    r.scores["focal_check_cost_ratio"] = ratio;
+    if (ratio < options_.focal_check_ratio) {
+      return Fail(r, std::string("intrinsics inconsistent with the map: a focal length 9 % ") + (c_long < c_short ? "longer" : "shorter") +
+                         " fits the matches much better (robust cost x" + std::to_string(ratio).substr(0, 4) +
+                         "); check the camera or use --estimate-focal");
+    }
+  }
   if (gps_prior && options_.gps_radius_m > 0 && (pose.InverseTranslation() - *gps_prior).norm() > options_.gps_radius_m) {
     return Fail(r, "pose farther than gps_radius_m from the GPS position");
   }

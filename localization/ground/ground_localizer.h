@@ -59,6 +59,10 @@ struct GroundLocalizerOptions {
   // Unknown focal length (default method): PnP over focal lengths 1/4x-4x the given one (coarse steps of 2^(1/4),
   // then 2^(1/32) and a parabola), scored by the MSAC cost of all 2D-3D matches; the best focal replaces the camera's.
   bool estimate_focal = false;
+  // Without estimate_focal: the intrinsics check. The pose is also refined with the focal 2^(+-1/8) (about 9 %)
+  // longer and shorter; when one of them fits the inliers with a robust cost below this share of the given focal's,
+  // the camera's focal length is wrong (a confident pose would be metres off): not localized. 0 = no check.
+  double focal_check_ratio = 0.95;
   void Check() const;                // throws InputError naming the bad field
 };
 
