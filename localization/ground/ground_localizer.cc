@@ -116,6 +116,39 @@ Eigen::Quaterniond AverageQuaternions(const std::vector<Eigen::Quaterniond>& qs)
 
 }  // namespace
 
+namespace {
+
+// USAC PnP on undistorted points; false when it finds no pose or OpenCV throws (the caller says what that means).
+bool TryPnP(const std::vector<cv::Point3d>& obj, const std::vector<cv::Point2d>& img, const Camera& camera, const cv::UsacParams& usac,
+            Rigid3d* pose, std::vector<int>* inliers) {
+  cv::Mat rvec, tvec;
+  try {
+    if (!cv::solvePnPRansac(obj, img, PinholeMatrix(camera), cv::noArray(), rvec, tvec, *inliers, usac)) return false;
+  } catch (const cv::Exception&) {
+    return false;
+  }
+  *pose = FromRvecTvec(rvec, tvec);
+  return true;
+}
+
+// The pose refined from `pose` with `camera`, and its final robust (Cauchy) cost over the matches; +inf when the
+// refinement fails. Compares focal lengths on the same matches (the focal search and the intrinsics check).
+double RefinedRobustCost(const Camera& camera, const std::vector<Eigen::Vector2d>& p2, const std::vector<Eigen::Vector3d>& p3,
+                         double loss_px, Rigid3d pose) {
+  Eigen::Matrix<double, 6, 6> cov;
+  bool has_cov = false;
+  if (!RefinePose(camera, p2, p3, loss_px, &pose, &cov, &has_cov)) return std::numeric_limits<double>::infinity();
+  const double b2 = loss_px * loss_px;
+  double sum = 0;
+  for (size_t i = 0; i < p2.size(); ++i) {
+    const double e = ReprojectionError(camera, pose, p2[i], p3[i]);
+    sum += b2 * std::log1p(e * e / b2);
+  }
+  return sum;
+}
+
+}  // namespace
+
 void GroundLocalizerOptions::Check() const {
   features.Check();
   index.Check();
@@ -381,16 +414,9 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     const auto cost = [&](double factor) {
       const Camera c = camera.WithFocalScaled(factor);
       collect(c);
-      cv::Mat rv, tv;
+      Rigid3d pose_k;
       std::vector<int> inl;
-      bool found = false;
-      try {
-        found = obj.size() >= 6 && cv::solvePnPRansac(obj, img, PinholeMatrix(c), cv::noArray(), rv, tv, inl, usac);
-      } catch (const cv::Exception&) {
-        found = false;
-      }
-      if (!found) return t2 * static_cast<double>(matches.size());
-      const Rigid3d pose_k = FromRvecTvec(rv, tv);
+      if (obj.size() < 6 || !TryPnP(obj, img, c, usac, &pose_k, &inl)) return t2 * static_cast<double>(matches.size());
       double sum = 0;
       for (size_t i : used) {
         const Match2d3d& m = matches[i];
@@ -424,16 +450,9 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     {
       const Camera c0 = camera.WithFocalScaled(factor);
       collect(c0);
-      cv::Mat rv, tv;
+      Rigid3d pose0;
       std::vector<int> inl;
-      bool found = false;
-      try {
-        found = cv::solvePnPRansac(obj, img, PinholeMatrix(c0), cv::noArray(), rv, tv, inl, usac);
-      } catch (const cv::Exception&) {
-        found = false;
-      }
-      if (found && static_cast<int>(inl.size()) >= options_.min_inliers) {
-        const Rigid3d pose0 = FromRvecTvec(rv, tv);
+      if (TryPnP(obj, img, c0, usac, &pose0, &inl) && static_cast<int>(inl.size()) >= options_.min_inliers) {
         std::vector<Eigen::Vector2d> q2;
         std::vector<Eigen::Vector3d> q3;
         for (int i : inl) {
@@ -441,19 +460,8 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
           q2.push_back(query.keypoints[static_cast<size_t>(m.query)].head<2>().cast<double>());
           q3.push_back(m.point);
         }
-        const double b2 = options_.refine_loss_px * options_.refine_loss_px;
         const auto refined_cost = [&](double log_f) {
-          const Camera cf = camera.WithFocalScaled(std::exp(log_f));
-          Rigid3d p = pose0;
-          Eigen::Matrix<double, 6, 6> cov;
-          bool has = false;
-          if (!RefinePose(cf, q2, q3, options_.refine_loss_px, &p, &cov, &has)) return std::numeric_limits<double>::infinity();
-          double sum = 0;
-          for (size_t i = 0; i < q2.size(); ++i) {
-            const double e = ReprojectionError(cf, p, q2[i], q3[i]);
-            sum += b2 * std::log1p(e * e / b2);  // the Cauchy loss of the refinement
-          }
-          return sum;
+          return RefinedRobustCost(camera.WithFocalScaled(std::exp(log_f)), q2, q3, options_.refine_loss_px, pose0);
         };
         double a = std::log(factor) - std::log(fine_step), bb = std::log(factor) + std::log(fine_step);
         const double g = (std::sqrt(5.0) - 1) / 2;
@@ -506,16 +514,9 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     }
     const int needed = std::max(options_.min_inliers, static_cast<int>(options_.ambiguity_ratio * static_cast<double>(inliers.size())));
     if (static_cast<int>(obj2.size()) >= needed) {
-      cv::Mat rvec2, tvec2;
+      Rigid3d second;
       std::vector<int> inliers2;
-      bool ok2 = false;
-      try {
-        ok2 = cv::solvePnPRansac(obj2, img2, PinholeMatrix(camera), cv::noArray(), rvec2, tvec2, inliers2, usac);
-      } catch (const cv::Exception&) {
-        ok2 = false;
-      }
-      if (ok2 && static_cast<int>(inliers2.size()) >= needed) {
-        const Rigid3d second = FromRvecTvec(rvec2, tvec2);
+      if (TryPnP(obj2, img2, camera, usac, &second, &inliers2) && static_cast<int>(inliers2.size()) >= needed) {
         const double dc = (second.InverseTranslation() - pose.InverseTranslation()).norm();
         const double da = RotationAngleBetween(second.rotation, pose.rotation) * 180 / 3.14159265358979323846;
         if (dc > options_.ambiguity_distance_m || da > options_.ambiguity_angle_deg) {
@@ -576,19 +577,7 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
   }
   if (r.reprojection_rms_px > options_.max_refined_rms_px) return Fail(r, "refined reprojection RMS above max_refined_rms_px");
   if (!options_.estimate_focal && options_.focal_check_ratio > 0) {
-    const double b2 = options_.refine_loss_px * options_.refine_loss_px;
-    const auto refined_cost = [&](const Camera& cf) {
-      Rigid3d p = pose;
-      Eigen::Matrix<double, 6, 6> cov;
-      bool has = false;
-      if (!RefinePose(cf, p2, p3, options_.refine_loss_px, &p, &cov, &has)) return std::numeric_limits<double>::infinity();
-      double sum = 0;
-      for (size_t i = 0; i < p2.size(); ++i) {
-        const double e = ReprojectionError(cf, p, p2[i], p3[i]);
-        sum += b2 * std::log1p(e * e / b2);
-      }
-      return sum;
-    };
+    const auto refined_cost = [&](const Camera& cf) { return RefinedRobustCost(cf, p2, p3, options_.refine_loss_px, pose); };
     const double c0 = refined_cost(camera);
     const double step = std::pow(2.0, 1.0 / 8.0);
     const double c_long = refined_cost(camera.WithFocalScaled(step)), c_short = refined_cost(camera.WithFocalScaled(1 / step));

@@ -43,12 +43,16 @@ int RunMerge(const MergeOptions& o) {
   size_t read = 0, duplicates = 0;
   for (const std::string& input : o.inputs) {
     if (!fs::exists(input)) throw InputError(input, "results", "missing", "expected results files of geoloc-localize batch");
-    if (!fs::is_directory(input)) {
+    std::vector<StoredResult> results;
+    if (fs::is_directory(input)) {
+      results = ReadResults(input);
+    } else {
       const ResultsStore store = ResultsStore::OpenForReading(input);
       store.Validate();
       if (options.empty()) options = store.options_json();
+      results = store.ReadAll();
     }
-    for (const StoredResult& r : ReadResults(input)) {
+    for (const StoredResult& r : results) {
       const std::string where = input + ": " + r.key;
       const auto j = nlohmann::json::parse(r.json, nullptr, false);
       if (j.is_discarded() || !j.is_object() || !j.contains("status") || !j.contains("map_revision")) {
