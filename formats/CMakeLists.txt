@@ -54,6 +54,13 @@ geoloc_add_library(NAME map_package
   PUBLIC_DEPS geoloc::core geoloc::camera geoloc::geometry geoloc::geodesy
   PRIVATE_DEPS GDAL::GDAL SQLite::SQLite3 nlohmann_json::nlohmann_json)
 
+# COLMAP sparse models (text and binary) and feature databases (SQLite, private): the SfM map path.
+geoloc_add_library(NAME colmap
+  SRCS colmap/colmap_model.cc colmap/colmap_database.cc
+  HDRS colmap/colmap_model.h colmap/colmap_database.h
+  PUBLIC_DEPS geoloc::core geoloc::camera geoloc::geometry Eigen3::Eigen
+  PRIVATE_DEPS SQLite::SQLite3)
+
 # Localization results: one SQLite file per batch run (docs/formats/results.md).
 geoloc_add_library(NAME results
   SRCS results/results_store.cc

@@ -20,3 +20,10 @@ geoloc_add_library(NAME image_mapping
   HDRS image_mapping/posed_images.h image_mapping/free_space.h
   PUBLIC_DEPS geoloc::map_package geoloc::features geoloc::raycast geoloc::camera geoloc::geometry
   PRIVATE_DEPS geoloc::core geoloc::text opencv_flann opencv_core)
+
+# Keypoint maps from COLMAP reconstructions: runs the colmap CLI on geoloc's features and imports the model.
+geoloc_add_library(NAME sfm_mapping
+  SRCS sfm_mapping/colmap_sfm.cc
+  HDRS sfm_mapping/colmap_sfm.h
+  PUBLIC_DEPS geoloc::map_package geoloc::features geoloc::camera geoloc::geometry
+  PRIVATE_DEPS geoloc::colmap geoloc::core)

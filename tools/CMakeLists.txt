@@ -13,8 +13,8 @@ geoloc_add_library(NAME gdal_export
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(Cairo REQUIRED IMPORTED_TARGET cairo>=1.16 cairo-svg cairo-png)
 geoloc_add_executable(NAME geoloc-map
-  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc map/image_commands.cc map/provenance.cc
-  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::image_mapping geoloc::descriptor_index geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta geoloc::gdal_export GDAL::GDAL nlohmann_json::nlohmann_json
+  SRCS map/main.cc map/crs_commands.cc map/package_commands.cc map/render_diff.cc map/scan_commands.cc map/image_commands.cc map/sfm_commands.cc map/provenance.cc
+  DEPS PkgConfig::Cairo geoloc::scan_mapping geoloc::image_mapping geoloc::sfm_mapping geoloc::colmap geoloc::descriptor_index geoloc::pointcloud geoloc::cli geoloc::geodesy geoloc::text geoloc::map_package geoloc::image_meta geoloc::gdal_export GDAL::GDAL nlohmann_json::nlohmann_json
        opencv_features2d)
 
 geoloc_add_executable(NAME geoloc-localize
@@ -36,5 +36,5 @@ geoloc_add_executable(NAME geoloc-synth
 install(PROGRAMS install-deps.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/geoloc)
 
 geoloc_add_executable(NAME geoloc-dataset
-  SRCS datasets/main.cc datasets/kitti.cc datasets/synthetic.cc
+  SRCS datasets/main.cc datasets/kitti.cc datasets/strecha.cc datasets/synthetic.cc
   DEPS geoloc::cli geoloc::camera geoloc::geodesy geoloc::pointcloud nlohmann_json::nlohmann_json)

@@ -2,13 +2,15 @@
 // split lists), for the evaluation commands and benchmarks.
 #include "tools/common/cli.h"
 #include "tools/datasets/kitti.h"
+#include "tools/datasets/strecha.h"
 #include "tools/datasets/synthetic.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-dataset: convert public datasets into geoloc inputs (docs/formats/poses.md).\n"
-               "Available in this version: kitti (KITTI raw drives), synthetic (geoloc-synth scenes). Strecha is not converted yet."};
+               "Available: kitti (KITTI raw drives), strecha (Strecha multi-view scenes), synthetic (geoloc-synth scenes)."};
   geoloc::cli::AddCommonOptions(app, "geoloc-dataset");
   geoloc::tools::AddKittiCommand(app);
+  geoloc::tools::AddStrechaCommand(app);
   geoloc::tools::AddSyntheticCommand(app);
   return geoloc::cli::RunApp(app, argc, argv);
 }

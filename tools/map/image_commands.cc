@@ -44,8 +44,36 @@ struct AddImagesCliOptions {
   PointRaycasterOptions raycaster;
 };
 
-// Builds the ground localizer's descriptor index over the keypoints with a 3D point and stores it in the map, so
-// that opening the map reads the trees instead of building them (docs/formats/map-package.md).
+}  // namespace
+
+Camera SelectCamera(const std::map<int, Camera>& cameras, int camera_id, const std::string& camera_file) {
+  if (camera_id >= 0) {
+    const auto it = cameras.find(camera_id);
+    if (it == cameras.end()) throw InputError(camera_file, "CAMERA_ID", std::to_string(camera_id), "no such camera in the file");
+    return it->second;
+  }
+  if (cameras.size() != 1) throw InputError(camera_file, "cameras", std::to_string(cameras.size()), "the file holds several cameras: choose one with --camera-id");
+  return cameras.begin()->second;
+}
+
+std::vector<std::string> ReadImageNames(const std::string& images_dir, const std::string& image_list) {
+  std::vector<std::string> names;
+  if (!image_list.empty()) {
+    std::ifstream in(image_list);
+    if (!in) throw InputError(image_list, "file", "unreadable", "expected one image name per line");
+    for (std::string line; std::getline(in, line);) {
+      line.erase(line.find_last_not_of(" \t\r") + 1);
+      if (!line.empty() && line[0] != '#') names.push_back(line);
+    }
+  } else {
+    for (const auto& e : fs::directory_iterator(images_dir)) {
+      if (e.is_regular_file() && HasImageExtension(e.path().string())) names.push_back(e.path().filename().string());
+    }
+    std::sort(names.begin(), names.end());
+  }
+  return names;
+}
+
 void StoreDescriptorIndex(MapPackage* m, int num_trees) {
   DescriptorIndexOptions io;
   io.num_trees = num_trees;
@@ -58,6 +86,8 @@ void StoreDescriptorIndex(MapPackage* m, int num_trees) {
                     << " MB, built in " << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s";
   m->descriptor_index = std::move(stored);
 }
+
+namespace {
 
 // scan frame -> map frame of a map built by `geoloc-map build`.
 Sim3d MapFromScans(const MapPackage& m, const std::string& map_path) {
@@ -79,29 +109,8 @@ int RunAddImages(const AddImagesCliOptions& o) {
   // Inputs first, all checked before any work.
   const std::vector<NamedPose> poses = ReadPosesFile(o.poses);
   const std::map<int, Camera> cameras = ReadCamerasFile(o.camera);
-  Camera camera;
-  if (o.camera_id >= 0) {
-    const auto it = cameras.find(o.camera_id);
-    if (it == cameras.end()) throw InputError(o.camera, "CAMERA_ID", std::to_string(o.camera_id), "no such camera in the file");
-    camera = it->second;
-  } else {
-    if (cameras.size() != 1) throw InputError(o.camera, "cameras", std::to_string(cameras.size()), "the file holds several cameras: choose one with --camera-id");
-    camera = cameras.begin()->second;
-  }
-  std::vector<std::string> names;
-  if (!o.image_list.empty()) {
-    std::ifstream in(o.image_list);
-    if (!in) throw InputError(o.image_list, "file", "unreadable", "expected one image name per line");
-    for (std::string line; std::getline(in, line);) {
-      line.erase(line.find_last_not_of(" \t\r") + 1);
-      if (!line.empty() && line[0] != '#') names.push_back(line);
-    }
-  } else {
-    for (const auto& e : fs::directory_iterator(o.images_dir)) {
-      if (e.is_regular_file() && HasImageExtension(e.path().string())) names.push_back(e.path().filename().string());
-    }
-    std::sort(names.begin(), names.end());
-  }
+  const Camera camera = SelectCamera(cameras, o.camera_id, o.camera);
+  const std::vector<std::string> names = ReadImageNames(o.images_dir, o.image_list);
   if (names.empty()) throw InputError(o.images_dir, "images", "0", "no image to add");
   std::map<std::string, const NamedPose*> by_name;
   for (const NamedPose& p : poses) by_name[p.name] = &p;

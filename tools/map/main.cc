@@ -3,6 +3,7 @@
 #include "tools/common/cli.h"
 #include "tools/map/crs_commands.h"
 #include "tools/map/image_commands.h"
+#include "tools/map/sfm_commands.h"
 #include "tools/map/package_commands.h"
 #include "tools/map/provenance.h"
 #include "tools/map/render_diff.h"
@@ -20,5 +21,6 @@ int main(int argc, char** argv) {
   geoloc::tools::AddRenderDiffCommands(app);
   geoloc::tools::AddScanCommands(app);
   geoloc::tools::AddImageCommands(app);
+  geoloc::tools::AddSfmCommands(app);
   return geoloc::cli::RunApp(app, argc, argv);
 }

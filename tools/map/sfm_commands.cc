@@ -1,0 +1,185 @@
+#include "tools/map/sfm_commands.h"
+
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "formats/camera/pose_files.h"
+#include "formats/colmap/colmap_database.h"
+#include "formats/colmap/colmap_model.h"
+#include "formats/core/error.h"
+#include "formats/core/log.h"
+#include "formats/core/sha256.h"
+#include "formats/geodesy/crs.h"
+#include "formats/map_package/map_package_io.h"
+#include "localization/retrieval/descriptor_index.h"
+#include "mapping/sfm_mapping/colmap_sfm.h"
+#include "tools/common/cli.h"
+#include "tools/map/image_commands.h"
+#include "tools/map/provenance.h"
+
+namespace geoloc::tools {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct BuildSfmOptions {
+  std::string images_dir, image_list, poses, camera, map, out, input_crs, workspace, colmap_workspace, colmap_model;
+  int camera_id = -1;
+  int index_trees = DescriptorIndexOptions().num_trees;
+  ColmapRunOptions run;
+  SfmImportOptions import;
+  std::string colmap_descriptors;  // empty = by the workspace (geoloc's features/ or COLMAP's own SIFT)
+};
+
+int RunBuildSfm(BuildSfmOptions o) {
+  o.import.Check();
+  const bool import_only = !o.colmap_workspace.empty();
+  if (import_only && !o.poses.empty()) throw InputError("--poses", "value", o.poses, "not with --colmap-workspace (the workspace's model has the poses)");
+  if (!o.map.empty() && !o.input_crs.empty()) throw InputError("--input-crs", "value", o.input_crs, "only for a new map (an existing --map keeps its georeference)");
+  if (o.map.empty() && fs::exists(o.out)) throw InputError(o.out, "file", "exists", "build-sfm writes a new map; remove the file, or add to it with --map");
+
+  MapPackage m;
+  if (!o.map.empty()) m = ReadMapPackage(o.map);
+  const std::string parent = m.revision;
+  nlohmann::ordered_json in = nlohmann::ordered_json::array();
+  ColmapRunSummary run;
+  std::string model_dir, db_path;
+  bool posed = false;
+  size_t input_images = 0;
+  if (import_only) {
+    db_path = (fs::path(o.colmap_workspace) / "database.db").string();
+    model_dir = !o.colmap_model.empty() ? o.colmap_model : (fs::path(o.colmap_workspace) / "sparse" / "0").string();
+    if (o.colmap_descriptors.empty()) {
+      o.colmap_descriptors = fs::exists(fs::path(o.colmap_workspace) / "features" / "OPTIONS") ? "geoloc" : "colmap-l1root";
+      GEOLOC_LOG(kInfo) << "descriptors of " << db_path << ": " << (o.colmap_descriptors == "geoloc" ? "geoloc's SIFT (a geoloc-map build-sfm workspace)"
+                                                                                                      : "COLMAP's own SIFT, converted from L1-root to L2 normalization");
+    }
+    o.import.descriptors = o.colmap_descriptors;
+    if (!o.map.empty()) GEOLOC_LOG(kWarning) << "importing a COLMAP model into an existing map: its frame is taken as the map frame";
+  } else {
+    if (o.camera.empty()) throw InputError("--camera", "value", "(none)", "build-sfm runs COLMAP with a known camera: give a cameras.txt");
+    const Camera camera = SelectCamera(ReadCamerasFile(o.camera), o.camera_id, o.camera);
+    const std::vector<std::string> names = ReadImageNames(o.images_dir, o.image_list);
+    if (names.size() < 2) throw InputError(o.images_dir, "images", std::to_string(names.size()), "SfM needs at least 2 images");
+    input_images = names.size();
+    o.import.expected_images = names;
+    std::vector<SfmImage> images;
+    std::map<std::string, Rigid3d> poses;
+    if (!o.poses.empty()) {
+      for (const NamedPose& p : ReadPosesFile(o.poses)) poses[p.name] = p.cam_from_world;
+      posed = true;
+      in.push_back({{"file", o.poses}, {"sha256", FileSha256(o.poses)}});
+    }
+    for (const std::string& n : names) {
+      SfmImage im{n, std::nullopt};
+      if (posed) {
+        const auto it = poses.find(n);
+        if (it == poses.end()) throw InputError(o.poses, "pose", n, "no pose for this image; every image needs one (choose them with --image-list)");
+        im.cam_from_map = it->second;
+      }
+      images.push_back(im);
+    }
+    in.push_back({{"file", o.camera}, {"sha256", FileSha256(o.camera)}});
+    o.run.workspace = !o.workspace.empty() ? o.workspace : o.out + ".colmap";
+    run = RunColmapReconstruction(o.images_dir, images, camera, o.run);
+    std::cout << run.BriefReport() << "\n";
+    model_dir = run.model_dir;
+    db_path = (fs::path(o.run.workspace) / "database.db").string();
+    o.import.descriptors = "geoloc";
+  }
+  const colmap::Model model = colmap::ReadModel(model_dir);
+  const colmap::Database db(db_path);
+  const SfmImportSummary sum = ImportColmapReconstruction(model, db, o.import, Sim3d(), &m);
+  std::cout << sum.BriefReport() << "\n";
+  if (!sum.not_registered.empty()) {
+    GEOLOC_LOG(kWarning) << sum.not_registered.size() << " images of " << db_path << " were not registered by COLMAP and are not in the map";
+  }
+  if (sum.with_point == 0) throw InputError(model_dir, "keypoints with a 3D point", "0", "the reconstruction gave no keypoint a 3D point");
+
+  if (o.map.empty()) {
+    if (!o.input_crs.empty()) {
+      m.georeference = Georeference(Crs::Parse(o.input_crs, "--input-crs"), Sim3d());
+      m.georeference_quality.method = "input-crs";
+    } else if (posed) {
+      GEOLOC_LOG(kWarning) << "no --input-crs: the new map is in the frame of the poses, not georeferenced";
+    } else {
+      GEOLOC_LOG(kWarning) << "free SfM (no --poses): the map is in COLMAP's arbitrary frame and scale, not georeferenced; "
+                              "georeference it with `geoloc-map georef --gps-from-exif` or --gcp";
+    }
+    m.title = "keypoint map from a COLMAP reconstruction of " + std::to_string(sum.images) + " images";
+  }
+  const auto& f = o.run.features;
+  nlohmann::ordered_json params = {
+      {"source", import_only ? "colmap-workspace" : (posed ? "colmap point_triangulator (known poses)" : "colmap mapper (free SfM)")},
+      {"frame", posed || import_only ? "poses" : "colmap-arbitrary"},
+      {"colmap_version", import_only ? "unknown (imported)" : run.colmap_version},
+      {"colmap_workspace", import_only ? o.colmap_workspace : o.run.workspace},
+      {"model", model_dir},
+      {"descriptors", o.import.descriptors},
+      {"features", {{"type", "SIFT-128-uint8 (OpenCV)"}, {"max_features", f.max_features}, {"equalization", f.equalization},
+                    {"contrast_threshold", f.contrast_threshold}, {"edge_threshold", f.edge_threshold}, {"octave_layers", f.octave_layers}}},
+      {"matcher", o.run.matcher}, {"max_ratio", o.run.max_ratio}, {"refine_intrinsics", o.run.refine_intrinsics},
+      {"min_track_length", o.import.min_track_length}, {"max_reprojection_error_px", o.import.max_reprojection_error_px},
+      {"min_triangulation_angle_deg", o.import.min_triangulation_angle_deg}, {"input_crs", o.input_crs},
+      {"summary", {{"input_images", input_images}, {"registered", sum.images}, {"not_registered", sum.not_registered},
+                   {"keypoints", sum.keypoints}, {"with_point", sum.with_point}, {"points3d", sum.points3d}, {"points3d_used", sum.points3d_used},
+                   {"dropped_short_track", sum.dropped_short_track}, {"dropped_reprojection", sum.dropped_reprojection}, {"dropped_angle", sum.dropped_angle},
+                   {"median_reprojection_px", sum.median_reprojection_px}, {"verified_pairs", run.verified_pairs}}}};
+  in.push_back({{"file", db_path}, {"sha256", FileSha256(db_path)}});
+  m.provenance.push_back(MakeProvenance("prior_images, keypoints (sfm)", params, in));
+  m.parent_revision = parent;
+  if (o.index_trees > 0) StoreDescriptorIndex(&m, o.index_trees);
+  WriteMapPackage(o.out, &m);
+  std::cout << "wrote " << o.out << " revision " << m.revision << ": " << m.images.size() << " prior images"
+            << (m.descriptor_index ? ", with the descriptor index" : "") << "\n";
+  return cli::kExitOk;
+}
+
+}  // namespace
+
+void AddSfmCommands(CLI::App& app) {
+  auto o = std::make_shared<BuildSfmOptions>();
+  CLI::App* c = app.add_subcommand(
+      "build-sfm",
+      "Keypoint map from an SfM reconstruction by COLMAP: geoloc's SIFT features imported into COLMAP, matched, and "
+      "triangulated with the known poses (--poses: point_triangulator) or reconstructed freely (mapper); or import an "
+      "existing COLMAP workspace (--colmap-workspace). Every keypoint on a checked track gets its 3D point");
+  c->add_option("--images", o->images_dir, "Directory of the images")->check(CLI::ExistingDirectory);
+  c->add_option("--image-list", o->image_list, "Names (relative to --images) of the images, one per line (default: every image of --images)")->check(CLI::ExistingFile);
+  c->add_option("--poses", o->poses, "Known poses (docs/formats/poses.md): triangulate with them (map frame = their frame); without: free SfM")->check(CLI::ExistingFile);
+  c->add_option("--camera", o->camera, "COLMAP cameras.txt with the images' camera (kept fixed unless --refine-intrinsics)")->check(CLI::ExistingFile);
+  c->add_option("--camera-id", o->camera_id, "Camera of --camera to use when it holds several");
+  c->add_option("--out", o->out, "Map package to write")->required();
+  c->add_option("--map", o->map, "Add the images to this map (same frame) instead of starting a new one")->check(CLI::ExistingFile);
+  c->add_option("--input-crs", o->input_crs, "New map: CRS of the poses' frame (EPSG:<code>, UTM:32N, ENU:lat,lon,h); default: not georeferenced");
+  c->add_option("--workspace", o->workspace, "COLMAP workspace (database.db, features/, sparse/, logs/); reruns reuse it (default: <out>.colmap)");
+  c->add_option("--colmap-workspace", o->colmap_workspace, "Import this existing COLMAP workspace (database.db and sparse/0) instead of running COLMAP")->check(CLI::ExistingDirectory);
+  c->add_option("--colmap-model", o->colmap_model, "With --colmap-workspace: the model directory (text or binary; default <workspace>/sparse/0)")->check(CLI::ExistingDirectory);
+  c->add_option("--colmap-descriptors", o->colmap_descriptors, "With --colmap-workspace: geoloc (features from geoloc-map build-sfm) or colmap-l1root (COLMAP's own SIFT); default: by the workspace")
+      ->check(CLI::IsMember({"geoloc", "colmap-l1root"}));
+  c->add_option("--colmap", o->run.colmap, "The colmap executable")->capture_default_str();
+  c->add_option("--colmap-version", o->run.required_version, "COLMAP version required (prefix of `colmap help`'s; empty = any)")->capture_default_str();
+  c->add_option("--matcher", o->run.matcher, "exhaustive, or sequential (images in order: drives, video)")->check(CLI::IsMember({"exhaustive", "sequential"}))->capture_default_str();
+  c->add_option("--sequential-overlap", o->run.sequential_overlap, "Sequential matcher: neighbours matched on each side")->capture_default_str();
+  c->add_option("--max-ratio", o->run.max_ratio, "COLMAP matching ratio test")->capture_default_str();
+  c->add_flag("--refine-intrinsics", o->run.refine_intrinsics, "Let COLMAP's bundle adjustment refine the focal length (and distortion)");
+  c->add_option("--threads", o->run.threads, "Threads for features and COLMAP (0 = all cores)")->capture_default_str();
+  auto& f = o->run.features;
+  c->add_option("--max-features", f.max_features, "SIFT keypoints kept per image, strongest first (0 = all)")->capture_default_str();
+  c->add_option("--equalization", f.equalization, "Contrast normalization before SIFT: none, global (seed 001) or clahe")->capture_default_str();
+  c->add_option("--contrast-threshold", f.contrast_threshold, "SIFT DoG contrast threshold")->capture_default_str();
+  c->add_option("--min-track-length", o->import.min_track_length, "Images a 3D point must be seen in")->capture_default_str();
+  c->add_option("--max-reprojection-error", o->import.max_reprojection_error_px, "Largest reprojection error of a keypoint's 3D point (and the track's mean), px")->capture_default_str();
+  c->add_option("--min-triangulation-angle", o->import.min_triangulation_angle_deg, "Smallest largest angle between a track's rays, degrees")->capture_default_str();
+  c->add_option("--index-trees", o->index_trees, "Store the ground localizer's descriptor index with this many kd-trees (0 = none)")->capture_default_str();
+  cli::SetRun(c, [o] {
+    if (o->colmap_workspace.empty() && o->images_dir.empty()) throw InputError("--images", "value", "(none)", "give --images (to run COLMAP) or --colmap-workspace (to import)");
+    return RunBuildSfm(*o);
+  });
+}
+
+}  // namespace geoloc::tools
