@@ -31,6 +31,7 @@ geoloc_add_test(NAME scan_mapping_test SRCS unit/scan_mapping_test.cc DEPS geolo
 geoloc_add_test(NAME station_alignment_test SRCS unit/station_alignment_test.cc DEPS geoloc::scan_mapping geoloc::synth)
 geoloc_add_test(NAME features_test SRCS unit/features_test.cc DEPS geoloc::features opencv_imgcodecs opencv_imgproc opencv_core)
 geoloc_add_test(NAME pose_files_test SRCS unit/pose_files_test.cc DEPS geoloc::camera)
+geoloc_add_test(NAME colmap_test SRCS unit/colmap_test.cc DEPS geoloc::colmap geoloc::sfm_mapping SQLite::SQLite3)
 geoloc_add_test(NAME point_raycaster_test SRCS unit/point_raycaster_test.cc DEPS geoloc::raycast)
 geoloc_add_test(NAME free_space_test SRCS unit/free_space_test.cc DEPS geoloc::image_mapping)
 geoloc_add_test(NAME descriptor_index_test SRCS unit/descriptor_index_test.cc DEPS geoloc::descriptor_index)

@@ -80,7 +80,7 @@ class BinaryReader {
     const auto n = Read<std::uint64_t>(field);
     const auto size = fs::file_size(path_);
     if (min_record_bytes > 0 && n > (size - offset_) / min_record_bytes) {
-      throw InputError(path_ + " at byte " + std::to_string(offset_ - 8), field, std::to_string(n), "more records than the file can hold (" + std::to_string(size) + " bytes)");
+      throw InputError(path_ + " at byte " + std::to_string(offset_ - 8), field, std::to_string(n), "more records than the file can hold (" + std::to_string(size) + " bytes): truncated or corrupt");
     }
     return n;
   }

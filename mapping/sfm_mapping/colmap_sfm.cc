@@ -145,24 +145,18 @@ std::string ParamsList(const Camera& c) {
   return s.str();
 }
 
-// COLMAP's L1-root SIFT (uint8 = min(255, 512 sqrt(d / |d|_1))) -> geoloc's L2 form (OpenCV's: L2-normalized,
-// clipped at 0.2, renormalized, x 512, saturated).
+// COLMAP's L1-root SIFT (uint8 = min(255, 512 sqrt(d / |d|_1)) of a descriptor d that is already clipped and
+// renormalized as SIFT does) -> geoloc's L2 form (OpenCV's: that d at unit L2 norm, x 512, saturated).
 void L1RootToL2(std::uint8_t* d) {
-  float v[128];
+  double v[128];
   double n2 = 0;
   for (int i = 0; i < 128; ++i) {
     const double x = d[i] / 512.0;
-    v[i] = static_cast<float>(x * x);
+    v[i] = x * x;
     n2 += v[i] * v[i];
   }
-  const double n = std::sqrt(n2);
-  if (!(n > 0)) return;
-  double m2 = 0;
-  for (float& x : v) {
-    x = static_cast<float>(std::min<double>(x / n, 0.2));
-    m2 += x * x;
-  }
-  const double s = 512.0 / std::max(std::sqrt(m2), 1e-12);
+  if (!(n2 > 0)) return;
+  const double s = 512.0 / std::sqrt(n2);
   for (int i = 0; i < 128; ++i) d[i] = static_cast<std::uint8_t>(std::min(255.0, std::round(v[i] * s)));
 }
 

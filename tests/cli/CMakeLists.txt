@@ -70,6 +70,10 @@ add_test(NAME cli.batch_kill_resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bat
 set_tests_properties(cli.batch_kill_resume PROPERTIES LABELS "cli")
 geoloc_cli_test(localize_image_help 0 "--method.*kim2015" ${LOC} image --help)
 geoloc_cli_test(dataset_kitti_missing 1 "Directory does not exist" ${DATASET} kitti --root /nonexistent --out ${CMAKE_CURRENT_BINARY_DIR}/k)
+# Real data: Strecha fountain-P11 through the SfM map path (build-sfm, COLMAP), localization of a left-out image.
+add_test(NAME integration.strecha_sfm COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/strecha_sfm.sh $<TARGET_FILE_DIR:geoloc-map>
+  ${PROJECT_SOURCE_DIR}/../shared/data)
+set_tests_properties(integration.strecha_sfm PROPERTIES LABELS "integration" TIMEOUT 900)
 # Real data: KITTI drive 0009, laser ray casting map and ground localization of the every-5th-frame queries.
 add_test(NAME integration.kitti_ground COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kitti_ground.sh $<TARGET_FILE_DIR:geoloc-map>
   ${PROJECT_SOURCE_DIR}/../shared/data)
