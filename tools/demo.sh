@@ -85,5 +85,7 @@ echo "== 7. Earth pose of a nadir camera 80 m above the map origin (the last ste
   --cam-from-map 0,0.965925826289068,-0.258819045102521,0,0,0,80 | tee "$out/geopose.json"
 
 echo
-echo "Not implemented yet in this version: SfM map building (geoloc-map build-sfm). See docs/architecture.md."
+echo "Not run here: SfM maps (geoloc-map build-sfm) need photos that overlap, which the example's few street"
+echo "priors do not; benchmarks/strecha_loo.sh runs them on real data. Not implemented yet: the scan-mapping steps"
+echo "(planes, levels) on SfM points. See docs/architecture.md."
 echo "Outputs: $out"

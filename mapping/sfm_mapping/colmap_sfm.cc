@@ -397,6 +397,12 @@ SfmImportSummary ImportColmapReconstruction(const colmap::Model& model, const co
     if (it == db_by_name.end()) throw InputError(where, "image", im.name, "the model's image is not in the database: not the database the model was made from");
     std::vector<Eigen::Vector4f> kps = database.ReadKeypoints(it->second.image_id);
     std::vector<std::uint8_t> desc = database.ReadDescriptors(it->second.image_id);
+    if (im.points2d.empty() && !kps.empty()) {
+      // point_triangulator keeps an input image it found no verified match for, without 2D points: nothing of it
+      // was triangulated, so it is as good as not registered.
+      sum.not_registered.push_back(im.name + " (no verified matches)");
+      continue;
+    }
     if (kps.size() != im.points2d.size() || desc.size() != kps.size() * 128) {
       throw InputError(where, "keypoints", std::to_string(kps.size()) + " keypoints, " + std::to_string(desc.size() / 128) + " descriptors",
                        "the model has " + std::to_string(im.points2d.size()) + " 2D points for this image: the database and the model disagree");

@@ -13,7 +13,9 @@
 #include "formats/core/error.h"
 #include "formats/core/log.h"
 #include "formats/core/sha256.h"
+#include "formats/features/features.h"
 #include "formats/geodesy/crs.h"
+#include "formats/image/exif.h"
 #include "formats/map_package/map_package_io.h"
 #include "localization/retrieval/descriptor_index.h"
 #include "mapping/sfm_mapping/colmap_sfm.h"
@@ -34,6 +36,21 @@ struct BuildSfmOptions {
   SfmImportOptions import;
   std::string colmap_descriptors;  // empty = by the workspace (geoloc's features/ or COLMAP's own SIFT)
 };
+
+// Without a camera file: the camera of the first image's EXIF 35 mm equivalent focal length (SIMPLE_RADIAL,
+// principal point at the centre), refined by COLMAP's bundle adjustment.
+Camera CameraFromExif(const std::string& path) {
+  const ImageGeoTags tags = ReadImageGeoTags(path);
+  if (!tags.focal_length_35mm || !(*tags.focal_length_35mm > 0)) {
+    throw InputError(path, "EXIF FocalLengthIn35mmFilm", "missing", "give --camera (COLMAP cameras.txt): the image has no 35 mm equivalent focal length");
+  }
+  const GreyImage grey = ReadGreyImage(path, 1e9, 8);
+  const int w = grey.full_width, h = grey.full_height;
+  const double f_px = *tags.focal_length_35mm / 36.0 * std::max(w, h);
+  GEOLOC_LOG(kWarning) << path << ": no --camera: intrinsics from EXIF (35 mm equivalent " << *tags.focal_length_35mm << " mm -> " << f_px
+                       << " px, principal point at the centre), refined by COLMAP's bundle adjustment (--refine-intrinsics)";
+  return Camera::Create(CameraModelId::kSimpleRadial, f_px, w, h);
+}
 
 int RunBuildSfm(BuildSfmOptions o) {
   o.import.Check();
@@ -61,10 +78,16 @@ int RunBuildSfm(BuildSfmOptions o) {
     o.import.descriptors = o.colmap_descriptors;
     if (!o.map.empty()) GEOLOC_LOG(kWarning) << "importing a COLMAP model into an existing map: its frame is taken as the map frame";
   } else {
-    if (o.camera.empty()) throw InputError("--camera", "value", "(none)", "build-sfm runs COLMAP with a known camera: give a cameras.txt");
-    const Camera camera = SelectCamera(ReadCamerasFile(o.camera), o.camera_id, o.camera);
     const std::vector<std::string> names = ReadImageNames(o.images_dir, o.image_list);
     if (names.size() < 2) throw InputError(o.images_dir, "images", std::to_string(names.size()), "SfM needs at least 2 images");
+    Camera camera;
+    if (!o.camera.empty()) {
+      camera = SelectCamera(ReadCamerasFile(o.camera), o.camera_id, o.camera);
+      in.push_back({{"file", o.camera}, {"sha256", FileSha256(o.camera)}});
+    } else {
+      camera = CameraFromExif((fs::path(o.images_dir) / names[0]).string());
+      o.run.refine_intrinsics = true;
+    }
     input_images = names.size();
     o.import.expected_images = names;
     std::vector<SfmImage> images;
@@ -83,7 +106,6 @@ int RunBuildSfm(BuildSfmOptions o) {
       }
       images.push_back(im);
     }
-    in.push_back({{"file", o.camera}, {"sha256", FileSha256(o.camera)}});
     o.run.workspace = !o.workspace.empty() ? o.workspace : o.out + ".colmap";
     run = RunColmapReconstruction(o.images_dir, images, camera, o.run);
     std::cout << run.BriefReport() << "\n";
@@ -151,7 +173,7 @@ void AddSfmCommands(CLI::App& app) {
   c->add_option("--images", o->images_dir, "Directory of the images")->check(CLI::ExistingDirectory);
   c->add_option("--image-list", o->image_list, "Names (relative to --images) of the images, one per line (default: every image of --images)")->check(CLI::ExistingFile);
   c->add_option("--poses", o->poses, "Known poses (docs/formats/poses.md): triangulate with them (map frame = their frame); without: free SfM")->check(CLI::ExistingFile);
-  c->add_option("--camera", o->camera, "COLMAP cameras.txt with the images' camera (kept fixed unless --refine-intrinsics)")->check(CLI::ExistingFile);
+  c->add_option("--camera", o->camera, "COLMAP cameras.txt with the images' camera (kept fixed unless --refine-intrinsics); default: from the first image's EXIF 35 mm equivalent focal length, refined")->check(CLI::ExistingFile);
   c->add_option("--camera-id", o->camera_id, "Camera of --camera to use when it holds several");
   c->add_option("--out", o->out, "Map package to write")->required();
   c->add_option("--map", o->map, "Add the images to this map (same frame) instead of starting a new one")->check(CLI::ExistingFile);
