@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Ground-image localization on KITTI raw drive 0009 (camera 0), ours against COLMAP 3.8 in the same run, on the
 # protocol of issue 7: map from the prior images with their ground-truth poses, queries localized against it.
-#   geoloc: velodyne scans -> map (add-images, ray casting) -> geoloc-localize image (default and kim2015)
+#   geoloc: velodyne scans -> map (add-images, ray casting) -> geoloc-localize image (default and kim2015);
+#           and the SfM map path: build-sfm (COLMAP sequential matching, point_triangulator on the GT poses)
 #   COLMAP: feature_extractor + exhaustive_matcher, point_triangulator on the GT poses, image_registrator
 # Usage: benchmarks/kitti_ground.sh BUILD_DIR [every5|odd] [OUT_DIR]; prints tables (docs/benchmarks.md).
-# GEOLOC_SKIP_COLMAP=1 skips the peer (it takes several minutes on 2 cores).
+# GEOLOC_SKIP_COLMAP=1 skips the peer (it takes several minutes on 2 cores); GEOLOC_SKIP_SFM=1 skips our SfM map path.
 set -euo pipefail
 build=$(cd "${1:?usage: kitti_ground.sh BUILD_DIR [every5|odd] [OUT_DIR]}" && pwd)
 split=${2:-every5}
@@ -48,6 +49,25 @@ print("mean seconds per query: " + ", ".join(f"{k} {sum(v)/len(v):.3f}" for k, v
 PY
   "$loc" eval --results "$out/res-$method" --ground-truth "$out/in/poses.txt" --map "$out/map.gpkg" | tail -6
 done
+
+# The second map path (issue 6 B): the same map frames through COLMAP (geoloc's SIFT, sequential matching,
+# point_triangulator on the GT poses), no laser; the same queries against it.
+if [ "${GEOLOC_SKIP_SFM:-0}" != 1 ]; then
+  echo
+  t0=$(now)
+  "$map" --log-level warning build-sfm --images "$images" --image-list "$out/in/map_images.txt" --poses "$out/in/poses.txt" \
+    --camera "$out/in/cameras.txt" --matcher sequential --out "$out/map_sfm.gpkg" --workspace "$out/sfm_ws" --input-crs "$(cat "$out/in/crs.txt")" | head -2
+  t1=$(now)
+  echo "geoloc build-sfm: $(secs $t0 $t1) s for $nm images (SIFT, COLMAP sequential matching + point_triangulator)"
+  "$map" eval-keypoints --map "$out/map_sfm.gpkg" | tail -1
+  t0=$(now)
+  "$loc" --log-level warning image --map "$out/map_sfm.gpkg" --camera "$out/in/cameras.txt" \
+    --image $queries --out-dir "$out/res-sfm" > "$out/res-sfm.log" || true
+  t1=$(now)
+  echo
+  echo "== geoloc --method default, SfM map: $(secs $t0 $t1) s for $nq queries including map loading, one process"
+  "$loc" eval --results "$out/res-sfm" --ground-truth "$out/in/poses.txt" --map "$out/map_sfm.gpkg" | tail -6
+fi
 
 [ "${GEOLOC_SKIP_COLMAP:-0}" = 1 ] && exit 0
 echo

@@ -41,8 +41,13 @@ map build-sfm --colmap-workspace "$dir/ws" --colmap-model "$dir/ws/sparse/triang
 [ "$(kp "$dir/imp.txt")" = "$(kp "$dir/build.txt")" ]
 mkdir -p "$dir/txt"
 QT_QPA_PLATFORM=offscreen colmap model_converter --input_path "$dir/ws/sparse/triangulated" --output_path "$dir/txt" --output_type TXT > /dev/null 2>&1
-map build-sfm --colmap-workspace "$dir/ws" --colmap-model "$dir/txt" --out "$dir/imported_txt.gpkg" | tee "$dir/imp_txt.txt"
+map build-sfm --colmap-workspace "$dir/ws" --colmap-model "$dir/txt" --out "$dir/imported_txt.gpkg" --walls | tee "$dir/imp_txt.txt"
 [ "$(kp "$dir/imp_txt.txt")" = "$(kp "$dir/build.txt")" ]
+# --walls: the fountain's courtyard wall is a vertical plane of the SfM points, flagged sfm.
+"$tools/geoloc-map" info "$dir/imported_txt.gpkg" > "$dir/info_walls.txt"
+grep -Eq "layers: [1-9][0-9]* vertical planes" "$dir/info_walls.txt"
+"$tools/geoloc-map" export "$dir/imported_txt.gpkg" --layer vertical_planes --format CSV --out "$dir/planes.csv"
+grep -q ",sfm" "$dir/planes.csv"
 
 # COLMAP's own SIFT (L1-root descriptors), triangulated on the same GT poses; the map localizes 0005.
 export QT_QPA_PLATFORM=offscreen

@@ -18,6 +18,8 @@
 #include "formats/image/exif.h"
 #include "formats/map_package/map_package_io.h"
 #include "localization/retrieval/descriptor_index.h"
+#include "formats/pointcloud/point_cloud.h"
+#include "mapping/scan_mapping/scan_mapper.h"
 #include "mapping/sfm_mapping/colmap_sfm.h"
 #include "tools/common/cli.h"
 #include "tools/map/image_commands.h"
@@ -35,7 +37,42 @@ struct BuildSfmOptions {
   ColmapRunOptions run;
   SfmImportOptions import;
   std::string colmap_descriptors;  // empty = by the workspace (geoloc's features/ or COLMAP's own SIFT)
+  bool walls = false;              // run the scan-mapping steps on the triangulated points
+  ScanMapperOptions walls_options;
 };
+
+// The scan-mapping steps (planes, outlines, levels, segments, corners) on the 3D points the import kept, in the map
+// frame, whose z must be the vertical (checked against the points' own estimate); layers flagged "sfm".
+void AddWallsFromSfmPoints(const MapPackage& from, ScanMapperOptions options, MapPackage* m, nlohmann::ordered_json* params) {
+  PointCloud cloud;
+  for (const ImageKeypoints& k : from.keypoints) {
+    for (const Eigen::Vector3d& p : k.points) {
+      if (std::isfinite(p.x())) cloud.xyz.push_back(p);
+    }
+  }
+  options.estimate_vertical = false;  // the map frame stays the poses' frame
+  MapPackage walls;
+  const ScanMapperSummary sum = BuildScanMap(cloud, options, &walls);
+  const double tilt_deg = sum.vertical_normals.success ? sum.vertical_normals.tilt_deg : -1;
+  std::cout << "walls from " << cloud.size() << " SfM points (keypoint observations): " << sum.BriefReport() << "\n";
+  if (tilt_deg < 0) {
+    GEOLOC_LOG(kWarning) << "the SfM points give no vertical estimate (" << sum.vertical_normals.reason << "): the map's z axis is taken as the vertical unchecked";
+  } else if (tilt_deg > 3) {
+    GEOLOC_LOG(kWarning) << "the SfM points' facades say the vertical is " << tilt_deg << " deg from the map's z axis: the walls are unreliable "
+                            "(give poses in a frame with z up, e.g. georeferenced)";
+  }
+  for (VerticalPlane p : walls.planes) {
+    p.source = "sfm";
+    m->planes.push_back(p);
+  }
+  m->outlines = walls.outlines;
+  m->levels = walls.levels;
+  m->segments = walls.segments;
+  m->corners = walls.corners;
+  (*params)["walls"] = {{"from", "sfm points (one per keypoint observation)"}, {"points", cloud.size()}, {"planes", walls.planes.size()},
+                        {"levels", walls.levels.size()}, {"vertical_tilt_deg", tilt_deg}, {"voxel_m", options.voxel_m},
+                        {"ransac_threshold_m", options.ransac_threshold_m}, {"min_plane_points", options.min_plane_points}};
+}
 
 // Without a camera file: the camera of the first image's EXIF 35 mm equivalent focal length (SIMPLE_RADIAL,
 // principal point at the centre), refined by COLMAP's bundle adjustment.
@@ -128,6 +165,8 @@ int RunBuildSfm(BuildSfmOptions o) {
       m.georeference_quality.method = "input-crs";
     } else if (posed) {
       GEOLOC_LOG(kWarning) << "no --input-crs: the new map is in the frame of the poses, not georeferenced";
+    } else if (import_only) {
+      GEOLOC_LOG(kWarning) << "no --input-crs: the new map is in the imported model's frame, not georeferenced";
     } else {
       GEOLOC_LOG(kWarning) << "free SfM (no --poses): the map is in COLMAP's arbitrary frame and scale, not georeferenced; "
                               "georeference it with `geoloc-map georef --gps-from-exif` or --gcp";
@@ -151,6 +190,10 @@ int RunBuildSfm(BuildSfmOptions o) {
                    {"keypoints", sum.keypoints}, {"with_point", sum.with_point}, {"points3d", sum.points3d}, {"points3d_used", sum.points3d_used},
                    {"dropped_short_track", sum.dropped_short_track}, {"dropped_reprojection", sum.dropped_reprojection}, {"dropped_angle", sum.dropped_angle},
                    {"median_reprojection_px", sum.median_reprojection_px}, {"verified_pairs", run.verified_pairs}}}};
+  if (o.walls) {
+    if (!m.planes.empty()) throw InputError(o.map, "planes", std::to_string(m.planes.size()), "--walls needs a map without walls (this one has planes already)");
+    AddWallsFromSfmPoints(m, o.walls_options, &m, &params);
+  }
   in.push_back({{"file", db_path}, {"sha256", FileSha256(db_path)}});
   m.provenance.push_back(MakeProvenance("prior_images, keypoints (sfm)", params, in));
   m.parent_revision = parent;
@@ -197,6 +240,10 @@ void AddSfmCommands(CLI::App& app) {
   c->add_option("--min-track-length", o->import.min_track_length, "Images a 3D point must be seen in")->capture_default_str();
   c->add_option("--max-reprojection-error", o->import.max_reprojection_error_px, "Largest reprojection error of a keypoint's 3D point (and the track's mean), px")->capture_default_str();
   c->add_option("--min-triangulation-angle", o->import.min_triangulation_angle_deg, "Smallest largest angle between a track's rays, degrees")->capture_default_str();
+  c->add_flag("--walls", o->walls, "Also run the scan-mapping steps (vertical planes, outlines, levels, segments, corners) on the triangulated points, flagged sfm; the map's z must be up");
+  c->add_option("--walls-voxel", o->walls_options.voxel_m, "--walls: voxel size, metres")->capture_default_str();
+  c->add_option("--walls-min-points", o->walls_options.min_plane_points, "--walls: smallest plane, points after downsampling")->capture_default_str();
+  c->add_option("--walls-ransac-threshold", o->walls_options.ransac_threshold_m, "--walls: point-to-plane inlier distance, metres")->capture_default_str();
   c->add_option("--index-trees", o->index_trees, "Store the ground localizer's descriptor index with this many kd-trees (0 = none)")->capture_default_str();
   cli::SetRun(c, [o] {
     if (o->colmap_workspace.empty() && o->images_dir.empty()) throw InputError("--images", "value", "(none)", "give --images (to run COLMAP) or --colmap-workspace (to import)");
