@@ -4,13 +4,16 @@
 # and point_triangulator on the ground-truth poses). COLMAP 3.8 runs beside us in the same run on the same protocol
 # (its own SIFT, point_triangulator on the GT poses of the others, image_registrator for the left-out image).
 # Usage: benchmarks/strecha_loo.sh BUILD_DIR [OUT_DIR] [SCENES...]; prints tables (docs/benchmarks.md).
-# GEOLOC_SKIP_COLMAP=1 skips the peer; GEOLOC_METHODS="default kim2015" chooses our methods.
+# GEOLOC_SKIP_COLMAP=1 skips the peer; GEOLOC_METHODS="default kim2015" chooses our methods; GEOLOC_SFM_ARGS and
+# GEOLOC_LOC_ARGS add options to build-sfm and to geoloc-localize image.
 set -euo pipefail
 build=$(cd "${1:?usage: strecha_loo.sh BUILD_DIR [OUT_DIR] [SCENES...]}" && pwd)
 out=${2:-/tmp/geoloc-strecha}
 shift $(( $# >= 2 ? 2 : 1 ))
 scenes=${*:-fountain-P11 Herz-Jesus-P8}
 methods=${GEOLOC_METHODS:-default kim2015}
+read -r -a sfm_args <<< "${GEOLOC_SFM_ARGS:-}"
+read -r -a loc_args <<< "${GEOLOC_LOC_ARGS:-}"
 here=$(cd "$(dirname "$0")/.." && pwd)
 data=$here/../shared/data/strecha
 [ -d "$data" ] || { echo "Strecha data not found at $data" >&2; exit 1; }
@@ -29,7 +32,7 @@ for scene in $scenes; do
   # other images only (the model's tracks never name the left-out image: the import checks it).
   t0=$(now)
   "$map" --log-level warning build-sfm --images "$images" --image-list "$o/in/images.txt" --poses "$o/in/poses.txt" \
-    --camera "$o/in/cameras.txt" --out "$o/map-all.gpkg" --workspace "$o/ws" --index-trees 0 | head -2
+    --camera "$o/in/cameras.txt" --out "$o/map-all.gpkg" --workspace "$o/ws" --index-trees 0 "${sfm_args[@]}" | head -2
   t1=$(now)
   echo "map of all $n images: $(secs $t0 $t1) s (features, COLMAP matching, triangulation)"
   echo "-- triangulated points in the ground-truth cameras (issue 6 B): eval-keypoints, matched keypoints of image pairs"
@@ -40,13 +43,13 @@ for scene in $scenes; do
     grep -vx "$q" "$o/in/images.txt" > "$o/fold.txt"
     t0=$(now)
     "$map" --log-level warning build-sfm --images "$images" --image-list "$o/fold.txt" --poses "$o/in/poses.txt" \
-      --camera "$o/in/cameras.txt" --out "$o/fold.gpkg" --workspace "$o/ws" > "$o/fold-$q.log"
+      --camera "$o/in/cameras.txt" --out "$o/fold.gpkg" --workspace "$o/ws" "${sfm_args[@]}" > "$o/fold-$q.log"
     t1=$(now)
     tmap=$(echo "$tmap + $t1 - $t0" | bc -l)
     for method in $methods; do
       t0=$(now)
       "$loc" --log-level warning image --map "$o/fold.gpkg" --camera "$o/in/cameras.txt" --method "$method" \
-        --image "$images/$q" --out-dir "$o/res-$method" >> "$o/res-$method.log" || true
+        --image "$images/$q" --out-dir "$o/res-$method" "${loc_args[@]}" >> "$o/res-$method.log" || true
       t1=$(now)
       tloc=$(echo "$tloc + $t1 - $t0" | bc -l)
     done
