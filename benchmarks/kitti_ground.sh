@@ -83,19 +83,7 @@ t1=$(now)
 colmap exhaustive_matcher --database_path "$ws/db.db" --SiftMatching.use_gpu 0 >> "$ws/log.txt" 2>&1
 t2=$(now)
 # The map model: the GT poses of the map images, with the database's image ids.
-python3 - "$ws/db.db" "$out/in/poses.txt" "$out/in/cameras.txt" "$ws/gt" <<'PY'
-import sqlite3, sys
-db, poses, cams, out = sys.argv[1:]
-ids = dict((n, i) for i, n in sqlite3.connect(db).execute("select image_id, name from images"))
-cam = [l for l in open(cams) if not l.startswith("#")][0].split()
-open(out + "/cameras.txt", "w").write("1 " + " ".join(cam[1:]) + "\n")
-with open(out + "/images.txt", "w") as f:
-    for l in open(poses):
-        if l.startswith("#"): continue
-        n, *v = l.split()
-        if n in ids: f.write(f"{ids[n]} {' '.join(v)} 1 {n}\n\n")
-open(out + "/points3D.txt", "w").close()
-PY
+python3 "$here/benchmarks/colmap_gt_model.py" "$ws/db.db" "$out/in/poses.txt" "$out/in/cameras.txt" "$ws/gt"
 colmap point_triangulator --database_path "$ws/db.db" --image_path "$ws/images" --input_path "$ws/gt" --output_path "$ws/tri" >> "$ws/log.txt" 2>&1
 t3=$(now)
 echo "COLMAP map: feature_extractor $(secs $t0 $t1) s for $nm images, exhaustive_matcher $(secs $t1 $t2) s, point_triangulator $(secs $t2 $t3) s"

@@ -77,19 +77,7 @@ for scene in $scenes; do
   treg=0
   while read -r q; do
     f=$ws/fold; rm -rf "$f"; mkdir -p "$f/gt" "$f/tri" "$f/reg"
-    python3 - "$ws/db.db" "$o/in/poses.txt" "$o/in/cameras.txt" "$f/gt" "$q" <<'PY'
-import sqlite3, sys
-db, poses, cams, out, query = sys.argv[1:]
-ids = dict((n, i) for i, n in sqlite3.connect(db).execute("select image_id, name from images"))
-cam = [l for l in open(cams) if not l.startswith("#")][0].split()
-open(out + "/cameras.txt", "w").write("1 " + " ".join(cam[1:]) + "\n")
-with open(out + "/images.txt", "w") as f:
-    for l in open(poses):
-        if l.startswith("#"): continue
-        n, *v = l.split()
-        if n in ids and n != query: f.write(f"{ids[n]} {' '.join(v)} 1 {n}\n\n")
-open(out + "/points3D.txt", "w").close()
-PY
+    python3 "$here/benchmarks/colmap_gt_model.py" "$ws/db.db" "$o/in/poses.txt" "$o/in/cameras.txt" "$f/gt" "$q"
     t0=$(now)
     colmap point_triangulator --database_path "$ws/db.db" --image_path "$images" --input_path "$f/gt" --output_path "$f/tri" \
       --Mapper.ba_refine_focal_length 0 --Mapper.ba_refine_principal_point 0 --Mapper.ba_refine_extra_params 0 >> "$ws/log.txt" 2>&1

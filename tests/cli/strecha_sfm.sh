@@ -7,6 +7,7 @@
 # Usage: strecha_sfm.sh BUILD_TOOLS_DIR SHARED_DATA_DIR
 set -euo pipefail
 tools=$1; data=$2
+here=$(cd "$(dirname "$0")/../.." && pwd)
 scene=$data/strecha/fountain-P11
 [ -d "$scene" ] || { echo "missing test data in $scene"; exit 1; }
 dir=$(mktemp -d); trap 'rm -rf "$dir"' EXIT
@@ -57,19 +58,7 @@ cam=$(grep -v '^#' "$dir/in/cameras.txt" | head -1 | awk '{print $5","$6","$7","
 colmap feature_extractor --database_path "$cw/database.db" --image_path "$cw/images" --ImageReader.camera_model PINHOLE \
   --ImageReader.single_camera 1 --ImageReader.camera_params "$cam" --SiftExtraction.use_gpu 0 --SiftExtraction.max_num_features 4000 > "$cw/log" 2>&1
 colmap exhaustive_matcher --database_path "$cw/database.db" --SiftMatching.use_gpu 0 >> "$cw/log" 2>&1
-python3 - "$cw/database.db" "$dir/in/poses.txt" "$dir/in/cameras.txt" "$cw/gt" <<'PY'
-import sqlite3, sys
-db, poses, cams, out = sys.argv[1:]
-ids = dict((n, i) for i, n in sqlite3.connect(db).execute("select image_id, name from images"))
-cam = [l for l in open(cams) if not l.startswith("#")][0].split()
-open(out + "/cameras.txt", "w").write("1 " + " ".join(cam[1:]) + "\n")
-with open(out + "/images.txt", "w") as f:
-    for l in open(poses):
-        if l.startswith("#"): continue
-        n, *v = l.split()
-        if n in ids: f.write(f"{ids[n]} {' '.join(v)} 1 {n}\n\n")
-open(out + "/points3D.txt", "w").close()
-PY
+python3 "$here/benchmarks/colmap_gt_model.py" "$cw/database.db" "$dir/in/poses.txt" "$dir/in/cameras.txt" "$cw/gt"
 colmap point_triangulator --database_path "$cw/database.db" --image_path "$cw/images" --input_path "$cw/gt" --output_path "$cw/sparse/0" \
   --Mapper.ba_refine_focal_length 0 --Mapper.ba_refine_principal_point 0 --Mapper.ba_refine_extra_params 0 >> "$cw/log" 2>&1
 "$tools/geoloc-map" build-sfm --colmap-workspace "$cw" --out "$dir/colmap.gpkg" 2>&1 | tee "$dir/imp_colmap.txt"
