@@ -36,6 +36,17 @@ grep -q "localized 1/1" "$dir/eval.txt"
 awk '/^position error m: median/ { if ($5 + 0 > 0.01) { print "position error " $5 " m"; exit 1 } }
      /^rotation error deg: median/ { if ($5 + 0 > 0.1) { print "rotation error " $5 " deg"; exit 1 } }' "$dir/eval.txt"
 
+# As a batch (issue 9): a results file, evaluated; exported as a COLMAP model in the scene frame, while GIS exports
+# say that no result has an Earth position (Strecha has no Earth reference).
+echo "$images/0005.jpg" > "$dir/queries.txt"
+loc batch --map "$dir/map.gpkg" --camera "$dir/in/cameras.txt" --images "$dir/queries.txt" --out "$dir/batch.sqlite" \
+  --ground-truth "$dir/in/poses.txt" > "$dir/batch.txt"
+grep -q "localized 1/1" "$dir/batch.txt"
+"$tools/geoloc-localize" export --results "$dir/batch.sqlite" --format COLMAP --out "$dir/batch_colmap" > /dev/null
+grep -q "0005.jpg$" "$dir/batch_colmap/images.txt"
+"$tools/geoloc-localize" export --results "$dir/batch.sqlite" --format GeoJSON --out "$dir/batch.geojson" > "$dir/gj.txt" 2>&1
+grep -q "no result has an Earth position" "$dir/gj.txt"
+
 # Importing the same workspace: binary model (as point_triangulator wrote it) and its text conversion.
 kp() { sed -n 's/.* keypoints, \([0-9]*\) with a 3D point.*/\1/p' "$1"; }
 map build-sfm --colmap-workspace "$dir/ws" --colmap-model "$dir/ws/sparse/triangulated" --out "$dir/imported.gpkg" | tee "$dir/imp.txt"

@@ -58,8 +58,9 @@ void AddWallsFromSfmPoints(const MapPackage& from, ScanMapperOptions options, Ma
   if (tilt_deg < 0) {
     GEOLOC_LOG(kWarning) << "the SfM points give no vertical estimate (" << sum.vertical_normals.reason << "): the map's z axis is taken as the vertical unchecked";
   } else if (tilt_deg > 3) {
-    GEOLOC_LOG(kWarning) << "the SfM points' facades say the vertical is " << tilt_deg << " deg from the map's z axis: the walls are unreliable "
-                            "(give poses in a frame with z up, e.g. georeferenced)";
+    GEOLOC_LOG(kWarning) << "the SfM points' facades say the vertical is " << tilt_deg << " deg from the map's z axis: either the frame's z is not up (the "
+                            "walls are then unreliable: give poses in a frame with z up, e.g. georeferenced) or the points hold facades of one "
+                            "direction only (the estimate is then ambiguous)";
   }
   for (VerticalPlane p : walls.planes) {
     p.source = "sfm";
