@@ -1,5 +1,11 @@
 #include "formats/camera/pose_files.h"
 
+#include <filesystem>
+
+#include <algorithm>
+
+#include <Eigen/SVD>
+
 #include <cmath>
 #include <fstream>
 #include <iomanip>
@@ -187,6 +193,91 @@ void WriteCamerasFile(const std::string& path, const std::map<int, Camera>& came
     out << '\n';
   }
   WriteFileAtomically(path, out.str());
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct RawStrechaCamera {
+  Eigen::Matrix3d K, R;  // R: camera -> world
+  Eigen::Vector3d centre;
+  int width = 0, height = 0;
+};
+
+// Reads the 26 numbers of a .camera file in order, then checks them.
+RawStrechaCamera ReadRawStrechaCamera(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path.string(), "file", "unreadable", "cannot open the .camera file");
+  std::vector<double> v;
+  std::string token;
+  while (in >> token) {
+    try {
+      size_t used = 0;
+      v.push_back(std::stod(token, &used));
+      if (used != token.size()) throw std::invalid_argument(token);
+    } catch (const std::exception&) {
+      throw InputError(path.string(), "value " + std::to_string(v.size() + 1), token, "expected a number");
+    }
+  }
+  // K (9), distortion (3), R (9), t (3), width height (2)
+  if (v.size() != 26) throw InputError(path.string(), "values", std::to_string(v.size()), "expected 26 numbers (K 3x3, distortion 3, R 3x3, t 3, width height)");
+  for (size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) throw InputError(path.string(), "value " + std::to_string(i + 1), FormatValue(v[i]), "expected a finite number");
+  }
+  RawStrechaCamera c;
+  for (int r = 0; r < 3; ++r) {
+    for (int k = 0; k < 3; ++k) {
+      c.K(r, k) = v[static_cast<size_t>(3 * r + k)];
+      c.R(r, k) = v[static_cast<size_t>(12 + 3 * r + k)];
+    }
+  }
+  c.centre = Eigen::Vector3d(v[21], v[22], v[23]);
+  c.width = static_cast<int>(v[24]);
+  c.height = static_cast<int>(v[25]);
+  for (int i = 9; i < 12; ++i) {
+    if (v[static_cast<size_t>(i)] != 0) throw InputError(path.string(), "distortion", FormatValue(v[static_cast<size_t>(i)]), "expected zeros (Strecha's images are undistorted)");
+  }
+  if (c.K(0, 1) != 0 || c.K(1, 0) != 0 || c.K(2, 0) != 0 || c.K(2, 1) != 0 || c.K(2, 2) != 1 || !(c.K(0, 0) > 0) || !(c.K(1, 1) > 0)) {
+    throw InputError(path.string(), "K", "not [fx 0 cx; 0 fy cy; 0 0 1]", "expected an upper-triangular K without skew");
+  }
+  const double orth = (c.R.transpose() * c.R - Eigen::Matrix3d::Identity()).norm();
+  if (orth > 1e-3 || std::abs(c.R.determinant() - 1) > 1e-3) {
+    throw InputError(path.string(), "R", "|R^T R - I| = " + FormatValue(orth), "expected a rotation matrix");
+  }
+  if (c.width <= 0 || c.height <= 0) throw InputError(path.string(), "width height", std::to_string(c.width) + " " + std::to_string(c.height), "expected positive sizes");
+  // Re-orthonormalize (the files carry 6 digits).
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(c.R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  c.R = svd.matrixU() * svd.matrixV().transpose();
+  return c;
+}
+
+}  // namespace
+
+std::vector<StrechaCamera> ReadStrechaCameras(const std::string& dir) {
+  if (!fs::is_directory(dir)) throw InputError(dir, "directory", "missing", "expected Strecha's gt_dense_cameras/ (<image>.camera files)");
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().extension() == ".camera") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw InputError(dir, "files", "0", "no .camera file");
+  std::vector<StrechaCamera> out;
+  for (const fs::path& f : files) {
+    const RawStrechaCamera c = ReadRawStrechaCamera(f);
+    StrechaCamera s;
+    s.name = f.stem().string();  // "0000.jpg.camera" -> "0000.jpg"
+    s.camera.model_id = CameraModelId::kPinhole;
+    s.camera.width = c.width;
+    s.camera.height = c.height;
+    s.camera.params = {c.K(0, 0), c.K(1, 1), c.K(0, 2), c.K(1, 2)};
+    s.camera.Check(f.string());
+    // x ~ K R^T (X - c): cam_from_world = [R^T | -R^T c].
+    s.cam_from_world.rotation = Eigen::Quaterniond(c.R.transpose()).normalized();
+    s.cam_from_world.translation = -(c.R.transpose() * c.centre);
+    out.push_back(s);
+  }
+  return out;
 }
 
 }  // namespace geoloc

@@ -37,4 +37,15 @@ std::map<int, Camera> ReadCamerasFile(const std::string& path);
 std::vector<NamedPose> ReadColmapImagesFile(const std::string& path);
 void WriteCamerasFile(const std::string& path, const std::map<int, Camera>& cameras);
 
+// Strecha's ground truth (CVPR 2008 multi-view benchmark): a directory of <image>.camera files, each three lines
+// K, one line distortion (zeros), three lines R (camera -> world), one line t (the camera centre, metres), one line
+// "width height"; x ~ K R^T (X - t). Named by the image ("0000.jpg.camera" -> "0000.jpg"), sorted. Throws
+// InputError naming the file and value for a wrong count, a non-number, a non-rotation R, distortion, or skew.
+struct StrechaCamera {
+  std::string name;
+  Camera camera;  // PINHOLE
+  Rigid3d cam_from_world;
+};
+std::vector<StrechaCamera> ReadStrechaCameras(const std::string& dir);
+
 }  // namespace geoloc

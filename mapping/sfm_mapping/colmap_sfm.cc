@@ -308,6 +308,11 @@ ColmapRunSummary RunColmapReconstruction(const std::string& image_dir, const std
     for (const colmap::DatabaseImage& d : db.ReadImages()) by_name[d.name] = d;
     for (const SfmImage& im : images) {
       const colmap::DatabaseImage& d = by_name.at(im.name);
+      const Camera& db_camera = db_cameras.at(d.camera_id);
+      if (db_camera.model_id != camera.model_id || db_camera.params != camera.params || db_camera.width != camera.width) {
+        throw InputError(db_path, "camera of " + im.name, std::string(CameraModelName(db_camera.model_id)) + " " + ParamsList(db_camera),
+                         "the workspace holds this image with another camera than the given one (" + ParamsList(camera) + "): use a new --workspace");
+      }
       colmap::Image ci;
       ci.image_id = d.image_id;
       ci.camera_id = d.camera_id;

@@ -33,6 +33,9 @@ grep -q "with a 3D point" "$dir/build.txt"
 loc image --map "$dir/map.gpkg" --camera "$dir/in/cameras.txt" --image "$images/0005.jpg" --out-dir "$dir/res"
 "$tools/geoloc-localize" eval --results "$dir/res" --ground-truth "$dir/in/poses.txt" | tee "$dir/eval.txt"
 grep -q "localized 1/1" "$dir/eval.txt"
+# Strecha's own ground-truth files read directly give the same errors.
+"$tools/geoloc-localize" eval --results "$dir/res" --ground-truth "$scene/gt_dense_cameras" > "$dir/eval_camera.txt"
+[ "$(grep '^position error' "$dir/eval.txt")" = "$(grep '^position error' "$dir/eval_camera.txt")" ]
 awk '/^position error m: median/ { if ($5 + 0 > 0.01) { print "position error " $5 " m"; exit 1 } }
      /^rotation error deg: median/ { if ($5 + 0 > 0.1) { print "rotation error " $5 " deg"; exit 1 } }' "$dir/eval.txt"
 

@@ -110,5 +110,41 @@ TEST(PoseFiles, ColmapImagesFileWithEmptyPoints2dLines) {
   std::ofstream(path) << "1 2 0 0 0 1 2 3 1 a.jpg\n\n";
   EXPECT_THROW(ReadColmapImagesFile(path), InputError);  // not a unit quaternion
 }
+
+// A Strecha .camera file of a known camera: R (camera -> world) a rotation about z, centre c; the pose read must
+// project a world point where K R^T (X - c) does.
+TEST(PoseFiles, StrechaCameraFilesGiveTheirPoses) {
+  namespace fs = std::filesystem;
+  const fs::path dir = TempPath("strecha");
+  fs::create_directories(dir);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.2, 0.1, 1).normalized()).toRotationMatrix();
+  const Eigen::Vector3d c(-7.25, 3.5, 1.25);
+  std::ofstream f(dir / "0001.jpg.camera");
+  f.precision(17);
+  f << "2759.48 0 1520.69\n0 2764.16 1006.81\n0 0 1\n0 0 0\n";
+  for (int r = 0; r < 3; ++r) f << R(r, 0) << " " << R(r, 1) << " " << R(r, 2) << "\n";
+  f << c.x() << " " << c.y() << " " << c.z() << "\n3072 2048\n";
+  f.close();
+  const std::vector<StrechaCamera> cams = ReadStrechaCameras(dir.string());
+  ASSERT_EQ(cams.size(), 1u);
+  EXPECT_EQ(cams[0].name, "0001.jpg");
+  EXPECT_EQ(cams[0].camera.width, 3072);
+  EXPECT_EQ(cams[0].camera.params, (std::vector<double>{2759.48, 2764.16, 1520.69, 1006.81}));
+  const Eigen::Vector3d X(1, 2, 30);
+  Eigen::Matrix3d K;
+  K << 2759.48, 0, 1520.69, 0, 2764.16, 1006.81, 0, 0, 1;
+  const Eigen::Vector3d x = K * R.transpose() * (X - c);
+  const auto xy = cams[0].camera.Project(cams[0].cam_from_world * X);
+  ASSERT_TRUE(xy.has_value());
+  EXPECT_NEAR(xy->x(), x.x() / x.z(), 1e-6);
+  EXPECT_NEAR(xy->y(), x.y() / x.z(), 1e-6);
+  // A wrong number count and a non-rotation are refused, naming the file.
+  std::ofstream(dir / "0002.jpg.camera") << "1 2 3\n";
+  EXPECT_NE(ErrorOf([&] { ReadStrechaCameras(dir.string()); }).find("0002.jpg.camera"), std::string::npos);
+  fs::remove(dir / "0002.jpg.camera");
+  std::ofstream(dir / "0003.jpg.camera") << "1 0 1\n0 1 1\n0 0 1\n0 0 0\n2 0 0\n0 1 0\n0 0 1\n0 0 0\n10 10\n";
+  EXPECT_NE(ErrorOf([&] { ReadStrechaCameras(dir.string()); }).find("rotation"), std::string::npos);
+  fs::remove_all(dir);
+}
 }  // namespace
 }  // namespace geoloc

@@ -444,9 +444,16 @@ int RunBatch(BatchOptions o) {
 // ---- eval ----
 
 int RunEval(const EvalOptions& o) {
-  // Ground truth: a poses file, or a COLMAP text model (its images.txt; e.g. a reference reconstruction).
-  const std::vector<NamedPose> gt = fs::is_directory(o.ground_truth) ? ReadColmapImagesFile((fs::path(o.ground_truth) / "images.txt").string())
-                                                                     : ReadPosesFile(o.ground_truth);
+  // Ground truth: a poses file, a COLMAP text model (its images.txt; e.g. a reference reconstruction), or Strecha's
+  // gt_dense_cameras directory (<image>.camera files).
+  std::vector<NamedPose> gt;
+  if (!fs::is_directory(o.ground_truth)) {
+    gt = ReadPosesFile(o.ground_truth);
+  } else if (fs::exists(fs::path(o.ground_truth) / "images.txt")) {
+    gt = ReadColmapImagesFile((fs::path(o.ground_truth) / "images.txt").string());
+  } else {
+    for (const StrechaCamera& c : ReadStrechaCameras(o.ground_truth)) gt.push_back({c.name, c.cam_from_world, 0});
+  }
   std::map<std::string, Rigid3d> gt_by_stem;
   for (const NamedPose& p : gt) gt_by_stem[fs::path(p.name).stem().string()] = p.cam_from_world;
   // GT poses are in the frame the map was created from (--input-crs frame): the map's georeference undoes the
@@ -660,7 +667,7 @@ void AddEvalCommand(CLI::App& app) {
                                            "medians, recall at (0.25 m, 2 deg), (0.5 m, 5 deg), (5 m, 10 deg)");
   c->add_option("--results", o->results, "Results file (geoloc-localize batch --out), a directory of result JSON files (image --out-dir), or a COLMAP text "
                                   "model directory (images.txt)")->required()->check(CLI::ExistingPath);
-  c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md) or COLMAP text model directory (images.txt), in the frame the map was created "
+  c->add_option("--ground-truth", o->ground_truth, "Poses file (docs/formats/poses.md), COLMAP text model directory (images.txt) or Strecha gt_dense_cameras directory (*.camera), in the frame the map was created "
                                             "from (the scans' frame for a scan-built map)")->required()->check(CLI::ExistingPath);
   c->add_option("--map", o->map, "The map: its georeference says how that frame relates to the map frame (default: the same)")->check(CLI::ExistingFile);
   c->add_option("--only", o->only, "Evaluate only these images (one name per line); with a COLMAP model, the ones missing count as not localized")->check(CLI::ExistingFile);
