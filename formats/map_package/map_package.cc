@@ -102,4 +102,41 @@ std::optional<Sim3d> MapFromScanFrame(const MapPackage& map) {
   return std::nullopt;
 }
 
+bool MapFrameIsUnscaled(const MapPackage& map) {
+  bool unscaled = false;
+  for (const LayerProvenance& p : map.provenance) {
+    const auto j = nlohmann::json::parse(p.parameters_json, nullptr, false);
+    if (!j.is_object()) continue;
+    if (j.contains("frame") && j["frame"] == "colmap-arbitrary") unscaled = true;
+    if (j.contains("map_scaled_by")) unscaled = false;
+  }
+  return unscaled;
+}
+
+void ScaleMapFrame(double s, MapPackage* m) {
+  GEOLOC_CHECK(std::isfinite(s) && s > 0, "ScaleMapFrame: scale must be positive");
+  for (VerticalPlane& p : m->planes) {
+    p.offset_m *= s;
+    p.a *= s;
+    p.b *= s;
+    p.z_min_m *= s;
+    p.z_max_m *= s;
+    p.rms_m *= s;
+  }
+  for (PlaneOutline& o : m->outlines) {
+    o.alpha_m *= s;
+    for (Eigen::Vector3d& v : o.ring) v *= s;
+  }
+  for (HeightLevel& l : m->levels) l.z_m *= s;
+  for (LevelSegment& g : m->segments) {
+    g.a *= s;
+    g.b *= s;
+  }
+  for (LevelCorner& c : m->corners) c.point *= s;
+  for (PriorImage& im : m->images) im.cam_from_map.translation *= s;  // p_cam = R (s p) + s t: the centre scales
+  for (ImageKeypoints& k : m->keypoints) {
+    for (Eigen::Vector3d& p : k.points) p *= s;  // NaN stays NaN
+  }
+}
+
 }  // namespace geoloc

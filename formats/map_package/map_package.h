@@ -131,4 +131,12 @@ struct MapPackage {
 // records map = R (scan - shift) (the vertical correction R and the local-origin shift). Empty for other maps.
 std::optional<Sim3d> MapFromScanFrame(const MapPackage& map);
 
+// True for a map whose frame has no known scale: made by free SfM (`build-sfm` without poses: provenance
+// "frame": "colmap-arbitrary") and not scaled since (a later provenance record with "map_scaled_by").
+bool MapFrameIsUnscaled(const MapPackage& map);
+
+// Multiplies every coordinate of the map frame by `scale` (> 0): planes, outlines, levels, segments, corners, the
+// prior images' camera centres and the keypoints' 3D points. Orientations and descriptors do not change.
+void ScaleMapFrame(double scale, MapPackage* map);
+
 }  // namespace geoloc

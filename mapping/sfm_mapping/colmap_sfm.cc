@@ -160,6 +160,14 @@ void L1RootToL2(std::uint8_t* d) {
   for (int i = 0; i < 128; ++i) d[i] = static_cast<std::uint8_t>(std::min(255.0, std::round(v[i] * s)));
 }
 
+// geoloc's L2 SIFT -> COLMAP's L1-root form (RootSIFT, Arandjelovic & Zisserman 2012), which COLMAP's matcher is
+// tuned for (its ratio and distance thresholds): min(255, round(512 sqrt(d / |d|_1))).
+void L2ToL1Root(const std::uint8_t* d, int* out) {
+  double l1 = 0;
+  for (int i = 0; i < 128; ++i) l1 += d[i];
+  for (int i = 0; i < 128; ++i) out[i] = l1 > 0 ? static_cast<int>(std::min(255.0, std::round(512.0 * std::sqrt(d[i] / l1)))) : 0;
+}
+
 }  // namespace
 
 std::string ColmapVersion(const std::string& colmap) {
@@ -208,7 +216,8 @@ ColmapRunSummary RunColmapReconstruction(const std::string& image_dir, const std
     const auto t0 = std::chrono::steady_clock::now();
     std::ostringstream tag;
     tag << "max_features=" << o.features.max_features << " equalization=" << o.features.equalization << " contrast=" << o.features.contrast_threshold
-        << " edge=" << o.features.edge_threshold << " layers=" << o.features.octave_layers << " sigma=" << o.features.sigma;
+        << " edge=" << o.features.edge_threshold << " layers=" << o.features.octave_layers << " sigma=" << o.features.sigma
+        << " descriptors=l1root";
     const fs::path tag_path = feat_dir / "OPTIONS";
     std::string old_tag;
     if (std::ifstream t(tag_path); t) std::getline(t, old_tag);
@@ -245,7 +254,9 @@ ColmapRunSummary RunColmapReconstruction(const std::string& image_dir, const std
           for (size_t k = 0; k < f.size(); ++k) {
             const Eigen::Vector4f& kp = f.keypoints[k];
             s << kp[0] << " " << kp[1] << " " << kp[2] << " " << kp[3];
-            for (int j = 0; j < 128; ++j) s << " " << int(f.descriptors[k * 128 + static_cast<size_t>(j)]);
+            int root[128];
+            L2ToL1Root(&f.descriptors[k * 128], root);
+            for (int j = 0; j < 128; ++j) s << " " << root[j];
             s << "\n";
           }
           WriteFileAtomically(out.string(), s.str());

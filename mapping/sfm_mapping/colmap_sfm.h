@@ -1,7 +1,8 @@
 #pragma once
 // Keypoint maps from an SfM reconstruction made by COLMAP (issue 6 path B): geoloc extracts its own SIFT features
 // (formats/features, the same extractor the localizers use on queries, so map and query descriptors are alike),
-// hands them to COLMAP through `feature_importer`, lets COLMAP match them (`exhaustive_matcher` or
+// hands them to COLMAP through `feature_importer` (as RootSIFT, the form COLMAP's matcher is tuned for; converted
+// back to L2 on import), lets COLMAP match them (`exhaustive_matcher` or
 // `sequential_matcher`) and reconstruct: `point_triangulator` when the poses are known (KITTI, Strecha, surveyed
 // images), `mapper` (free incremental SfM) otherwise. The reconstruction is then imported: every registered image
 // becomes a prior image, every keypoint whose track passed the checks gets its track's 3D point.
@@ -32,8 +33,9 @@ struct SfmImportOptions {
   int min_track_length = 2;            // a 3D point seen in fewer images is not used
   double max_reprojection_error_px = 2.0;  // the point's reprojection into this image (and its mean error), px
   double min_triangulation_angle_deg = 1.5;  // largest angle between the track's rays, at least, degrees
-  // Descriptors of the database: "geoloc" (imported from geoloc's extractor: used as they are) or "colmap-l1root"
-  // (COLMAP's own SIFT with its default L1-root normalization: converted to L2-normalized SIFT).
+  // Descriptors of the database: "colmap-l1root" (COLMAP's own SIFT with its default L1-root normalization, and
+  // geoloc's SIFT as RunColmapReconstruction hands it to COLMAP: converted back to L2-normalized SIFT) or "geoloc"
+  // (L2 SIFT used as it is: workspaces whose features/OPTIONS lacks "descriptors=l1root").
   std::string descriptors = "geoloc";
   // The images the reconstruction was asked for (their absence is reported as not registered); empty = every
   // image of the database.

@@ -353,6 +353,9 @@ int RunGeoref(const GeorefOptions& o) {
   MapPackage m = ReadMapPackage(o.map);
   const Crs gcp_crs = gps ? Crs::Geodetic() : Crs::Parse(o.gcp_crs, "--gcp-crs");
   const Correspondences c = gps ? FromGps(o, m) : FromControlPoints(o, gcp_crs);
+  // A free-SfM map has no scale: the fit's scale is then the map's, and the map is rescaled to metres below.
+  const bool unscaled = MapFrameIsUnscaled(m);
+  if (unscaled) GEOLOC_LOG(kInfo) << o.map << ": the map frame has no scale (free SfM): the fit's scale makes it metric";
   // GPS is good to metres, surveyed control points to centimetres.
   const double threshold = o.threshold_m.value_or(gps ? 15.0 : 0.5);
   const double max_rms = o.max_rms_m.value_or(gps ? 10.0 : 0.25);
@@ -393,7 +396,7 @@ int RunGeoref(const GeorefOptions& o) {
     const double s = a.fit.target_from_source.scale;
     if (!a.fit.success) {
       a.why = "no consistent similarity: " + a.fit.reason;
-    } else if (s < 0.5 || s > 2.0) {  // a map in metres maps to a CRS in metres with a scale near 1
+    } else if (!unscaled && (s < 0.5 || s > 2.0)) {  // a map in metres maps to a CRS in metres with a scale near 1
       a.why = "scale " + FormatValue(s) + " is implausible for a map in metres (expected about 1)";
     } else if (a.fit.rms_m > max_rms) {
       a.why = "RMS residual " + FormatValue(a.fit.rms_m) + " m is above --max-rms " + FormatValue(max_rms) + " m";
@@ -430,15 +433,28 @@ int RunGeoref(const GeorefOptions& o) {
     throw InputError(c.source, gps ? "GPS positions" : "control points", std::to_string(c.map.size()) + " points", a.why + hint);
   }
   m.parent_revision = m.revision;
-  m.georeference = Georeference(a.crs, fit.target_from_source);
+  Sim3d crs_from_map = fit.target_from_source;
+  nlohmann::ordered_json params = {{"method", gps ? "gps" : "gcp"}, {"surveyed_crs", gcp_crs.ToString()},
+                                   {"map_crs", a.crs.ToString()}, {"threshold_m", threshold}, {"max_rms_m", max_rms}};
+  if (unscaled) {
+    // Metres from here on: scale the map frame itself, so that the georeference is rigid as for any other map.
+    const double scale = crs_from_map.scale;
+    const std::string index_checksum_before = m.descriptor_index ? m.descriptor_index->keypoints_sha256 : "";
+    const bool index_current = m.descriptor_index && index_checksum_before == KeypointsLayerChecksum(m);
+    ScaleMapFrame(scale, &m);
+    // The stored descriptor index indexes the same descriptors of the same keypoints: still valid.
+    if (index_current) m.descriptor_index->keypoints_sha256 = KeypointsLayerChecksum(m);
+    crs_from_map.scale = 1.0;
+    params["map_scaled_by"] = scale;
+    std::cout << "the map frame was scaled by " << std::setprecision(8) << scale << std::setprecision(4) << " to metres\n";
+  }
+  m.georeference = Georeference(a.crs, crs_from_map);
   m.georeference_quality.method = gps ? "gps" : "gcp";
   m.georeference_quality.num_points = static_cast<int>(c.map.size());
   m.georeference_quality.num_inliers = fit.num_inliers;
   m.georeference_quality.rms_m = fit.rms_m;
   m.georeference_quality.residuals_json = residuals.dump();
-  m.provenance.push_back(MakeProvenanceOfFiles("georeference",
-                                    {{"method", m.georeference_quality.method}, {"surveyed_crs", gcp_crs.ToString()},
-                                     {"map_crs", a.crs.ToString()}, {"threshold_m", threshold}, {"max_rms_m", max_rms}},
+  m.provenance.push_back(MakeProvenanceOfFiles("georeference", params,
                                     fs::is_regular_file(c.source) ? std::vector<std::string>{c.source} : std::vector<std::string>{}));
   const std::string out = o.out.empty() ? o.map : o.out;
   WriteMapPackage(out, &m);

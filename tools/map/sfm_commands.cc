@@ -1,6 +1,7 @@
 #include "tools/map/sfm_commands.h"
 
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -109,9 +110,15 @@ int RunBuildSfm(BuildSfmOptions o) {
     db_path = (fs::path(o.colmap_workspace) / "database.db").string();
     model_dir = !o.colmap_model.empty() ? o.colmap_model : (fs::path(o.colmap_workspace) / "sparse" / "0").string();
     if (o.colmap_descriptors.empty()) {
-      o.colmap_descriptors = fs::exists(fs::path(o.colmap_workspace) / "features" / "OPTIONS") ? "geoloc" : "colmap-l1root";
-      GEOLOC_LOG(kInfo) << "descriptors of " << db_path << ": " << (o.colmap_descriptors == "geoloc" ? "geoloc's SIFT (a geoloc-map build-sfm workspace)"
-                                                                                                      : "COLMAP's own SIFT, converted from L1-root to L2 normalization");
+      const fs::path tag = fs::path(o.colmap_workspace) / "features" / "OPTIONS";
+      std::string options;
+      if (std::ifstream t(tag); t) std::getline(t, options);
+      const bool geoloc_ws = fs::exists(tag);
+      o.colmap_descriptors = geoloc_ws && options.find("descriptors=l1root") == std::string::npos ? "geoloc" : "colmap-l1root";
+      GEOLOC_LOG(kInfo) << "descriptors of " << db_path << ": "
+                        << (!geoloc_ws ? "COLMAP's own SIFT, converted from L1-root to L2 normalization"
+                                       : o.colmap_descriptors == "geoloc" ? "geoloc's L2 SIFT (an older geoloc-map build-sfm workspace)"
+                                                                          : "geoloc's SIFT as handed to COLMAP (L1-root), converted back to L2");
     }
     o.import.descriptors = o.colmap_descriptors;
     if (!o.map.empty()) GEOLOC_LOG(kWarning) << "importing a COLMAP model into an existing map: its frame is taken as the map frame";
@@ -149,7 +156,7 @@ int RunBuildSfm(BuildSfmOptions o) {
     std::cout << run.BriefReport() << "\n";
     model_dir = run.model_dir;
     db_path = (fs::path(o.run.workspace) / "database.db").string();
-    o.import.descriptors = "geoloc";
+    o.import.descriptors = "colmap-l1root";  // RunColmapReconstruction hands COLMAP RootSIFT
   }
   const colmap::Model model = colmap::ReadModel(model_dir);
   const colmap::Database db(db_path);
@@ -225,7 +232,7 @@ void AddSfmCommands(CLI::App& app) {
   c->add_option("--workspace", o->workspace, "COLMAP workspace (database.db, features/, sparse/, logs/); reruns reuse it (default: <out>.colmap)");
   c->add_option("--colmap-workspace", o->colmap_workspace, "Import this existing COLMAP workspace (database.db and sparse/0) instead of running COLMAP")->check(CLI::ExistingDirectory);
   c->add_option("--colmap-model", o->colmap_model, "With --colmap-workspace: the model directory (text or binary; default <workspace>/sparse/0)")->check(CLI::ExistingDirectory);
-  c->add_option("--colmap-descriptors", o->colmap_descriptors, "With --colmap-workspace: geoloc (features from geoloc-map build-sfm) or colmap-l1root (COLMAP's own SIFT); default: by the workspace")
+  c->add_option("--colmap-descriptors", o->colmap_descriptors, "With --colmap-workspace: colmap-l1root (COLMAP's own SIFT, or geoloc's as build-sfm hands it to COLMAP) or geoloc (L2 SIFT as it is); default: by the workspace")
       ->check(CLI::IsMember({"geoloc", "colmap-l1root"}));
   c->add_option("--colmap", o->run.colmap, "The colmap executable")->capture_default_str();
   c->add_option("--colmap-version", o->run.required_version, "COLMAP version required (prefix of `colmap help`'s; empty = any)")->capture_default_str();
