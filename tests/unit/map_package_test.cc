@@ -303,5 +303,38 @@ TEST(MapPackageTest, NegativeZerosAndAwkwardDoublesKeepTheChecksum) {
   EXPECT_EQ(ReadMapPackage(path).revision, m.revision);
 }
 
+
+// A free-SfM map is unscaled until a georeference scaled it; scaling multiplies every coordinate and keeps every
+// projection (a keypoint's 3D point lands on the same pixel).
+TEST(MapPackageTest, ScaleMapFrameKeepsProjectionsAndTheUnscaledFlagFollowsProvenance) {
+  MapPackage m = MakeMap(false);
+  EXPECT_FALSE(MapFrameIsUnscaled(m));
+  m.provenance.push_back({"prior_images, keypoints (sfm)", "t", "c", "{\"frame\":\"colmap-arbitrary\"}", "[]", "t"});
+  EXPECT_TRUE(MapFrameIsUnscaled(m));
+  const MapPackage before = m;
+  ScaleMapFrame(11.25, &m);
+  m.provenance.push_back({"georeference", "t", "c", "{\"map_scaled_by\":11.25}", "[]", "t"});
+  EXPECT_FALSE(MapFrameIsUnscaled(m));
+  EXPECT_DOUBLE_EQ(m.planes[1].offset_m, 11.25 * before.planes[1].offset_m);
+  EXPECT_DOUBLE_EQ(m.planes[1].z_max_m, 11.25 * before.planes[1].z_max_m);
+  EXPECT_TRUE(m.planes[1].normal.isApprox(before.planes[1].normal));
+  EXPECT_DOUBLE_EQ(m.levels[1].z_m, 11.25 * before.levels[1].z_m);
+  EXPECT_TRUE(m.corners[0].point.isApprox(11.25 * before.corners[0].point));
+  EXPECT_TRUE(m.outlines[0].ring[2].isApprox(11.25 * before.outlines[0].ring[2]));
+  for (size_t i = 0; i < m.images.size(); ++i) {
+    EXPECT_TRUE(m.images[i].cam_from_map.InverseTranslation().isApprox(11.25 * before.images[i].cam_from_map.InverseTranslation(), 1e-12));
+    for (size_t j = 0; j < m.keypoints[i].points.size(); ++j) {
+      const Eigen::Vector3d& p0 = before.keypoints[i].points[j];
+      const Eigen::Vector3d& p1 = m.keypoints[i].points[j];
+      if (std::isnan(p0.x())) {
+        EXPECT_TRUE(std::isnan(p1.x()));
+        continue;
+      }
+      const Eigen::Vector3d c0 = before.images[i].cam_from_map * p0, c1 = m.images[i].cam_from_map * p1;
+      EXPECT_TRUE((c0 / c0.z()).isApprox(c1 / c1.z(), 1e-12));
+    }
+  }
+  EXPECT_EQ(m.keypoints[0].descriptors, before.keypoints[0].descriptors);
+}
 }  // namespace
 }  // namespace geoloc

@@ -159,6 +159,13 @@ int RunBuildSfm(BuildSfmOptions o) {
     o.import.descriptors = "colmap-l1root";  // RunColmapReconstruction hands COLMAP RootSIFT
   }
   const colmap::Model model = colmap::ReadModel(model_dir);
+  if (!import_only) {
+    // The cameras as COLMAP left them (refined when --refine-intrinsics or no --camera): the queries' camera file.
+    const std::string cams = (fs::path(o.run.workspace) / "cameras.txt").string();
+    WriteCamerasFile(cams, model.cameras);
+    std::cout << "cameras of the reconstruction" << (o.run.refine_intrinsics ? " (refined)" : "") << ": " << cams
+              << " (geoloc-localize --camera)\n";
+  }
   const colmap::Database db(db_path);
   const SfmImportSummary sum = ImportColmapReconstruction(model, db, o.import, Sim3d(), &m);
   std::cout << sum.BriefReport() << "\n";
