@@ -51,6 +51,7 @@ void ColmapRunOptions::Check() const {
   if (sequential_overlap < 1) e.Add("sequential_overlap", std::to_string(sequential_overlap), "expected >= 1");
   if (threads < 0) e.Add("threads", std::to_string(threads), "expected >= 0");
   if (!(max_ratio > 0 && max_ratio <= 1)) e.Add("max_ratio", FormatValue(max_ratio), "expected in (0, 1]");
+  if (init_min_inliers < 15) e.Add("init_min_inliers", std::to_string(init_min_inliers), "expected >= 15");
   e.ThrowIfAny();
 }
 
@@ -347,7 +348,7 @@ ColmapRunSummary RunColmapReconstruction(const std::string& image_dir, const std
     fs::remove_all(out_dir);
     fs::create_directories(out_dir);
     std::vector<std::string> map = {o.colmap, "mapper", "--database_path", db_path, "--image_path", image_dir, "--output_path", out_dir.string(),
-                                    "--image_list_path", list_path};
+                                    "--image_list_path", list_path, "--Mapper.init_min_num_inliers", std::to_string(o.init_min_inliers)};
     map.insert(map.end(), ba.begin(), ba.end());
     sum.seconds_reconstruction = RunStage("mapper", map, log_dir.string());
     sum.verified_pairs = colmap::Database(db_path).NumVerifiedPairs();

@@ -198,7 +198,7 @@ int RunBuildSfm(BuildSfmOptions o) {
       {"descriptors", o.import.descriptors},
       {"features", {{"type", "SIFT-128-uint8 (OpenCV)"}, {"max_features", f.max_features}, {"equalization", f.equalization},
                     {"contrast_threshold", f.contrast_threshold}, {"edge_threshold", f.edge_threshold}, {"octave_layers", f.octave_layers}}},
-      {"matcher", o.run.matcher}, {"max_ratio", o.run.max_ratio}, {"refine_intrinsics", o.run.refine_intrinsics},
+      {"matcher", o.run.matcher}, {"max_ratio", o.run.max_ratio}, {"init_min_inliers", o.run.init_min_inliers}, {"refine_intrinsics", o.run.refine_intrinsics},
       {"min_track_length", o.import.min_track_length}, {"max_reprojection_error_px", o.import.max_reprojection_error_px},
       {"min_triangulation_angle_deg", o.import.min_triangulation_angle_deg}, {"input_crs", o.input_crs},
       {"summary", {{"input_images", input_images}, {"registered", sum.images}, {"not_registered", sum.not_registered},
@@ -246,6 +246,7 @@ void AddSfmCommands(CLI::App& app) {
   c->add_option("--matcher", o->run.matcher, "exhaustive, or sequential (images in order: drives, video)")->check(CLI::IsMember({"exhaustive", "sequential"}))->capture_default_str();
   c->add_option("--sequential-overlap", o->run.sequential_overlap, "Sequential matcher: neighbours matched on each side")->capture_default_str();
   c->add_option("--max-ratio", o->run.max_ratio, "COLMAP matching ratio test")->capture_default_str();
+  c->add_option("--init-min-inliers", o->run.init_min_inliers, "Free SfM: verified matches an initial image pair needs (COLMAP Mapper.init_min_num_inliers; its default 100)")->capture_default_str();
   c->add_flag("--refine-intrinsics", o->run.refine_intrinsics, "Let COLMAP's bundle adjustment refine the focal length (and distortion)");
   c->add_option("--threads", o->run.threads, "Threads for features and COLMAP (0 = all cores)")->capture_default_str();
   auto& f = o->run.features;
