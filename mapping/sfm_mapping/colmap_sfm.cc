@@ -284,11 +284,11 @@ ColmapRunSummary RunColmapReconstruction(const std::string& image_dir, const std
   WriteFileAtomically(list_path, list.str());
 
   // 2. Import into COLMAP's database (one camera, the given one) and match.
-  sum.seconds_import = RunStage("feature_importer",
-                                {o.colmap, "feature_importer", "--database_path", db_path, "--image_path", image_dir, "--import_path", feat_dir.string() + "/",
-                                 "--image_list_path", list_path, "--ImageReader.camera_model", CameraModelName(camera.model_id),
-                                 "--ImageReader.camera_params", ParamsList(camera), "--ImageReader.single_camera", "1"},
-                                log_dir.string());
+  std::vector<std::string> importer = {o.colmap, "feature_importer", "--database_path", db_path, "--image_path", image_dir,
+                                       "--import_path", feat_dir.string() + "/", "--image_list_path", list_path,
+                                       "--ImageReader.camera_model", CameraModelName(camera.model_id), "--ImageReader.single_camera", "1"};
+  importer.insert(importer.end(), {"--ImageReader.camera_params", ParamsList(camera)});
+  sum.seconds_import = RunStage("feature_importer", importer, log_dir.string());
   {
     const colmap::Database db(db_path);
     std::set<std::string> in_db;

@@ -69,9 +69,7 @@ struct ColmapRunOptions {
   int threads = 0;                   // 0 = all cores
   double max_ratio = 0.8;            // COLMAP SiftMatching.max_ratio
   bool refine_intrinsics = false;    // let COLMAP's bundle adjustment refine focal length and principal point
-  // mapper: inliers an initial image pair needs (COLMAP's default 100 suits its own, denser features; with 50 the
-  // Lund photos start a model in every run, with 100 in some runs only: COLMAP's multi-threaded verification varies)
-  int init_min_inliers = 50;
+  int init_min_inliers = 100;        // mapper: verified matches an initial image pair needs (COLMAP's default)
   FeatureOptions features;
   void Check() const;
 };

@@ -74,10 +74,6 @@ geoloc_cli_test(dataset_kitti_missing 1 "Directory does not exist" ${DATASET} ki
 add_test(NAME integration.strecha_sfm COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/strecha_sfm.sh $<TARGET_FILE_DIR:geoloc-map>
   ${PROJECT_SOURCE_DIR}/../shared/data)
 set_tests_properties(integration.strecha_sfm PROPERTIES LABELS "integration" TIMEOUT 900)
-# Real data: the Lund phone photos through free SfM, georeferenced from their EXIF GPS.
-add_test(NAME integration.lund_free_sfm COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/lund_free_sfm.sh $<TARGET_FILE_DIR:geoloc-map>
-  ${PROJECT_SOURCE_DIR}/../shared/data)
-set_tests_properties(integration.lund_free_sfm PROPERTIES LABELS "integration" TIMEOUT 1200)
 # Real data: KITTI drive 0009, laser ray casting map and ground localization of the every-5th-frame queries.
 add_test(NAME integration.kitti_ground COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/kitti_ground.sh $<TARGET_FILE_DIR:geoloc-map>
   ${PROJECT_SOURCE_DIR}/../shared/data)

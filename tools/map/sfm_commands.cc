@@ -87,7 +87,7 @@ Camera CameraFromExif(const std::string& path) {
   const int w = grey.full_width, h = grey.full_height;
   const double f_px = *tags.focal_length_35mm / 36.0 * std::max(w, h);
   GEOLOC_LOG(kWarning) << path << ": no --camera: intrinsics from EXIF (35 mm equivalent " << *tags.focal_length_35mm << " mm -> " << f_px
-                       << " px, principal point at the centre), refined by COLMAP's bundle adjustment (--refine-intrinsics)";
+                       << " px, principal point at the centre), refined by COLMAP's bundle adjustment (the refined camera: <workspace>/cameras.txt)";
   return Camera::Create(CameraModelId::kSimpleRadial, f_px, w, h);
 }
 
@@ -246,7 +246,7 @@ void AddSfmCommands(CLI::App& app) {
   c->add_option("--matcher", o->run.matcher, "exhaustive, or sequential (images in order: drives, video)")->check(CLI::IsMember({"exhaustive", "sequential"}))->capture_default_str();
   c->add_option("--sequential-overlap", o->run.sequential_overlap, "Sequential matcher: neighbours matched on each side")->capture_default_str();
   c->add_option("--max-ratio", o->run.max_ratio, "COLMAP matching ratio test")->capture_default_str();
-  c->add_option("--init-min-inliers", o->run.init_min_inliers, "Free SfM: verified matches an initial image pair needs (COLMAP Mapper.init_min_num_inliers; its default 100)")->capture_default_str();
+  c->add_option("--init-min-inliers", o->run.init_min_inliers, "Free SfM: verified matches an initial image pair needs (COLMAP Mapper.init_min_num_inliers)")->capture_default_str();
   c->add_flag("--refine-intrinsics", o->run.refine_intrinsics, "Let COLMAP's bundle adjustment refine the focal length (and distortion)");
   c->add_option("--threads", o->run.threads, "Threads for features and COLMAP (0 = all cores)")->capture_default_str();
   auto& f = o->run.features;

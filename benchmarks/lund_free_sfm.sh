@@ -4,7 +4,9 @@
 # mapper), then georeferenced from the photos' EXIF GPS (the free-SfM frame has no scale: the fit rescales it to
 # metres). A photo of the map then localizes within phone-GPS distance of its own EXIF position; a photo COLMAP
 # could not register is reported as not localized.
-# Usage: lund_free_sfm.sh BUILD_TOOLS_DIR SHARED_DATA_DIR
+# Not a CTest test: COLMAP's mapper on these photos builds a model in some runs only (2 of 5 here; its
+# multi-threaded matching is not deterministic), see docs/benchmarks.md. Exits 1 when it does not.
+# Usage: benchmarks/lund_free_sfm.sh BUILD_TOOLS_DIR SHARED_DATA_DIR
 set -euo pipefail
 tools=$1; data=$2
 images=$data/opensfm-berlin-lund/lund/images
