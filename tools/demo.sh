@@ -86,6 +86,6 @@ echo "== 7. Earth pose of a nadir camera 80 m above the map origin (the last ste
 
 echo
 echo "Not run here: SfM maps (geoloc-map build-sfm) need photos that overlap, which the example's few street"
-echo "priors do not; benchmarks/strecha_loo.sh runs them on real data. Not implemented yet: the scan-mapping steps"
-echo "(planes, levels) on SfM points. See docs/architecture.md."
+echo "priors do not; benchmarks/strecha_loo.sh runs them on real data. Not reliable yet: free SfM without poses"
+echo "(COLMAP's mapper builds the Lund photos' model in some runs only). See docs/benchmarks.md."
 echo "Outputs: $out"
