@@ -86,6 +86,7 @@ awk '/^position error m: median/ { if ($5 + 0 > 0.02) { print "position error " 
 expect_error "database.db.*missing" map build-sfm --colmap-workspace "$dir/in" --colmap-model "$dir/txt" --out "$dir/x.gpkg"
 expect_error "version.*3\.8.*--colmap-version" map build-sfm "${common[@]}" --image-list "$dir/map.txt" --out "$dir/x.gpkg" --workspace "$dir/ws" --colmap-version 9.9
 printf '0003.jpg\nnot-there.jpg\n' > "$dir/bad.txt"
+expect_error "free SfM.*cannot be added to an existing map" map build-sfm --images "$images" --image-list "$dir/map.txt" --camera "$dir/in/cameras.txt" --map "$dir/map.gpkg" --out "$dir/x.gpkg"
 expect_error "not-there.jpg" map build-sfm "${common[@]}" --image-list "$dir/bad.txt" --out "$dir/x.gpkg" --workspace "$dir/ws2"
 cp "$dir/txt/images.txt" "$dir/images.bak"
 sed -i '0,/^[0-9]/{s/^\([0-9]* [^ ]* [^ ]* [^ ]* [^ ]* [^ ]* [^ ]* [^ ]* [^ ]*\) \(.*\)$/\1 renamed.jpg/}' "$dir/txt/images.txt"

@@ -97,6 +97,10 @@ int RunBuildSfm(BuildSfmOptions o) {
   if (import_only && !o.poses.empty()) throw InputError("--poses", "value", o.poses, "not with --colmap-workspace (the workspace's model has the poses)");
   if (!o.map.empty() && !o.input_crs.empty()) throw InputError("--input-crs", "value", o.input_crs, "only for a new map (an existing --map keeps its georeference)");
   if (o.map.empty() && fs::exists(o.out)) throw InputError(o.out, "file", "exists", "build-sfm writes a new map; remove the file, or add to it with --map");
+  if (!o.map.empty() && !import_only && o.poses.empty()) {
+    throw InputError("--map", "value", o.map, "free SfM (no --poses) has its own arbitrary frame and scale: it cannot be added to an existing map; "
+                                              "give the images' poses in the map frame, or build a new map");
+  }
 
   MapPackage m;
   if (!o.map.empty()) m = ReadMapPackage(o.map);
