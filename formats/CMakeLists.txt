@@ -2,7 +2,7 @@
 # Each sub-area is its own small library so that link lines show the dependency graph.
 geoloc_add_library(NAME core
   SRCS core/error.cc core/log.cc core/progress.cc core/atomic_file.cc core/sha256.cc
-  HDRS core/error.h core/log.h core/progress.h core/atomic_file.h core/sha256.h
+  HDRS core/error.h core/log.h core/progress.h core/atomic_file.h core/sha256.h core/parallel.h
   PRIVATE_DEPS OpenSSL::Crypto)
 
 geoloc_add_library(NAME text

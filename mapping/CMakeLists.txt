@@ -1,11 +1,11 @@
 # mapping/: turns raw scans and SfM reconstructions into map layers (planes, outlines, levels, segments,
 # keypoints). Builds on formats/; may use PCL and CGAL, inside .cc files only (they compile slowly).
-find_package(PCL 1.13 REQUIRED COMPONENTS common search features segmentation registration)
+find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search features segmentation registration)
 find_package(CGAL 5.5 REQUIRED)
 
 geoloc_add_library(NAME scan_mapping
-  SRCS scan_mapping/vertical.cc scan_mapping/scan_mapper.cc scan_mapping/station_alignment.cc
-  HDRS scan_mapping/vertical.h scan_mapping/scan_mapper.h scan_mapping/station_alignment.h
+  SRCS scan_mapping/vertical.cc scan_mapping/scan_mapper.cc scan_mapping/station_alignment.cc scan_mapping/normals.cc
+  HDRS scan_mapping/vertical.h scan_mapping/scan_mapper.h scan_mapping/station_alignment.h scan_mapping/normals.h
   PUBLIC_DEPS geoloc::map_package geoloc::pointcloud geoloc::geometry Eigen3::Eigen
   PRIVATE_DEPS ${PCL_LIBRARIES} CGAL::CGAL)
 target_include_directories(geoloc_scan_mapping SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

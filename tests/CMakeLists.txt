@@ -28,6 +28,7 @@ geoloc_add_test(NAME map_package_test SRCS unit/map_package_test.cc DEPS geoloc:
 target_compile_definitions(map_package_test PRIVATE GEOLOC_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 geoloc_add_test(NAME las_test SRCS unit/las_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME scan_mapping_test SRCS unit/scan_mapping_test.cc DEPS geoloc::scan_mapping)
+geoloc_add_test(NAME normals_test SRCS unit/normals_test.cc DEPS geoloc::scan_mapping)
 geoloc_add_test(NAME station_alignment_test SRCS unit/station_alignment_test.cc DEPS geoloc::scan_mapping geoloc::synth)
 geoloc_add_test(NAME features_test SRCS unit/features_test.cc DEPS geoloc::features opencv_imgcodecs opencv_imgproc opencv_core)
 geoloc_add_test(NAME pose_files_test SRCS unit/pose_files_test.cc DEPS geoloc::camera)

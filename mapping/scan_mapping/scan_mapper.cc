@@ -7,11 +7,6 @@
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Shape_detection/Efficient_RANSAC.h>
 #include <CGAL/property_map.h>
-#include <pcl/features/normal_3d_omp.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
-#include <pcl/search/kdtree.h>
-#include <pcl/segmentation/region_growing.h>
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -25,6 +20,7 @@
 
 #include "formats/core/error.h"
 #include "formats/core/log.h"
+#include "mapping/scan_mapping/normals.h"
 
 namespace geoloc {
 namespace {
@@ -139,8 +135,11 @@ using K = CGAL::Exact_predicates_inexact_constructions_kernel;
 using Tds = CGAL::Triangulation_data_structure_2<CGAL::Alpha_shape_vertex_base_2<K>, CGAL::Alpha_shape_face_base_2<K>>;
 using AlphaShape = CGAL::Alpha_shape_2<CGAL::Delaunay_triangulation_2<K, Tds>>;
 
-// The longest closed boundary ring of the alpha shape of 2D points (CGAL Alpha_shape_2, regularized).
-std::vector<Eigen::Vector2d> AlphaOutline(const std::vector<Eigen::Vector2d>& uv, double alpha_m) {
+// The outer boundary rings of the alpha shape of 2D points (CGAL Alpha_shape_2, regularized), counter-clockwise,
+// largest first, each at least `min_area` (m^2). The boundary is walked along the edges of the interior faces, each
+// oriented with its face on the left: outer rings come out counter-clockwise and holes clockwise (dropped: an
+// outline is the extent of a wall), and a vertex where two parts touch cannot merge or cut rings.
+std::vector<std::vector<Eigen::Vector2d>> AlphaOutlines(const std::vector<Eigen::Vector2d>& uv, double alpha_m, double min_area) {
   std::vector<K::Point_2> points;
   points.reserve(uv.size());
   for (const Eigen::Vector2d& p : uv) points.emplace_back(p.x(), p.y());
@@ -149,37 +148,45 @@ std::vector<Eigen::Vector2d> AlphaOutline(const std::vector<Eigen::Vector2d>& uv
   // (CGAL's optimal alpha), so that sparse far walls do not break into fragments.
   const auto optimal = shape.find_optimal_alpha(1);
   if (optimal != shape.alpha_end() && *optimal > K::FT(alpha_m * alpha_m)) shape.set_alpha(*optimal);
-  std::map<std::pair<double, double>, std::vector<std::pair<double, double>>> adj;
-  for (auto it = shape.alpha_shape_edges_begin(); it != shape.alpha_shape_edges_end(); ++it) {
-    const K::Segment_2 s = shape.segment(*it);
-    const std::pair<double, double> a(s.source().x(), s.source().y()), b(s.target().x(), s.target().y());
-    adj[a].push_back(b);
-    adj[b].push_back(a);
-  }
-  std::vector<Eigen::Vector2d> best;
-  std::set<std::pair<double, double>> used;
-  for (const auto& [start, next] : adj) {
-    if (used.count(start)) continue;
-    std::vector<Eigen::Vector2d> ring;
-    std::pair<double, double> prev = start, cur = start;
-    for (size_t guard = 0; guard < adj.size() + 1; ++guard) {
-      used.insert(cur);
-      ring.emplace_back(cur.first, cur.second);
-      const auto& nb = adj[cur];
-      std::pair<double, double> step = nb[0];
-      for (const auto& c : nb) {
-        if (c != prev && !used.count(c)) {
-          step = c;
-          break;
-        }
-      }
-      if (used.count(step)) break;  // closed (or a junction: keep what was walked)
-      prev = cur;
-      cur = step;
+  using VH = AlphaShape::Vertex_handle;
+  std::map<VH, std::vector<VH>> out_edges;  // boundary edges, interior on the left
+  for (auto f = shape.finite_faces_begin(); f != shape.finite_faces_end(); ++f) {
+    if (shape.classify(f) != AlphaShape::INTERIOR) continue;
+    for (int i = 0; i < 3; ++i) {
+      const auto nb = f->neighbor(i);
+      if (!shape.is_infinite(nb) && shape.classify(nb) == AlphaShape::INTERIOR) continue;
+      out_edges[f->vertex(AlphaShape::ccw(i))].push_back(f->vertex(AlphaShape::cw(i)));
     }
-    if (ring.size() > best.size()) best = ring;
   }
-  return best;
+  std::vector<std::pair<double, std::vector<Eigen::Vector2d>>> rings;
+  for (auto& [start, targets] : out_edges) {
+    while (!targets.empty()) {
+      std::vector<Eigen::Vector2d> ring;
+      VH cur = start;
+      for (size_t guard = 0; guard <= 4 * uv.size() + 8; ++guard) {
+        auto& outs = out_edges[cur];
+        if (outs.empty()) break;
+        const VH next = outs.back();
+        outs.pop_back();
+        ring.emplace_back(cur->point().x(), cur->point().y());
+        cur = next;
+        if (cur == start && out_edges[start].empty()) break;
+        if (cur == start) break;
+      }
+      if (ring.size() < 3) continue;
+      double area2 = 0;
+      for (size_t i = 0; i < ring.size(); ++i) {
+        const Eigen::Vector2d& p = ring[i];
+        const Eigen::Vector2d& q = ring[(i + 1) % ring.size()];
+        area2 += p.x() * q.y() - q.x() * p.y();
+      }
+      if (0.5 * area2 >= min_area) rings.emplace_back(0.5 * area2, std::move(ring));  // holes have negative area
+    }
+  }
+  std::sort(rings.begin(), rings.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::vector<std::vector<Eigen::Vector2d>> out;
+  for (auto& r : rings) out.push_back(std::move(r.second));
+  return out;
 }
 
 // The peer: CGAL's Efficient RANSAC (planes only) on all points with their normals; the vertical planes it finds
@@ -237,6 +244,7 @@ bool ScanMapperOptions::Check() const {
   if (!(level_bin_m > 0)) bad("level_bin_m", level_bin_m, "expected > 0 m");
   if (!(min_level_weight >= 0 && min_level_weight < 1)) bad("min_level_weight", min_level_weight, "expected 0 <= w < 1");
   if (!(alpha_m >= 0)) bad("alpha_m", alpha_m, "expected >= 0 m (0: automatic)");
+  if (normal_method != "pca" && normal_method != "hough") throw InputError("scan mapper options", "normal_method", normal_method, "expected pca or hough");
   if (plane_detector != "region-growing" && plane_detector != "cgal-efficient-ransac") {
     throw InputError("scan mapper options", "plane_detector", plane_detector, "expected region-growing or cgal-efficient-ransac");
   }
@@ -278,25 +286,18 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     throw InputError("scan", "points", std::to_string(pts.size()) + " after downsampling",
                      "too few points to find a wall of --min-plane-points " + std::to_string(o.min_plane_points));
   }
-  // 2. Normals (PCL, PCA over k neighbours).
+  // 2. Neighbours (once, for the normals and the region growing) and normals (PCA or Boulch & Marlet).
   t = Clock::now();
-  pcl::PointCloud<pcl::PointXYZ>::Ptr pc(new pcl::PointCloud<pcl::PointXYZ>);
-  pc->resize(pts.size());
-  for (size_t i = 0; i < pts.size(); ++i) (*pc)[i] = pcl::PointXYZ(static_cast<float>(pts[i].x()), static_cast<float>(pts[i].y()), static_cast<float>(pts[i].z()));
-  pcl::search::KdTree<pcl::PointXYZ>::Ptr tree(new pcl::search::KdTree<pcl::PointXYZ>);
-  tree->setInputCloud(pc);
-  pcl::PointCloud<pcl::Normal>::Ptr normals(new pcl::PointCloud<pcl::Normal>);
-  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne;
-  ne.setNumberOfThreads(2);
-  ne.setInputCloud(pc);
-  ne.setSearchMethod(tree);
-  ne.setKSearch(o.normal_neighbours);
-  ne.compute(*normals);
-  std::vector<Eigen::Vector3d> nrm(pts.size());
-  for (size_t i = 0; i < pts.size(); ++i) {
-    const pcl::Normal& n = (*normals)[i];
-    nrm[i] = std::isfinite(n.normal_x) ? Eigen::Vector3d(n.normal_x, n.normal_y, n.normal_z) : Eigen::Vector3d::Zero();
-  }
+  NormalOptions no;
+  no.method = o.normal_method;
+  no.neighbours = o.normal_neighbours;
+  no.hough_neighbours = o.hough_neighbours;
+  const int graph_k = std::max({o.normal_neighbours, o.region_neighbours + 1, o.normal_method == "hough" ? o.hough_neighbours : 0});
+  const NeighbourGraph graph = NearestNeighbours(pts, graph_k, o.threads);
+  no.seed = o.seed;
+  no.threads = o.threads;
+  PointNormals pn = EstimateNormals(pts, graph, no);
+  std::vector<Eigen::Vector3d>& nrm = pn.normal;
   sum.seconds_normals = Since(t);
   // 3. The vertical direction; rotate points and normals so that it is +z.
   sum.vertical_pca = VerticalFromPca(pts);
@@ -315,12 +316,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   for (size_t i = 0; i < pts.size(); ++i) {
     pts[i] = r * pts[i];
     nrm[i] = r * nrm[i];
-    (*pc)[i] = pcl::PointXYZ(static_cast<float>(pts[i].x()), static_cast<float>(pts[i].y()), static_cast<float>(pts[i].z()));
-    (*normals)[i].normal_x = static_cast<float>(nrm[i].x());
-    (*normals)[i].normal_y = static_cast<float>(nrm[i].y());
-    (*normals)[i].normal_z = static_cast<float>(nrm[i].z());
   }
-  tree->setInputCloud(pc);
   const auto t_detect = Clock::now();
   struct Found {
     Plane2 plane;
@@ -341,31 +337,23 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     // and roof points cannot hold a vertical plane, and leaving them out halves the work.
     t = Clock::now();
     const double max_nz = std::sin(o.wall_normal_tolerance_deg * kDeg);
-    pcl::IndicesPtr candidates(new pcl::Indices);
-    for (size_t i = 0; i < pts.size(); ++i) {
-      if (std::abs(nrm[i].z()) < max_nz) candidates->push_back(static_cast<int>(i));
-    }
-    pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> reg;
-    reg.setIndices(candidates);
-    reg.setMinClusterSize(o.min_cluster_points);
-    reg.setMaxClusterSize(static_cast<int>(pts.size()));
-    reg.setSearchMethod(tree);
-    reg.setNumberOfNeighbours(o.region_neighbours);
-    reg.setInputCloud(pc);
-    reg.setInputNormals(normals);
-    reg.setSmoothnessThreshold(static_cast<float>(o.region_angle_deg * kDeg));
-    reg.setCurvatureThreshold(static_cast<float>(o.region_curvature));
-    std::vector<pcl::PointIndices> clusters;
-    reg.extract(clusters);
+    std::vector<char> candidates(pts.size(), 0);
+    for (size_t i = 0; i < pts.size(); ++i) candidates[i] = nrm[i].squaredNorm() > 0.5 && std::abs(nrm[i].z()) < max_nz;
+    RegionGrowingOptions ro;
+    ro.angle_deg = o.region_angle_deg;
+    ro.curvature = o.region_curvature;
+    ro.neighbours = o.region_neighbours;
+    ro.min_points = o.min_cluster_points;
+    const std::vector<std::vector<int>> clusters = GrowRegions(pn, graph, candidates, ro);
     sum.clusters = clusters.size();
     sum.seconds_regions = Since(t);
     // 5. Vertical planes per vertical cluster.
     t = Clock::now();
     std::mt19937_64 rng(o.seed);
-    for (const pcl::PointIndices& c : clusters) {
+    for (const std::vector<int>& c : clusters) {
       // The wall-like points of every region: a region may hold a wall and the ground it meets.
       std::vector<int> wall_points;
-      for (int i : c.indices) {
+      for (int i : c) {
         if (std::abs(nrm[static_cast<size_t>(i)].z()) < max_nz) wall_points.push_back(i);
       }
       if (static_cast<int>(wall_points.size()) < o.min_plane_points) continue;
@@ -415,7 +403,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   map->planes.clear();
   map->outlines.clear();
   const double alpha = o.alpha_m > 0 ? o.alpha_m : 4.0 * o.voxel_m;
-  std::vector<std::vector<Eigen::Vector2d>> rings_uv(found.size());  // outline per plane, (along the wall, z)
+  std::vector<std::vector<std::vector<Eigen::Vector2d>>> rings_uv(found.size());  // outlines per plane, (along the wall, z)
   for (size_t k = 0; k < found.size(); ++k) {
     const Plane2& p = found[k].plane;
     VerticalPlane vp;
@@ -445,15 +433,17 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     vp.rms_m = std::sqrt(ss / static_cast<double>(p.inliers.size()));
     vp.source = "scan";
     map->planes.push_back(vp);
-    PlaneOutline outline;
-    outline.plane_id = vp.id;
-    outline.alpha_m = alpha;
-    rings_uv[k] = AlphaOutline(uv, alpha);
-    for (const Eigen::Vector2d& w : rings_uv[k]) {
-      const Eigen::Vector2d xy = w.x() * d + p.offset * p.normal;
-      outline.ring.emplace_back(xy.x(), xy.y(), w.y());
+    rings_uv[k] = AlphaOutlines(uv, alpha, o.min_outline_area_m2);
+    for (const std::vector<Eigen::Vector2d>& ring : rings_uv[k]) {
+      PlaneOutline outline;
+      outline.plane_id = vp.id;
+      outline.alpha_m = alpha;
+      for (const Eigen::Vector2d& w : ring) {
+        const Eigen::Vector2d xy = w.x() * d + p.offset * p.normal;
+        outline.ring.emplace_back(xy.x(), xy.y(), w.y());
+      }
+      map->outlines.push_back(std::move(outline));
     }
-    map->outlines.push_back(std::move(outline));
   }
   sum.seconds_outlines = Since(t);
   // 7. Height levels: histogram of the vertical clusters' (here: planes') top heights weighted by their sizes; the
@@ -503,20 +493,25 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     std::vector<int> level_segments;
     for (const VerticalPlane& p : map->planes) {
       if (!(p.z_max_m >= l.z_m - o.level_tolerance_m && p.z_min_m <= l.z_m + o.level_tolerance_m)) continue;
-      const std::vector<Eigen::Vector2d>& ring = rings_uv[static_cast<size_t>(p.id)];
+      const std::vector<std::vector<Eigen::Vector2d>>& rings = rings_uv[static_cast<size_t>(p.id)];
       const Eigen::Vector2d d(-p.normal.y(), p.normal.x());
       std::vector<std::pair<double, double>> parts;
-      if (ring.size() >= 3 && p.z_min_m < z_cut) {
-        std::vector<double> cross;
-        for (size_t i = 0; i < ring.size(); ++i) {
-          const Eigen::Vector2d& e0 = ring[i];
-          const Eigen::Vector2d& e1 = ring[(i + 1) % ring.size()];
-          if ((e0.y() - z_cut) * (e1.y() - z_cut) < 0) cross.push_back(e0.x() + (z_cut - e0.y()) / (e1.y() - e0.y()) * (e1.x() - e0.x()));
+      if (!rings.empty() && p.z_min_m < z_cut) {
+        std::vector<std::pair<double, double>> spans;  // where each outer ring crosses the cut
+        for (const std::vector<Eigen::Vector2d>& ring : rings) {
+          std::vector<double> cross;
+          for (size_t i = 0; i < ring.size(); ++i) {
+            const Eigen::Vector2d& e0 = ring[i];
+            const Eigen::Vector2d& e1 = ring[(i + 1) % ring.size()];
+            if ((e0.y() - z_cut) * (e1.y() - z_cut) < 0) cross.push_back(e0.x() + (z_cut - e0.y()) / (e1.y() - e0.y()) * (e1.x() - e0.x()));
+          }
+          std::sort(cross.begin(), cross.end());
+          for (size_t i = 0; i + 1 < cross.size(); i += 2) spans.emplace_back(cross[i], cross[i + 1]);
         }
-        std::sort(cross.begin(), cross.end());
-        for (size_t i = 0; i + 1 < cross.size(); i += 2) {
-          if (!parts.empty() && cross[i] - parts.back().second <= o.merge_gap_m) parts.back().second = cross[i + 1];
-          else parts.emplace_back(cross[i], cross[i + 1]);
+        std::sort(spans.begin(), spans.end());
+        for (const auto& [lo, hi] : spans) {
+          if (!parts.empty() && lo - parts.back().second <= o.merge_gap_m) parts.back().second = std::max(parts.back().second, hi);
+          else parts.emplace_back(lo, hi);
         }
       } else {
         parts.emplace_back(d.dot(p.a), d.dot(p.b));  // no outline to cut (or a wall whose bottom is at the cut): its whole footprint

@@ -18,7 +18,10 @@ struct ScanMapperOptions {
   bool estimate_vertical = true;       // false: the input z axis is the vertical (georeferenced scans in a
                                        // projected CRS); the estimates are still computed and reported
   double voxel_m = 0.08;               // voxel size of the downsampling, metres
-  int normal_neighbours = 16;          // k of the PCA normals
+  std::string normal_method = "hough";  // or "pca"; "hough": Boulch & Marlet 2012 (randomized Hough over neighbour
+                                       // triplets, then a refit on the voted plane's neighbours; sharp at corners)
+  int normal_neighbours = 16;          // k of the normals
+  int hough_neighbours = 30;           // k of the Hough vote (normal_method "hough")
   double region_angle_deg = 5.0;       // tau: neighbours join a region when their normals differ by less
   double region_curvature = 0.05;      // seeds grow further only below this surface variation
   int region_neighbours = 16;          // neighbours examined by region growing
@@ -31,12 +34,14 @@ struct ScanMapperOptions {
   double merge_offset_m = 0.08;        // ... and this offset difference ...
   double merge_gap_m = 1.0;            // ... when their footprints overlap or leave less than this gap
   double alpha_m = 0;                  // alpha-shape radius, metres; 0: 4 x voxel_m
+  double min_outline_area_m2 = 1.0;    // a plane's outline is every part of its alpha shape at least this large
   int num_levels = 6;                  // n_s: at most this many top bins of the height histogram ...
   double min_level_weight = 0.03;      // ... each holding at least this share of the wall points
   double level_bin_m = 0.5;            // bin width of the height histogram
   double level_tolerance_m = 0.3;      // a wall reaches a level if its top is within this of it or above
   double corner_max_gap_m = 1.5;       // segment ends may stop this short of their intersection
-  std::uint64_t seed = 0;              // RANSAC sampling
+  std::uint64_t seed = 0;              // RANSAC and Hough sampling
+  int threads = 0;                     // neighbours and normals; <= 0: all cores (results do not depend on it)
   bool Check() const;                  // throws InputError naming the bad field
 };
 

@@ -15,6 +15,7 @@
 #include "formats/core/progress.h"
 #include "formats/core/sha256.h"
 #include "formats/core/version.h"
+#include "formats/geometry/mesh_raycaster.h"
 #include "formats/geometry/polygon2.h"
 #include "formats/map_package/map_package_io.h"
 #include "formats/pointcloud/cloud_file.h"
@@ -102,12 +103,12 @@ int RunBuild(const BuildOptions& o) {
   }
   const Eigen::Quaterniond q(r);
   nlohmann::ordered_json params = {
-      {"voxel_m", o.mapper.voxel_m}, {"normal_neighbours", o.mapper.normal_neighbours}, {"region_angle_deg", o.mapper.region_angle_deg},
+      {"voxel_m", o.mapper.voxel_m}, {"normal_method", o.mapper.normal_method}, {"normal_neighbours", o.mapper.normal_neighbours}, {"hough_neighbours", o.mapper.hough_neighbours}, {"region_angle_deg", o.mapper.region_angle_deg},
       {"region_curvature", o.mapper.region_curvature}, {"region_neighbours", o.mapper.region_neighbours},
       {"min_cluster_points", o.mapper.min_cluster_points}, {"wall_normal_tolerance_deg", o.mapper.wall_normal_tolerance_deg},
       {"ransac_threshold_m", o.mapper.ransac_threshold_m}, {"ransac_iterations", o.mapper.ransac_iterations},
       {"min_plane_points", o.mapper.min_plane_points}, {"merge_angle_deg", o.mapper.merge_angle_deg}, {"merge_offset_m", o.mapper.merge_offset_m},
-      {"merge_gap_m", o.mapper.merge_gap_m}, {"alpha_m", o.mapper.alpha_m}, {"num_levels", o.mapper.num_levels},
+      {"merge_gap_m", o.mapper.merge_gap_m}, {"alpha_m", o.mapper.alpha_m}, {"min_outline_area_m2", o.mapper.min_outline_area_m2}, {"num_levels", o.mapper.num_levels},
       {"level_bin_m", o.mapper.level_bin_m}, {"min_level_weight", o.mapper.min_level_weight}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
       {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs}, {"plane_detector", o.mapper.plane_detector}, {"estimate_vertical", o.mapper.estimate_vertical},
       {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
@@ -183,18 +184,28 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
   }
   // Map planes in the scene frame (scan = R^T map) and their outlines in (u along the wall, z).
   const Eigen::Matrix2d r2 = r.topLeftCorner<2, 2>().transpose();
-  const auto inside = [](const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& p) { return PointInPolygon(poly, p); };
-  std::map<int, const PlaneOutline*> outline_of;
-  for (const PlaneOutline& ol : m.outlines) outline_of[ol.plane_id] = &ol;
-  auto outline_uv = [&](const VerticalPlane& p, const Eigen::Vector2d& origin, const Eigen::Vector2d& d) {
-    std::vector<Eigen::Vector2d> uv;
-    const auto it = outline_of.find(p.id);
-    if (it == outline_of.end()) return uv;
-    for (const Eigen::Vector3d& v : it->second->ring) {
-      const Eigen::Vector3d s = r.transpose() * v;
-      uv.emplace_back(d.dot(s.head<2>() - origin), s.z());
+  const auto inside = [](const std::vector<std::vector<Eigen::Vector2d>>& rings, const Eigen::Vector2d& p) {
+    for (const auto& poly : rings) {
+      if (PointInPolygon(poly, p)) return true;
     }
-    return uv;
+    return false;
+  };
+  std::map<int, std::vector<const PlaneOutline*>> outlines_of;  // a plane's outline may have several parts
+  for (const PlaneOutline& ol : m.outlines) outlines_of[ol.plane_id].push_back(&ol);
+  using Rings = std::vector<std::vector<Eigen::Vector2d>>;
+  auto outline_uv = [&](const VerticalPlane& p, const Eigen::Vector2d& origin, const Eigen::Vector2d& d) {
+    Rings rings;
+    const auto it = outlines_of.find(p.id);
+    if (it == outlines_of.end()) return rings;
+    for (const PlaneOutline* ol : it->second) {
+      std::vector<Eigen::Vector2d> uv;
+      for (const Eigen::Vector3d& v : ol->ring) {
+        const Eigen::Vector3d s = r.transpose() * v;
+        uv.emplace_back(d.dot(s.head<2>() - origin), s.z());
+      }
+      if (uv.size() >= 3) rings.push_back(std::move(uv));
+    }
+    return rings;
   };
   int observable = 0, recovered = 0;
   double sum_angle = 0, sum_offset = 0;
@@ -216,8 +227,8 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
       if (angle > 2.0 || off > 0.2) continue;
       // Coverage of the observed part of the true wall (its 20 cm cells holding scan points) by the plane's
       // alpha-shape outline: occluded parts of a wall are not the mapper's to find.
-      const std::vector<Eigen::Vector2d> uv = outline_uv(p, w.a, d);
-      if (uv.size() < 3) continue;
+      const Rings uv = outline_uv(p, w.a, d);
+      if (uv.empty()) continue;
       int covered = 0;
       for (const auto& [cu, cz] : w.cells) covered += inside(uv, {0.2 * cu + 0.1, 0.2 * cz + 0.1});
       const double cov = w.cells.empty() ? 0 : static_cast<double>(covered) / static_cast<double>(w.cells.size());
@@ -234,14 +245,47 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
                          << " points, z " << w.zb << " .. " << w.zt << (best >= 0 ? ", best coverage " + std::to_string(best_cov) : ", no plane nearby");
     }
   }
+  // Line of sight from the stations to a point of a true wall: the walls of the scene as occluders (roofs sit on
+  // them), within the scanner's range and elevation limits; the point must face the station.
+  TriangleMesh wall_mesh;
+  for (const auto& w : gt.at("walls")) {
+    const Eigen::Vector2d a(w["a"][0].get<double>(), w["a"][1].get<double>()), b(w["b"][0].get<double>(), w["b"][1].get<double>());
+    const int v = static_cast<int>(wall_mesh.vertices.size());
+    wall_mesh.vertices.emplace_back(a.x(), a.y(), w["z_bottom_a"].get<double>());
+    wall_mesh.vertices.emplace_back(b.x(), b.y(), w["z_bottom_b"].get<double>());
+    wall_mesh.vertices.emplace_back(b.x(), b.y(), w["z_top"].get<double>());
+    wall_mesh.vertices.emplace_back(a.x(), a.y(), w["z_top"].get<double>());
+    wall_mesh.triangles.emplace_back(v, v + 1, v + 2);
+    wall_mesh.triangles.emplace_back(v, v + 2, v + 3);
+  }
+  const MeshRaycaster occluders(std::move(wall_mesh));
+  const nlohmann::json& scanner = gt.at("scanner");
+  const double max_range = scanner.value("max_range_m", 80.0);
+  const double min_elev = scanner.value("min_elevation_deg", -40.0) * M_PI / 180, max_elev = scanner.value("max_elevation_deg", 75.0) * M_PI / 180;
+  std::vector<Eigen::Vector3d> stations;
+  for (const auto& st : scanner.at("stations")) stations.emplace_back(st["position"][0].get<double>(), st["position"][1].get<double>(), st["position"][2].get<double>());
+  const auto visible = [&](const Wall& w, const Eigen::Vector2d& xy, double z) {
+    const Eigen::Vector3d x(xy.x(), xy.y(), z);
+    for (const Eigen::Vector3d& s : stations) {
+      const Eigen::Vector3d ray = x - s;
+      const double dist = ray.norm();
+      if (dist > max_range || w.n.dot(s.head<2>()) - w.offset <= 0) continue;  // out of range, or behind the wall
+      const double elev = std::asin(ray.z() / dist);
+      if (elev < min_elev || elev > max_elev) continue;
+      if (!occluders.Occluded(s, ray / dist, dist - 0.05)) return true;
+    }
+    return false;
+  };
   // Outline IoU per map plane: its outline against the union of the true wall rectangles it recovered.
-  double sum_iou = 0;
+  double sum_iou = 0, sum_iou_observed = 0;
   for (const auto& [k, wis] : walls_of_plane) {
     const Wall& w0 = walls[wis[0]];
     const Eigen::Vector2d d = (w0.b - w0.a).normalized();
-    const std::vector<Eigen::Vector2d> uv = outline_uv(m.planes[static_cast<size_t>(k)], w0.a, d);
+    const Rings uv = outline_uv(m.planes[static_cast<size_t>(k)], w0.a, d);
     Eigen::AlignedBox2d box;
-    for (const Eigen::Vector2d& q : uv) box.extend(q);
+    for (const auto& ring : uv) {
+      for (const Eigen::Vector2d& q : ring) box.extend(q);
+    }
     std::vector<Eigen::AlignedBox2d> rects;
     for (size_t wi : wis) {
       const Wall& w = walls[wi];
@@ -249,17 +293,26 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
       rects.emplace_back(Eigen::Vector2d(std::min(u0, u1), w.zb), Eigen::Vector2d(std::max(u0, u1), w.zt));
       box.extend(rects.back());
     }
-    int inter = 0, uni = 0;
+    int inter = 0, uni = 0, inter_obs = 0, uni_obs = 0;
     for (double u = box.min().x() + 0.05; u < box.max().x(); u += 0.1) {
       for (double z = box.min().y() + 0.05; z < box.max().y(); z += 0.1) {
         const bool a = inside(uv, {u, z});
-        bool b = false;
-        for (const auto& rc : rects) b = b || rc.contains(Eigen::Vector2d(u, z));
+        bool b = false, seen = false;
+        for (size_t j = 0; j < rects.size(); ++j) {
+          if (!rects[j].contains(Eigen::Vector2d(u, z))) continue;
+          b = true;
+          seen = seen || visible(walls[wis[j]], w0.a + u * d, z);
+        }
         inter += a && b;
         uni += a || b;
+        inter_obs += a && seen;
+        uni_obs += a || seen;
       }
     }
-    sum_iou += uni ? static_cast<double>(inter) / uni : 0;
+    const double iou = uni ? static_cast<double>(inter) / uni : 0, iou_obs = uni_obs ? static_cast<double>(inter_obs) / uni_obs : 0;
+    GEOLOC_LOG(kDebug) << "plane " << k << ": outline IoU " << iou << " against the true rectangles, " << iou_obs << " against their part in a station's line of sight";
+    sum_iou += iou;
+    sum_iou_observed += iou_obs;
   }
   int spurious = 0;
   for (size_t k = 0; k < m.planes.size(); ++k) {
@@ -273,6 +326,8 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
   std::cout << "| mean normal error of recovered walls | " << (recovered ? sum_angle / recovered : 0.0) << " deg | < 0.5 deg |\n";
   std::cout << "| mean offset error | " << (recovered ? 100.0 * sum_offset / recovered : 0.0) << " cm | < 2 cm |\n";
   std::cout << "| mean outline IoU (alpha shape vs the true wall rectangles of its plane) | " << (matched_planes ? sum_iou / matched_planes : 0.0) << " | >= 0.9 |\n";
+  std::cout << "| mean outline IoU against the part of those rectangles in line of sight of a station (walls occlude; range, elevation limits) | "
+            << (matched_planes ? sum_iou_observed / matched_planes : 0.0) << " | |\n";
   std::cout << "| spurious planes with > 1 % of the points | " << spurious << " | 0 |\n";
   int levels_total = 0, levels_found = 0;
   double total_walls = 0;
@@ -358,12 +413,17 @@ void AddScanCommands(CLI::App& app) {
   build->add_option("--plane-detector", mo.plane_detector, "region-growing (seed 000) or cgal-efficient-ransac (the peer, for comparison)")
       ->capture_default_str()->check(CLI::IsMember({"region-growing", "cgal-efficient-ransac"}));
   build->add_option("--voxel", mo.voxel_m, "Voxel size of the downsampling, metres")->capture_default_str();
-  build->add_option("--normal-k", mo.normal_neighbours, "Neighbours of the PCA normals")->capture_default_str();
+  build->add_option("--normals", mo.normal_method, "pca, or hough: Boulch & Marlet 2012 (randomized Hough over neighbour triplets, "
+                    "sharp at building corners)")->capture_default_str()->check(CLI::IsMember({"pca", "hough"}));
+  build->add_option("--normal-k", mo.normal_neighbours, "Neighbours of the normals")->capture_default_str();
+  build->add_option("--hough-k", mo.hough_neighbours, "Neighbours whose triplets vote (--normals hough)")->capture_default_str();
+  build->add_option("--threads", mo.threads, "Threads of the neighbour search and the normals (0: all cores; results do not depend on it)")->capture_default_str();
   build->add_option("--region-angle", mo.region_angle_deg, "tau: normal angle for region growing, degrees")->capture_default_str();
   build->add_option("--min-cluster-points", mo.min_cluster_points, "Smallest region kept (downsampled points)")->capture_default_str();
   build->add_option("--ransac-threshold", mo.ransac_threshold_m, "Point-to-plane inlier distance, metres")->capture_default_str();
   build->add_option("--min-plane-points", mo.min_plane_points, "Smallest plane kept (downsampled points)")->capture_default_str();
   build->add_option("--alpha", mo.alpha_m, "Alpha-shape radius, metres (0: 4 x voxel)")->capture_default_str();
+  build->add_option("--min-outline-area", mo.min_outline_area_m2, "Smallest part of a wall's alpha shape kept as an outline, m^2")->capture_default_str();
   build->add_option("--levels", mo.num_levels, "n_s: number of height levels")->capture_default_str();
   build->add_option("--min-level-weight", mo.min_level_weight, "Smallest share of the wall points a level must hold")->capture_default_str();
   build->add_option("--level-bin", mo.level_bin_m, "Bin width of the height histogram, metres")->capture_default_str();
