@@ -4,8 +4,8 @@ find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search features segmenta
 find_package(CGAL 5.5 REQUIRED)
 
 geoloc_add_library(NAME scan_mapping
-  SRCS scan_mapping/vertical.cc scan_mapping/scan_mapper.cc scan_mapping/station_alignment.cc scan_mapping/normals.cc
-  HDRS scan_mapping/vertical.h scan_mapping/scan_mapper.h scan_mapping/station_alignment.h scan_mapping/normals.h
+  SRCS scan_mapping/vertical.cc scan_mapping/scan_mapper.cc scan_mapping/station_alignment.cc scan_mapping/normals.cc scan_mapping/scan_filter.cc
+  HDRS scan_mapping/vertical.h scan_mapping/scan_mapper.h scan_mapping/station_alignment.h scan_mapping/normals.h scan_mapping/scan_filter.h
   PUBLIC_DEPS geoloc::map_package geoloc::pointcloud geoloc::geometry Eigen3::Eigen
   PRIVATE_DEPS ${PCL_LIBRARIES} CGAL::CGAL)
 target_include_directories(geoloc_scan_mapping SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

@@ -244,6 +244,8 @@ bool ScanMapperOptions::Check() const {
   if (!(level_bin_m > 0)) bad("level_bin_m", level_bin_m, "expected > 0 m");
   if (!(min_level_weight >= 0 && min_level_weight < 1)) bad("min_level_weight", min_level_weight, "expected 0 <= w < 1");
   if (!(alpha_m >= 0)) bad("alpha_m", alpha_m, "expected >= 0 m (0: automatic)");
+  if (outlier_neighbours < 0 || outlier_neighbours > 100) bad("outlier_neighbours", outlier_neighbours, "expected 0 (off) - 100");
+  if (!(outlier_std_ratio > 0)) bad("outlier_std_ratio", outlier_std_ratio, "expected > 0");
   if (normal_method != "pca" && normal_method != "hough") throw InputError("scan mapper options", "normal_method", normal_method, "expected pca or hough");
   if (plane_detector != "region-growing" && plane_detector != "cgal-efficient-ransac") {
     throw InputError("scan mapper options", "plane_detector", plane_detector, "expected region-growing or cgal-efficient-ransac");
@@ -255,7 +257,7 @@ std::string ScanMapperSummary::BriefReport() const {
   std::ostringstream out;
   out.setf(std::ios::fixed);
   out.precision(3);
-  out << input_points << " points -> " << downsampled_points << " after downsampling; " << clusters << " regions ("
+  out << input_points << " points -> " << downsampled_points << " after downsampling, " << outliers_removed << " outliers removed; " << clusters << " regions ("
       << vertical_clusters << " vertical); " << planes_before_merge << " planes, " << planes << " after merging; vertical: "
       << "normals " << vertical_normals.tilt_deg << " deg from z, PCA " << (vertical_pca.success ? std::to_string(vertical_pca.tilt_deg) + " deg" : "failed (" + vertical_pca.reason + ")")
       << "; time " << seconds_total << " s (downsample " << seconds_downsample << ", normals " << seconds_normals << ", plane detection "
@@ -288,6 +290,35 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   }
   // 2. Neighbours (once, for the normals and the region growing) and normals (PCA or Boulch & Marlet).
   t = Clock::now();
+  // Statistical outlier removal (PCL's criterion on the downsampled points): a point whose mean distance to its
+  // nearest neighbours exceeds the mean of all such distances by outlier_std_ratio standard deviations is dropped.
+  if (o.outlier_neighbours > 0) {
+    const NeighbourGraph sor = NearestNeighbours(pts, o.outlier_neighbours + 1, o.threads);
+    std::vector<double> mean_dist(pts.size(), 0);
+    for (size_t i = 0; i < pts.size(); ++i) {
+      int n = 0;
+      for (int j = 1; j <= o.outlier_neighbours; ++j) {
+        const int q = sor.Of(i)[j];
+        if (q >= 0) mean_dist[i] += (pts[static_cast<size_t>(q)] - pts[i]).norm(), ++n;
+      }
+      mean_dist[i] = n ? mean_dist[i] / n : 1e30;
+    }
+    double mu = 0, var = 0;
+    for (double d : mean_dist) mu += std::min(d, 1e6);
+    mu /= static_cast<double>(pts.size());
+    for (double d : mean_dist) var += (std::min(d, 1e6) - mu) * (std::min(d, 1e6) - mu);
+    const double limit = mu + o.outlier_std_ratio * std::sqrt(var / static_cast<double>(pts.size()));
+    std::vector<Eigen::Vector3d> kept;
+    kept.reserve(pts.size());
+    for (size_t i = 0; i < pts.size(); ++i) {
+      if (mean_dist[i] <= limit) kept.push_back(pts[i]);
+    }
+    sum.outliers_removed = pts.size() - kept.size();
+    pts.swap(kept);
+    if (pts.size() < static_cast<size_t>(o.min_plane_points)) {
+      throw InputError("scan", "points", std::to_string(pts.size()) + " after outlier removal", "too few points to find a wall");
+    }
+  }
   NormalOptions no;
   no.method = o.normal_method;
   no.neighbours = o.normal_neighbours;

@@ -18,6 +18,10 @@ struct ScanMapperOptions {
   bool estimate_vertical = true;       // false: the input z axis is the vertical (georeferenced scans in a
                                        // projected CRS); the estimates are still computed and reported
   double voxel_m = 0.08;               // voxel size of the downsampling, metres
+  int outlier_neighbours = 0;          // statistical outlier removal on the downsampled points: k (0: off; a ground
+                                       // scan's density falls with range, so the global statistic drops sparse far
+                                       // walls: with k = 8 the synthetic campus lost 6 of 60 walls) ...
+  double outlier_std_ratio = 3.0;      // ... and the limit, standard deviations above the mean neighbour distance
   std::string normal_method = "hough";  // or "pca"; "hough": Boulch & Marlet 2012 (randomized Hough over neighbour
                                        // triplets, then a refit on the voted plane's neighbours; sharp at corners)
   int normal_neighbours = 16;          // k of the normals
@@ -46,7 +50,7 @@ struct ScanMapperOptions {
 };
 
 struct ScanMapperSummary {
-  size_t input_points = 0, downsampled_points = 0, clusters = 0, vertical_clusters = 0;
+  size_t input_points = 0, downsampled_points = 0, outliers_removed = 0, clusters = 0, vertical_clusters = 0;
   size_t planes_before_merge = 0, planes = 0;
   VerticalEstimate vertical_pca, vertical_normals;
   Eigen::Matrix3d map_from_scan_rotation = Eigen::Matrix3d::Identity();  // the vertical correction

@@ -19,6 +19,36 @@ awk -F'|' '/mean normal error/ { if ($3 + 0 > 0.5) exit 1 }' "$dir/eval.txt" || 
 # The peer detector runs through the same pipeline.
 "$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/cgal.gpkg" --voxel 0.08 --plane-detector cgal-efficient-ransac >/dev/null
 "$map" validate "$dir/cgal.gpkg" >/dev/null || fail "cgal map"
+# Filters: class 6 (building) only; a range limit with the stations' positions (from the scene's ground truth).
+"$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/f.gpkg" --classes 6 > "$dir/f.txt"
+grep -q "filters: .* by class" "$dir/f.txt" || fail "class filter: $(cat "$dir/f.txt")"
+removed=$(sed -n 's/.*(removed: \([0-9]*\) by class.*/\1/p' "$dir/f.txt")
+[ "${removed:-0}" -gt 1000 ] || fail "class filter removed ${removed:-0} ground points: $(cat "$dir/f.txt")"
+python3 - "$dir/s/scene.json" "$dir/stations.csv" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+with open(sys.argv[2], "w") as f:
+    f.write("file,x,y,z\n")
+    for s in d["scanner"]["stations"]:
+        f.write("%s,%.6f,%.6f,%.6f\n" % (s["file"].split("/")[-1], *s["position"]))
+PY
+"$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/r.gpkg" --max-range 15 --station-positions "$dir/stations.csv" > "$dir/r.txt"
+grep -q "by range" "$dir/r.txt" || fail "range filter: $(cat "$dir/r.txt")"
+python3 - "$dir/s/scene.json" "$dir/r.txt" <<'PY'
+import re, sys
+t = open(sys.argv[2]).read()
+m = re.search(r"(\d+) of (\d+) points kept .* (\d+) by range", t)
+assert m and 0 < int(m.group(3)) < int(m.group(2)), t
+PY
+set +e
+msg=$("$map" build --scans "$dir"/s/scans/*.las --out "$dir/x.gpkg" --max-range 15 2>&1); code=$?
+set -e
+[ "$code" -eq 1 ] && grep -q "station position" <<<"$msg" || fail "range without positions ($code): $msg"
+set +e
+msg=$("$map" build --scans "$dir"/s/scans/*.las --out "$dir/x.gpkg" --classes 17 2>&1); code=$?
+set -e
+[ "$code" -eq 1 ] && grep -q "removed every point" <<<"$msg" || fail "filters removing all ($code): $msg"
+[ ! -e "$dir/x.gpkg" ] || fail "a failed build wrote a map"
 cp "$dir/s/scans/station_000.las" "$dir/scan.laz"
 set +e
 msg=$("$map" build --scans "$dir/scan.laz" --out "$dir/x.gpkg" 2>&1); code=$?

@@ -3,6 +3,7 @@
 #include <random>
 
 #include "formats/core/error.h"
+#include "mapping/scan_mapping/scan_filter.h"
 #include "mapping/scan_mapping/scan_mapper.h"
 #include "mapping/scan_mapping/vertical.h"
 
@@ -130,6 +131,44 @@ TEST(ScanMapperTest, BadScansAreClearErrors) {
   PointCloud far = ground;
   far.xyz[0].x() = 593000;  // UTM coordinates not shifted
   EXPECT_THROW(BuildScanMap(far, o, &m), InputError);
+}
+
+TEST(ScanFilterTest, ClassIntensityAndRangeFiltersKeepTheAttributesAligned) {
+  PointCloud c;
+  for (int i = 0; i < 100; ++i) {
+    c.xyz.emplace_back(i, 0, 0);  // i metres from a station at the origin
+    c.classification.push_back(i % 2 ? 6 : 2);
+    c.intensity.push_back(static_cast<std::uint16_t>(10 * i));
+    c.user_data.push_back(static_cast<std::uint8_t>(i));
+  }
+  ScanFilterOptions o;
+  o.classes = {6};
+  o.min_intensity = 100;   // i >= 10
+  o.max_range_m = 50.5;    // i <= 50
+  PointCloud f = c;
+  const ScanFilterSummary s = FilterScan("test", o, Eigen::Vector3d::Zero(), &f);
+  EXPECT_EQ(s.removed_class, 50u);
+  EXPECT_EQ(s.removed_intensity, 5u);  // odd i below 10
+  EXPECT_EQ(s.kept, 20u);              // odd i in [11, 49]
+  ASSERT_EQ(f.size(), 20u);
+  ASSERT_EQ(f.user_data.size(), 20u);
+  for (size_t k = 0; k < f.size(); ++k) {
+    EXPECT_EQ(f.user_data[k], static_cast<std::uint8_t>(f.xyz[k].x()));
+    EXPECT_EQ(f.classification[k], 6);
+  }
+  // A range limit needs the station; a class filter needs classes; bad limits are refused.
+  PointCloud g = c;
+  ScanFilterOptions r;
+  r.max_range_m = 10;
+  EXPECT_THROW(FilterScan("test", r, std::nullopt, &g), InputError);
+  g.classification.clear();
+  ScanFilterOptions k;
+  k.classes = {6};
+  EXPECT_THROW(FilterScan("test", k, std::nullopt, &g), InputError);
+  ScanFilterOptions bad;
+  bad.min_range_m = 5;
+  bad.max_range_m = 2;
+  EXPECT_THROW(bad.Check(), InputError);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <nlohmann/json.hpp>
 
@@ -22,6 +23,8 @@
 #include "formats/pointcloud/las.h"
 #include "formats/pointcloud/ply.h"
 #include "formats/pointcloud/text_cloud.h"
+#include "formats/text/csv.h"
+#include "mapping/scan_mapping/scan_filter.h"
 #include "mapping/scan_mapping/scan_mapper.h"
 #include "mapping/scan_mapping/station_alignment.h"
 #include "tools/common/cli.h"
@@ -42,17 +45,45 @@ struct BuildOptions {
   bool refine_alignment = false;   // GICP of each station against the ones before it
   StationAlignmentOptions alignment;
   ScanMapperOptions mapper;
+  ScanFilterOptions filter;
+  std::string station_positions;  // CSV file,x,y,z: the scanner position of each scan file, in its coordinates
 };
+
+// Scanner positions per scan file (matched by path as given, or by file name).
+std::map<std::string, Eigen::Vector3d> ReadStationPositions(const std::string& path) {
+  std::map<std::string, Eigen::Vector3d> out;
+  if (path.empty()) return out;
+  const CsvTable t = ReadCsvFile(path);
+  const int f = t.RequireColumn({"file"}), x = t.RequireColumn({"x"}), y = t.RequireColumn({"y"}), z = t.RequireColumn({"z"});
+  for (size_t r = 0; r < t.rows.size(); ++r) out[t.rows[r][static_cast<size_t>(f)]] = Eigen::Vector3d(t.GetDouble(r, x), t.GetDouble(r, y), t.GetDouble(r, z));
+  return out;
+}
 
 int RunBuild(const BuildOptions& o) {
   std::vector<PointCloud> stations;
+  const std::map<std::string, Eigen::Vector3d> positions = ReadStationPositions(o.station_positions);
+  ScanFilterSummary filtered;
   {
     ProgressReporter progress("reading scans", o.scans.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "files", ""});
     for (const std::string& f : o.scans) {
       stations.push_back(ReadScan(f, o.columns));
       if (stations.back().size() == 0) GEOLOC_LOG(kWarning) << f << ": the scan is empty";
+      if (o.filter.Active()) {
+        std::optional<Eigen::Vector3d> station;
+        auto it = positions.find(f);
+        if (it == positions.end()) it = positions.find(fs::path(f).filename().string());
+        if (it != positions.end()) station = it->second;
+        const ScanFilterSummary s = FilterScan(f, o.filter, station, &stations.back());
+        GEOLOC_LOG(kDebug) << f << ": " << s.BriefReport();
+        filtered.input += s.input, filtered.kept += s.kept, filtered.removed_class += s.removed_class;
+        filtered.removed_intensity += s.removed_intensity, filtered.removed_range += s.removed_range;
+      }
       progress.Add();
     }
+  }
+  if (o.filter.Active()) {
+    std::cout << "filters: " << filtered.BriefReport() << "\n";
+    if (filtered.kept == 0) throw InputError(o.scans[0], "filters", "0 points kept", "the class, intensity and range filters removed every point");
   }
   nlohmann::ordered_json corrections = nlohmann::ordered_json::array();
   if (o.refine_alignment && stations.size() > 1) {
@@ -110,7 +141,9 @@ int RunBuild(const BuildOptions& o) {
       {"min_plane_points", o.mapper.min_plane_points}, {"merge_angle_deg", o.mapper.merge_angle_deg}, {"merge_offset_m", o.mapper.merge_offset_m},
       {"merge_gap_m", o.mapper.merge_gap_m}, {"alpha_m", o.mapper.alpha_m}, {"min_outline_area_m2", o.mapper.min_outline_area_m2}, {"num_levels", o.mapper.num_levels},
       {"level_bin_m", o.mapper.level_bin_m}, {"min_level_weight", o.mapper.min_level_weight}, {"level_tolerance_m", o.mapper.level_tolerance_m}, {"corner_max_gap_m", o.mapper.corner_max_gap_m},
-      {"seed", o.mapper.seed}, {"scan_crs", o.scan_crs}, {"plane_detector", o.mapper.plane_detector}, {"estimate_vertical", o.mapper.estimate_vertical},
+      {"seed", o.mapper.seed}, {"outlier_neighbours", o.mapper.outlier_neighbours}, {"outlier_std_ratio", o.mapper.outlier_std_ratio},
+      {"filter", {{"classes", o.filter.classes}, {"min_intensity", o.filter.min_intensity}, {"max_intensity", o.filter.max_intensity},
+                  {"min_range_m", o.filter.min_range_m}, {"max_range_m", o.filter.max_range_m}, {"station_positions", o.station_positions}}}, {"scan_crs", o.scan_crs}, {"plane_detector", o.mapper.plane_detector}, {"estimate_vertical", o.mapper.estimate_vertical},
       {"map_from_scan", {{"qvec_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"shift_subtracted_first", {shift.x(), shift.y(), shift.z()}}}},
       {"vertical_tilt_deg", sum.vertical_normals.tilt_deg}, {"station_corrections", corrections}};
   nlohmann::ordered_json inputs = nlohmann::ordered_json::array();
@@ -412,6 +445,14 @@ void AddScanCommands(CLI::App& app) {
   build->add_option("--align-max-distance", o->alignment.max_correspondence_m, "GICP correspondence distance: about the expected misalignment, metres")->capture_default_str();
   build->add_option("--plane-detector", mo.plane_detector, "region-growing (seed 000) or cgal-efficient-ransac (the peer, for comparison)")
       ->capture_default_str()->check(CLI::IsMember({"region-growing", "cgal-efficient-ransac"}));
+  build->add_option("--classes", o->filter.classes, "Keep only these ASPRS classes (e.g. 6 = building; default: all)")->delimiter(',');
+  build->add_option("--min-intensity", o->filter.min_intensity, "Keep points with intensity >= this (-1: no limit)")->capture_default_str();
+  build->add_option("--max-intensity", o->filter.max_intensity, "Keep points with intensity <= this (-1: no limit)")->capture_default_str();
+  build->add_option("--min-range", o->filter.min_range_m, "Drop points closer than this to their station, metres (0: no limit; needs --station-positions)")->capture_default_str();
+  build->add_option("--max-range", o->filter.max_range_m, "Drop points farther than this from their station, metres (0: no limit; needs --station-positions)")->capture_default_str();
+  build->add_option("--station-positions", o->station_positions, "CSV with columns file,x,y,z: the scanner position of each scan file, in its coordinates")->check(CLI::ExistingFile);
+  build->add_option("--outlier-k", mo.outlier_neighbours, "Statistical outlier removal on the downsampled points: neighbours (0: off)")->capture_default_str();
+  build->add_option("--outlier-std", mo.outlier_std_ratio, "... limit: standard deviations above the mean neighbour distance")->capture_default_str();
   build->add_option("--voxel", mo.voxel_m, "Voxel size of the downsampling, metres")->capture_default_str();
   build->add_option("--normals", mo.normal_method, "pca, or hough: Boulch & Marlet 2012 (randomized Hough over neighbour triplets, "
                     "sharp at building corners)")->capture_default_str()->check(CLI::IsMember({"pca", "hough"}));
