@@ -9,6 +9,7 @@
 #include <cmath>
 #include <deque>
 #include <numeric>
+#include <unordered_map>
 
 #include "formats/core/error.h"
 #include "formats/core/parallel.h"
@@ -49,6 +50,32 @@ bool Pca(const std::vector<Eigen::Vector3d>& pts, const int* idx, int n, Eigen::
 }
 
 }  // namespace
+
+std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>& pts, double voxel) {
+  struct Acc {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    int n = 0;
+  };
+  std::unordered_map<std::uint64_t, Acc> cells;
+  cells.reserve(pts.size() / 2);
+  for (const Eigen::Vector3d& p : pts) {
+    const auto ix = static_cast<std::int64_t>(std::floor(p.x() / voxel)), iy = static_cast<std::int64_t>(std::floor(p.y() / voxel)),
+               iz = static_cast<std::int64_t>(std::floor(p.z() / voxel));
+    const std::uint64_t key = (static_cast<std::uint64_t>(ix & 0x1FFFFF) << 42) | (static_cast<std::uint64_t>(iy & 0x1FFFFF) << 21) |
+                              static_cast<std::uint64_t>(iz & 0x1FFFFF);
+    Acc& a = cells[key];
+    a.sum += p;
+    ++a.n;
+  }
+  std::vector<std::pair<std::uint64_t, Eigen::Vector3d>> out;
+  out.reserve(cells.size());
+  for (const auto& [key, a] : cells) out.emplace_back(key, a.sum / a.n);
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.first < b.first; });  // deterministic order
+  std::vector<Eigen::Vector3d> result;
+  result.reserve(out.size());
+  for (const auto& kv : out) result.push_back(kv.second);
+  return result;
+}
 
 NeighbourGraph NearestNeighbours(const std::vector<Eigen::Vector3d>& points, int k, int threads) {
   if (k < 1) throw InputError("neighbour graph", "k", std::to_string(k), "expected >= 1");

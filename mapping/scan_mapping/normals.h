@@ -15,6 +15,10 @@
 
 namespace geoloc {
 
+// Voxel-grid downsampling to the centroid of each occupied voxel of `voxel_m` metres (64-bit keys: no overflow on
+// large extents, unlike pcl::VoxelGrid's 32-bit indices); deterministic order.
+std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>& points, double voxel_m);
+
 struct NeighbourGraph {
   int k = 0;               // neighbours per point, the point itself first
   std::vector<int> index;  // size() * k entries; -1 pads a point with fewer than k neighbours

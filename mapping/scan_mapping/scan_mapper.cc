@@ -29,34 +29,6 @@ using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
-// Voxel-grid downsampling to the centroid of each occupied voxel (64-bit keys: no overflow on large extents, unlike
-// pcl::VoxelGrid's 32-bit indices).
-std::vector<Eigen::Vector3d> Downsample(const std::vector<Eigen::Vector3d>& pts, double voxel) {
-  struct Acc {
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    int n = 0;
-  };
-  std::unordered_map<std::uint64_t, Acc> cells;
-  cells.reserve(pts.size() / 2);
-  for (const Eigen::Vector3d& p : pts) {
-    const auto ix = static_cast<std::int64_t>(std::floor(p.x() / voxel)), iy = static_cast<std::int64_t>(std::floor(p.y() / voxel)),
-               iz = static_cast<std::int64_t>(std::floor(p.z() / voxel));
-    const std::uint64_t key = (static_cast<std::uint64_t>(ix & 0x1FFFFF) << 42) | (static_cast<std::uint64_t>(iy & 0x1FFFFF) << 21) |
-                              static_cast<std::uint64_t>(iz & 0x1FFFFF);
-    Acc& a = cells[key];
-    a.sum += p;
-    ++a.n;
-  }
-  std::vector<std::pair<std::uint64_t, Eigen::Vector3d>> out;
-  out.reserve(cells.size());
-  for (const auto& [key, a] : cells) out.emplace_back(key, a.sum / a.n);
-  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.first < b.first; });  // deterministic order
-  std::vector<Eigen::Vector3d> result;
-  result.reserve(out.size());
-  for (const auto& kv : out) result.push_back(kv.second);
-  return result;
-}
-
 struct Plane2 {
   Eigen::Vector2d normal;
   double offset;
@@ -281,7 +253,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   }
   // 1. Downsampling.
   auto t = Clock::now();
-  std::vector<Eigen::Vector3d> pts = Downsample(cloud.xyz, o.voxel_m);
+  std::vector<Eigen::Vector3d> pts = VoxelDownsample(cloud.xyz, o.voxel_m);
   sum.downsampled_points = pts.size();
   sum.seconds_downsample = Since(t);
   if (pts.size() < static_cast<size_t>(o.min_plane_points)) {

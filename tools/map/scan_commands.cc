@@ -1,5 +1,7 @@
 #include "tools/map/scan_commands.h"
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -24,6 +26,7 @@
 #include "formats/pointcloud/ply.h"
 #include "formats/pointcloud/text_cloud.h"
 #include "formats/text/csv.h"
+#include "mapping/scan_mapping/normals.h"
 #include "mapping/scan_mapping/scan_filter.h"
 #include "mapping/scan_mapping/scan_mapper.h"
 #include "mapping/scan_mapping/station_alignment.h"
@@ -377,6 +380,82 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
   return cli::kExitOk;
 }
 
+// PCA against Hough (Boulch & Marlet) normals on a synthetic scene's scans, by the distance of each downsampled wall
+// point to the nearest edge of its true wall (building corners, wall tops and feet).
+struct NormalsEvalOptions {
+  std::string scene;
+  double voxel_m = 0.08;
+  int normal_k = 16, hough_k = 30, threads = 0;
+};
+
+int RunEvalNormals(const NormalsEvalOptions& o) {
+  std::ifstream in((fs::path(o.scene) / "scene.json").string());
+  if (!in) throw InputError(o.scene, "scene.json", "", "cannot open the ground truth");
+  const nlohmann::json gt = nlohmann::json::parse(in);
+  std::vector<Eigen::Vector3d> raw;
+  for (const auto& st : gt.at("scanner").at("stations")) {
+    const LasPoints las = ReadLas((fs::path(o.scene) / st["file"].get<std::string>()).string());
+    raw.insert(raw.end(), las.xyz.begin(), las.xyz.end());
+  }
+  const std::vector<Eigen::Vector3d> pts = VoxelDownsample(raw, o.voxel_m);
+  raw.clear();
+  auto t0 = std::chrono::steady_clock::now();
+  const NeighbourGraph graph = NearestNeighbours(pts, std::max(o.normal_k, o.hough_k), o.threads);
+  const double t_graph = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  NormalOptions no;
+  no.neighbours = o.normal_k;
+  no.hough_neighbours = o.hough_k;
+  no.threads = o.threads;
+  std::map<std::string, PointNormals> normals;
+  std::map<std::string, double> seconds;
+  for (const char* method : {"pca", "hough"}) {
+    no.method = method;
+    t0 = std::chrono::steady_clock::now();
+    normals[method] = EstimateNormals(pts, graph, no);
+    seconds[method] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  // The true wall of each point (within 3 cm of its plane, inside its rectangle) and the distance to its edges.
+  const double bins[] = {0, 0.1, 0.2, 0.3, 0.5, 1e9};
+  std::map<std::string, std::vector<std::vector<double>>> errors;
+  for (const char* m : {"pca", "hough"}) errors[m].resize(5);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const Eigen::Vector3d& p = pts[i];
+    for (const auto& w : gt.at("walls")) {
+      const Eigen::Vector2d a(w["a"][0].get<double>(), w["a"][1].get<double>()), b(w["b"][0].get<double>(), w["b"][1].get<double>());
+      const Eigen::Vector2d n(w["normal"][0].get<double>(), w["normal"][1].get<double>());
+      if (std::abs(n.dot(p.head<2>()) - w["offset"].get<double>()) > 0.03) continue;
+      const double len = (b - a).norm(), u = (p.head<2>() - a).dot((b - a) / len);
+      const double zb = std::min(w["z_bottom_a"].get<double>(), w["z_bottom_b"].get<double>()), zt = w["z_top"].get<double>();
+      if (u < 0 || u > len || p.z() < zb || p.z() > zt) continue;
+      const double edge = std::min({u, len - u, p.z() - zb, zt - p.z()});
+      size_t bin = 0;
+      while (bin + 1 < 5 && edge >= bins[bin + 1]) ++bin;
+      for (const char* m : {"pca", "hough"}) {
+        const Eigen::Vector3d& e = normals[m].normal[i];
+        if (e.squaredNorm() < 0.5) continue;
+        errors[m][bin].push_back(std::acos(std::min(1.0, std::abs(e.dot(Eigen::Vector3d(n.x(), n.y(), 0))))) * 180.0 / M_PI);
+      }
+      break;
+    }
+  }
+  auto quantile = [](std::vector<double> v, double q) {
+    if (v.empty()) return 0.0;
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+  };
+  std::cout << std::fixed << std::setprecision(2);
+  std::cout << pts.size() << " points after " << o.voxel_m << " m voxels; neighbours (k " << std::max(o.normal_k, o.hough_k) << ") " << t_graph
+            << " s; normals: PCA (k " << o.normal_k << ") " << seconds["pca"] << " s, Hough (k " << o.hough_k << ", " << no.hough_triplets
+            << " triplets where the surface variation is >= " << no.hough_min_curvature << ") " << seconds["hough"] << " s\n";
+  std::cout << "| distance to the wall's nearest edge | wall points | PCA median / 90 % error | Hough median / 90 % error |\n|---|---|---|---|\n";
+  for (size_t b = 0; b < 5; ++b) {
+    std::cout << "| " << bins[b] << (b == 4 ? "+ m" : " - " + std::to_string(bins[b + 1]).substr(0, 4) + " m") << " | " << errors["pca"][b].size() << " | "
+              << quantile(errors["pca"][b], 0.5) << " / " << quantile(errors["pca"][b], 0.9) << " deg | " << quantile(errors["hough"][b], 0.5)
+              << " / " << quantile(errors["hough"][b], 0.9) << " deg |\n";
+  }
+  return cli::kExitOk;
+}
+
 // Share of the edge length of official building footprints (a GeoJSON of polygons in the map's CRS) that lies within
 // `tolerance_m` of a segment of the map, sampled every 0.25 m.
 int RunEvalFootprints(const std::string& map_path, const std::string& footprints, double tolerance_m) {
@@ -480,6 +559,16 @@ void AddScanCommands(CLI::App& app) {
   ev->add_option("--map", *map, "Map package built by `geoloc-map build` from the scene's scans")->required()->check(CLI::ExistingFile);
   ev->add_option("--scene", *scene, "geoloc-synth output directory")->required()->check(CLI::ExistingDirectory);
   cli::SetRun(ev, [map, scene] { return RunEval(*map, *scene); });
+
+  auto no = std::make_shared<NormalsEvalOptions>();
+  CLI::App* en = app.add_subcommand("eval-normals", "PCA against Hough (Boulch & Marlet 2012) normals on a synthetic scene's scans, by "
+                                                    "distance to the nearest wall edge (building corners, wall tops and feet)");
+  en->add_option("--scene", no->scene, "geoloc-synth output directory")->required()->check(CLI::ExistingDirectory);
+  en->add_option("--voxel", no->voxel_m, "Voxel size of the downsampling, metres")->capture_default_str();
+  en->add_option("--normal-k", no->normal_k, "Neighbours of the PCA normals")->capture_default_str();
+  en->add_option("--hough-k", no->hough_k, "Neighbours whose triplets vote")->capture_default_str();
+  en->add_option("--threads", no->threads, "Threads (0: all cores)")->capture_default_str();
+  cli::SetRun(en, [no] { return RunEvalNormals(*no); });
 
   auto fmap = std::make_shared<std::string>(), fp = std::make_shared<std::string>();
   auto tol = std::make_shared<double>(0.5);
