@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iomanip>
 #include <iostream>
 #include <map>
@@ -458,7 +459,73 @@ int RunEvalNormals(const NormalsEvalOptions& o) {
 
 // Share of the edge length of official building footprints (a GeoJSON of polygons in the map's CRS) that lies within
 // `tolerance_m` of a segment of the map, sampled every 0.25 m.
-int RunEvalFootprints(const std::string& map_path, const std::string& footprints, double tolerance_m) {
+// The map's height levels against the roof heights of an LoD1 CityJSON model (one height per building: the top of
+// its block), in the map's CRS heights.
+void EvalLod1Heights(const MapPackage& m, const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "file", path, "cannot open for reading");
+  const nlohmann::json cj = nlohmann::json::parse(in, nullptr, false);
+  if (!cj.is_object() || !cj.contains("CityObjects") || !cj.contains("vertices")) throw InputError(path, "CityJSON", "", "expected CityObjects and vertices");
+  Eigen::Vector3d scale(1, 1, 1), translate(0, 0, 0);
+  if (cj.contains("transform")) {
+    for (int k = 0; k < 3; ++k) scale[k] = cj["transform"]["scale"][k].get<double>(), translate[k] = cj["transform"]["translate"][k].get<double>();
+  }
+  const auto& verts = cj["vertices"];
+  std::vector<double> levels_crs;
+  for (const HeightLevel& l : m.levels) {
+    // A level is a height in the map frame; in the CRS at the map's centre (the map frame is level).
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const VerticalPlane& p : m.planes) c.head<2>() += 0.5 * (p.a + p.b);
+    if (!m.planes.empty()) c /= static_cast<double>(m.planes.size());
+    c.z() = l.z_m;
+    levels_crs.push_back(m.georeference.CrsFromMap(c).z());
+  }
+  std::vector<double> roof, ground, dist;
+  std::function<void(const nlohmann::json&, double*, double*)> walk = [&](const nlohmann::json& b, double* lo, double* hi) {
+    if (b.is_number_integer()) {
+      const auto i = b.get<size_t>();
+      if (i >= verts.size()) throw InputError(path, "boundaries", std::to_string(i), "vertex index beyond the " + std::to_string(verts.size()) + " vertices");
+      const double z = verts[i][2].get<double>() * scale.z() + translate.z();
+      *lo = std::min(*lo, z), *hi = std::max(*hi, z);
+    } else if (b.is_array()) {
+      for (const auto& x : b) walk(x, lo, hi);
+    }
+  };
+  for (const auto& [id, o] : cj["CityObjects"].items()) {
+    if (o.value("type", "") != "Building" || !o.contains("geometry")) continue;
+    double lo = 1e30, hi = -1e30;
+    for (const auto& g : o["geometry"]) walk(g["boundaries"], &lo, &hi);
+    if (hi < lo) continue;
+    roof.push_back(hi);
+    ground.push_back(lo);
+    double best = 1e30;
+    for (double l : levels_crs) best = std::min(best, std::abs(l - hi));
+    dist.push_back(best);
+  }
+  if (roof.empty()) throw InputError(path, "CityObjects", "0 buildings", "expected Building objects with geometry");
+  std::vector<double> sorted = dist;
+  std::sort(sorted.begin(), sorted.end());
+  auto share = [&](double tol) { return 100.0 * static_cast<double>(std::count_if(dist.begin(), dist.end(), [&](double d) { return d <= tol; })) / static_cast<double>(dist.size()); };
+  std::vector<double> rs = roof;
+  std::sort(rs.begin(), rs.end());
+  std::cout << std::fixed << std::setprecision(2) << "LoD1 model " << path << ": " << roof.size() << " buildings, roof heights " << rs.front() << " .. "
+            << rs.back() << " m (median " << rs[rs.size() / 2] << "); map levels (CRS heights):";
+  for (double l : levels_crs) std::cout << " " << l;
+  std::cout << "\n";
+  if (levels_crs.empty()) {
+    std::cout << "the map has no height level: no building roof is matched\n";
+    return;
+  }
+  std::cout << "buildings whose LoD1 roof height is within 0.5 m of a map level: " << share(0.5) << " %, within 1 m: " << share(1.0)
+            << " %, within 2 m: " << share(2.0) << " %; median distance " << sorted[sorted.size() / 2] << " m\n";
+  for (double l : levels_crs) {
+    double best = 1e30;
+    for (double r : roof) best = std::min(best, std::abs(r - l));
+    std::cout << "  map level " << l << " m: nearest LoD1 roof " << best << " m away\n";
+  }
+}
+
+int RunEvalFootprints(const std::string& map_path, const std::string& footprints, double tolerance_m, const std::string& lod1) {
   const MapPackage m = ReadMapPackage(map_path, MapReadOptions{false, true});
   if (!m.georeference.IsGeoreferenced()) throw InputError(map_path, "georeference", "none", "footprints need a georeferenced map");
   std::ifstream in(footprints);
@@ -502,6 +569,7 @@ int RunEvalFootprints(const std::string& map_path, const std::string& footprints
   std::cout << std::fixed << std::setprecision(1) << polygons << " footprints, " << total << " m of edges; within "
             << tolerance_m << " m of a map segment: " << near << " m (" << (total > 0 ? 100.0 * near / total : 0.0)
             << " %); the map has " << m.planes.size() << " planes, " << m.segments.size() << " segments\n";
+  if (!lod1.empty()) EvalLod1Heights(m, lod1);
   return cli::kExitOk;
 }
 
@@ -577,7 +645,10 @@ void AddScanCommands(CLI::App& app) {
   ef->add_option("--map", *fmap, "Georeferenced map package")->required()->check(CLI::ExistingFile);
   ef->add_option("--footprints", *fp, "GeoJSON FeatureCollection of footprint polygons, in the map's CRS")->required()->check(CLI::ExistingFile);
   ef->add_option("--tolerance", *tol, "Distance to a segment that counts as found, metres")->capture_default_str();
-  cli::SetRun(ef, [fmap, fp, tol] { return RunEvalFootprints(*fmap, *fp, *tol); });
+  auto lod1 = std::make_shared<std::string>();
+  ef->add_option("--lod1", *lod1, "CityJSON LoD1 model of the same buildings (same CRS, heights of its vertical datum): the map's "
+                                  "levels against the buildings' roof heights")->check(CLI::ExistingFile);
+  cli::SetRun(ef, [fmap, fp, tol, lod1] { return RunEvalFootprints(*fmap, *fp, *tol, *lod1); });
 }
 
 }  // namespace geoloc::tools
