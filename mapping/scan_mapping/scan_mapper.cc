@@ -314,6 +314,19 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     sum.warnings.push_back("the facade normals suggest a tilt of " + std::to_string(sum.vertical_normals.tilt_deg) +
                            " deg, but the input z axis is used as the vertical (estimate_vertical off)");
   }
+  // A wrong axis order (a y-up export, columns swapped): the normal-based estimate starts from z and stays near it,
+  // but the scan is flattest along another axis (a campus is wider than it is tall). Refused, never mapped sideways.
+  {
+    const Eigen::Vector3d used = o.estimate_vertical ? sum.vertical_normals.up : Eigen::Vector3d::UnitZ();
+    if (sum.vertical_pca.success && std::abs(sum.vertical_pca.up.dot(used)) < std::cos(45 * kDeg)) {
+      std::ostringstream up;
+      up.precision(3);
+      up << "(" << sum.vertical_pca.up.x() << ", " << sum.vertical_pca.up.y() << ", " << sum.vertical_pca.up.z() << ")";
+      throw InputError("scan", "vertical direction", "flattest along " + up.str(),
+                       "the scan is flattest along an axis far from its z axis: a wrong axis order (z must be roughly up; "
+                       "text scans: reorder with --columns, e.g. x,z,y)?");
+    }
+  }
   const Eigen::Matrix3d r = o.estimate_vertical ? RotationToZUp(sum.vertical_normals.up) : Eigen::Matrix3d::Identity();
   sum.map_from_scan_rotation = r;
   for (size_t i = 0; i < pts.size(); ++i) {

@@ -128,6 +128,15 @@ TEST(ScanMapperTest, BadScansAreClearErrors) {
   PointCloud nan = ground;
   nan.xyz[7].x() = NAN;
   EXPECT_THROW(BuildScanMap(nan, o, &m), InputError);
+  // A wrong axis order (y up): refused with a message that says so.
+  PointCloud swapped = TiltedBox(Eigen::Matrix3d::Identity());
+  for (Eigen::Vector3d& p : swapped.xyz) std::swap(p.y(), p.z());
+  try {
+    BuildScanMap(swapped, o, &m);
+    FAIL() << "a y-up scan was mapped";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("axis order"), std::string::npos) << e.what();
+  }
   PointCloud far = ground;
   far.xyz[0].x() = 593000;  // UTM coordinates not shifted
   EXPECT_THROW(BuildScanMap(far, o, &m), InputError);
