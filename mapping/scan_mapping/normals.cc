@@ -77,34 +77,53 @@ std::vector<Eigen::Vector3d> VoxelDownsample(const std::vector<Eigen::Vector3d>&
   return result;
 }
 
-NeighbourGraph NearestNeighbours(const std::vector<Eigen::Vector3d>& points, int k, int threads) {
+struct NeighbourIndex::Impl {
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud{new pcl::PointCloud<pcl::PointXYZ>};
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree{true};  // sorted results: nearest first
+};
+
+NeighbourIndex::NeighbourIndex(const std::vector<Eigen::Vector3d>& points) : impl_(std::make_unique<Impl>()) {
+  impl_->cloud->resize(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    (*impl_->cloud)[i] = pcl::PointXYZ(static_cast<float>(points[i].x()), static_cast<float>(points[i].y()), static_cast<float>(points[i].z()));
+  }
+  if (!points.empty()) impl_->tree.setInputCloud(impl_->cloud);
+}
+
+NeighbourIndex::~NeighbourIndex() = default;
+
+void NeighbourIndex::Neighbours(size_t i, int k, std::vector<int>* out) const {
+  out->clear();
+  if (i >= impl_->cloud->size()) return;
+  pcl::Indices idx;
+  std::vector<float> d2;
+  const int n = impl_->tree.nearestKSearch(static_cast<pcl::index_t>(i), k, idx, d2);
+  // The point first (duplicates at distance 0 may come before it).
+  out->push_back(static_cast<int>(i));
+  for (int j = 0; j < n && static_cast<int>(out->size()) < k; ++j) {
+    if (idx[static_cast<size_t>(j)] != static_cast<int>(i)) out->push_back(idx[static_cast<size_t>(j)]);
+  }
+}
+
+NeighbourGraph NeighbourIndex::Graph(int k, int threads) const {
   if (k < 1) throw InputError("neighbour graph", "k", std::to_string(k), "expected >= 1");
   NeighbourGraph g;
   g.k = k;
-  g.index.assign(points.size() * static_cast<size_t>(k), -1);
-  if (points.empty()) return g;
-  pcl::PointCloud<pcl::PointXYZ>::Ptr pc(new pcl::PointCloud<pcl::PointXYZ>);
-  pc->resize(points.size());
-  for (size_t i = 0; i < points.size(); ++i) {
-    (*pc)[i] = pcl::PointXYZ(static_cast<float>(points[i].x()), static_cast<float>(points[i].y()), static_cast<float>(points[i].z()));
-  }
-  pcl::KdTreeFLANN<pcl::PointXYZ> tree(true);  // sorted results: nearest first (the point itself)
-  tree.setInputCloud(pc);
-  ParallelFor(points.size(), threads, 4096, [&](size_t begin, size_t end) {
-    pcl::Indices idx;
-    std::vector<float> d2;
+  const size_t n = impl_->cloud->size();
+  g.index.assign(n * static_cast<size_t>(k), -1);
+  ParallelFor(n, threads, 4096, [&](size_t begin, size_t end) {
+    std::vector<int> nb;
     for (size_t i = begin; i < end; ++i) {
-      const int n = tree.nearestKSearch(static_cast<pcl::index_t>(i), k, idx, d2);
-      int* out = g.index.data() + i * static_cast<size_t>(k);
-      // The point first (duplicates at distance 0 may come before it).
-      int w = 0;
-      out[w++] = static_cast<int>(i);
-      for (int j = 0; j < n && w < k; ++j) {
-        if (idx[static_cast<size_t>(j)] != static_cast<int>(i)) out[w++] = idx[static_cast<size_t>(j)];
-      }
+      Neighbours(i, k, &nb);
+      std::copy(nb.begin(), nb.end(), g.index.begin() + static_cast<long>(i * static_cast<size_t>(k)));
     }
   });
   return g;
+}
+
+NeighbourGraph NearestNeighbours(const std::vector<Eigen::Vector3d>& points, int k, int threads) {
+  if (k < 1) throw InputError("neighbour graph", "k", std::to_string(k), "expected >= 1");
+  return NeighbourIndex(points).Graph(k, threads);
 }
 
 bool NormalOptions::Check() const {
@@ -121,13 +140,14 @@ bool NormalOptions::Check() const {
   return true;
 }
 
-PointNormals EstimateNormals(const std::vector<Eigen::Vector3d>& pts, const NeighbourGraph& graph, const NormalOptions& o) {
+PointNormals EstimateNormals(const std::vector<Eigen::Vector3d>& pts, const NeighbourGraph& graph, const NormalOptions& o,
+                             const NeighbourIndex* index) {
   o.Check();
   if (graph.size() != pts.size()) {
     throw InputError("normals", "neighbour graph", std::to_string(graph.size()) + " points", "expected " + std::to_string(pts.size()));
   }
   const int k = std::min(o.neighbours, graph.k);
-  const int kh = std::min(o.hough_neighbours, graph.k);
+  const int kh = index ? o.hough_neighbours : std::min(o.hough_neighbours, graph.k);
   PointNormals out;
   out.normal.assign(pts.size(), Eigen::Vector3d::Zero());
   out.curvature.assign(pts.size(), 1.0f / 3.0f);
@@ -155,8 +175,12 @@ PointNormals EstimateNormals(const std::vector<Eigen::Vector3d>& pts, const Neig
       out.curvature[i] = curv;
       if (hough && nb.size() >= 4 && curv >= o.hough_min_curvature) {
         nbh.clear();
-        for (int j = 0; j < kh; ++j) {
-          if (g[j] >= 0) nbh.push_back(g[j]);
+        if (kh > graph.k) {
+          index->Neighbours(i, kh, &nbh);
+        } else {
+          for (int j = 0; j < kh; ++j) {
+            if (g[j] >= 0) nbh.push_back(g[j]);
+          }
         }
         // Votes of random triplets (plane normals, sign-free), oriented into the hemisphere around their mean
         // axis (the largest eigenvector of sum w w^T: the planes of an edge or corner all lie well inside it, and

@@ -10,6 +10,7 @@
 // PCL is used inside normals.cc only.
 #include <Eigen/Core>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -26,7 +27,24 @@ struct NeighbourGraph {
   const int* Of(size_t i) const { return index.data() + i * static_cast<size_t>(k); }
 };
 
-// Exact k nearest neighbours (a FLANN kd-tree) of every point; threads <= 0: all cores.
+// A kd-tree (FLANN, through PCL) over the points, queried for exact k nearest neighbours. Thread-safe queries.
+class NeighbourIndex {
+ public:
+  explicit NeighbourIndex(const std::vector<Eigen::Vector3d>& points);
+  ~NeighbourIndex();
+  NeighbourIndex(const NeighbourIndex&) = delete;
+  NeighbourIndex& operator=(const NeighbourIndex&) = delete;
+  // The k nearest neighbours of every point; threads <= 0: all cores.
+  NeighbourGraph Graph(int k, int threads) const;
+  // The k nearest neighbours of point i, the point itself first.
+  void Neighbours(size_t i, int k, std::vector<int>* out) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Exact k nearest neighbours of every point (a NeighbourIndex built and queried once); threads <= 0: all cores.
 NeighbourGraph NearestNeighbours(const std::vector<Eigen::Vector3d>& points, int k, int threads);
 
 struct NormalOptions {
@@ -57,7 +75,10 @@ struct PointNormals {
   size_t undefined = 0;                 // points with too few distinct neighbours
 };
 
-PointNormals EstimateNormals(const std::vector<Eigen::Vector3d>& points, const NeighbourGraph& graph, const NormalOptions& options);
+// `index`, when given, supplies the Hough vote's larger neighbourhoods (hough_neighbours beyond the graph's k) for
+// the few points that vote, so that the graph itself can stay small; without it the graph's k is the limit.
+PointNormals EstimateNormals(const std::vector<Eigen::Vector3d>& points, const NeighbourGraph& graph, const NormalOptions& options,
+                             const NeighbourIndex* index = nullptr);
 
 struct RegionGrowingOptions {
   double angle_deg = 5.0;   // tau: a neighbour joins when its normal is within this of the current point's

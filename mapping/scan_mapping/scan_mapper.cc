@@ -20,6 +20,7 @@
 
 #include "formats/core/error.h"
 #include "formats/core/log.h"
+#include "formats/core/parallel.h"
 #include "mapping/scan_mapping/normals.h"
 
 namespace geoloc {
@@ -295,11 +296,13 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   no.method = o.normal_method;
   no.neighbours = o.normal_neighbours;
   no.hough_neighbours = o.hough_neighbours;
-  const int graph_k = std::max({o.normal_neighbours, o.region_neighbours + 1, o.normal_method == "hough" ? o.hough_neighbours : 0});
-  const NeighbourGraph graph = NearestNeighbours(pts, graph_k, o.threads);
+  // The graph holds what every point needs; the Hough vote's larger neighbourhoods are queried for the points
+  // that vote only (the non-flat ones, a few percent).
+  const NeighbourIndex index(pts);
+  const NeighbourGraph graph = index.Graph(std::max(o.normal_neighbours, o.region_neighbours + 1), o.threads);
   no.seed = o.seed;
   no.threads = o.threads;
-  PointNormals pn = EstimateNormals(pts, graph, no);
+  PointNormals pn = EstimateNormals(pts, graph, no, &index);
   std::vector<Eigen::Vector3d>& nrm = pn.normal;
   sum.seconds_normals = Since(t);
   // 3. The vertical direction; rotate points and normals so that it is +z.
@@ -420,6 +423,17 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   map->outlines.clear();
   const double alpha = o.alpha_m > 0 ? o.alpha_m : 4.0 * o.voxel_m;
   std::vector<std::vector<std::vector<Eigen::Vector2d>>> rings_uv(found.size());  // outlines per plane, (along the wall, z)
+  // Alpha shapes, one plane per task (independent CGAL objects).
+  ParallelFor(found.size(), o.threads, 1, [&](size_t begin, size_t end) {
+    for (size_t k = begin; k < end; ++k) {
+      const Plane2& p = found[k].plane;
+      const Eigen::Vector2d d(-p.normal.y(), p.normal.x());
+      std::vector<Eigen::Vector2d> uv;
+      uv.reserve(p.inliers.size());
+      for (int i : p.inliers) uv.emplace_back(d.dot(pts[static_cast<size_t>(i)].head<2>()), pts[static_cast<size_t>(i)].z());
+      rings_uv[k] = AlphaOutlines(uv, alpha, o.min_outline_area_m2);
+    }
+  });
   for (size_t k = 0; k < found.size(); ++k) {
     const Plane2& p = found[k].plane;
     VerticalPlane vp;
@@ -433,13 +447,11 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     vp.b = hi * d + p.offset * p.normal;
     std::vector<double> z;
     double ss = 0;
-    std::vector<Eigen::Vector2d> uv;
     for (int i : p.inliers) {
       const Eigen::Vector3d& q = pts[static_cast<size_t>(i)];
       z.push_back(q.z());
       const double r2 = p.normal.dot(q.head<2>()) - p.offset;
       ss += r2 * r2;
-      uv.emplace_back(d.dot(q.head<2>()), q.z());
     }
     // Near-extremes: scan density falls with height, the top samples lie within a beam spacing of the true top.
     vp.z_min_m = Quantile(z, 0.001);
@@ -449,7 +461,6 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     vp.rms_m = std::sqrt(ss / static_cast<double>(p.inliers.size()));
     vp.source = "scan";
     map->planes.push_back(vp);
-    rings_uv[k] = AlphaOutlines(uv, alpha, o.min_outline_area_m2);
     for (const std::vector<Eigen::Vector2d>& ring : rings_uv[k]) {
       PlaneOutline outline;
       outline.plane_id = vp.id;

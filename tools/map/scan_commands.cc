@@ -401,7 +401,8 @@ int RunEvalNormals(const NormalsEvalOptions& o) {
   const std::vector<Eigen::Vector3d> pts = VoxelDownsample(raw, o.voxel_m);
   raw.clear();
   auto t0 = std::chrono::steady_clock::now();
-  const NeighbourGraph graph = NearestNeighbours(pts, std::max(o.normal_k, o.hough_k), o.threads);
+  const NeighbourIndex index(pts);
+  const NeighbourGraph graph = index.Graph(o.normal_k, o.threads);  // as the mapper: larger Hough neighbourhoods on demand
   const double t_graph = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   NormalOptions no;
   no.neighbours = o.normal_k;
@@ -412,7 +413,7 @@ int RunEvalNormals(const NormalsEvalOptions& o) {
   for (const char* method : {"pca", "hough"}) {
     no.method = method;
     t0 = std::chrono::steady_clock::now();
-    normals[method] = EstimateNormals(pts, graph, no);
+    normals[method] = EstimateNormals(pts, graph, no, &index);
     seconds[method] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
   // The true wall of each point (within 3 cm of its plane, inside its rectangle) and the distance to its edges.
@@ -445,7 +446,7 @@ int RunEvalNormals(const NormalsEvalOptions& o) {
     return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
   };
   std::cout << std::fixed << std::setprecision(2);
-  std::cout << pts.size() << " points after " << o.voxel_m << " m voxels; neighbours (k " << std::max(o.normal_k, o.hough_k) << ") " << t_graph
+  std::cout << pts.size() << " points after " << o.voxel_m << " m voxels; kd-tree and neighbours (k " << o.normal_k << ") " << t_graph
             << " s; normals: PCA (k " << o.normal_k << ") " << seconds["pca"] << " s, Hough (k " << o.hough_k << ", " << no.hough_triplets
             << " triplets where the surface variation is >= " << no.hough_min_curvature << ") " << seconds["hough"] << " s\n";
   std::cout << "| distance to the wall's nearest edge | wall points | PCA median / 90 % error | Hough median / 90 % error |\n|---|---|---|---|\n";
