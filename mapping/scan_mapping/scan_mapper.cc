@@ -318,16 +318,28 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
                            " deg, but the input z axis is used as the vertical (estimate_vertical off)");
   }
   // A wrong axis order (a y-up export, columns swapped): the normal-based estimate starts from z and stays near it,
-  // but the scan is flattest along another axis (a campus is wider than it is tall). Refused, never mapped sideways.
-  {
+  // but the scan is flattest along another axis (a campus is wider than it is tall) and the surface facing that
+  // axis (the ground a scanner stands on) outweighs the one facing z. Refused, never mapped sideways. (A scan of a
+  // single facade with little ground looks the same: such clouds, e.g. SfM points, turn the check off.)
+  if (o.check_axis_order && sum.vertical_pca.success) {
     const Eigen::Vector3d used = o.estimate_vertical ? sum.vertical_normals.up : Eigen::Vector3d::UnitZ();
-    if (sum.vertical_pca.success && std::abs(sum.vertical_pca.up.dot(used)) < std::cos(45 * kDeg)) {
+    if (std::abs(sum.vertical_pca.up.dot(used)) < std::cos(45 * kDeg)) {
+      size_t facing_pca = 0, facing_z = 0;
+      for (const Eigen::Vector3d& n : nrm) {
+        facing_pca += std::abs(n.dot(sum.vertical_pca.up)) > std::cos(10 * kDeg);
+        facing_z += std::abs(n.dot(used)) > std::cos(10 * kDeg);
+      }
       std::ostringstream up;
       up.precision(3);
       up << "(" << sum.vertical_pca.up.x() << ", " << sum.vertical_pca.up.y() << ", " << sum.vertical_pca.up.z() << ")";
-      throw InputError("scan", "vertical direction", "flattest along " + up.str(),
-                       "the scan is flattest along an axis far from its z axis: a wrong axis order (z must be roughly up; "
-                       "text scans: reorder with --columns, e.g. x,z,y)?");
+      if (facing_pca > 3 * facing_z) {
+        throw InputError("scan", "vertical direction", "flattest along " + up.str(),
+                         "the scan is flattest along an axis far from its z axis, and its largest surface faces that axis: "
+                         "a wrong axis order (z must be roughly up; text scans: reorder with --columns, e.g. x,z,y)?");
+      }
+      // Weaker evidence (a single tall facade looks like this too): mapped, with a warning.
+      sum.warnings.push_back("the scan is flattest along " + up.str() + ", far from its z axis: if its axis order is wrong "
+                             "(z must be roughly up), this map is sideways");
     }
   }
   const Eigen::Matrix3d r = o.estimate_vertical ? RotationToZUp(sum.vertical_normals.up) : Eigen::Matrix3d::Identity();

@@ -17,6 +17,7 @@ struct ScanMapperOptions {
   std::string plane_detector = "region-growing";  // or "cgal-efficient-ransac" (Schnabel et al. 2007, the peer)
   bool estimate_vertical = true;       // false: the input z axis is the vertical (georeferenced scans in a
                                        // projected CRS); the estimates are still computed and reported
+  bool check_axis_order = true;        // refuse a scan whose ground faces another axis than z (a wrong axis order)
   double voxel_m = 0.08;               // voxel size of the downsampling, metres
   int outlier_neighbours = 0;          // statistical outlier removal on the downsampled points: k (0: off; a ground
                                        // scan's density falls with range, so the global statistic drops sparse far

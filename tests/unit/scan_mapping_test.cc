@@ -128,11 +128,19 @@ TEST(ScanMapperTest, BadScansAreClearErrors) {
   PointCloud nan = ground;
   nan.xyz[7].x() = NAN;
   EXPECT_THROW(BuildScanMap(nan, o, &m), InputError);
-  // A wrong axis order (y up): refused with a message that says so.
+  // A wrong axis order (y up): with the ground as the largest surface (as around a ground scanner) refused with a
+  // message that says so; with walls outweighing the ground (a tall facade looks the same) mapped with a warning.
   PointCloud swapped = TiltedBox(Eigen::Matrix3d::Identity());
   for (Eigen::Vector3d& p : swapped.xyz) std::swap(p.y(), p.z());
+  const ScanMapperSummary sideways = BuildScanMap(swapped, o, &m);
+  ASSERT_FALSE(sideways.warnings.empty());
+  EXPECT_NE(sideways.warnings.back().find("axis order"), std::string::npos) << sideways.warnings.back();
+  PointCloud dense_ground = swapped;
+  for (double x = -15; x <= 35; x += 0.1) {
+    for (double y = -15; y <= 27; y += 0.1) dense_ground.xyz.emplace_back(x, 0.0, y);  // ground at scan "y" = 0
+  }
   try {
-    BuildScanMap(swapped, o, &m);
+    BuildScanMap(dense_ground, o, &m);
     FAIL() << "a y-up scan was mapped";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("axis order"), std::string::npos) << e.what();

@@ -52,6 +52,7 @@ void AddWallsFromSfmPoints(const MapPackage& from, ScanMapperOptions options, Ma
     }
   }
   options.estimate_vertical = false;  // the map frame stays the poses' frame
+  options.check_axis_order = false;   // SfM points of a facade (little ground) look sideways to that check; the tilt warning below holds
   MapPackage walls;
   const ScanMapperSummary sum = BuildScanMap(cloud, options, &walls);
   const double tilt_deg = sum.vertical_normals.success ? sum.vertical_normals.tilt_deg : -1;
