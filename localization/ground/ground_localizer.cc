@@ -291,6 +291,7 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
   if (query.size() < static_cast<size_t>(options_.min_inliers)) return Fail(r, "too few features");
   auto t = Clock::now();
   const auto neighbours = index_->Search(query.descriptors.data(), query.size(), options_.knn);
+  r.seconds["matching_index"] = Since(t);
   std::set<int> allowed;  // prior images near the GPS prior
   if (gps_prior && options_.gps_radius_m > 0) {
     for (const PriorImage& p : map_.images) {
@@ -326,6 +327,7 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
   // among the query's descriptors. Repetitive facades (identical windows) otherwise yield matches to the wrong
   // repetition that agree with each other, and a confidently wrong pose.
   if (options_.mutual_check && !matches.empty()) {
+    const auto t_mutual = Clock::now();
     cv::Mat qd;
     cv::Mat(static_cast<int>(query.size()), 128, CV_8U, const_cast<std::uint8_t*>(query.descriptors.data())).convertTo(qd, CV_32F);
     cv::Mat md(static_cast<int>(matches.size()), 128, CV_32F);
@@ -363,6 +365,7 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     matches.swap(kept);
     votes.clear();
     for (const Match2d3d& m : matches) ++votes[m.image_id];
+    r.seconds["matching_mutual"] = Since(t_mutual);
   }
   r.seconds["matching"] = Since(t);
   r.num_matches = static_cast<int>(matches.size());
