@@ -167,6 +167,7 @@ void GroundLocalizerOptions::Check() const {
   if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) e.Add("min_inlier_ratio", FormatValue(min_inlier_ratio), "expected in [0, 1]");
   if (!(refine_loss_px > 0)) e.Add("refine_loss_px", FormatValue(refine_loss_px), "expected > 0 px");
   if (!(max_refined_rms_px > 0)) e.Add("max_refined_rms_px", FormatValue(max_refined_rms_px), "expected > 0 px");
+  if (!(max_position_sigma_m >= 0)) e.Add("max_position_sigma_m", FormatValue(max_position_sigma_m), "expected >= 0 m (0: no limit)");
   if (!(kim_ratio > 0 && kim_ratio <= 1)) e.Add("kim_ratio", FormatValue(kim_ratio), "expected in (0, 1]");
   if (!(kim_homography_px > 0)) e.Add("kim_homography_px", FormatValue(kim_homography_px), "expected > 0 px");
   if (kim_min_matches < 6) e.Add("kim_min_matches", std::to_string(kim_min_matches), "expected >= 6");
@@ -579,6 +580,10 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     return Fail(r, "inlier ratio below min_inlier_ratio");
   }
   if (r.reprojection_rms_px > options_.max_refined_rms_px) return Fail(r, "refined reprojection RMS above max_refined_rms_px");
+  if (options_.max_position_sigma_m > 0 && r.has_covariance && r.PositionSigmaM() > options_.max_position_sigma_m) {
+    return Fail(r, "poorly constrained: position sigma " + std::to_string(r.PositionSigmaM()).substr(0, 5) + " m (at most " +
+                       std::to_string(options_.max_position_sigma_m).substr(0, 4) + " m)");
+  }
   if (!options_.estimate_focal && options_.focal_check_ratio > 0) {
     const auto refined_cost = [&](const Camera& cf) { return RefinedRobustCost(cf, p2, p3, options_.refine_loss_px, pose); };
     const double c0 = refined_cost(camera);

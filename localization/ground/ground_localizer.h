@@ -45,6 +45,8 @@ struct GroundLocalizerOptions {
   double min_inlier_ratio = 0.1;     // inliers / matches, at least
   double refine_loss_px = 2.0;       // scale of the Cauchy loss of the refinement, px
   double max_refined_rms_px = 4.0;   // a refinement ending above this reprojection RMS: not localized
+  double max_position_sigma_m = 0.5; // a pose whose covariance gives a larger position sigma (RMS per axis,
+                                     // metres): not localized, "poorly constrained" (0: no limit)
   double ambiguity_ratio = 0.5;      // a second PnP hypothesis with this share of the best one's inliers ...
   double ambiguity_distance_m = 0.5; // ... and a camera centre this far away ...
   double ambiguity_angle_deg = 2.0;  // ... or turned this much: ambiguous, not localized

@@ -61,7 +61,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"ratio", o.ratio}, {"knn", o.knn}, {"num_references", o.num_references},
-          {"ransac_threshold_px", o.ransac_threshold_px}, {"min_inliers", o.min_inliers},
+          {"ransac_threshold_px", o.ransac_threshold_px}, {"min_inliers", o.min_inliers}, {"max_position_sigma_m", o.max_position_sigma_m},
           {"equalization", o.features.equalization}, {"max_features", o.features.max_features}, {"estimate_focal", o.estimate_focal}};
 }
 
@@ -632,6 +632,8 @@ void AddImageCommand(CLI::App& app) {
   c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
   c->add_option("--ransac-threshold", l.ransac_threshold_px, "PnP inlier threshold, px")->capture_default_str();
   c->add_option("--min-inliers", l.min_inliers, "Fewest PnP inliers for a localized status")->capture_default_str();
+  c->add_option("--max-position-sigma", l.max_position_sigma_m, "Largest position sigma of the pose covariance (RMS per axis, metres) "
+                                                                "for a localized status (0: no limit)")->capture_default_str();
   c->add_option("--index-trees", l.index.num_trees, "Randomized kd-trees of the descriptor index")->capture_default_str();
   c->add_option("--index-checks", l.index.checks, "Leaves visited per descriptor search")->capture_default_str();
   c->add_option("--gps-radius", o->gps_radius_m, "With EXIF GPS (and a georeferenced map): ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
