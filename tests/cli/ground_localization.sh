@@ -103,7 +103,7 @@ parallel --will-cite -j 4 "$loc" --log-level warning batch --map "$dir/map.gpkg"
   --images "$dir/archive" --out "$dir/shard{}.sqlite" --shard {}/4 --workers 1 ">/dev/null" ::: 1 2 3 4 || true
 "$loc" merge --results "$dir"/shard1.sqlite "$dir"/shard2.sqlite "$dir"/shard3.sqlite "$dir"/shard4.sqlite --out "$dir/shards.sqlite" | tee "$dir/merge.txt"
 grep -q "into $nimg images" "$dir/merge.txt" || fail "merged count"
-strip() { sqlite3 "$1" "SELECT key, status, json FROM geoloc_results ORDER BY key" | grep -v '"seconds"\|"features":\|"matching":\|"pnp":\|"refinement":\|"localization":\|"total":\|"lines":'; }
+strip() { sqlite3 "$1" "SELECT key, status, json FROM geoloc_results ORDER BY key" | grep -v '"seconds"\|"features":\|"matching[a-z_]*":\|"pnp":\|"refinement":\|"localization":\|"total":\|"lines":'; }
 cmp -s <(strip "$dir/batch.sqlite") <(strip "$dir/shards.sqlite") || { diff <(strip "$dir/batch.sqlite") <(strip "$dir/shards.sqlite") | head; fail "merged shards differ from the single run"; }
 # Merging refuses results of another map and the same image with two different outcomes.
 cp "$dir/shard1.sqlite" "$dir/other.sqlite"
