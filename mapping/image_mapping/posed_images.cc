@@ -1,18 +1,16 @@
 #include "mapping/image_mapping/posed_images.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <exception>
 #include <limits>
 #include <memory>
-#include <mutex>
 #include <opencv2/core.hpp>
 #include <opencv2/flann.hpp>
 #include <sstream>
-#include <thread>
 
+#include "formats/core/parallel.h"
 #include "formats/core/error.h"
 #include "formats/core/log.h"
 #include "formats/core/progress.h"
@@ -146,9 +144,8 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
     verified[i].assign((*keypoints)[i].keypoints.size(), 0);
     contradicted[i].assign((*keypoints)[i].keypoints.size(), 0);
   }
-  std::atomic<size_t> next{0};
-  const auto work = [&] {
-    for (size_t i; (i = next.fetch_add(1)) < n;) {
+  ParallelFor(n, o.threads, 1, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
       const ImageKeypoints& ki = (*keypoints)[i];
       std::vector<int> rows;
       for (size_t k = 0; k < ki.keypoints.size(); ++k) {
@@ -176,12 +173,7 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
         }
       }
     }
-  };
-  const int n_threads = o.threads > 0 ? o.threads : std::max(1u, std::thread::hardware_concurrency());
-  std::vector<std::thread> pool;
-  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
-  work();
-  for (std::thread& t : pool) t.join();
+  });
   const Eigen::Vector3d nan = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
   for (size_t i = 0; i < n; ++i) {
     ImageKeypoints& k = (*keypoints)[i];
@@ -224,19 +216,13 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
   std::vector<PosedImagesSummary> per_image(images.size());
   const Caster caster{cloud, options, std::cos(options.max_incidence_deg * 3.14159265358979323846 / 180.0), free_space};
 
-  std::atomic<size_t> next{0};
-  std::mutex error_mutex;
-  std::exception_ptr error;
   ProgressReporter::Options popt;
   popt.unit = "images";
   ProgressReporter progress("add-images", images.size(), popt);
-  const auto work = [&] {
-    for (size_t i; (i = next.fetch_add(1)) < images.size();) {
+  // One image per task; the first error stops the others from starting new images and is rethrown.
+  ParallelFor(images.size(), options.threads, 1, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
       {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (error) return;
-      }
-      try {
         const PosedImage& im = images[i];
         const auto ta = std::chrono::steady_clock::now();
         ImageFeatures f = ExtractFeaturesFromFile(im.path, options.features);
@@ -273,19 +259,9 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
         prior.cam_from_map = im.cam_from_map;
         prior.image_sha256 = FileSha256(im.path);
         progress.Add();
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (!error) error = std::current_exception();
-        return;
       }
     }
-  };
-  const int n_threads = options.threads > 0 ? options.threads : std::max(1u, std::thread::hardware_concurrency());
-  std::vector<std::thread> pool;
-  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
-  work();
-  for (std::thread& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
+  });
   progress.Finish();
 
   PosedImagesSummary sum;
