@@ -6,6 +6,7 @@
 #include <exception>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <opencv2/core.hpp>
 #include <opencv2/flann.hpp>
 #include <sstream>
@@ -65,18 +66,29 @@ struct Caster {
   const double cos_max_incidence;
   const ScannerFreeSpace* free_space;
 
+  // The first disc along the ray whose cloud point lies within max_lateral_px of it. Discs are larger than a pixel
+  // far from the scanner: a ray that only grazes the rim of a foreground disc (its point several pixels away) would
+  // take that disc's depth; it goes on behind it instead (a few times at most), and the probe rays, the free-space
+  // test and the other views then judge the surface it meets.
+  std::optional<PointRayHit> CloseHit(const Camera& camera, const Eigen::Vector3d& centre, const Eigen::Vector3d& dir) const {
+    double start = 1e-3;
+    for (int step = 0; step < o.max_rim_skips + 1; ++step) {
+      auto hit = cloud.Intersect(centre, dir, o.max_range_m, start);
+      if (!hit) return std::nullopt;
+      if (hit->lateral_m <= o.max_lateral_px * hit->distance_m / camera.MeanFocalLength()) return hit;
+      start = hit->distance_m + 0.01;
+    }
+    return std::nullopt;
+  }
+
   KeypointOutcome Cast(const Camera& camera, const Rigid3d& map_from_cam, const Eigen::Vector2d& xy, double scale_px,
                        Eigen::Vector3d* point) const {
     const auto ray_cam = camera.RayFromImg(xy);
     if (!ray_cam) return KeypointOutcome::kNoHit;
     const Eigen::Vector3d centre = map_from_cam.translation;
     const Eigen::Vector3d dir = (map_from_cam.rotation * *ray_cam).normalized();
-    const auto hit = cloud.Intersect(centre, dir, o.max_range_m);
+    const auto hit = CloseHit(camera, centre, dir);
     if (!hit) return KeypointOutcome::kNoHit;
-    // Discs are larger than a pixel far from the scanner: a ray that only grazes the rim of a foreground disc
-    // would take its depth. Demand a real cloud point within max_lateral_px of the ray.
-    const double px_m = hit->distance_m / camera.MeanFocalLength();
-    if (hit->lateral_m > o.max_lateral_px * px_m) return KeypointOutcome::kNoHit;
     const double tolerance = std::max(o.min_probe_depth_error_m, o.max_probe_depth_error * hit->distance_m);
     // A surface that is no plane (vegetation) keeps the median depth of the laser points along the ray when they
     // agree within the probe tolerance; the probes then expect that same depth.
@@ -97,11 +109,8 @@ struct Caster {
       const double denom = normal.dot(pdir);
       if (std::abs(denom) < 1e-9) return KeypointOutcome::kDiscontinuity;
       const double expected = normal.dot(hit_point - centre) / denom;
-      const auto probe = cloud.Intersect(centre, pdir, o.max_range_m);
-      if (!probe || std::abs(probe->distance_m - expected) > tolerance ||
-          probe->lateral_m > o.max_lateral_px * probe->distance_m / camera.MeanFocalLength()) {
-        return KeypointOutcome::kDiscontinuity;
-      }
+      const auto probe = CloseHit(camera, centre, pdir);
+      if (!probe || std::abs(probe->distance_m - expected) > tolerance) return KeypointOutcome::kDiscontinuity;
     }
     if (free_space && !free_space->RayFreeUpTo(centre, dir, (hit_point - centre).norm())) return KeypointOutcome::kUnobserved;
     *point = hit_point;

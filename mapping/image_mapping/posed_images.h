@@ -23,6 +23,7 @@ struct PosedImagesOptions {
   double max_plane_rms_m = 0.05;     // local flatness of the surface around the hit, metres
   bool accept_rough_surfaces = true; // not flat: keep the laser points' median depth when they agree (see .cc)
   double max_lateral_px = 4.0;       // a cloud point must lie this close to the ray (in pixels at its depth)
+  int max_rim_skips = 0;             // discs grazed farther than that from their point that the ray passes behind
   double probe_offset_px = 1.5;      // probe rays at max(probe_offset_px, probe_scale * keypoint scale) around
   double probe_scale = 0.5;          // each keypoint (8 directions), px
 

@@ -365,6 +365,7 @@ void AddImageCommands(CLI::App& app) {
   c->add_option("--probe-offset", o->mapping.probe_offset_px, "Offset of the depth-edge probe rays, px")->capture_default_str();
   c->add_option("--max-probe-error", o->mapping.max_probe_depth_error, "Largest probe depth deviation from the local plane, share of the depth")->capture_default_str();
   c->add_option("--max-lateral", o->mapping.max_lateral_px, "A cloud point must lie this close to a keypoint's ray, px at its depth")->capture_default_str();
+  c->add_option("--rim-skips", o->mapping.max_rim_skips, "Foreground discs a ray may pass behind when it only grazes their rim (their point beyond --max-lateral)")->capture_default_str();
   c->add_option("--probe-scale", o->mapping.probe_scale, "Probe rays at this many keypoint scales from the keypoint")->capture_default_str();
   c->add_option("--max-planarity", o->raycaster.max_planarity_ratio, "Smallest/middle eigenvalue of the support points' covariance, at most (points on a line have no plane)")->capture_default_str();
   c->add_option("--disc-scale", o->raycaster.radius_scale, "Disc radius of each cloud point, in local point spacings")->capture_default_str();
