@@ -18,6 +18,15 @@ fail() { echo "FAIL: $*"; exit 1; }
 grep -q "with a 3D point" "$dir/add.txt" || fail "add-images summary"; cat "$dir/add.txt"
 # The descriptor index is stored in the map (format 1.1) and read, not built, by the localizer.
 grep -q "with the descriptor index" "$dir/add.txt" || fail "add-images stores the descriptor index"
+# The cloud projected with the poses bounds what ray casting can give: at least the share that got a point.
+"$map" eval-keypoints --map "$dir/map.gpkg" --cloud "$dir"/s/scans/*.las --cloud-frame scans > "$dir/evk.txt"
+python3 - "$dir/evk.txt" <<'PY' || fail "eval-keypoints --cloud: $(cat "$dir/evk.txt")"
+import re, sys
+t = open(sys.argv[1]).read()
+cov = float(re.search(r"cloud coverage: .*\(([0-9.]+) %\) have one within", t).group(1))
+got = float(re.search(r"total: \d+ keypoints, ([0-9.]+) % with a 3D point", t).group(1))
+assert got > 0 and cov >= got, (cov, got)
+PY
 [ "$(sqlite3 "$dir/map.gpkg" 'SELECT num_bytes > 0 FROM geoloc_descriptor_index')" = 1 ] || fail "stored index"
 "$loc" --log-level debug image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg" > "$dir/idx.txt" 2>&1 || true
 grep -q "descriptor index read from the map" "$dir/idx.txt" || fail "the localizer did not read the stored index"

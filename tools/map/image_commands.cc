@@ -244,9 +244,64 @@ int RunAddImages(const AddImagesCliOptions& o) {
 
 // The check of issue 6: keypoints matched between two prior images of known pose (SIFT, ratio test, mutual); the
 // 3D point one image gave its keypoint must reproject onto the matched keypoint of the other.
-int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px) {
+// Share of each prior image's keypoints with a point of `cloud_files` (in `frame`: crs, map or scans) projected
+// within `tolerance_px`: what the laser could give at most, before any ray-casting check.
+void ReportCloudCoverage(const MapPackage& m, const std::string& map_path, const std::vector<std::string>& cloud_files,
+                         const std::string& frame, double tolerance_px) {
+  Sim3d map_from_cloud;
+  if (frame == "scans") {
+    map_from_cloud = MapFromScans(m, map_path);
+  } else if (frame == "crs") {
+    if (!m.georeference.IsGeoreferenced()) throw InputError(map_path, "georeference", "none", "--cloud-frame crs needs a georeferenced map");
+    map_from_cloud = m.georeference.crs_from_map().Inverse();
+  } else if (frame != "map") {
+    throw InputError("--cloud-frame", "value", frame, "expected crs, map or scans");
+  }
+  std::vector<Eigen::Vector3d> pts;
+  for (const std::string& f : cloud_files) {
+    const PointCloud c = ReadPointCloudFile(f, "x,y,z");
+    for (const Eigen::Vector3d& p : c.xyz) pts.push_back(map_from_cloud * p);
+  }
+  std::map<int, const ImageKeypoints*> kps;
+  for (const ImageKeypoints& k : m.keypoints) kps[k.image_id] = &k;
+  size_t total = 0, covered = 0;
+  const double cell = std::max(1.0, tolerance_px);
+  for (const PriorImage& im : m.images) {
+    const ImageKeypoints& k = *kps.at(im.id);
+    std::map<std::pair<int, int>, std::vector<Eigen::Vector2d>> grid;
+    for (const Eigen::Vector3d& p : pts) {
+      const Eigen::Vector3d c = im.cam_from_map * p;
+      if (c.z() < 0.1) continue;
+      const auto xy = im.camera.Project(c);
+      if (!xy || xy->x() < 0 || xy->y() < 0 || xy->x() >= im.camera.width || xy->y() >= im.camera.height) continue;
+      grid[{static_cast<int>(xy->x() / cell), static_cast<int>(xy->y() / cell)}].push_back(*xy);
+    }
+    size_t n = 0;
+    for (const Eigen::Vector4f& kp : k.keypoints) {
+      const Eigen::Vector2d x = kp.head<2>().cast<double>();
+      bool hit = false;
+      for (int du = -1; du <= 1 && !hit; ++du) {
+        for (int dv = -1; dv <= 1 && !hit; ++dv) {
+          const auto it = grid.find({static_cast<int>(x.x() / cell) + du, static_cast<int>(x.y() / cell) + dv});
+          if (it == grid.end()) continue;
+          for (const Eigen::Vector2d& q : it->second) hit = hit || (q - x).norm() <= tolerance_px;
+        }
+      }
+      n += hit;
+    }
+    total += k.keypoints.size();
+    covered += n;
+  }
+  std::cout << std::fixed << std::setprecision(1) << "cloud coverage: " << pts.size() << " cloud points projected with the poses; "
+            << covered << " of " << total << " keypoints (" << 100.0 * static_cast<double>(covered) / static_cast<double>(std::max<size_t>(1, total))
+            << " %) have one within " << tolerance_px << " px (the most ray casting could give them, before its checks)\n";
+}
+
+int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px, const std::vector<std::string>& clouds,
+                     const std::string& cloud_frame) {
   const MapPackage m = ReadMapPackage(map_path);
   if (m.images.size() < 2) throw InputError(map_path, "prior images", std::to_string(m.images.size()), "expected at least 2");
+  if (!clouds.empty()) ReportCloudCoverage(m, map_path, clouds, cloud_frame, tolerance_px);
   std::map<int, const ImageKeypoints*> kps;
   for (const ImageKeypoints& k : m.keypoints) kps[k.image_id] = &k;
   std::vector<double> errors, epipolar, depth_ratio;
@@ -413,7 +468,14 @@ void AddImageCommands(CLI::App& app) {
   e->add_option("--map", *map, "Map package with prior images")->required()->check(CLI::ExistingFile);
   e->add_option("--gap", *gap, "Compare each prior image with the one this many places after it")->capture_default_str();
   e->add_option("--tolerance", *tol, "Reprojection error that counts as correct, px")->capture_default_str();
-  cli::SetRun(e, [map, gap, tol] { return RunEvalKeypoints(*map, *gap, *tol); });
+  auto clouds = std::make_shared<std::vector<std::string>>();
+  e->add_option("--cloud", *clouds, "Also project these clouds with the poses: the share of keypoints with a cloud point within "
+                                    "--tolerance px")->check(CLI::ExistingFile);
+  auto cloud_frame = std::make_shared<std::string>("crs");
+  e->add_option("--cloud-frame", *cloud_frame, "Frame of the --cloud coordinates: crs (the map's CRS, as add-images --create "
+                                               "--input-crs takes them), map, or scans (the scans a `geoloc-map build` map came from)")
+      ->capture_default_str()->check(CLI::IsMember({"crs", "map", "scans"}));
+  cli::SetRun(e, [map, gap, tol, clouds, cloud_frame] { return RunEvalKeypoints(*map, *gap, *tol, *clouds, *cloud_frame); });
 }
 
 }  // namespace geoloc::tools
