@@ -27,6 +27,11 @@ cov = float(re.search(r"cloud coverage: .*\(([0-9.]+) %\) have one within", t).g
 got = float(re.search(r"total: \d+ keypoints, ([0-9.]+) % with a 3D point", t).group(1))
 assert got > 0 and cov >= got, (cov, got)
 PY
+# A map against itself: every depth ratio is 1.
+"$map" eval-keypoints --map "$dir/map.gpkg" --compare-map "$dir/map.gpkg" > "$dir/cmp.txt"
+grep -q "12 common images" "$dir/cmp.txt" || fail "compare-map: $(head -3 "$dir/cmp.txt")"
+[ "$(grep -cE '^  [0-9]+.* m: ' "$dir/cmp.txt")" -ge 1 ] || fail "compare-map printed no depth bin"
+! grep -E "^  [0-9]+.* m: " "$dir/cmp.txt" | grep -vq "10 % 1, median 1, 90 % 1" || fail "compare-map ratios: $(grep -E '^  ' "$dir/cmp.txt")"
 [ "$(sqlite3 "$dir/map.gpkg" 'SELECT num_bytes > 0 FROM geoloc_descriptor_index')" = 1 ] || fail "stored index"
 "$loc" --log-level debug image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg" > "$dir/idx.txt" 2>&1 || true
 grep -q "descriptor index read from the map" "$dir/idx.txt" || fail "the localizer did not read the stored index"

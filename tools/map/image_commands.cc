@@ -297,11 +297,64 @@ void ReportCloudCoverage(const MapPackage& m, const std::string& map_path, const
             << " %) have one within " << tolerance_px << " px (the most ray casting could give them, before its checks)\n";
 }
 
+// Depth of each keypoint's 3D point in `m` against the same keypoint's point in `other` (the same prior images with
+// the same features, e.g. a laser map and an SfM map of the same frames), by the other map's depth.
+void CompareKeypointDepths(const MapPackage& m, const std::string& other_path) {
+  const MapPackage o = ReadMapPackage(other_path);
+  std::map<std::string, std::pair<const PriorImage*, const ImageKeypoints*>> theirs;
+  std::map<int, const ImageKeypoints*> okps;
+  for (const ImageKeypoints& k : o.keypoints) okps[k.image_id] = &k;
+  for (const PriorImage& im : o.images) {
+    if (okps.count(im.id)) theirs[im.name] = {&im, okps.at(im.id)};
+  }
+  std::map<int, const ImageKeypoints*> kps;
+  for (const ImageKeypoints& k : m.keypoints) kps[k.image_id] = &k;
+  const double bins[] = {0, 10, 20, 30, 40, 50, 1e9};
+  std::vector<std::vector<double>> ratio(6);
+  size_t images = 0, skipped = 0;
+  for (const PriorImage& im : m.images) {
+    const auto it = theirs.find(im.name);
+    if (it == theirs.end() || !kps.count(im.id)) continue;
+    const ImageKeypoints& a = *kps.at(im.id);
+    const ImageKeypoints& b = *it->second.second;
+    // The same keypoint: the same position (to 0.05 px) and scale (to 1 %); the orders of the two maps may differ.
+    std::map<std::pair<long, long>, size_t> at;
+    for (size_t k = 0; k < b.keypoints.size(); ++k) at[{std::lround(b.keypoints[k].x() * 20), std::lround(b.keypoints[k].y() * 20)}] = k;
+    const Eigen::Vector3d ca = im.cam_from_map.InverseTranslation(), cb = it->second.first->cam_from_map.InverseTranslation();
+    size_t same = 0;
+    for (size_t k = 0; k < a.keypoints.size(); ++k) {
+      const auto j = at.find({std::lround(a.keypoints[k].x() * 20), std::lround(a.keypoints[k].y() * 20)});
+      if (j == at.end() || std::abs(b.keypoints[j->second].z() - a.keypoints[k].z()) > 0.01 * a.keypoints[k].z()) continue;
+      ++same;
+      const Eigen::Vector3d& pa = a.points[k];
+      const Eigen::Vector3d& pb = b.points[j->second];
+      if (!pa.allFinite() || !pb.allFinite()) continue;
+      const double da = (pa - ca).norm(), db = (pb - cb).norm();
+      if (!(db > 0)) continue;
+      size_t bin = 0;
+      while (bin + 1 < 6 && db >= bins[bin + 1]) ++bin;
+      ratio[bin].push_back(da / db);
+    }
+    if (same * 2 < a.keypoints.size()) ++skipped;
+    else ++images;
+  }
+  std::cout << "depth against " << other_path << " (" << images << " common images with mostly the same keypoints"
+            << (skipped ? ", " + std::to_string(skipped) + " sharing fewer than half of them" : "") << "): this map's depth / the other's, by the other's depth\n";
+  for (size_t b = 0; b < 6; ++b) {
+    std::vector<double>& v = ratio[b];
+    if (v.empty()) continue;
+    std::sort(v.begin(), v.end());
+    std::cout << "  " << bins[b] << (b == 5 ? "+ m" : "-" + std::to_string(static_cast<int>(bins[b + 1])) + " m") << ": " << v.size()
+              << " keypoints, 10 % " << v[v.size() / 10] << ", median " << v[v.size() / 2] << ", 90 % " << v[v.size() * 9 / 10] << "\n";
+  }
+}
+
 int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px, const std::vector<std::string>& clouds,
-                     const std::string& cloud_frame) {
+                     const std::string& cloud_frame, const std::string& compare_map) {
   const MapPackage m = ReadMapPackage(map_path);
   if (m.images.size() < 2) throw InputError(map_path, "prior images", std::to_string(m.images.size()), "expected at least 2");
   if (!clouds.empty()) ReportCloudCoverage(m, map_path, clouds, cloud_frame, tolerance_px);
+  if (!compare_map.empty()) CompareKeypointDepths(m, compare_map);
   std::map<int, const ImageKeypoints*> kps;
   for (const ImageKeypoints& k : m.keypoints) kps[k.image_id] = &k;
   std::vector<double> errors, epipolar, depth_ratio;
@@ -475,7 +528,10 @@ void AddImageCommands(CLI::App& app) {
   e->add_option("--cloud-frame", *cloud_frame, "Frame of the --cloud coordinates: crs (the map's CRS, as add-images --create "
                                                "--input-crs takes them), map, or scans (the scans a `geoloc-map build` map came from)")
       ->capture_default_str()->check(CLI::IsMember({"crs", "map", "scans"}));
-  cli::SetRun(e, [map, gap, tol, clouds, cloud_frame] { return RunEvalKeypoints(*map, *gap, *tol, *clouds, *cloud_frame); });
+  auto compare = std::make_shared<std::string>();
+  e->add_option("--compare-map", *compare, "Another keypoint map of the same prior images with the same features (e.g. build-sfm of "
+                                           "the frames add-images ray-cast): the depth ratio of their 3D points, by depth")->check(CLI::ExistingFile);
+  cli::SetRun(e, [map, gap, tol, clouds, cloud_frame, compare] { return RunEvalKeypoints(*map, *gap, *tol, *clouds, *cloud_frame, *compare); });
 }
 
 }  // namespace geoloc::tools
