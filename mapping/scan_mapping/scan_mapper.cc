@@ -10,13 +10,11 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
-#include <set>
 #include <chrono>
 #include <cmath>
 #include <map>
 #include <random>
 #include <sstream>
-#include <unordered_map>
 
 #include "formats/core/error.h"
 #include "formats/core/log.h"
@@ -143,8 +141,7 @@ std::vector<std::vector<Eigen::Vector2d>> AlphaOutlines(const std::vector<Eigen:
         outs.pop_back();
         ring.emplace_back(cur->point().x(), cur->point().y());
         cur = next;
-        if (cur == start && out_edges[start].empty()) break;
-        if (cur == start) break;
+        if (cur == start) break;  // closed
       }
       if (ring.size() < 3) continue;
       double area2 = 0;
@@ -292,14 +289,14 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
       throw InputError("scan", "points", std::to_string(pts.size()) + " after outlier removal", "too few points to find a wall");
     }
   }
-  NormalOptions no;
-  no.method = o.normal_method;
-  no.neighbours = o.normal_neighbours;
-  no.hough_neighbours = o.hough_neighbours;
   // The graph holds what every point needs; the Hough vote's larger neighbourhoods are queried for the points
   // that vote only (the non-flat ones, a few percent).
   const NeighbourIndex index(pts);
   const NeighbourGraph graph = index.Graph(std::max(o.normal_neighbours, o.region_neighbours + 1), o.threads);
+  NormalOptions no;
+  no.method = o.normal_method;
+  no.neighbours = o.normal_neighbours;
+  no.hough_neighbours = o.hough_neighbours;
   no.seed = o.seed;
   no.threads = o.threads;
   PointNormals pn = EstimateNormals(pts, graph, no, &index);

@@ -165,6 +165,30 @@ int RunBuild(const BuildOptions& o) {
 
 double Angle(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return std::acos(std::min(1.0, std::abs(a.dot(b)))) * 180.0 / M_PI; }
 
+// A true wall of a geoloc-synth scene (scene.json "walls"; docs/formats/synthetic-scene.md).
+struct TrueWall {
+  Eigen::Vector2d a, b, n;  // footprint ends and outward normal, map xy
+  double offset = 0;        // n . p on the wall plane
+  double zb_a = 0, zb_b = 0, zt = 0;
+  double zb() const { return std::min(zb_a, zb_b); }
+};
+
+std::vector<TrueWall> ReadTrueWalls(const nlohmann::json& gt) {
+  std::vector<TrueWall> walls;
+  for (const auto& w : gt.at("walls")) {
+    TrueWall x;
+    x.a = {w["a"][0].get<double>(), w["a"][1].get<double>()};
+    x.b = {w["b"][0].get<double>(), w["b"][1].get<double>()};
+    x.n = {w["normal"][0].get<double>(), w["normal"][1].get<double>()};
+    x.offset = w["offset"].get<double>();
+    x.zb_a = w["z_bottom_a"].get<double>();
+    x.zb_b = w["z_bottom_b"].get<double>();
+    x.zt = w["z_top"].get<double>();
+    walls.push_back(x);
+  }
+  return walls;
+}
+
 int RunEval(const std::string& map_path, const std::string& scene_dir) {
   const MapPackage m = ReadMapPackage(map_path, MapReadOptions{false, true});
   std::ifstream in((fs::path(scene_dir) / "scene.json").string());
@@ -184,23 +208,12 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
     }
   }
   // Ground-truth points per wall, from the scene's scans.
-  struct Wall {
-    Eigen::Vector2d a, b, n;
-    double offset, zb, zt;
+  struct Wall : TrueWall {
     int points = 0;
     std::set<std::pair<int, int>> cells;  // observed 20 cm cells (u along the wall, z)
   };
   std::vector<Wall> walls;
-  for (const auto& w : gt.at("walls")) {
-    Wall x;
-    x.a = {w["a"][0].get<double>(), w["a"][1].get<double>()};
-    x.b = {w["b"][0].get<double>(), w["b"][1].get<double>()};
-    x.n = {w["normal"][0].get<double>(), w["normal"][1].get<double>()};
-    x.offset = w["offset"].get<double>();
-    x.zb = std::min(w["z_bottom_a"].get<double>(), w["z_bottom_b"].get<double>());
-    x.zt = w["z_top"].get<double>();
-    walls.push_back(x);
-  }
+  for (const TrueWall& w : ReadTrueWalls(gt)) walls.push_back(Wall{w, 0, {}});
   size_t total_points = 0;
   for (const auto& st : gt.at("scanner").at("stations")) {
     const LasPoints las = ReadLas((fs::path(scene_dir) / st["file"].get<std::string>()).string());
@@ -211,7 +224,7 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
       for (Wall& w : walls) {
         const Eigen::Vector2d d = (w.b - w.a).normalized();
         const double u = (p.head<2>() - w.a).dot(d);
-        if (std::abs(w.n.dot(p.head<2>()) - w.offset) < 0.05 && u >= 0 && u <= (w.b - w.a).norm() && p.z() >= w.zb - 0.05 && p.z() <= w.zt + 0.05) {
+        if (std::abs(w.n.dot(p.head<2>()) - w.offset) < 0.05 && u >= 0 && u <= (w.b - w.a).norm() && p.z() >= w.zb() - 0.05 && p.z() <= w.zt + 0.05) {
           ++w.points;
           w.cells.emplace(static_cast<int>(std::floor(u / 0.2)), static_cast<int>(std::floor(p.z() / 0.2)));
           break;
@@ -279,19 +292,18 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
       sum_offset += best_off;
     } else {
       GEOLOC_LOG(kDebug) << "missed wall (" << w.a.transpose() << ") -> (" << w.b.transpose() << "), " << w.points
-                         << " points, z " << w.zb << " .. " << w.zt << (best >= 0 ? ", best coverage " + std::to_string(best_cov) : ", no plane nearby");
+                         << " points, z " << w.zb() << " .. " << w.zt << (best >= 0 ? ", best coverage " + std::to_string(best_cov) : ", no plane nearby");
     }
   }
   // Line of sight from the stations to a point of a true wall: the walls of the scene as occluders (roofs sit on
   // them), within the scanner's range and elevation limits; the point must face the station.
   TriangleMesh wall_mesh;
-  for (const auto& w : gt.at("walls")) {
-    const Eigen::Vector2d a(w["a"][0].get<double>(), w["a"][1].get<double>()), b(w["b"][0].get<double>(), w["b"][1].get<double>());
+  for (const TrueWall& w : walls) {
     const int v = static_cast<int>(wall_mesh.vertices.size());
-    wall_mesh.vertices.emplace_back(a.x(), a.y(), w["z_bottom_a"].get<double>());
-    wall_mesh.vertices.emplace_back(b.x(), b.y(), w["z_bottom_b"].get<double>());
-    wall_mesh.vertices.emplace_back(b.x(), b.y(), w["z_top"].get<double>());
-    wall_mesh.vertices.emplace_back(a.x(), a.y(), w["z_top"].get<double>());
+    wall_mesh.vertices.emplace_back(w.a.x(), w.a.y(), w.zb_a);
+    wall_mesh.vertices.emplace_back(w.b.x(), w.b.y(), w.zb_b);
+    wall_mesh.vertices.emplace_back(w.b.x(), w.b.y(), w.zt);
+    wall_mesh.vertices.emplace_back(w.a.x(), w.a.y(), w.zt);
     wall_mesh.triangles.emplace_back(v, v + 1, v + 2);
     wall_mesh.triangles.emplace_back(v, v + 2, v + 3);
   }
@@ -327,7 +339,7 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
     for (size_t wi : wis) {
       const Wall& w = walls[wi];
       const double u0 = d.dot(w.a - w0.a), u1 = d.dot(w.b - w0.a);
-      rects.emplace_back(Eigen::Vector2d(std::min(u0, u1), w.zb), Eigen::Vector2d(std::max(u0, u1), w.zt));
+      rects.emplace_back(Eigen::Vector2d(std::min(u0, u1), w.zb()), Eigen::Vector2d(std::max(u0, u1), w.zt));
       box.extend(rects.back());
     }
     int inter = 0, uni = 0, inter_obs = 0, uni_obs = 0;
@@ -420,14 +432,14 @@ int RunEvalNormals(const NormalsEvalOptions& o) {
   const double bins[] = {0, 0.1, 0.2, 0.3, 0.5, 1e9};
   std::map<std::string, std::vector<std::vector<double>>> errors;
   for (const char* m : {"pca", "hough"}) errors[m].resize(5);
+  const std::vector<TrueWall> walls = ReadTrueWalls(gt);
   for (size_t i = 0; i < pts.size(); ++i) {
     const Eigen::Vector3d& p = pts[i];
-    for (const auto& w : gt.at("walls")) {
-      const Eigen::Vector2d a(w["a"][0].get<double>(), w["a"][1].get<double>()), b(w["b"][0].get<double>(), w["b"][1].get<double>());
-      const Eigen::Vector2d n(w["normal"][0].get<double>(), w["normal"][1].get<double>());
-      if (std::abs(n.dot(p.head<2>()) - w["offset"].get<double>()) > 0.03) continue;
-      const double len = (b - a).norm(), u = (p.head<2>() - a).dot((b - a) / len);
-      const double zb = std::min(w["z_bottom_a"].get<double>(), w["z_bottom_b"].get<double>()), zt = w["z_top"].get<double>();
+    for (const TrueWall& w : walls) {
+      const Eigen::Vector2d& n = w.n;
+      if (std::abs(n.dot(p.head<2>()) - w.offset) > 0.03) continue;
+      const double len = (w.b - w.a).norm(), u = (p.head<2>() - w.a).dot((w.b - w.a) / len);
+      const double zb = w.zb(), zt = w.zt;
       if (u < 0 || u > len || p.z() < zb || p.z() > zt) continue;
       const double edge = std::min({u, len - u, p.z() - zb, zt - p.z()});
       size_t bin = 0;
