@@ -231,44 +231,42 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
   // One image per task; the first error stops the others from starting new images and is rethrown.
   ParallelFor(images.size(), options.threads, 1, [&](size_t begin, size_t end) {
     for (size_t i = begin; i < end; ++i) {
-      {
-        const PosedImage& im = images[i];
-        const auto ta = std::chrono::steady_clock::now();
-        ImageFeatures f = ExtractFeaturesFromFile(im.path, options.features);
-        if (f.width != im.camera.width || f.height != im.camera.height) {
-          throw InputError(im.path, "size", std::to_string(f.width) + "x" + std::to_string(f.height),
-                           "its camera is " + std::to_string(im.camera.width) + "x" + std::to_string(im.camera.height));
-        }
-        const auto tb = std::chrono::steady_clock::now();
-        PosedImagesSummary& s = per_image[i];
-        ImageKeypoints& kp = new_keypoints[i];
-        kp.image_id = next_id + static_cast<int>(i);
-        kp.keypoints = std::move(f.keypoints);
-        kp.descriptors = std::move(f.descriptors);
-        kp.points.assign(kp.keypoints.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
-        const Rigid3d map_from_cam = im.cam_from_map.Inverse();
-        for (size_t k = 0; k < kp.keypoints.size(); ++k) {
-          Eigen::Vector3d p;
-          switch (caster.Cast(im.camera, map_from_cam, kp.keypoints[k].head<2>().cast<double>(), kp.keypoints[k][2], &p)) {
-            case KeypointOutcome::kPoint: kp.points[k] = p; ++s.with_point; break;
-            case KeypointOutcome::kNoHit: ++s.dropped_no_hit; break;
-            case KeypointOutcome::kGrazing: ++s.dropped_grazing; break;
-            case KeypointOutcome::kNotFlat: ++s.dropped_not_flat; break;
-            case KeypointOutcome::kDiscontinuity: ++s.dropped_discontinuity; break;
-            case KeypointOutcome::kUnobserved: ++s.dropped_unobserved; break;
-          }
-        }
-        s.keypoints = kp.keypoints.size();
-        s.seconds_features = std::chrono::duration<double>(tb - ta).count();
-        s.seconds_raycast = std::chrono::duration<double>(std::chrono::steady_clock::now() - tb).count();
-        PriorImage& prior = new_images[i];
-        prior.id = kp.image_id;
-        prior.name = im.name;
-        prior.camera = im.camera;
-        prior.cam_from_map = im.cam_from_map;
-        prior.image_sha256 = FileSha256(im.path);
-        progress.Add();
+      const PosedImage& im = images[i];
+      const auto ta = std::chrono::steady_clock::now();
+      ImageFeatures f = ExtractFeaturesFromFile(im.path, options.features);
+      if (f.width != im.camera.width || f.height != im.camera.height) {
+        throw InputError(im.path, "size", std::to_string(f.width) + "x" + std::to_string(f.height),
+                         "its camera is " + std::to_string(im.camera.width) + "x" + std::to_string(im.camera.height));
       }
+      const auto tb = std::chrono::steady_clock::now();
+      PosedImagesSummary& s = per_image[i];
+      ImageKeypoints& kp = new_keypoints[i];
+      kp.image_id = next_id + static_cast<int>(i);
+      kp.keypoints = std::move(f.keypoints);
+      kp.descriptors = std::move(f.descriptors);
+      kp.points.assign(kp.keypoints.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+      const Rigid3d map_from_cam = im.cam_from_map.Inverse();
+      for (size_t k = 0; k < kp.keypoints.size(); ++k) {
+        Eigen::Vector3d p;
+        switch (caster.Cast(im.camera, map_from_cam, kp.keypoints[k].head<2>().cast<double>(), kp.keypoints[k][2], &p)) {
+          case KeypointOutcome::kPoint: kp.points[k] = p; ++s.with_point; break;
+          case KeypointOutcome::kNoHit: ++s.dropped_no_hit; break;
+          case KeypointOutcome::kGrazing: ++s.dropped_grazing; break;
+          case KeypointOutcome::kNotFlat: ++s.dropped_not_flat; break;
+          case KeypointOutcome::kDiscontinuity: ++s.dropped_discontinuity; break;
+          case KeypointOutcome::kUnobserved: ++s.dropped_unobserved; break;
+        }
+      }
+      s.keypoints = kp.keypoints.size();
+      s.seconds_features = std::chrono::duration<double>(tb - ta).count();
+      s.seconds_raycast = std::chrono::duration<double>(std::chrono::steady_clock::now() - tb).count();
+      PriorImage& prior = new_images[i];
+      prior.id = kp.image_id;
+      prior.name = im.name;
+      prior.camera = im.camera;
+      prior.cam_from_map = im.cam_from_map;
+      prior.image_sha256 = FileSha256(im.path);
+      progress.Add();
     }
   });
   progress.Finish();
