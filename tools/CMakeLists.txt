@@ -1,8 +1,11 @@
 # tools/: thin executables over the libraries. Each links only the libraries its commands use.
+# glog: Ceres logs through it; the tools keep its messages quiet unless --log-level debug.
+find_package(glog REQUIRED CONFIG)
 geoloc_add_library(NAME cli
   SRCS common/cli.cc
   HDRS common/cli.h
-  PUBLIC_DEPS geoloc::core CLI11::CLI11)
+  PUBLIC_DEPS geoloc::core CLI11::CLI11
+  PRIVATE_DEPS glog::glog)
 
 # Atomic GIS exports through GDALVectorTranslate, shared by geoloc-map export and geoloc-localize export.
 geoloc_add_library(NAME gdal_export

@@ -26,6 +26,11 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr double kTwoPi = 2 * kPi;
 
+constexpr double kMinWallTopM = 0.5;
+constexpr double kMaxTopRiseM = 1.0;  // a wall whose outline rises more than this above a level has no top there, metres
+constexpr double kTopSampleM = 0.25;  // spacing of the outline-top test along a wall, metres
+constexpr double kCornerThroughM = 2.0;  // a map corner farther than this from both ends of one of its walls is a T-junction, metres  // shorter pieces of wall top (what the levels above leave) are dropped, metres
+
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 double WrapTwoPi(double a) {
@@ -256,6 +261,10 @@ void OverheadLocalizerOptions::Check() const {
   if (detail_size_px < 200 || detail_size_px > 20000) bad("detail_size_px", detail_size_px, "expected 200-20000");
   if (working_size_px < 100 || working_size_px > detail_size_px) bad("working_size_px", working_size_px, "expected 100 to detail_size_px");
   if (!(min_segment_px >= 2)) bad("min_segment_px", min_segment_px, "expected >= 2");
+  if (min_image_segments < 1) bad("min_image_segments", min_image_segments, "expected >= 1");
+  if (verify_hypotheses < 1) bad("verify_hypotheses", verify_hypotheses, "expected >= 1");
+  if (!(verify_cost_margin >= 0)) bad("verify_cost_margin", verify_cost_margin, "expected >= 0");
+  if (!(min_edge_length >= 0)) bad("min_edge_length", min_edge_length, "expected >= 0");
   fdcm.Check();
   hough.Check();
   if (max_rotation_peaks < 1) bad("max_rotation_peaks", max_rotation_peaks, "expected >= 1");
@@ -385,18 +394,99 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
     max_level_z_ = std::max(max_level_z_, l.z_m);
   }
   single_scale_z_ = weight > 0 ? weighted_z / weight : max_level_z_;
-  // A wall is seen from above at its top: keep, per wall, the segment of its highest level.
-  std::map<int, const LevelSegment*> top_of_plane;
+  // A wall is seen from above at its top. One plane can have parts of several heights (a facade with a tall and a
+  // low part) and several parts at one level (coplanar facades of two buildings): the map gives, per level, the
+  // plane's footprint where it reaches that level. A piece of footprint is a wall top at the highest level that
+  // reaches it: going down the levels, each level's segments minus what the levels above already cover.
+  std::map<int, std::vector<const LevelSegment*>> by_plane;
   for (const LevelSegment& s : map.segments) {
     if (!level_z.count(s.level_id)) throw InputError("map", "level_segments.level_id", std::to_string(s.level_id), "no such height level");
+    if (!(s.a.allFinite() && s.b.allFinite())) throw InputError("map", "level_segments", std::to_string(s.id), "non-finite end point");
     if (s.plane_id < 0) {
       template_.push_back({s.a, s.b, level_z[s.level_id], s.level_id});
       continue;
     }
-    auto [it, fresh] = top_of_plane.emplace(s.plane_id, &s);
-    if (!fresh && level_z[s.level_id] > level_z[it->second->level_id]) it->second = &s;
+    by_plane[s.plane_id].push_back(&s);
   }
-  for (const auto& [plane, s] : top_of_plane) template_.push_back({s->a, s->b, level_z[s->level_id], s->level_id});
+  // The plane outlines say where a wall's top is not at a level: a gable's top rises from the eaves to the ridge,
+  // so the eaves level's footprint of a gable wall is no wall top except at its ends. Per plane, the outline's top
+  // height along the wall, from every ring: top(t) = the highest crossing of the vertical line at t.
+  std::map<int, std::vector<const PlaneOutline*>> outlines_of;
+  for (const PlaneOutline& o : map.outlines) outlines_of[o.plane_id].push_back(&o);
+  std::vector<double> level_heights;
+  for (const auto& [id, z] : level_z) level_heights.push_back(z);
+  std::sort(level_heights.begin(), level_heights.end());
+  for (auto& [plane, segs] : by_plane) {
+    std::stable_sort(segs.begin(), segs.end(), [&](const LevelSegment* x, const LevelSegment* y) { return level_z[x->level_id] > level_z[y->level_id]; });
+    // Positions along the plane: t = d . x, d the direction of its longest segment.
+    const LevelSegment* longest = *std::max_element(segs.begin(), segs.end(), [](const LevelSegment* x, const LevelSegment* y) {
+      return (x->b - x->a).squaredNorm() < (y->b - y->a).squaredNorm();
+    });
+    if ((longest->b - longest->a).norm() <= 0) continue;
+    const Eigen::Vector2d d = (longest->b - longest->a).normalized();
+    std::vector<std::pair<double, double>> covered, covered_next;  // spans of the levels above; of this level
+    for (size_t i = 0; i < segs.size(); ++i) {
+      const LevelSegment& s = *segs[i];
+      const double ta = d.dot(s.a), tb = d.dot(s.b);
+      const double lo = std::min(ta, tb), hi = std::max(ta, tb);
+      const Eigen::Vector2d base = s.a - ta * d;  // the point of the segment's line at t = 0
+      // [lo, hi] minus the covered spans (sorted, disjoint).
+      double start = lo;
+      const double z = level_z[s.level_id];
+      const auto next = std::upper_bound(level_heights.begin(), level_heights.end(), z + 1e-9);
+      const double rise_m = next == level_heights.end() ? kMaxTopRiseM : std::min(kMaxTopRiseM, 0.5 * (*next - z));
+      const auto top_at = [&](double t) {  // highest outline crossing at t; -inf without outlines there
+        double top = -std::numeric_limits<double>::infinity();
+        for (const PlaneOutline* o : outlines_of[plane]) {
+          for (size_t k = 0; k < o->ring.size(); ++k) {
+            const Eigen::Vector3d& p0 = o->ring[k];
+            const Eigen::Vector3d& p1 = o->ring[(k + 1) % o->ring.size()];
+            const double t0 = d.dot(p0.head<2>()), t1 = d.dot(p1.head<2>());
+            if ((t0 - t) * (t1 - t) > 0 || t0 == t1) continue;
+            top = std::max(top, p0.z() + (t - t0) / (t1 - t0) * (p1.z() - p0.z()));
+          }
+        }
+        return top;
+      };
+      // Emits [u0, u1] where the outline's top stays within rise_m of the level (a wall top at this level).
+      const auto emit = [&](double u0, double u1) {
+        if (u1 - u0 < kMinWallTopM) return;
+        const int n = std::max(2, static_cast<int>(std::ceil((u1 - u0) / kTopSampleM)) + 1);
+        double run_start = std::numeric_limits<double>::quiet_NaN();
+        for (int k = 0; k <= n; ++k) {
+          const double t = u0 + (u1 - u0) * std::min(k, n - 1) / (n - 1);
+          const bool flat = k < n && !(top_at(t) > z + rise_m);
+          if (flat && std::isnan(run_start)) run_start = t;
+          if ((!flat || k == n) && !std::isnan(run_start)) {
+            const double run_end = flat ? t : u0 + (u1 - u0) * (k - 1) / (n - 1);
+            if (run_end - run_start >= kMinWallTopM) template_.push_back({base + run_start * d, base + run_end * d, z, s.level_id});
+            run_start = std::numeric_limits<double>::quiet_NaN();
+          }
+        }
+      };
+      for (const auto& [c0, c1] : covered) {
+        if (c1 <= start) continue;
+        if (c0 >= hi) break;
+        if (c0 > start) emit(start, c0);
+        start = std::max(start, c1);
+        if (start >= hi) break;
+      }
+      if (start < hi) emit(start, hi);
+      covered_next.emplace_back(lo, hi);
+      const bool level_ends = i + 1 == segs.size() || segs[i + 1]->level_id != s.level_id;
+      if (level_ends) {  // merge this level's spans into the covered ones
+        covered.insert(covered.end(), covered_next.begin(), covered_next.end());
+        covered_next.clear();
+        std::sort(covered.begin(), covered.end());
+        std::vector<std::pair<double, double>> merged;
+        for (const auto& c : covered) {
+          if (!merged.empty() && c.first <= merged.back().second) merged.back().second = std::max(merged.back().second, c.second);
+          else merged.push_back(c);
+        }
+        covered.swap(merged);
+      }
+    }
+  }
   map_min_ = Eigen::Vector2d::Constant(1e300);
   map_max_ = Eigen::Vector2d::Constant(-1e300);
   for (const TemplateSegment& t : template_) {
@@ -435,8 +525,13 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     if (s.a.allFinite() && s.b.allFinite() && s.Length() * lines.detail_scale >= options_.min_segment_px) image_segments.push_back(s);
   }
   r.num_features = static_cast<int>(image_segments.size());
-  if (r.num_features < options_.min_image_segments) {
-    return Fail(r, "no edges: " + std::to_string(r.num_features) + " line segments in the image (fog, water, blur or an empty field?)");
+  double edge_length = 0;  // original px
+  for (const Segment2d& s : image_segments) edge_length += s.Length();
+  const double long_side = std::max(lines.width, lines.height);
+  r.scores["edge_length_per_side"] = long_side > 0 ? edge_length / long_side : 0;
+  if (r.num_features < options_.min_image_segments || edge_length < options_.min_edge_length * long_side) {
+    return Fail(r, "no edges: " + std::to_string(r.num_features) + " line segments of " + Fmt(edge_length / std::max(1.0, long_side), 2) +
+                       " x the long image side in all (fog, water, blur or an empty field?)");
   }
   if (!prior.camera_z_m || !std::isfinite(*prior.camera_z_m)) return Fail(r, "no altitude: no --altitude, XMP RelativeAltitude or GPS height");
   const double z0 = *prior.camera_z_m;
@@ -636,9 +731,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   r.scores["chamfer_camera_z_m"] = best.z;
   r.seconds["chamfer_refine"] = Since(t);
   // The pose of the chamfer search: the rectification's tilt, turned by the yaw found.
-  const Eigen::Matrix3d map_from_cam0 = Eigen::AngleAxisd(best.yaw - yaw0, Eigen::Vector3d::UnitZ()).toRotationMatrix() * r_prior;
-  const Eigen::Vector3d centre0(best.xy.x(), best.xy.y(), best.z);
-  r.cam_from_map = Rigid3d(map_from_cam0.transpose(), -(map_from_cam0.transpose() * centre0));
+  const Eigen::Matrix3d chamfer_map_from_cam = Eigen::AngleAxisd(best.yaw - yaw0, Eigen::Vector3d::UnitZ()).toRotationMatrix() * r_prior;
+  const Eigen::Vector3d chamfer_centre(best.xy.x(), best.xy.y(), best.z);
+  r.cam_from_map = Rigid3d(chamfer_map_from_cam.transpose(), -(chamfer_map_from_cam.transpose() * chamfer_centre));
   r.has_pose = true;
   if (!options_.debug_dir.empty()) {
     // The rectified target (grey) and the template at the chamfer pose (red: highest level, blue: lower).
@@ -658,347 +753,403 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     return Fail(r, "no match between the map and the image's edges: best mean chamfer distance " + Fmt(best.cost) + " px (at most " +
                        Fmt(options_.max_chamfer_px) + "); is the image over the mapped area?");
   }
-  for (size_t i = 1; i < minima.size(); ++i) {
-    const Hypothesis& o = minima[i];
-    if ((o.xy - best.xy).norm() > options_.ambiguity_distance_m && o.cost <= best.cost * (1 + options_.ambiguity_margin)) {
-      r.scores["second_minimum_cost_px"] = o.cost;
-      r.scores["second_minimum_distance_m"] = (o.xy - best.xy).norm();
-      r.num_inliers = 0;
-      return Fail(r, "ambiguous: two chamfer minima " + Fmt((o.xy - best.xy).norm(), 1) + " m apart with costs " + Fmt(best.cost) + " and " + Fmt(o.cost) + " px");
-    }
-  }
-  if (!options_.refine_6dof) return Fail(r, "6-DoF refinement disabled: nadir pose from the chamfer search only");
-  // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.
-  t = Clock::now();
-  std::map<int, const LevelSegment*> segment_by_id;
-  for (const LevelSegment& s : map_.segments) segment_by_id[s.id] = &s;
-  struct MapCorner {
-    Eigen::Vector3d p;
-    Eigen::Vector3d dir_a, dir_b;  // along its two walls, away from the corner, map frame
-  };
-  // A corner is seen from above at its highest level: of the corners at one x, y (one per level its walls reach),
-  // keep the highest.
-  std::vector<const LevelCorner*> tops;
-  for (const LevelCorner& c : map_.corners) {
-    if (!segment_by_id.count(c.segment_a) || !segment_by_id.count(c.segment_b)) continue;
-    bool replaced = false, lower = false;
-    for (const LevelCorner*& top : tops) {
-      if ((top->point.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
-      if (c.point.z() > top->point.z()) {
-        top = &c;
-        replaced = true;
-      } else {
-        lower = true;
+  if (!options_.refine_6dof) {
+    for (size_t i = 1; i < minima.size(); ++i) {
+      const Hypothesis& o = minima[i];
+      if ((o.xy - best.xy).norm() > options_.ambiguity_distance_m && o.cost <= best.cost * (1 + options_.ambiguity_margin)) {
+        r.scores["second_minimum_cost_px"] = o.cost;
+        r.scores["second_minimum_distance_m"] = (o.xy - best.xy).norm();
+        r.num_inliers = 0;
+        return Fail(r, "ambiguous: two chamfer minima " + Fmt((o.xy - best.xy).norm(), 1) + " m apart with costs " + Fmt(best.cost) + " and " + Fmt(o.cost) + " px");
       }
-      break;
     }
-    if (!replaced && !lower) tops.push_back(&c);
+    return Fail(r, "6-DoF refinement disabled: nadir pose from the chamfer search only");
   }
-  std::vector<MapCorner> corners;
-  for (const LevelCorner* cp : tops) {
-    const LevelCorner& c = *cp;
-    const auto away = [&](const LevelSegment& s) {
-      const Eigen::Vector2d xy = c.point.head<2>();
-      const Eigen::Vector2d far = (s.a - xy).norm() > (s.b - xy).norm() ? s.a : s.b;
-      const Eigen::Vector2d d = (far - xy).normalized();
-      return Eigen::Vector3d(d.x(), d.y(), 0);
+  // 5-6. Each distinct chamfer minimum close to the best (a wall matched to a parallel edge one roof further, a
+  // rectangle's 180 deg twin) goes through the corner association, the bundle adjustment and the verification;
+  // the verified one is kept. Two distinct verified poses: ambiguous.
+  std::vector<const Hypothesis*> candidates;
+  for (const Hypothesis& h : minima) {
+    if (h.cost > options_.max_chamfer_px || h.cost > best.cost * (1 + options_.verify_cost_margin)) break;
+    bool distinct = true;
+    for (const Hypothesis* c : candidates) distinct = distinct && (c->xy - h.xy).norm() > options_.ambiguity_distance_m;
+    if (distinct) candidates.push_back(&h);
+    if (static_cast<int>(candidates.size()) >= options_.verify_hypotheses) break;
+  }
+  const auto verify = [&](const Hypothesis& h, LocalizationResult res, int index) -> LocalizationResult {
+    const Eigen::Matrix3d map_from_cam0 = Eigen::AngleAxisd(h.yaw - yaw0, Eigen::Vector3d::UnitZ()).toRotationMatrix() * r_prior;
+    const Eigen::Vector3d centre0(h.xy.x(), h.xy.y(), h.z);
+    res.cam_from_map = Rigid3d(map_from_cam0.transpose(), -(map_from_cam0.transpose() * centre0));
+    res.has_pose = true;
+    res.scores["chamfer_mean_px"] = h.cost;
+    res.scores["chamfer_yaw_deg"] = h.yaw * 180 / kPi;
+    res.scores["chamfer_camera_z_m"] = h.z;
+    res.scores["chamfer_rank"] = index;
+    // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.
+    t = Clock::now();
+    std::map<int, const LevelSegment*> segment_by_id;
+    for (const LevelSegment& s : map_.segments) segment_by_id[s.id] = &s;
+    struct MapCorner {
+      Eigen::Vector3d p;
+      Eigen::Vector3d dir_a, dir_b;  // along its two walls, away from the corner, map frame
+      bool through_a = false, through_b = false;  // the wall runs on past the corner (a T-junction): either direction
     };
-    corners.push_back({c.point, away(*segment_by_id.at(c.segment_a)), away(*segment_by_id.at(c.segment_b))});
-  }
-  struct ImageSeg {
-    Eigen::Vector2d a, b, dir;
-    double length;
-  };
-  std::vector<ImageSeg> segs;
-  for (const Segment2d& s : image_segments) segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
-  const double cos_tol = std::cos(options_.corner_angle_deg * kPi / 180);
-  const double end_px = options_.corner_end_px * k;
-  // Wall tops in view, for the line residuals: 3D endpoints at their level.
-  struct MapLine {
-    Eigen::Vector3d a, b;
-  };
-  std::vector<MapLine> map_lines;
-  for (const TemplateSegment& ts : template_) map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), ts.z_m), Eigen::Vector3d(ts.b.x(), ts.b.y(), ts.z_m)});
-  Rigid3d pose = r.cam_from_map;
-  double focal_factor = 1.0;
-  BaObservations obs;
-  bool has_cov = false;
-  const double radii[] = {options_.corner_radius_px * k, 0.5 * options_.corner_radius_px * k, 3 * options_.corner_inlier_px * k,
-                          2 * options_.corner_inlier_px * k};
-  const double line_cos = std::cos(options_.line_angle_deg * kPi / 180);
-  const double sample_px = options_.line_sample_px * k;
-  const auto associate = [&](double radius) {
-    obs = BaObservations();
-    for (const MapCorner& c : corners) {
-      const auto q = camera.Project(pose * c.p);
-      if (!q || q->x() < -radius || q->y() < -radius || q->x() > lines.width + radius || q->y() > lines.height + radius) continue;
-      const auto qa = camera.Project(pose * (c.p + 2.0 * c.dir_a)), qb = camera.Project(pose * (c.p + 2.0 * c.dir_b));
-      if (!qa || !qb) continue;
-      const Eigen::Vector2d da = (*qa - *q).normalized(), db = (*qb - *q).normalized();
-      std::vector<int> along_a, along_b;
-      for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
-        const ImageSeg& g = segs[static_cast<size_t>(i)];
-        const double near = std::min((g.a - *q).norm(), (g.b - *q).norm());
-        if (near > radius + end_px) continue;
-        if (std::abs(g.dir.dot(da)) >= cos_tol) along_a.push_back(i);
-        if (std::abs(g.dir.dot(db)) >= cos_tol) along_b.push_back(i);
+    // A corner is seen from above at its highest level: of the corners at one x, y (one per level its walls reach),
+    // keep the highest.
+    std::vector<const LevelCorner*> tops;
+    for (const LevelCorner& c : map_.corners) {
+      if (!segment_by_id.count(c.segment_a) || !segment_by_id.count(c.segment_b)) continue;
+      bool replaced = false, lower = false;
+      for (const LevelCorner*& top : tops) {
+        if ((top->point.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
+        if (c.point.z() > top->point.z()) {
+          top = &c;
+          replaced = true;
+        } else {
+          lower = true;
+        }
+        break;
       }
-      double best_d = radius;
-      std::optional<Eigen::Vector2d> best_x;
-      for (int i : along_a) {
-        for (int j : along_b) {
-          if (i == j) continue;
+      if (!replaced && !lower) tops.push_back(&c);
+    }
+    std::vector<MapCorner> corners;
+    for (const LevelCorner* cp : tops) {
+      const LevelCorner& c = *cp;
+      const auto away = [&](const LevelSegment& s) {
+        const Eigen::Vector2d xy = c.point.head<2>();
+        const Eigen::Vector2d far = (s.a - xy).norm() > (s.b - xy).norm() ? s.a : s.b;
+        const Eigen::Vector2d d = (far - xy).normalized();
+        return Eigen::Vector3d(d.x(), d.y(), 0);
+      };
+      const auto through = [&](const LevelSegment& s) {
+        const Eigen::Vector2d xy = c.point.head<2>();
+        return std::min((s.a - xy).norm(), (s.b - xy).norm()) > kCornerThroughM;
+      };
+      const LevelSegment& sa = *segment_by_id.at(c.segment_a);
+      const LevelSegment& sb = *segment_by_id.at(c.segment_b);
+      corners.push_back({c.point, away(sa), away(sb), through(sa), through(sb)});
+    }
+    struct ImageSeg {
+      Eigen::Vector2d a, b, dir;
+      double length;
+    };
+    std::vector<ImageSeg> segs;
+    for (const Segment2d& s : image_segments) segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
+    const double cos_tol = std::cos(options_.corner_angle_deg * kPi / 180);
+    const double end_px = options_.corner_end_px * k;
+    // Wall tops in view, for the line residuals: 3D endpoints at their level.
+    struct MapLine {
+      Eigen::Vector3d a, b;
+    };
+    std::vector<MapLine> map_lines;
+    for (const TemplateSegment& ts : template_) map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), ts.z_m), Eigen::Vector3d(ts.b.x(), ts.b.y(), ts.z_m)});
+    Rigid3d pose = res.cam_from_map;
+    double focal_factor = 1.0;
+    BaObservations obs;
+    bool has_cov = false;
+    const double radii[] = {options_.corner_radius_px * k, 0.5 * options_.corner_radius_px * k, 3 * options_.corner_inlier_px * k,
+                            2 * options_.corner_inlier_px * k};
+    const double line_cos = std::cos(options_.line_angle_deg * kPi / 180);
+    const double sample_px = options_.line_sample_px * k;
+    const auto associate = [&](double radius) {
+      obs = BaObservations();
+      for (const MapCorner& c : corners) {
+        const auto q = camera.Project(pose * c.p);
+        if (!q || q->x() < -radius || q->y() < -radius || q->x() > lines.width + radius || q->y() > lines.height + radius) continue;
+        const auto qa = camera.Project(pose * (c.p + 2.0 * c.dir_a)), qb = camera.Project(pose * (c.p + 2.0 * c.dir_b));
+        if (!qa || !qb) continue;
+        const Eigen::Vector2d da = (*qa - *q).normalized(), db = (*qb - *q).normalized();
+        std::vector<int> along_a, along_b;
+        for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
           const ImageSeg& g = segs[static_cast<size_t>(i)];
-          const ImageSeg& u = segs[static_cast<size_t>(j)];
-          const double den = g.dir.x() * u.dir.y() - g.dir.y() * u.dir.x();
-          if (std::abs(den) < 0.2) continue;  // near-parallel
-          const Eigen::Vector2d wv = u.a - g.a;
-          const double tg = (wv.x() * u.dir.y() - wv.y() * u.dir.x()) / den;
-          const Eigen::Vector2d x = g.a + tg * g.dir;
-          const double d = (x - *q).norm();
-          if (d >= best_d) continue;
-          // The corner is at an end of both segments, and both run away from it along their walls.
-          const auto ends_at = [&](const ImageSeg& e, const Eigen::Vector2d& dir) {
-            const bool a_near = (e.a - x).norm() <= (e.b - x).norm();
-            const Eigen::Vector2d nearest = a_near ? e.a : e.b, far = a_near ? e.b : e.a;
-            return (nearest - x).norm() <= end_px && (far - x).dot(dir) > 0;
-          };
-          if (!ends_at(g, da) || !ends_at(u, db)) continue;
-          best_d = d;
-          best_x = x;
+          const double near = std::min((g.a - *q).norm(), (g.b - *q).norm());
+          if (near > radius + end_px) continue;
+          if (std::abs(g.dir.dot(da)) >= cos_tol) along_a.push_back(i);
+          if (std::abs(g.dir.dot(db)) >= cos_tol) along_b.push_back(i);
+        }
+        double best_d = radius;
+        std::optional<Eigen::Vector2d> best_x;
+        for (int i : along_a) {
+          for (int j : along_b) {
+            if (i == j) continue;
+            const ImageSeg& g = segs[static_cast<size_t>(i)];
+            const ImageSeg& u = segs[static_cast<size_t>(j)];
+            const double den = g.dir.x() * u.dir.y() - g.dir.y() * u.dir.x();
+            if (std::abs(den) < 0.2) continue;  // near-parallel
+            const Eigen::Vector2d wv = u.a - g.a;
+            const double tg = (wv.x() * u.dir.y() - wv.y() * u.dir.x()) / den;
+            const Eigen::Vector2d x = g.a + tg * g.dir;
+            const double d = (x - *q).norm();
+            if (d >= best_d) continue;
+            // The corner is at an end of both segments, and both run away from it along their walls.
+            const auto ends_at = [&](const ImageSeg& e, const Eigen::Vector2d& dir, bool either_way) {
+              const bool a_near = (e.a - x).norm() <= (e.b - x).norm();
+              const Eigen::Vector2d nearest = a_near ? e.a : e.b, far = a_near ? e.b : e.a;
+              return (nearest - x).norm() <= end_px && (either_way || (far - x).dot(dir) > 0);
+            };
+            // At a T-junction the through wall's segment may stop at the junction on either side; the other
+            // wall's must still end there, so the point stays pinned along both walls.
+            if (!ends_at(g, da, c.through_a) || !ends_at(u, db, c.through_b)) continue;
+            best_d = d;
+            best_x = x;
+          }
+        }
+        if (best_x) {
+          obs.corner_xy.push_back(*best_x);
+          obs.corner_x.push_back(c.p);
         }
       }
-      if (best_x) {
-        obs.corner_xy.push_back(*best_x);
-        obs.corner_x.push_back(c.p);
-      }
-    }
-    // Lines: every image segment near and parallel to a projected wall top gives points every sample_px.
-    std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> projected(map_lines.size());
-    std::vector<bool> visible(map_lines.size(), false);
-    for (size_t m = 0; m < map_lines.size(); ++m) {
-      const auto pa = camera.Project(pose * map_lines[m].a), pb = camera.Project(pose * map_lines[m].b);
-      if (!pa || !pb || (*pb - *pa).norm() < 4) continue;
-      projected[m] = {*pa, *pb};
-      visible[m] = true;
-    }
-    // Each image segment goes to its nearest parallel wall top; then, per wall top, along each stretch of it only
-    // the nearest of the parallel image segments counts (window rows and the wall's foot run parallel to the
-    // wall top on a facade seen obliquely: they must not pull the line).
-    struct LineCandidate {
-      int seg;
-      double offset, t0, t1;  // |distance| to the projected line (px); extent along it (fraction of its length)
-    };
-    std::vector<std::vector<LineCandidate>> per_line(map_lines.size());
-    for (int gi = 0; gi < static_cast<int>(segs.size()); ++gi) {
-      const ImageSeg& g = segs[static_cast<size_t>(gi)];
-      int best_m = -1;
-      double best_e = radius;
-      LineCandidate best_candidate{};
+      // Lines: every image segment near and parallel to a projected wall top gives points every sample_px.
+      std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> projected(map_lines.size());
+      std::vector<bool> visible(map_lines.size(), false);
       for (size_t m = 0; m < map_lines.size(); ++m) {
-        if (!visible[m]) continue;
-        const Eigen::Vector2d pa = projected[m].first, pb = projected[m].second;
-        const Eigen::Vector2d dir = (pb - pa).normalized();
-        if (std::abs(dir.dot(g.dir)) < line_cos) continue;
-        const Eigen::Vector2d nrm(-dir.y(), dir.x());
-        const double e = std::max(std::abs(nrm.dot(g.a - pa)), std::abs(nrm.dot(g.b - pa)));
-        if (e >= best_e) continue;
-        const double len = (pb - pa).norm();
-        double lo = dir.dot(g.a - pa) / len, hi = dir.dot(g.b - pa) / len;
-        if (lo > hi) std::swap(lo, hi);
-        const double t_mid = 0.5 * (lo + hi);
-        if (t_mid < -0.1 || t_mid > 1.1) continue;  // the middle must lie on the wall top (10 % slack)
-        best_e = e;
-        best_m = static_cast<int>(m);
-        best_candidate = {gi, e, lo, hi};
+        const auto pa = camera.Project(pose * map_lines[m].a), pb = camera.Project(pose * map_lines[m].b);
+        if (!pa || !pb || (*pb - *pa).norm() < 4) continue;
+        projected[m] = {*pa, *pb};
+        visible[m] = true;
       }
-      if (best_m >= 0) per_line[static_cast<size_t>(best_m)].push_back(best_candidate);
-    }
-    for (size_t m = 0; m < map_lines.size(); ++m) {
-      std::vector<LineCandidate>& c = per_line[m];
-      std::sort(c.begin(), c.end(), [](const LineCandidate& x, const LineCandidate& y) { return x.offset < y.offset; });
-      std::vector<std::pair<double, double>> taken;
-      for (const LineCandidate& lc : c) {
-        const double len = lc.t1 - lc.t0;
-        double overlap = 0;
-        for (const auto& [u0, u1] : taken) overlap += std::max(0.0, std::min(u1, lc.t1) - std::max(u0, lc.t0));
-        if (len > 0 && overlap > 0.2 * len) continue;
-        taken.emplace_back(lc.t0, lc.t1);
-        const ImageSeg& g = segs[static_cast<size_t>(lc.seg)];
-        const int samples = std::max(2, static_cast<int>(std::ceil(g.length / sample_px)) + 1);
-        for (int i = 0; i < samples; ++i) {
-          obs.line_e.push_back(g.a + (g.b - g.a) * (static_cast<double>(i) / (samples - 1)));
-          obs.line_a.push_back(map_lines[m].a);
-          obs.line_b.push_back(map_lines[m].b);
+      // Each image segment goes to its nearest parallel wall top; then, per wall top, along each stretch of it only
+      // the nearest of the parallel image segments counts (window rows and the wall's foot run parallel to the
+      // wall top on a facade seen obliquely: they must not pull the line).
+      struct LineCandidate {
+        int seg;
+        double offset, t0, t1;  // |distance| to the projected line (px); extent along it (fraction of its length)
+      };
+      std::vector<std::vector<LineCandidate>> per_line(map_lines.size());
+      for (int gi = 0; gi < static_cast<int>(segs.size()); ++gi) {
+        const ImageSeg& g = segs[static_cast<size_t>(gi)];
+        int best_m = -1;
+        double best_e = radius;
+        LineCandidate best_candidate{};
+        for (size_t m = 0; m < map_lines.size(); ++m) {
+          if (!visible[m]) continue;
+          const Eigen::Vector2d pa = projected[m].first, pb = projected[m].second;
+          const Eigen::Vector2d dir = (pb - pa).normalized();
+          if (std::abs(dir.dot(g.dir)) < line_cos) continue;
+          const Eigen::Vector2d nrm(-dir.y(), dir.x());
+          const double e = std::max(std::abs(nrm.dot(g.a - pa)), std::abs(nrm.dot(g.b - pa)));
+          if (e >= best_e) continue;
+          const double len = (pb - pa).norm();
+          double lo = dir.dot(g.a - pa) / len, hi = dir.dot(g.b - pa) / len;
+          if (lo > hi) std::swap(lo, hi);
+          const double t_mid = 0.5 * (lo + hi);
+          if (t_mid < -0.1 || t_mid > 1.1) continue;  // the middle must lie on the wall top (10 % slack)
+          best_e = e;
+          best_m = static_cast<int>(m);
+          best_candidate = {gi, e, lo, hi};
+        }
+        if (best_m >= 0) per_line[static_cast<size_t>(best_m)].push_back(best_candidate);
+      }
+      for (size_t m = 0; m < map_lines.size(); ++m) {
+        std::vector<LineCandidate>& c = per_line[m];
+        std::sort(c.begin(), c.end(), [](const LineCandidate& x, const LineCandidate& y) { return x.offset < y.offset; });
+        std::vector<std::pair<double, double>> taken;
+        for (const LineCandidate& lc : c) {
+          const double len = lc.t1 - lc.t0;
+          double overlap = 0;
+          for (const auto& [u0, u1] : taken) overlap += std::max(0.0, std::min(u1, lc.t1) - std::max(u0, lc.t0));
+          if (len > 0 && overlap > 0.2 * len) continue;
+          taken.emplace_back(lc.t0, lc.t1);
+          const ImageSeg& g = segs[static_cast<size_t>(lc.seg)];
+          const int samples = std::max(2, static_cast<int>(std::ceil(g.length / sample_px)) + 1);
+          for (int i = 0; i < samples; ++i) {
+            obs.line_e.push_back(g.a + (g.b - g.a) * (static_cast<double>(i) / (samples - 1)));
+            obs.line_a.push_back(map_lines[m].a);
+            obs.line_b.push_back(map_lines[m].b);
+          }
         }
       }
+    };
+    const double tilt_sigma = options_.tilt_sigma_deg * kPi / 180, yaw_sigma = prior.yaw_sigma_deg * kPi / 180;
+    const std::optional<Eigen::Matrix3d> attitude = has_attitude ? prior.map_from_cam_attitude : std::nullopt;
+    for (int round = 0; round < 4; ++round) {
+      associate(radii[round]);
+      if (obs.corner_xy.size() + obs.line_e.size() / 4 < 4) break;
+      Rigid3d refined = pose;
+      double f = focal_factor;
+      // While the association radius is wide, wrong matches could trade tilt for translation: the first rounds
+      // hold the tilt at the gimbal's (0.05 deg), the later ones give it its own sigma.
+      const double round_tilt_sigma = round < 2 ? std::min(tilt_sigma, 0.05 * kPi / 180) : tilt_sigma;
+      if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, options_.corner_inlier_px * k, options_.refine_focal && round >= 2,
+                              &refined, &f, nullptr, nullptr)) {
+        break;
+      }
+      pose = refined;
+      focal_factor = f;
     }
+    // The inliers of the last association, and a last adjustment on them alone.
+    const Camera adjusted = WithFocalFactor(camera, focal_factor);
+    const double inlier_px = options_.corner_inlier_px * k;
+    BaObservations in;
+    const auto line_error = [&](const Camera& cam, const Rigid3d& p, size_t i) {
+      const auto pa = cam.Project(p * obs.line_a[i]), pb = cam.Project(p * obs.line_b[i]);
+      if (!pa || !pb) return 1e9;
+      const Eigen::Vector2d dir = (*pb - *pa).normalized();
+      return std::abs(Eigen::Vector2d(-dir.y(), dir.x()).dot(obs.line_e[i] - *pa));
+    };
+    for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
+      const auto q = adjusted.Project(pose * obs.corner_x[i]);
+      if (q && (*q - obs.corner_xy[i]).norm() <= inlier_px) {
+        in.corner_xy.push_back(obs.corner_xy[i]);
+        in.corner_x.push_back(obs.corner_x[i]);
+      }
+    }
+    Eigen::Matrix2d direction_tensor = Eigen::Matrix2d::Zero();
+    for (size_t i = 0; i < obs.line_e.size(); ++i) {
+      if (line_error(adjusted, pose, i) > inlier_px) continue;
+      in.line_e.push_back(obs.line_e[i]);
+      in.line_a.push_back(obs.line_a[i]);
+      in.line_b.push_back(obs.line_b[i]);
+      const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>().normalized();
+      direction_tensor += d * d.transpose();
+    }
+    res.num_matches = static_cast<int>(obs.corner_xy.size() + obs.line_e.size());
+    res.num_inliers = static_cast<int>(in.corner_xy.size() + in.line_e.size());
+    res.scores["corner_inliers"] = static_cast<double>(in.corner_xy.size());
+    res.scores["corner_candidates"] = static_cast<double>(obs.corner_xy.size());
+    res.scores["line_point_inliers"] = static_cast<double>(in.line_e.size());
+    res.scores["line_point_candidates"] = static_cast<double>(obs.line_e.size());
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(direction_tensor);
+    const double spread = eig.eigenvalues()(1) > 0 ? eig.eigenvalues()(0) / eig.eigenvalues()(1) : 0.0;
+    res.scores["line_direction_spread"] = spread;
+    if (!options_.debug_dir.empty()) {
+      const double ds = std::min(1.0, 1600.0 / std::max(lines.width, lines.height));
+      cv::Mat img(static_cast<int>(lines.height * ds), static_cast<int>(lines.width * ds), CV_8UC3, cv::Scalar(255, 255, 255));
+      const auto P = [&](const Eigen::Vector2d& v) { return cv::Point2d(v.x() * ds, v.y() * ds); };
+      for (const ImageSeg& g : segs) cv::line(img, P(g.a), P(g.b), cv::Scalar(160, 160, 160), 1, cv::LINE_AA);
+      for (const MapLine& m : map_lines) {
+        const auto pa = adjusted.Project(pose * m.a), pb = adjusted.Project(pose * m.b);
+        if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+      }
+      for (const Eigen::Vector2d& e : in.line_e) cv::circle(img, P(e), 2, cv::Scalar(255, 120, 0), -1, cv::LINE_AA);
+      // A known pose to compare with (diagnosis of synthetic scenes): GEOLOC_DEBUG_POSE="qw,qx,qy,qz,tx,ty,tz" (cam_from_map).
+      if (const char* gt = std::getenv("GEOLOC_DEBUG_POSE")) {
+        double v[7];
+        if (std::sscanf(gt, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) == 7) {
+          const Rigid3d truth(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
+          for (const MapLine& m : map_lines) {
+            const auto pa = camera.Project(truth * m.a), pb = camera.Project(truth * m.b);
+            if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
+          }
+        }
+      }
+      for (const MapCorner& c : corners) {
+        const auto q = adjusted.Project(pose * c.p);
+        if (q) cv::circle(img, P(*q), 6, cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+      }
+      for (const Eigen::Vector2d& x : in.corner_xy) cv::circle(img, P(x), 3, cv::Scalar(0, 160, 0), -1, cv::LINE_AA);
+      cv::imwrite(options_.debug_dir + (index == 0 ? std::string("/refined.png") : "/refined-" + std::to_string(index) + ".png"), img);
+    }
+    res.seconds["refinement"] = Since(t);
+    res.seconds["total_localizer"] = Since(t0);
+    // Lines alone can be matched to a parallel edge one step off (a facade's window rows, a lower roof next to the
+    // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
+    const int corner_inliers = static_cast<int>(in.corner_xy.size());
+    std::string corner_problem;
+    if (corner_inliers < options_.min_corners && !(corner_inliers >= 2 && spread >= options_.min_line_spread)) {
+      corner_problem = "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " +
+                       std::to_string(options_.min_corners) + ", or 2 with wall tops in two directions), with " + std::to_string(in.line_e.size()) +
+                       " line points";
+    }
+    // (The pose is still adjusted and verified when the corners are too few, so that the rejected pose and its scores
+    // say how far it got.)
+    if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(res, corner_problem.empty() ? "too few correspondences" : corner_problem);
+    if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, inlier_px, options_.refine_focal, &pose, &focal_factor,
+                            &res.covariance, &has_cov)) {
+      return Fail(res, "refinement diverged (Ceres)");
+    }
+    res.has_covariance = has_cov;
+    res.cam_from_map = pose;
+    {
+      const Camera fin = WithFocalFactor(camera, focal_factor);
+      double sq = 0, sq_corner = 0;
+      for (size_t i = 0; i < in.corner_xy.size(); ++i) {
+        const auto q = fin.Project(pose * in.corner_x[i]);
+        const double e2 = q ? (*q - in.corner_xy[i]).squaredNorm() : 1e6;
+        sq += e2;
+        sq_corner += e2;
+      }
+      for (size_t i = 0; i < in.line_e.size(); ++i) sq += std::pow(line_error(fin, pose, i), 2);
+      res.reprojection_rms_px = std::sqrt(sq / static_cast<double>(std::max<size_t>(1, in.corner_xy.size() + in.line_e.size())));
+      if (!in.corner_xy.empty()) res.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
+      if (options_.refine_focal) res.scores["focal_factor"] = focal_factor;
+    }
+    res.scores["refinement_shift_m"] = (pose.InverseTranslation() - centre0).norm();
+    // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
+    // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
+    {
+      int total = 0, explained = 0;
+      for (const MapLine& m : map_lines) {
+        const auto pa = camera.Project(pose * m.a), pb = camera.Project(pose * m.b);
+        if (!pa || !pb) continue;
+        const Eigen::Vector2d d = *pb - *pa;
+        const double len = d.norm();
+        if (len < sample_px) continue;
+        const Eigen::Vector2d dir = d / len;
+        const int pieces = static_cast<int>(len / sample_px);
+        for (int i = 0; i <= pieces; ++i) {
+          const Eigen::Vector2d q = *pa + d * (static_cast<double>(i) / pieces);
+          if (q.x() < 0 || q.y() < 0 || q.x() >= lines.width || q.y() >= lines.height) continue;
+          ++total;
+          for (const ImageSeg& g : segs) {
+            if (std::abs(g.dir.dot(dir)) < line_cos) continue;
+            const double along = g.dir.dot(q - g.a);
+            if (along < -inlier_px || along > g.length + inlier_px) continue;
+            if (std::abs(Eigen::Vector2d(-g.dir.y(), g.dir.x()).dot(q - g.a)) > 2 * inlier_px) continue;
+            ++explained;
+            break;
+          }
+        }
+      }
+      const double share = total > 0 ? static_cast<double>(explained) / total : 0.0;
+      res.scores["explained_wall_share"] = share;
+      if (!corner_problem.empty()) return Fail(res, corner_problem);
+      if (share < options_.min_explained_share) {
+        return Fail(res, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
+                           Fmt(100 * options_.min_explained_share, 0) + " %)");
+      }
+    }
+    const double shift = (pose.InverseTranslation() - centre0).norm();
+    res.scores["refinement_shift_m"] = shift;
+    if (shift > options_.max_refine_shift_m) return Fail(res, "refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
+    if (res.reprojection_rms_px > options_.max_rms_px * k) return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high");
+    // Accepted on 2-3 corners and lines: the weaker the geometry, the better the fit must be.
+    if (corner_inliers < options_.min_corners && res.reprojection_rms_px > options_.max_rms_few_corners_px * k) {
+      return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(corner_inliers) + " corners");
+    }
+    if (!has_cov) return Fail(res, "degenerate: the pose covariance is rank-deficient");
+    if (res.PositionSigmaM() > options_.max_position_sigma_m) {
+      return Fail(res, "poorly constrained: position sigma " + Fmt(res.PositionSigmaM()) + " m (at most " + Fmt(options_.max_position_sigma_m) + ")");
+    }
+    res.localized = true;
+    res.status = "localized";
+    res.reason = "ok";
+    return res;
   };
-  const double tilt_sigma = options_.tilt_sigma_deg * kPi / 180, yaw_sigma = prior.yaw_sigma_deg * kPi / 180;
-  const std::optional<Eigen::Matrix3d> attitude = has_attitude ? prior.map_from_cam_attitude : std::nullopt;
-  for (int round = 0; round < 4; ++round) {
-    associate(radii[round]);
-    if (obs.corner_xy.size() + obs.line_e.size() / 4 < 4) break;
-    Rigid3d refined = pose;
-    double f = focal_factor;
-    // While the association radius is wide, wrong matches could trade tilt for translation: the first rounds
-    // hold the tilt at the gimbal's (0.05 deg), the later ones give it its own sigma.
-    const double round_tilt_sigma = round < 2 ? std::min(tilt_sigma, 0.05 * kPi / 180) : tilt_sigma;
-    if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, options_.corner_inlier_px * k, options_.refine_focal && round >= 2,
-                            &refined, &f, nullptr, nullptr)) {
-      break;
+  std::vector<LocalizationResult> verified;
+  for (size_t i = 0; i < candidates.size(); ++i) verified.push_back(verify(*candidates[i], r, static_cast<int>(i)));
+  r.scores["verified_hypotheses"] = static_cast<double>(verified.size());
+  int chosen = -1;
+  for (int i = 0; i < static_cast<int>(verified.size()); ++i) {
+    if (!verified[static_cast<size_t>(i)].localized) continue;
+    if (chosen >= 0) {
+      const LocalizationResult& a = verified[static_cast<size_t>(chosen)];
+      const LocalizationResult& b = verified[static_cast<size_t>(i)];
+      const double d = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).head<2>().norm();
+      LocalizationResult out = a;
+      out.scores["second_minimum_cost_px"] = b.scores.at("chamfer_mean_px");
+      out.scores["second_minimum_distance_m"] = d;
+      out.scores["verified_hypotheses"] = static_cast<double>(verified.size());
+      out.localized = false;
+      out.num_inliers = 0;
+      return Fail(out, "ambiguous: two chamfer minima " + Fmt(d, 1) + " m apart both verify (" + Fmt(a.scores.at("corner_inliers"), 0) + " and " +
+                           Fmt(b.scores.at("corner_inliers"), 0) + " corners; repetitive buildings?)");
     }
-    pose = refined;
-    focal_factor = f;
+    chosen = i;
   }
-  // The inliers of the last association, and a last adjustment on them alone.
-  const Camera adjusted = WithFocalFactor(camera, focal_factor);
-  const double inlier_px = options_.corner_inlier_px * k;
-  BaObservations in;
-  const auto line_error = [&](const Camera& cam, const Rigid3d& p, size_t i) {
-    const auto pa = cam.Project(p * obs.line_a[i]), pb = cam.Project(p * obs.line_b[i]);
-    if (!pa || !pb) return 1e9;
-    const Eigen::Vector2d dir = (*pb - *pa).normalized();
-    return std::abs(Eigen::Vector2d(-dir.y(), dir.x()).dot(obs.line_e[i] - *pa));
-  };
-  for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
-    const auto q = adjusted.Project(pose * obs.corner_x[i]);
-    if (q && (*q - obs.corner_xy[i]).norm() <= inlier_px) {
-      in.corner_xy.push_back(obs.corner_xy[i]);
-      in.corner_x.push_back(obs.corner_x[i]);
-    }
-  }
-  Eigen::Matrix2d direction_tensor = Eigen::Matrix2d::Zero();
-  for (size_t i = 0; i < obs.line_e.size(); ++i) {
-    if (line_error(adjusted, pose, i) > inlier_px) continue;
-    in.line_e.push_back(obs.line_e[i]);
-    in.line_a.push_back(obs.line_a[i]);
-    in.line_b.push_back(obs.line_b[i]);
-    const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>().normalized();
-    direction_tensor += d * d.transpose();
-  }
-  r.num_matches = static_cast<int>(obs.corner_xy.size() + obs.line_e.size());
-  r.num_inliers = static_cast<int>(in.corner_xy.size() + in.line_e.size());
-  r.scores["corner_inliers"] = static_cast<double>(in.corner_xy.size());
-  r.scores["corner_candidates"] = static_cast<double>(obs.corner_xy.size());
-  r.scores["line_point_inliers"] = static_cast<double>(in.line_e.size());
-  r.scores["line_point_candidates"] = static_cast<double>(obs.line_e.size());
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(direction_tensor);
-  const double spread = eig.eigenvalues()(1) > 0 ? eig.eigenvalues()(0) / eig.eigenvalues()(1) : 0.0;
-  r.scores["line_direction_spread"] = spread;
-  if (!options_.debug_dir.empty()) {
-    const double ds = std::min(1.0, 1600.0 / std::max(lines.width, lines.height));
-    cv::Mat img(static_cast<int>(lines.height * ds), static_cast<int>(lines.width * ds), CV_8UC3, cv::Scalar(255, 255, 255));
-    const auto P = [&](const Eigen::Vector2d& v) { return cv::Point2d(v.x() * ds, v.y() * ds); };
-    for (const ImageSeg& g : segs) cv::line(img, P(g.a), P(g.b), cv::Scalar(160, 160, 160), 1, cv::LINE_AA);
-    for (const MapLine& m : map_lines) {
-      const auto pa = adjusted.Project(pose * m.a), pb = adjusted.Project(pose * m.b);
-      if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
-    }
-    for (const Eigen::Vector2d& e : in.line_e) cv::circle(img, P(e), 2, cv::Scalar(255, 120, 0), -1, cv::LINE_AA);
-    // A known pose to compare with (diagnosis of synthetic scenes): GEOLOC_DEBUG_POSE="qw,qx,qy,qz,tx,ty,tz" (cam_from_map).
-    if (const char* gt = std::getenv("GEOLOC_DEBUG_POSE")) {
-      double v[7];
-      if (std::sscanf(gt, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) == 7) {
-        const Rigid3d truth(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
-        for (const MapLine& m : map_lines) {
-          const auto pa = camera.Project(truth * m.a), pb = camera.Project(truth * m.b);
-          if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
-        }
-      }
-    }
-    for (const MapCorner& c : corners) {
-      const auto q = adjusted.Project(pose * c.p);
-      if (q) cv::circle(img, P(*q), 6, cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
-    }
-    for (const Eigen::Vector2d& x : in.corner_xy) cv::circle(img, P(x), 3, cv::Scalar(0, 160, 0), -1, cv::LINE_AA);
-    cv::imwrite(options_.debug_dir + "/refined.png", img);
-  }
-  r.seconds["refinement"] = Since(t);
-  r.seconds["total_localizer"] = Since(t0);
-  // Lines alone can be matched to a parallel edge one step off (a facade's window rows, a lower roof next to the
-  // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
-  const int corner_inliers = static_cast<int>(in.corner_xy.size());
-  std::string corner_problem;
-  if (corner_inliers < options_.min_corners && !(corner_inliers >= 2 && spread >= options_.min_line_spread)) {
-    corner_problem = "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " +
-                     std::to_string(options_.min_corners) + ", or 2 with wall tops in two directions), with " + std::to_string(in.line_e.size()) +
-                     " line points";
-  }
-  // (The pose is still adjusted and verified when the corners are too few, so that the rejected pose and its scores
-  // say how far it got.)
-  if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(r, corner_problem.empty() ? "too few correspondences" : corner_problem);
-  if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, inlier_px, options_.refine_focal, &pose, &focal_factor,
-                          &r.covariance, &has_cov)) {
-    return Fail(r, "refinement diverged (Ceres)");
-  }
-  r.has_covariance = has_cov;
-  r.cam_from_map = pose;
-  {
-    const Camera fin = WithFocalFactor(camera, focal_factor);
-    double sq = 0, sq_corner = 0;
-    for (size_t i = 0; i < in.corner_xy.size(); ++i) {
-      const auto q = fin.Project(pose * in.corner_x[i]);
-      const double e2 = q ? (*q - in.corner_xy[i]).squaredNorm() : 1e6;
-      sq += e2;
-      sq_corner += e2;
-    }
-    for (size_t i = 0; i < in.line_e.size(); ++i) sq += std::pow(line_error(fin, pose, i), 2);
-    r.reprojection_rms_px = std::sqrt(sq / static_cast<double>(std::max<size_t>(1, in.corner_xy.size() + in.line_e.size())));
-    if (!in.corner_xy.empty()) r.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
-    if (options_.refine_focal) r.scores["focal_factor"] = focal_factor;
-  }
-  r.scores["refinement_shift_m"] = (pose.InverseTranslation() - centre0).norm();
-  // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
-  // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
-  {
-    int total = 0, explained = 0;
-    for (const MapLine& m : map_lines) {
-      const auto pa = camera.Project(pose * m.a), pb = camera.Project(pose * m.b);
-      if (!pa || !pb) continue;
-      const Eigen::Vector2d d = *pb - *pa;
-      const double len = d.norm();
-      if (len < sample_px) continue;
-      const Eigen::Vector2d dir = d / len;
-      const int pieces = static_cast<int>(len / sample_px);
-      for (int i = 0; i <= pieces; ++i) {
-        const Eigen::Vector2d q = *pa + d * (static_cast<double>(i) / pieces);
-        if (q.x() < 0 || q.y() < 0 || q.x() >= lines.width || q.y() >= lines.height) continue;
-        ++total;
-        for (const ImageSeg& g : segs) {
-          if (std::abs(g.dir.dot(dir)) < line_cos) continue;
-          const double along = g.dir.dot(q - g.a);
-          if (along < -inlier_px || along > g.length + inlier_px) continue;
-          if (std::abs(Eigen::Vector2d(-g.dir.y(), g.dir.x()).dot(q - g.a)) > 2 * inlier_px) continue;
-          ++explained;
-          break;
-        }
-      }
-    }
-    const double share = total > 0 ? static_cast<double>(explained) / total : 0.0;
-    r.scores["explained_wall_share"] = share;
-    if (!corner_problem.empty()) return Fail(r, corner_problem);
-    if (share < options_.min_explained_share) {
-      return Fail(r, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
-                         Fmt(100 * options_.min_explained_share, 0) + " %)");
-    }
-  }
-  const double shift = (pose.InverseTranslation() - centre0).norm();
-  r.scores["refinement_shift_m"] = shift;
-  if (shift > options_.max_refine_shift_m) return Fail(r, "refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
-  if (r.reprojection_rms_px > options_.max_rms_px * k) return Fail(r, "reprojection RMS " + Fmt(r.reprojection_rms_px) + " px is too high");
-  // Accepted on 2-3 corners and lines: the weaker the geometry, the better the fit must be.
-  if (corner_inliers < options_.min_corners && r.reprojection_rms_px > options_.max_rms_few_corners_px * k) {
-    return Fail(r, "reprojection RMS " + Fmt(r.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(corner_inliers) + " corners");
-  }
-  if (!has_cov) return Fail(r, "degenerate: the pose covariance is rank-deficient");
-  if (r.PositionSigmaM() > options_.max_position_sigma_m) {
-    return Fail(r, "poorly constrained: position sigma " + Fmt(r.PositionSigmaM()) + " m (at most " + Fmt(options_.max_position_sigma_m) + ")");
-  }
-  r.localized = true;
-  r.status = "localized";
-  r.reason = "ok";
-  return r;
+  LocalizationResult& out = verified[static_cast<size_t>(chosen >= 0 ? chosen : 0)];
+  out.scores["verified_hypotheses"] = static_cast<double>(verified.size());
+  return out;
 }
 
 PairAlignment AlignOverlappingNadirImages(const ImageLines& a, const ImageLines& b, double scale, const OverheadLocalizerOptions& o,

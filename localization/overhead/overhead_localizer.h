@@ -81,6 +81,8 @@ struct OverheadLocalizerOptions {
   double max_chamfer_px = 8.0;           // best mean directional distance above this: no match (working px)
   double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
+  int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
+  double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best
   double corner_radius_px = 30;          // first corner association radius, px at the detail size
   double corner_angle_deg = 12;          // image segment vs projected map segment direction
   double corner_end_px = 12;             // an image corner must lie this close to an end of both segments (detail px)
@@ -98,7 +100,8 @@ struct OverheadLocalizerOptions {
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
   double max_tilt_deg = 20;              // gimbal further from nadir: oblique, not localized
   double min_clearance_m = 3.0;          // camera must be this far above the highest level
-  int min_image_segments = 10;           // fewer: "no edges"
+  int min_image_segments = 4;            // fewer: "no edges"
+  double min_edge_length = 1.0;          // ... or a total segment length below this x the long image side: "no edges"
   std::string debug_dir;                 // non-empty: write drawings of each stage here (PNG), for diagnosis
   bool refine_6dof = true;               // false: stop after the chamfer search (nadir pose, reported as not localized)
   void Check() const;                    // throws InputError naming the bad field

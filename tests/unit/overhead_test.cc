@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <random>
+#include <tuple>
+#include <algorithm>
 
 #include "formats/core/error.h"
 #include "formats/geometry/angles.h"
@@ -231,6 +233,33 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   }
 }
 
+// A wall top is seen at the highest level that reaches it: a facade plane with a tall part (24 m, t in [0, 20] m)
+// and a low part (12 m, the whole [0, 40] m at that level) gives two wall tops, [0, 20] at 24 m and [20, 40] at
+// 12 m; a plane with two disjoint parts at one level (coplanar facades of two buildings) keeps both.
+TEST(OverheadLocalizer, WallTopsAtTheHighestLevelThatReachesThem) {
+  MapPackage map;
+  map.levels = {{0, 12.0, 0.5}, {1, 24.0, 0.5}};
+  map.segments.push_back(LevelSegment{0, 0, 7, {0, 0}, {40, 0}});
+  map.segments.push_back(LevelSegment{1, 1, 7, {20, 0}, {0, 0}});
+  map.segments.push_back(LevelSegment{2, 0, 8, {0, 30}, {10, 30}});
+  map.segments.push_back(LevelSegment{3, 0, 8, {25, 30}, {35, 30}});
+  const OverheadLocalizer loc(map, OverheadLocalizerOptions());
+  std::vector<std::tuple<double, double, double, double>> tops;  // (z, y, min x, max x)
+  for (const TemplateSegment& t : loc.template_segments()) {
+    EXPECT_NEAR(t.a.y(), t.b.y(), 1e-9);
+    tops.emplace_back(t.z_m, t.a.y(), std::min(t.a.x(), t.b.x()), std::max(t.a.x(), t.b.x()));
+  }
+  std::sort(tops.begin(), tops.end());
+  ASSERT_EQ(tops.size(), 4u);
+  const std::vector<std::tuple<double, double, double, double>> expected = {{12, 0, 20, 40}, {12, 30, 0, 10}, {12, 30, 25, 35}, {24, 0, 0, 20}};
+  for (size_t i = 0; i < 4; ++i) {
+    EXPECT_NEAR(std::get<0>(tops[i]), std::get<0>(expected[i]), 1e-9) << i;
+    EXPECT_NEAR(std::get<1>(tops[i]), std::get<1>(expected[i]), 1e-9) << i;
+    EXPECT_NEAR(std::get<2>(tops[i]), std::get<2>(expected[i]), 1e-9) << i;
+    EXPECT_NEAR(std::get<3>(tops[i]), std::get<3>(expected[i]), 1e-9) << i;
+  }
+}
+
 TEST(OverheadLocalizer, HonestFailures) {
   const Scene s = MakeScene(35, 0);
   std::mt19937 rng(1);
@@ -243,6 +272,12 @@ TEST(OverheadLocalizer, HonestFailures) {
   empty.width = 2000;
   empty.height = 1500;
   EXPECT_NE(loc.Localize(empty, s.camera, prior).reason.find("no edges"), std::string::npos);
+  // A few short segments (fog, a blurred field) are no edges either; a few long ones across the image are edges.
+  ImageLines faint = empty, few_long = empty;
+  for (int i = 0; i < 8; ++i) faint.segments.push_back({{100.0 + 200 * i, 500}, {160.0 + 200 * i, 520}});
+  for (int i = 0; i < 6; ++i) few_long.segments.push_back({{100, 200.0 + 200 * i}, {1900, 260.0 + 200 * i}});
+  EXPECT_NE(loc.Localize(faint, s.camera, prior).reason.find("no edges"), std::string::npos);
+  EXPECT_EQ(loc.Localize(few_long, s.camera, prior).reason.find("no edges"), std::string::npos);
   // Below the roofs.
   OverheadPrior low = prior;
   low.camera_z_m = 20;

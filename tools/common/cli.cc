@@ -4,6 +4,8 @@
 #include <iostream>
 #include <sstream>
 
+#include <glog/logging.h>
+
 #include "formats/core/error.h"
 #include "formats/core/log.h"
 #include "formats/core/version.h"
@@ -44,7 +46,12 @@ std::string ExitCodesHelp() {
 void AddCommonOptions(CLI::App& app, const std::string& tool_name) {
   app.set_version_flag("--version", std::string(tool_name) + " (geoloc) " + kVersionString);
   app.add_option_function<std::string>(
-         "--log-level", [](const std::string& level) { SetLogLevel(ParseLogLevel(level)); },
+         "--log-level",
+         [](const std::string& level) {
+           SetLogLevel(ParseLogLevel(level));
+           // Ceres' own messages (glog), e.g. a rank-deficient covariance the localizers already report as a status.
+           FLAGS_minloglevel = level == "debug" ? google::GLOG_INFO : google::GLOG_FATAL;
+         },
          "Log verbosity on stderr: debug, info, warning, error, off (default: info)")
       ->check(CLI::IsMember({"debug", "info", "warning", "warn", "error", "off"}))
       ->trigger_on_parse();
@@ -55,6 +62,9 @@ void AddCommonOptions(CLI::App& app, const std::string& tool_name) {
 int RunApp(CLI::App& app, int argc, char** argv) {
   try {
     g_exit_code = kExitOk;
+    if (!google::IsGoogleLoggingInitialized()) google::InitGoogleLogging(argc > 0 ? argv[0] : "geoloc");
+    FLAGS_logtostderr = true;
+    FLAGS_minloglevel = google::GLOG_FATAL;  // --log-level debug lowers it
     app.parse(argc, argv);
     return g_exit_code;
   } catch (const CLI::Success& e) {
