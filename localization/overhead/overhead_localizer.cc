@@ -173,6 +173,21 @@ struct AttitudePriorCost {
   bool with_yaw_;
 };
 
+// The altitude prior: (camera z - prior z) / sigma.
+struct HeightPriorCost {
+  HeightPriorCost(double z, double sigma) : z_(z), sigma_(sigma) {}
+  template <typename T>
+  bool operator()(const T* c, T* residual) const {
+    residual[0] = (c[2] - T(z_)) / T(sigma_);
+    return true;
+  }
+  double z_, sigma_;
+};
+
+struct HeightPrior {
+  double z_m = 0, sigma_m = 1;
+};
+
 struct BaObservations {
   std::vector<Eigen::Vector2d> corner_xy;
   std::vector<Eigen::Vector3d> corner_x;
@@ -183,8 +198,9 @@ struct BaObservations {
 // Returns false if the solver fails. `covariance` (null: not computed): of [w, C] as in LocalizationResult, scaled by the residual
 // variance of the image observations.
 bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const std::optional<Eigen::Matrix3d>& attitude_prior,
-                        bool prior_has_yaw, double tilt_sigma_rad, double yaw_sigma_rad, double loss_px, bool refine_focal,
-                        Rigid3d* cam_from_map, double* focal_factor, Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance) {
+                        bool prior_has_yaw, double tilt_sigma_rad, double yaw_sigma_rad, const HeightPrior& height_prior, double loss_px,
+                        bool refine_focal, Rigid3d* cam_from_map, double* focal_factor, Eigen::Matrix<double, 6, 6>* covariance,
+                        bool* has_covariance) {
   if (has_covariance) *has_covariance = false;
   const Eigen::Matrix3d r0 = cam_from_map->rotation.toRotationMatrix();
   double w[3] = {0, 0, 0};
@@ -205,6 +221,10 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
                                  new AttitudePriorCost(r0, *attitude_prior, tilt_sigma_rad, yaw_sigma_rad, prior_has_yaw)),
                              nullptr, w);
   }
+  // The altitude (XMP, GPS or --altitude) with its sigma: it holds the height where the image alone cannot (a single
+  // corner and the two walls through it fix the directions, not the scale).
+  problem.AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)),
+                           nullptr, c);
   if (!refine_focal) problem.SetParameterBlockConstant(f);
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
@@ -962,6 +982,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     };
     const double tilt_sigma = options_.tilt_sigma_deg * kPi / 180, yaw_sigma = prior.yaw_sigma_deg * kPi / 180;
     const std::optional<Eigen::Matrix3d> attitude = has_attitude ? prior.map_from_cam_attitude : std::nullopt;
+    const HeightPrior height_prior{z0, std::max(0.01, prior.camera_z_sigma_m)};
     for (int round = 0; round < 4; ++round) {
       associate(radii[round]);
       if (obs.corner_xy.size() + obs.line_e.size() / 4 < 4) break;
@@ -970,7 +991,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // While the association radius is wide, wrong matches could trade tilt for translation: the first rounds
       // hold the tilt at the gimbal's (0.05 deg), the later ones give it its own sigma.
       const double round_tilt_sigma = round < 2 ? std::min(tilt_sigma, 0.05 * kPi / 180) : tilt_sigma;
-      if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, options_.corner_inlier_px * k, options_.refine_focal && round >= 2,
+      if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, height_prior, options_.corner_inlier_px * k, options_.refine_focal && round >= 2,
                               &refined, &f, nullptr, nullptr)) {
         break;
       }
@@ -1046,6 +1067,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
     const int corner_inliers = static_cast<int>(in.corner_xy.size());
     std::string corner_problem;
+    // A single corner and the lines of its two walls were tried (benchmarks: 2 of 70 such photos localized 12-13 m
+    // off, one roof corner matched to another): 2 corners at least.
     if (corner_inliers < options_.min_corners && !(corner_inliers >= 2 && spread >= options_.min_line_spread)) {
       corner_problem = "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " +
                        std::to_string(options_.min_corners) + ", or 2 with wall tops in two directions), with " + std::to_string(in.line_e.size()) +
@@ -1054,7 +1077,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // (The pose is still adjusted and verified when the corners are too few, so that the rejected pose and its scores
     // say how far it got.)
     if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(res, corner_problem.empty() ? "too few correspondences" : corner_problem);
-    if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, inlier_px, options_.refine_focal, &pose, &focal_factor,
+    if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, height_prior, inlier_px, options_.refine_focal, &pose, &focal_factor,
                             &res.covariance, &has_cov)) {
       return Fail(res, "refinement diverged (Ceres)");
     }
