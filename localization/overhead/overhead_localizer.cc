@@ -388,6 +388,46 @@ ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOpti
   const auto fld = cv::ximgproc::createFastLineDetector(static_cast<int>(options.min_segment_px), 1.41421356f, 50, 50, 3, true);
   std::vector<cv::Vec4f> found;
   fld->detect(detail, found);
+  const size_t from_luminance = found.size();
+  if (options.colour_edges) {
+    // A red roof on green grass can have the luminance of its surroundings: the chroma channels (CIE Lab a, b)
+    // carry that edge. Their segments join the luminance ones unless one of those already covers them.
+    const int flag = g.reduction == 1 ? cv::IMREAD_COLOR : g.reduction == 2 ? cv::IMREAD_REDUCED_COLOR_2
+                                                       : g.reduction == 4 ? cv::IMREAD_REDUCED_COLOR_4 : cv::IMREAD_REDUCED_COLOR_8;
+    cv::Mat colour = cv::imread(path, flag);
+    if (!colour.empty() && colour.channels() == 3) {
+      if (colour.cols != detail.cols || colour.rows != detail.rows) cv::resize(colour, colour, detail.size(), 0, 0, cv::INTER_AREA);
+      cv::Mat lab;
+      cv::cvtColor(colour, lab, cv::COLOR_BGR2Lab);
+      std::vector<cv::Mat> channels;
+      cv::split(lab, channels);
+      const auto covered = [&](const cv::Vec4f& l) {  // both ends within 2 px of a parallel luminance segment
+        const Eigen::Vector2d a(l[0], l[1]), b(l[2], l[3]);
+        const Eigen::Vector2d d = (b - a).normalized();
+        for (size_t i = 0; i < from_luminance; ++i) {
+          const Eigen::Vector2d p(found[i][0], found[i][1]), q(found[i][2], found[i][3]);
+          const double len = (q - p).norm();
+          if (len <= 0) continue;
+          const Eigen::Vector2d e = (q - p) / len;
+          if (std::abs(e.dot(d)) < std::cos(5 * kPi / 180)) continue;
+          const Eigen::Vector2d n(-e.y(), e.x());
+          const auto near = [&](const Eigen::Vector2d& x) {
+            const double t = e.dot(x - p);
+            return std::abs(n.dot(x - p)) <= 2 && t >= -2 && t <= len + 2;
+          };
+          if (near(a) && near(b)) return true;
+        }
+        return false;
+      };
+      for (int c = 1; c <= 2; ++c) {
+        std::vector<cv::Vec4f> chroma;
+        fld->detect(channels[static_cast<size_t>(c)], chroma);
+        for (const cv::Vec4f& l : chroma) {
+          if (!covered(l)) found.push_back(l);
+        }
+      }
+    }
+  }
   lines.segments.reserve(found.size());
   for (const cv::Vec4f& l : found) {
     Segment2d s;

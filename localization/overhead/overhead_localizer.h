@@ -70,6 +70,7 @@ struct OverheadLocalizerOptions {
   int detail_size_px = 2000;             // segments are detected at this long side (the image is reduced to it)
   int working_size_px = 800;             // FDCM works at this long side
   double min_segment_px = 15;            // shortest image segment kept, at the detail size
+  bool colour_edges = true;              // also detect segments on the chroma channels (Lab a, b) of colour photos
   FdcmOptions fdcm;
   HoughSpectrumOptions hough;
   int max_rotation_peaks = 4;            // Hough peaks kept (each gives two yaw hypotheses)

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
+#include <unistd.h>
 #include <random>
 #include <tuple>
 #include <algorithm>
@@ -12,6 +14,9 @@
 #include "localization/overhead/fdcm.h"
 #include "localization/overhead/hough_rotation.h"
 #include "localization/overhead/overhead_localizer.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 namespace geoloc {
 namespace {
@@ -231,6 +236,40 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
     EXPECT_TRUE(r.has_covariance);
     EXPECT_LT(r.reprojection_rms_px, 1.0);
   }
+}
+
+// A red roof on green grass with the same luminance (Y = 105 both): the luminance alone has no edge, the chroma
+// channels have the roof's four sides.
+TEST(DetectImageLines, ChromaEdgesOfARoofAsBrightAsTheGround) {
+  cv::Mat img(600, 800, CV_8UC3, cv::Scalar(40, 140, 60));  // BGR
+  cv::rectangle(img, cv::Point(250, 150), cv::Point(550, 450), cv::Scalar(50, 60, 214), cv::FILLED);
+  cv::Mat grey;
+  cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
+  ASSERT_LE(std::abs(grey.at<std::uint8_t>(300, 400) - grey.at<std::uint8_t>(50, 50)), 1);
+  const std::string path = (std::filesystem::temp_directory_path() / ("geoloc_overhead_chroma_" + std::to_string(::getpid()) + ".png")).string();
+  ASSERT_TRUE(cv::imwrite(path, img));
+  const auto long_segments = [](const ImageLines& l) {
+    int n = 0;
+    for (const Segment2d& s : l.segments) n += s.Length() > 200;
+    return n;
+  };
+  OverheadLocalizerOptions o;
+  o.colour_edges = false;
+  EXPECT_EQ(long_segments(DetectImageLines(path, o)), 0);
+  o.colour_edges = true;
+  const ImageLines with_chroma = DetectImageLines(path, o);
+  EXPECT_GE(long_segments(with_chroma), 4);
+  // Each side of the square (x = 250, 550 or y = 150, 450, +0.5 for pixel centres) has a segment within 2 px.
+  for (const auto& [vertical, at] : std::vector<std::pair<bool, double>>{{true, 250}, {true, 550}, {false, 150}, {false, 450}}) {
+    bool found = false;
+    for (const Segment2d& s : with_chroma.segments) {
+      if (s.Length() < 200) continue;
+      const double u0 = vertical ? s.a.x() : s.a.y(), u1 = vertical ? s.b.x() : s.b.y();
+      found = found || (std::abs(u0 - at) < 2.5 && std::abs(u1 - at) < 2.5);
+    }
+    EXPECT_TRUE(found) << (vertical ? "x = " : "y = ") << at;
+  }
+  std::filesystem::remove(path);
 }
 
 // A wall top is seen at the highest level that reaches it: a facade plane with a tall part (24 m, t in [0, 20] m)
