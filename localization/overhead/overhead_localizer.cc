@@ -27,6 +27,7 @@ using Clock = std::chrono::steady_clock;
 constexpr double kTwoPi = 2 * kPi;
 
 constexpr double kMinWallTopM = 0.5;
+constexpr double kOwnTopM = 0.15;  // a wall top whose outline is farther than this from its level keeps its own height, metres
 constexpr double kMaxTopRiseM = 1.0;  // a wall whose outline rises more than this above a level has no top there, metres
 constexpr double kTopSampleM = 0.25;  // spacing of the outline-top test along a wall, metres
 constexpr double kCornerThroughM = 2.0;  // a map corner farther than this from both ends of one of its walls is a T-junction, metres  // shorter pieces of wall top (what the levels above leave) are dropped, metres
@@ -463,7 +464,7 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
     if (!level_z.count(s.level_id)) throw InputError("map", "level_segments.level_id", std::to_string(s.level_id), "no such height level");
     if (!(s.a.allFinite() && s.b.allFinite())) throw InputError("map", "level_segments", std::to_string(s.id), "non-finite end point");
     if (s.plane_id < 0) {
-      template_.push_back({s.a, s.b, level_z[s.level_id], s.level_id});
+      template_.push_back({s.a, s.b, level_z[s.level_id], s.level_id, level_z[s.level_id]});
       continue;
     }
     by_plane[s.plane_id].push_back(&s);
@@ -519,7 +520,20 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
           if (flat && std::isnan(run_start)) run_start = t;
           if ((!flat || k == n) && !std::isnan(run_start)) {
             const double run_end = flat ? t : u0 + (u1 - u0) * (k - 1) / (n - 1);
-            if (run_end - run_start >= kMinWallTopM) template_.push_back({base + run_start * d, base + run_end * d, z, s.level_id});
+            if (run_end - run_start >= kMinWallTopM) {
+              std::vector<double> tops;
+              for (double u = run_start; u <= run_end + 1e-9; u += kTopSampleM) {
+                const double h = top_at(u);
+                if (std::isfinite(h)) tops.push_back(h);
+              }
+              // The level's height (an average over many walls) unless this wall's own top is clearly elsewhere.
+              double top = z;
+              if (!tops.empty()) {
+                std::nth_element(tops.begin(), tops.begin() + static_cast<std::ptrdiff_t>(tops.size() / 2), tops.end());
+                if (std::abs(tops[tops.size() / 2] - z) > kOwnTopM) top = tops[tops.size() / 2];
+              }
+              template_.push_back({base + run_start * d, base + run_end * d, z, s.level_id, top});
+            }
             run_start = std::numeric_limits<double>::quiet_NaN();
           }
         }
@@ -887,7 +901,20 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       };
       const LevelSegment& sa = *segment_by_id.at(c.segment_a);
       const LevelSegment& sb = *segment_by_id.at(c.segment_b);
-      corners.push_back({c.point, away(sa), away(sb), through(sa), through(sb)});
+      // Its height: the mean top of the wall tops that end at it (their outlines), else its level's.
+      Eigen::Vector3d point = c.point;
+      if (options_.wall_top_heights) {
+        double sum = 0;
+        int count = 0;
+        for (const TemplateSegment& ts : template_) {
+          if (ts.level_id != c.level_id) continue;
+          if (std::min((ts.a - point.head<2>()).norm(), (ts.b - point.head<2>()).norm()) > kCornerThroughM) continue;
+          sum += ts.top_z_m;
+          ++count;
+        }
+        if (count > 0) point.z() = sum / count;
+      }
+      corners.push_back({point, away(sa), away(sb), through(sa), through(sb)});
     }
     struct ImageSeg {
       Eigen::Vector2d a, b, dir;
@@ -902,7 +929,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       Eigen::Vector3d a, b;
     };
     std::vector<MapLine> map_lines;
-    for (const TemplateSegment& ts : template_) map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), ts.z_m), Eigen::Vector3d(ts.b.x(), ts.b.y(), ts.z_m)});
+    const auto top_z = [&](const TemplateSegment& ts) { return options_.wall_top_heights ? ts.top_z_m : ts.z_m; };
+    for (const TemplateSegment& ts : template_) {
+      map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), top_z(ts)), Eigen::Vector3d(ts.b.x(), ts.b.y(), top_z(ts))});
+    }
     Rigid3d pose = res.cam_from_map;
     double focal_factor = 1.0;
     BaObservations obs;

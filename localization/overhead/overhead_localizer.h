@@ -71,6 +71,7 @@ struct OverheadLocalizerOptions {
   int working_size_px = 800;             // FDCM works at this long side
   double min_segment_px = 15;            // shortest image segment kept, at the detail size
   bool colour_edges = true;              // also detect segments on the chroma channels (Lab a, b) of colour photos
+  bool wall_top_heights = true;          // the 6-DoF refinement puts wall tops and corners at their own tops (outlines), not at the levels
   FdcmOptions fdcm;
   HoughSpectrumOptions hough;
   int max_rotation_peaks = 4;            // Hough peaks kept (each gives two yaw hypotheses)
@@ -119,8 +120,9 @@ ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOpti
 // The template: one 2D segment per wall top, with its height.
 struct TemplateSegment {
   Eigen::Vector2d a, b;  // map x, y, metres
-  double z_m = 0;        // height of its level
+  double z_m = 0;        // height of its level (the chamfer search's scale)
   int level_id = -1;
+  double top_z_m = 0;    // the 6-DoF refinement's height: the wall's own top from its outline (median along it) when > 0.3 m from z_m, else z_m
 };
 
 class OverheadLocalizer {

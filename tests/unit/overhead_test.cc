@@ -282,10 +282,27 @@ TEST(OverheadLocalizer, WallTopsAtTheHighestLevelThatReachesThem) {
   map.segments.push_back(LevelSegment{1, 1, 7, {20, 0}, {0, 0}});
   map.segments.push_back(LevelSegment{2, 0, 8, {0, 30}, {10, 30}});
   map.segments.push_back(LevelSegment{3, 0, 8, {25, 30}, {35, 30}});
+  // Plane 9: its outline's top is 12.5 m, 0.5 m above its level: its wall top keeps the outline's height for the
+  // 6-DoF refinement; plane 10's outline rises to 15 m (a gable) over x in [5, 15]: no wall top there.
+  map.segments.push_back(LevelSegment{4, 0, 9, {0, 60}, {20, 60}});
+  map.outlines.push_back(PlaneOutline{9, 1.0, {{0, 60, 0}, {20, 60, 0}, {20, 60, 12.5}, {0, 60, 12.5}}});
+  map.segments.push_back(LevelSegment{5, 0, 10, {0, 90}, {20, 90}});
+  map.outlines.push_back(PlaneOutline{10, 1.0, {{0, 90, 0}, {20, 90, 0}, {20, 90, 12}, {15, 90, 12}, {10, 90, 15}, {5, 90, 12}, {0, 90, 12}}});
   const OverheadLocalizer loc(map, OverheadLocalizerOptions());
   std::vector<std::tuple<double, double, double, double>> tops;  // (z, y, min x, max x)
   for (const TemplateSegment& t : loc.template_segments()) {
     EXPECT_NEAR(t.a.y(), t.b.y(), 1e-9);
+    if (t.a.y() > 50 && t.a.y() < 70) {
+      EXPECT_NEAR(t.top_z_m, 12.5, 1e-9);
+      EXPECT_NEAR(std::abs(t.b.x() - t.a.x()), 20, 1e-9);
+      continue;
+    }
+    if (t.a.y() > 80) {  // the gable: only the ends where the outline is within 1 m of the level
+      EXPECT_TRUE(std::max(t.a.x(), t.b.x()) <= 5 + 1 / 0.6 + 0.3 || std::min(t.a.x(), t.b.x()) >= 15 - 1 / 0.6 - 0.3)
+          << t.a.transpose() << " - " << t.b.transpose();
+      continue;
+    }
+    EXPECT_NEAR(t.top_z_m, t.z_m, 1e-9);
     tops.emplace_back(t.z_m, t.a.y(), std::min(t.a.x(), t.b.x()), std::max(t.a.x(), t.b.x()));
   }
   std::sort(tops.begin(), tops.end());
