@@ -608,6 +608,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
   c->add_flag("--no-wall-top-heights{false}", v.wall_top_heights, "overhead: refine with wall tops and corners at their levels' heights (default: "
                                                                  "at each wall's own top from its outline when that is more than 0.3 m from its level)");
+  c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
+      ->capture_default_str();
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % of the best cost) refined in 6-DoF and "
                                                            "verified; the verified one is kept, two verified: ambiguous")->capture_default_str();
   c->add_option("--max-chamfer", v.max_chamfer_px, "overhead: best mean directional chamfer distance above this means no match, working px")->capture_default_str();
