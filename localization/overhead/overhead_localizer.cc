@@ -624,6 +624,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       return Fail(r, "oblique photo: the camera looks " + Fmt(tilt, 1) + " deg away from nadir (at most " + Fmt(options_.max_tilt_deg, 1) + " deg)");
     }
     yaw0 = std::atan2(r_prior(1, 0), r_prior(0, 0));
+    r.scores["prior_yaw_deg"] = WrapTwoPi(yaw0) * 180 / kPi;
   }
   // 1. Target: segments undistorted and rectified to a nadir camera of yaw yaw0, at the working size.
   auto t = Clock::now();
@@ -686,9 +687,15 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       if (!near) yaws.push_back(y);
     }
   }
-  if (yaw_known && yaws.empty()) {
-    yaws.push_back(WrapTwoPi(yaw0));  // the gimbal yaw itself, refined by the descent; said in the scores
-    r.scores["rotation_from_gimbal_prior"] = 1;
+  if (yaw_known) {
+    // The gimbal yaw itself is a hypothesis too (refined by the descent; said in the scores): the spectra correlate
+    // the whole window's walls, and a wrong peak (another building's orientation) can come first.
+    bool near = false;
+    for (double other : yaws) near = near || AngleDiff(WrapTwoPi(yaw0), other) < 3 * kPi / 180;
+    if (!near) {
+      yaws.push_back(WrapTwoPi(yaw0));
+      r.scores["rotation_from_gimbal_prior"] = 1;
+    }
   }
   r.scores["rotation_hypotheses"] = static_cast<double>(yaws.size());
   r.seconds["rotation"] = Since(t);
