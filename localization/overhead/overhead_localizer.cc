@@ -26,11 +26,11 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr double kTwoPi = 2 * kPi;
 
-constexpr double kMinWallTopM = 0.5;
+constexpr double kMinWallTopM = 0.5;  // shorter pieces of wall top (what the levels above leave) are dropped, metres
 constexpr double kOwnTopM = 0.15;  // a wall top whose outline is farther than this from its level keeps its own height, metres
 constexpr double kMaxTopRiseM = 1.0;  // a wall whose outline rises more than this above a level has no top there, metres
 constexpr double kTopSampleM = 0.25;  // spacing of the outline-top test along a wall, metres
-constexpr double kCornerThroughM = 2.0;  // a map corner farther than this from both ends of one of its walls is a T-junction, metres  // shorter pieces of wall top (what the levels above leave) are dropped, metres
+constexpr double kCornerThroughM = 2.0;  // a map corner farther than this from both ends of one of its walls is a T-junction, metres
 
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
@@ -857,6 +857,79 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     if (distinct) candidates.push_back(&h);
     if (static_cast<int>(candidates.size()) >= options_.verify_hypotheses) break;
   }
+  // What the hypotheses share: the map corners seen from above and the wall tops (map frame), the image segments.
+  std::map<int, const LevelSegment*> segment_by_id;
+  for (const LevelSegment& s : map_.segments) segment_by_id[s.id] = &s;
+  struct MapCorner {
+    Eigen::Vector3d p;
+    Eigen::Vector3d dir_a, dir_b;  // along its two walls, away from the corner, map frame
+    bool through_a = false, through_b = false;  // the wall runs on past the corner (a T-junction): either direction
+  };
+  // A corner is seen from above at its highest level: of the corners at one x, y (one per level its walls reach),
+  // keep the highest.
+  std::vector<const LevelCorner*> tops;
+  for (const LevelCorner& c : map_.corners) {
+    if (!segment_by_id.count(c.segment_a) || !segment_by_id.count(c.segment_b)) continue;
+    bool replaced = false, lower = false;
+    for (const LevelCorner*& top : tops) {
+      if ((top->point.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
+      if (c.point.z() > top->point.z()) {
+        top = &c;
+        replaced = true;
+      } else {
+        lower = true;
+      }
+      break;
+    }
+    if (!replaced && !lower) tops.push_back(&c);
+  }
+  std::vector<MapCorner> corners;
+  for (const LevelCorner* cp : tops) {
+    const LevelCorner& c = *cp;
+    const auto away = [&](const LevelSegment& s) {
+      const Eigen::Vector2d xy = c.point.head<2>();
+      const Eigen::Vector2d far = (s.a - xy).norm() > (s.b - xy).norm() ? s.a : s.b;
+      const Eigen::Vector2d d = (far - xy).normalized();
+      return Eigen::Vector3d(d.x(), d.y(), 0);
+    };
+    const auto through = [&](const LevelSegment& s) {
+      const Eigen::Vector2d xy = c.point.head<2>();
+      return std::min((s.a - xy).norm(), (s.b - xy).norm()) > kCornerThroughM;
+    };
+    const LevelSegment& sa = *segment_by_id.at(c.segment_a);
+    const LevelSegment& sb = *segment_by_id.at(c.segment_b);
+    // Its height: the mean top of the wall tops that end at it (their outlines), else its level's.
+    Eigen::Vector3d point = c.point;
+    if (options_.wall_top_heights) {
+      double sum = 0;
+      int count = 0;
+      for (const TemplateSegment& ts : template_) {
+        if (ts.level_id != c.level_id) continue;
+        if (std::min((ts.a - point.head<2>()).norm(), (ts.b - point.head<2>()).norm()) > kCornerThroughM) continue;
+        sum += ts.top_z_m;
+        ++count;
+      }
+      if (count > 0) point.z() = sum / count;
+    }
+    corners.push_back({point, away(sa), away(sb), through(sa), through(sb)});
+  }
+  struct ImageSeg {
+    Eigen::Vector2d a, b, dir;
+    double length;
+  };
+  std::vector<ImageSeg> segs;
+  for (const Segment2d& s : image_segments) segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
+  const double cos_tol = std::cos(options_.corner_angle_deg * kPi / 180);
+  const double end_px = options_.corner_end_px * k;
+  // Wall tops in view, for the line residuals: 3D endpoints at their level.
+  struct MapLine {
+    Eigen::Vector3d a, b;
+  };
+  std::vector<MapLine> map_lines;
+  const auto top_z = [&](const TemplateSegment& ts) { return options_.wall_top_heights ? ts.top_z_m : ts.z_m; };
+  for (const TemplateSegment& ts : template_) {
+    map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), top_z(ts)), Eigen::Vector3d(ts.b.x(), ts.b.y(), top_z(ts))});
+  }
   const auto verify = [&](const Hypothesis& h, LocalizationResult res, int index) -> LocalizationResult {
     const Eigen::Matrix3d map_from_cam0 = Eigen::AngleAxisd(h.yaw - yaw0, Eigen::Vector3d::UnitZ()).toRotationMatrix() * r_prior;
     const Eigen::Vector3d centre0(h.xy.x(), h.xy.y(), h.z);
@@ -868,78 +941,6 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     res.scores["chamfer_rank"] = index;
     // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.
     t = Clock::now();
-    std::map<int, const LevelSegment*> segment_by_id;
-    for (const LevelSegment& s : map_.segments) segment_by_id[s.id] = &s;
-    struct MapCorner {
-      Eigen::Vector3d p;
-      Eigen::Vector3d dir_a, dir_b;  // along its two walls, away from the corner, map frame
-      bool through_a = false, through_b = false;  // the wall runs on past the corner (a T-junction): either direction
-    };
-    // A corner is seen from above at its highest level: of the corners at one x, y (one per level its walls reach),
-    // keep the highest.
-    std::vector<const LevelCorner*> tops;
-    for (const LevelCorner& c : map_.corners) {
-      if (!segment_by_id.count(c.segment_a) || !segment_by_id.count(c.segment_b)) continue;
-      bool replaced = false, lower = false;
-      for (const LevelCorner*& top : tops) {
-        if ((top->point.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
-        if (c.point.z() > top->point.z()) {
-          top = &c;
-          replaced = true;
-        } else {
-          lower = true;
-        }
-        break;
-      }
-      if (!replaced && !lower) tops.push_back(&c);
-    }
-    std::vector<MapCorner> corners;
-    for (const LevelCorner* cp : tops) {
-      const LevelCorner& c = *cp;
-      const auto away = [&](const LevelSegment& s) {
-        const Eigen::Vector2d xy = c.point.head<2>();
-        const Eigen::Vector2d far = (s.a - xy).norm() > (s.b - xy).norm() ? s.a : s.b;
-        const Eigen::Vector2d d = (far - xy).normalized();
-        return Eigen::Vector3d(d.x(), d.y(), 0);
-      };
-      const auto through = [&](const LevelSegment& s) {
-        const Eigen::Vector2d xy = c.point.head<2>();
-        return std::min((s.a - xy).norm(), (s.b - xy).norm()) > kCornerThroughM;
-      };
-      const LevelSegment& sa = *segment_by_id.at(c.segment_a);
-      const LevelSegment& sb = *segment_by_id.at(c.segment_b);
-      // Its height: the mean top of the wall tops that end at it (their outlines), else its level's.
-      Eigen::Vector3d point = c.point;
-      if (options_.wall_top_heights) {
-        double sum = 0;
-        int count = 0;
-        for (const TemplateSegment& ts : template_) {
-          if (ts.level_id != c.level_id) continue;
-          if (std::min((ts.a - point.head<2>()).norm(), (ts.b - point.head<2>()).norm()) > kCornerThroughM) continue;
-          sum += ts.top_z_m;
-          ++count;
-        }
-        if (count > 0) point.z() = sum / count;
-      }
-      corners.push_back({point, away(sa), away(sb), through(sa), through(sb)});
-    }
-    struct ImageSeg {
-      Eigen::Vector2d a, b, dir;
-      double length;
-    };
-    std::vector<ImageSeg> segs;
-    for (const Segment2d& s : image_segments) segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
-    const double cos_tol = std::cos(options_.corner_angle_deg * kPi / 180);
-    const double end_px = options_.corner_end_px * k;
-    // Wall tops in view, for the line residuals: 3D endpoints at their level.
-    struct MapLine {
-      Eigen::Vector3d a, b;
-    };
-    std::vector<MapLine> map_lines;
-    const auto top_z = [&](const TemplateSegment& ts) { return options_.wall_top_heights ? ts.top_z_m : ts.z_m; };
-    for (const TemplateSegment& ts : template_) {
-      map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), top_z(ts)), Eigen::Vector3d(ts.b.x(), ts.b.y(), top_z(ts))});
-    }
     Rigid3d pose = res.cam_from_map;
     double focal_factor = 1.0;
     BaObservations obs;

@@ -122,7 +122,7 @@ struct TemplateSegment {
   Eigen::Vector2d a, b;  // map x, y, metres
   double z_m = 0;        // height of its level (the chamfer search's scale)
   int level_id = -1;
-  double top_z_m = 0;    // the 6-DoF refinement's height: the wall's own top from its outline (median along it) when > 0.3 m from z_m, else z_m
+  double top_z_m = 0;    // the 6-DoF refinement's height: the wall's own top from its outline (median along it) when > 0.15 m from z_m, else z_m
 };
 
 class OverheadLocalizer {

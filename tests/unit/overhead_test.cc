@@ -290,21 +290,27 @@ TEST(OverheadLocalizer, WallTopsAtTheHighestLevelThatReachesThem) {
   map.outlines.push_back(PlaneOutline{10, 1.0, {{0, 90, 0}, {20, 90, 0}, {20, 90, 12}, {15, 90, 12}, {10, 90, 15}, {5, 90, 12}, {0, 90, 12}}});
   const OverheadLocalizer loc(map, OverheadLocalizerOptions());
   std::vector<std::tuple<double, double, double, double>> tops;  // (z, y, min x, max x)
+  int raised = 0, gable_ends = 0;
   for (const TemplateSegment& t : loc.template_segments()) {
     EXPECT_NEAR(t.a.y(), t.b.y(), 1e-9);
     if (t.a.y() > 50 && t.a.y() < 70) {
+      ++raised;
       EXPECT_NEAR(t.top_z_m, 12.5, 1e-9);
       EXPECT_NEAR(std::abs(t.b.x() - t.a.x()), 20, 1e-9);
       continue;
     }
-    if (t.a.y() > 80) {  // the gable: only the ends where the outline is within 1 m of the level
+    if (t.a.y() > 80) {  // the gable: only the ends where the outline is within 1 m of the level (x <= 6.7, x >= 13.3)
+      ++gable_ends;
       EXPECT_TRUE(std::max(t.a.x(), t.b.x()) <= 5 + 1 / 0.6 + 0.3 || std::min(t.a.x(), t.b.x()) >= 15 - 1 / 0.6 - 0.3)
           << t.a.transpose() << " - " << t.b.transpose();
+      EXPECT_GT(std::abs(t.b.x() - t.a.x()), 5) << t.a.transpose() << " - " << t.b.transpose();
       continue;
     }
     EXPECT_NEAR(t.top_z_m, t.z_m, 1e-9);
     tops.emplace_back(t.z_m, t.a.y(), std::min(t.a.x(), t.b.x()), std::max(t.a.x(), t.b.x()));
   }
+  EXPECT_EQ(raised, 1);
+  EXPECT_EQ(gable_ends, 2);
   std::sort(tops.begin(), tops.end());
   ASSERT_EQ(tops.size(), 4u);
   const std::vector<std::tuple<double, double, double, double>> expected = {{12, 0, 20, 40}, {12, 30, 0, 10}, {12, 30, 25, 35}, {24, 0, 0, 20}};

@@ -607,7 +607,7 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_flag("--no-colour-edges{false}", v.colour_edges, "overhead: detect line segments on the luminance only (default: also on the "
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
   c->add_flag("--no-wall-top-heights{false}", v.wall_top_heights, "overhead: refine with wall tops and corners at their levels' heights (default: "
-                                                                 "at each wall's own top from its outline when that is more than 0.3 m from its level)");
+                                                                 "at each wall's own top from its outline when that is more than 0.15 m from its level)");
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % of the best cost) refined in 6-DoF and "
