@@ -1176,6 +1176,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       if (options_.refine_focal) res.scores["focal_factor"] = focal_factor;
     }
     res.scores["refinement_shift_m"] = (pose.InverseTranslation() - centre0).norm();
+    if (prior.position_xy) {
+      const double off = (pose.InverseTranslation().head<2>() - *prior.position_xy).norm();
+      res.scores["gps_offset_m"] = off;
+      res.scores["gps_offset_sigmas"] = off / prior.position_sigma_m;
+    }
     // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
     // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
     {

@@ -10,6 +10,8 @@
 #include <map>
 #include <memory>
 #include <sstream>
+#include <unordered_map>
+#include <Eigen/Eigenvalues>
 
 #include "formats/camera/pose_files.h"
 #include "formats/core/atomic_file.h"
@@ -60,19 +62,24 @@ Rigid3d RigidFromRT(const std::vector<double>& r, const std::vector<double>& t) 
 struct Oxts {
   Geodetic position;
   double roll = 0, pitch = 0, yaw = 0;  // rad
+  Eigen::Vector3d velocity_enu = Eigen::Vector3d::Zero();  // (ve, vn, vu), m/s
 };
 
 Oxts ReadOxts(const fs::path& path) {
   std::ifstream in(path);
   std::vector<double> v;
   for (double x; in >> x;) v.push_back(x);
-  if (v.size() < 6) throw InputError(path.string(), "fields", std::to_string(v.size()), "expected the 30 OXTS values");
+  if (v.size() < 11) throw InputError(path.string(), "fields", std::to_string(v.size()), "expected the 30 OXTS values");
   Oxts o;
   o.position = {v[0], v[1], v[2]};
   CheckGeodetic(o.position, path.string());
   o.roll = v[3];
   o.pitch = v[4];
   o.yaw = v[5];
+  o.velocity_enu = Eigen::Vector3d(v[7], v[6], v[10]);
+  for (int i : {6, 7, 10}) {
+    if (!std::isfinite(v[static_cast<size_t>(i)])) throw InputError(path.string(), "field " + std::to_string(i + 1), FormatValue(v[static_cast<size_t>(i)]), "expected a finite velocity");
+  }
   return o;
 }
 
@@ -116,12 +123,168 @@ struct KittiOptions {
   int first = 0, last = -1;  // frame range, -1 = every frame with an image
   double min_range_m = 3.0, max_range_m = 80.0;  // velodyne points kept
   double velodyne_time_offset_s = 0;  // added to the velodyne timestamps
+  bool deskew = true;                 // place each velodyne point at its own time (false: the whole scan at its forward time)
+  // Positions: "gps" takes the OXTS positions as they are; "velocity" integrates the INS velocity (vn, ve, vu) for
+  // the short-term motion and follows the GPS positions only at time scales beyond gps_smoothing_s (see RunKitti).
+  std::string position_source = "velocity";
+  double gps_smoothing_s = 10.0;      // 1-sigma of the Gaussian that low-passes GPS minus integrated velocity, seconds
+  // Added to the OXTS yaw (a heading bias of the INS, or of the IMU-velodyne calibration), degrees; "auto": the
+  // offset that makes overlapping velodyne scans agree best (EstimateHeadingOffset).
+  std::string heading_offset = "auto";
 };
+
+constexpr double kPi = 3.14159265358979323846;
+
+struct VelodyneScan {
+  int frame = 0;
+  double forward_time = 0, period = 0.1;  // seconds
+  std::vector<float> xyzr;                // x y z reflectance per point, velodyne frame
+};
+
+// Local planes of one scan in its own frame, on a voxel grid: the centroid and normal of the points of each voxel
+// that are spread over a plane (not a line, not a blob).
+class VoxelPlanes {
+ public:
+  VoxelPlanes(const std::vector<Eigen::Vector3d>& points, double voxel_m) : voxel_(voxel_m) {
+    struct Acc {
+      int n = 0;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
+    };
+    std::unordered_map<std::int64_t, Acc> acc;
+    for (const Eigen::Vector3d& p : points) {
+      Acc& a = acc[Key(p)];
+      ++a.n;
+      a.sum += p;
+      a.outer += p * p.transpose();
+    }
+    for (const auto& [key, a] : acc) {
+      if (a.n < 8) continue;
+      const Eigen::Vector3d c = a.sum / a.n;
+      const Eigen::Matrix3d cov = a.outer / a.n - c * c.transpose();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+      const Eigen::Vector3d l = eig.eigenvalues();
+      if (l(1) < 0.03 * 0.03 || l(0) > 0.05 * l(1)) continue;  // a line or a blob
+      const Eigen::Vector3d n = eig.eigenvectors().col(0);
+      if (std::abs(n.z()) > 0.8) continue;                     // the road: no information on the heading
+      planes_.emplace(key, Plane{c, n});
+    }
+  }
+  // Distance from p to the plane of its voxel; negative when the voxel holds no plane.
+  double Distance(const Eigen::Vector3d& p) const {
+    const auto it = planes_.find(Key(p));
+    return it == planes_.end() ? -1.0 : std::abs(it->second.normal.dot(p - it->second.centroid));
+  }
+  size_t size() const { return planes_.size(); }
+
+ private:
+  struct Plane {
+    Eigen::Vector3d centroid, normal;
+  };
+  std::int64_t Key(const Eigen::Vector3d& p) const {
+    const auto c = [&](double v) { return static_cast<std::int64_t>(std::floor(v / voxel_)) & 0x1FFFFF; };
+    return (c(p.x()) << 42) | (c(p.y()) << 21) | c(p.z());
+  }
+  double voxel_;
+  std::unordered_map<std::int64_t, Plane> planes_;
+};
+
+struct HeadingFit {
+  double offset_deg = 0;
+  double cost = 0, cost_at_zero = 0;  // mean truncated squared point-to-plane distance, m^2
+  int pairs = 0;
+};
+
 
 std::string FrameName(int i) {
   std::ostringstream s;
   s << std::setw(10) << std::setfill('0') << i;
   return s.str();
+}
+
+
+// The heading offset (added to the OXTS yaw) under which overlapping velodyne scans agree best. A heading error
+// e of the INS (or of the IMU-velodyne calibration's yaw) places two scans taken d metres apart with a relative
+// offset of about e * d across the direction of travel, while each scan and its camera stay consistent: scans
+// `gap` frames apart (about 6 m) are compared by the truncated point-to-plane distance of one scan's points to the
+// other's local vertical planes, over a grid of offsets, then refined.
+HeadingFit EstimateHeadingOffset(const std::vector<VelodyneScan>& scans, const Trajectory& world_from_imu, const Rigid3d& imu_from_velo,
+                                 const KittiOptions& o) {
+  constexpr double kVoxel = 0.3, kTruncation = 0.15, kMaxRange = 40;  // metres
+  constexpr int kMinGap = 4, kMaxGap = 8;                               // frames between the two scans of a pair
+  const auto points_of = [&](const VelodyneScan& s, int stride) {
+    std::vector<Eigen::Vector3d> pts;
+    for (size_t i = 0; i + 3 < s.xyzr.size(); i += 4 * static_cast<size_t>(stride)) {
+      const Eigen::Vector3d p(s.xyzr[i], s.xyzr[i + 1], s.xyzr[i + 2]);
+      const double r = p.norm();
+      if (std::isfinite(r) && r >= o.min_range_m && r <= kMaxRange) pts.push_back(p);
+    }
+    return pts;
+  };
+  struct Pair {
+    size_t ref = 0;
+    std::vector<Eigen::Vector3d> query;  // the other scan's points, in its own velodyne frame
+    Eigen::Matrix3d rotation;            // velo_ref_from_velo_query, rotation part (independent of the offset)
+    Eigen::Matrix3d imu_rotation_ref;    // R_ref^T (world -> imu_ref)
+    Eigen::Vector3d baseline_world;      // p_query - p_ref (IMU positions)
+  };
+  std::vector<std::unique_ptr<VoxelPlanes>> planes(scans.size());
+  std::vector<Pair> pairs;
+  for (size_t i = 0; i < scans.size(); ++i) {
+    for (size_t j = i + 1; j < scans.size(); ++j) {
+      const int gap = scans[j].frame - scans[i].frame;
+      if (gap < kMinGap) continue;
+      if (gap > kMaxGap) break;
+      if (!planes[i]) planes[i] = std::make_unique<VoxelPlanes>(points_of(scans[i], 1), kVoxel);
+      const Rigid3d wi = world_from_imu.At(scans[i].forward_time), wj = world_from_imu.At(scans[j].forward_time);
+      Pair p;
+      p.ref = i;
+      p.query = points_of(scans[j], 8);
+      p.imu_rotation_ref = wi.rotation.toRotationMatrix().transpose();
+      p.rotation = p.imu_rotation_ref * wj.rotation.toRotationMatrix();
+      p.baseline_world = wj.translation - wi.translation;
+      pairs.push_back(std::move(p));
+      break;  // one partner per scan: the first at least kMinGap frames later
+    }
+  }
+  HeadingFit fit;
+  fit.pairs = static_cast<int>(pairs.size());
+  if (pairs.empty()) return fit;
+  const Rigid3d velo_from_imu = imu_from_velo.Inverse();
+  const auto cost = [&](double offset_deg) {
+    const Eigen::Matrix3d rz_inv = Eigen::AngleAxisd(-offset_deg * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    double sum = 0;
+    size_t n = 0;
+    for (const Pair& p : pairs) {
+      // imu_ref_from_imu_query under the offset: [R_ref^T R_q | R_ref^T Rz(-offset) (p_q - p_ref)].
+      const Rigid3d imu_ref_from_imu_q(p.rotation, p.imu_rotation_ref * (rz_inv * p.baseline_world));
+      const Rigid3d velo_ref_from_velo_q = velo_from_imu * imu_ref_from_imu_q * imu_from_velo;
+      for (const Eigen::Vector3d& q : p.query) {
+        const double d = planes[p.ref]->Distance(velo_ref_from_velo_q * q);
+        sum += d < 0 ? kTruncation * kTruncation : std::min(d, kTruncation) * std::min(d, kTruncation);
+        ++n;
+      }
+    }
+    return sum / static_cast<double>(std::max<size_t>(1, n));
+  };
+  // Coarse grid over +-3 deg, then a finer one around the best.
+  double best = 0, best_cost = cost(0);
+  fit.cost_at_zero = best_cost;
+  for (double step : {0.1, 0.01}) {
+    const double centre = best;
+    const double half = step == 0.1 ? 3.0 : 0.1;
+    for (double e = centre - half; e <= centre + half + 1e-9; e += step) {
+      const double c = cost(e);
+      if (c < best_cost) {
+        best_cost = c;
+        best = e;
+      }
+    }
+  }
+  if (std::abs(best) > 2.95) GEOLOC_LOG(kWarning) << "the fitted heading offset " << best << " deg is at the edge of the search (+-3 deg): check the data";
+  fit.offset_deg = best;
+  fit.cost = best_cost;
+  return fit;
 }
 
 int RunKitti(const KittiOptions& o) {
@@ -169,6 +332,7 @@ int RunKitti(const KittiOptions& o) {
   const std::vector<double> oxts_times = ReadTimestamps(drive / "oxts" / "timestamps.txt");
   std::vector<double> traj_t;
   std::vector<Rigid3d> traj_p;
+  std::vector<Eigen::Vector3d> velocities;  // ENU, m/s
   for (size_t i = 0; i < oxts_times.size(); ++i) {
     const fs::path f = drive / "oxts" / "data" / (FrameName(static_cast<int>(i)) + ".txt");
     if (!fs::exists(f)) continue;
@@ -183,7 +347,78 @@ int RunKitti(const KittiOptions& o) {
     }
     traj_t.push_back(oxts_times[i]);
     traj_p.emplace_back(r, enu.EnuFromGeodetic(ox.position));
+    velocities.push_back(ox.velocity_enu);
   }
+  // The OXTS positions of this drive wander by decimetres over seconds (pos_accuracy 0.43-0.48 m, no RTK fix): the
+  // direction of travel they give between frames 5 m apart is up to 2 deg off the one the images show (essential
+  // matrices) and the velodyne scans agree with. The INS velocity is smooth; its integral, pulled towards the GPS
+  // positions only at long time scales (Gaussian low-pass of their difference), keeps both the short-term motion
+  // and the absolute position (docs/benchmarks.md, issue 6).
+  if (o.position_source == "velocity" && traj_t.size() >= 2) {
+    std::vector<Eigen::Vector3d> integrated(traj_t.size(), Eigen::Vector3d::Zero());
+    for (size_t i = 1; i < traj_t.size(); ++i) integrated[i] = integrated[i - 1] + 0.5 * (traj_t[i] - traj_t[i - 1]) * (velocities[i - 1] + velocities[i]);
+    std::vector<Eigen::Vector3d> offset(traj_t.size());
+    for (size_t i = 0; i < traj_t.size(); ++i) offset[i] = traj_p[i].translation - integrated[i];
+    const double inv2s2 = 1.0 / (2 * o.gps_smoothing_s * o.gps_smoothing_s);
+    for (size_t i = 0; i < traj_t.size(); ++i) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      double wsum = 0;
+      for (size_t j = 0; j < traj_t.size(); ++j) {
+        const double dt = traj_t[j] - traj_t[i];
+        if (dt * dt * inv2s2 > 20) continue;
+        const double w = std::exp(-dt * dt * inv2s2);
+        sum += w * offset[j];
+        wsum += w;
+      }
+      traj_p[i].translation = integrated[i] + sum / wsum;
+    }
+  }
+  // The velodyne scans of the frames in range, read once.
+  const std::vector<double> velo_fwd = ReadTimestamps(drive / "velodyne_points" / "timestamps.txt");
+  const std::vector<double> velo_start = ReadTimestamps(drive / "velodyne_points" / "timestamps_start.txt");
+  const std::vector<double> velo_end = ReadTimestamps(drive / "velodyne_points" / "timestamps_end.txt");
+  std::vector<VelodyneScan> scans;
+  for (int f : frames) {
+    const fs::path bin = drive / "velodyne_points" / "data" / (FrameName(f) + ".bin");
+    if (!fs::exists(bin)) continue;
+    const size_t fi = static_cast<size_t>(f);
+    if (fi >= velo_fwd.size() || fi >= velo_start.size() || fi >= velo_end.size()) {
+      throw InputError((drive / "velodyne_points").string(), "timestamps", "too few", "no timestamp for scan " + std::to_string(f));
+    }
+    VelodyneScan scan;
+    scan.frame = f;
+    scan.forward_time = velo_fwd[fi];
+    scan.period = velo_end[fi] - velo_start[fi];
+    if (!(scan.period > 0.05 && scan.period < 0.2)) throw InputError(bin.string(), "scan period", FormatValue(scan.period) + " s", "expected about 0.1 s");
+    std::ifstream in(bin, std::ios::binary);
+    const auto bytes = fs::file_size(bin);
+    if (bytes % 16 != 0) throw InputError(bin.string(), "size", std::to_string(bytes) + " bytes", "expected a multiple of 16 (x y z reflectance float32)");
+    scan.xyzr.resize(bytes / 4);
+    in.read(reinterpret_cast<char*>(scan.xyzr.data()), static_cast<std::streamsize>(bytes));
+    if (!in) throw InputError(bin.string(), "data", "truncated", "could not read " + std::to_string(bytes) + " bytes");
+    scans.push_back(std::move(scan));
+  }
+  if (scans.empty()) throw InputError((drive / "velodyne_points").string(), "scans", "0", "no velodyne scan among the frames");
+  const Rigid3d imu_from_velo = velo_from_imu.Inverse();
+  double heading_offset_deg = 0;
+  if (o.heading_offset == "auto") {
+    const HeadingFit fit = EstimateHeadingOffset(scans, Trajectory(traj_t, traj_p), imu_from_velo, o);
+    heading_offset_deg = fit.offset_deg;
+    std::cout << "heading offset " << std::fixed << std::setprecision(2) << fit.offset_deg << " deg, fitted to " << fit.pairs
+              << " pairs of overlapping velodyne scans (truncated point-to-plane cost " << std::setprecision(4) << fit.cost << " m^2 against "
+              << fit.cost_at_zero << " at 0 deg)" << std::defaultfloat << "\n";
+    if (fit.pairs == 0) GEOLOC_LOG(kWarning) << "no overlapping velodyne scans among the frames: heading offset 0 (give --heading-offset)";
+  } else {
+    try {
+      size_t used = 0;
+      heading_offset_deg = std::stod(o.heading_offset, &used);
+      if (used != o.heading_offset.size() || !std::isfinite(heading_offset_deg)) throw std::invalid_argument(o.heading_offset);
+    } catch (const std::exception&) {
+      throw InputError("--heading-offset", "value", o.heading_offset, "expected degrees or auto");
+    }
+  }
+  const Eigen::Matrix3d heading_fix = Eigen::AngleAxisd(heading_offset_deg * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  for (Rigid3d& p : traj_p) p.rotation = Eigen::Quaterniond(heading_fix * p.rotation.toRotationMatrix()).normalized();
   const Trajectory world_from_imu(traj_t, traj_p);
   // Camera poses at the image timestamps (OXTS runs up to ~5 ms off the camera: 6 cm at the drive's 12 m/s).
   const std::vector<double> image_times = ReadTimestamps(drive / "image_00" / "timestamps.txt");
@@ -208,53 +443,32 @@ int RunKitti(const KittiOptions& o) {
   // Velodyne scans registered in the ENU frame, each point at its own time: the HDL-64E turns clockwise (seen from
   // above) once per scan and faces forward at the scan's timestamp, so a point at azimuth a was measured at
   // t_forward - a / (2 pi) * (t_end - t_start). Without this, points would be off by up to half a scan of motion.
-  const std::vector<double> velo_fwd = ReadTimestamps(drive / "velodyne_points" / "timestamps.txt");
-  const std::vector<double> velo_start = ReadTimestamps(drive / "velodyne_points" / "timestamps_start.txt");
-  const std::vector<double> velo_end = ReadTimestamps(drive / "velodyne_points" / "timestamps_end.txt");
   LasPoints cloud;
-  size_t scans = 0;
   std::ostringstream stations;  // the velodyne at each scan's forward time (the range image centre)
   stations << std::setprecision(12) << "id,x,y,z\n";
-  ProgressReporter progress("velodyne scans", frames.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "scans", ""});
-  const Rigid3d imu_from_velo = velo_from_imu.Inverse();
-  constexpr double kPi = 3.14159265358979323846;
-  for (int f : frames) {
+  ProgressReporter progress("velodyne scans", scans.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "scans", ""});
+  for (const VelodyneScan& scan : scans) {
     progress.Add();
-    const fs::path bin = drive / "velodyne_points" / "data" / (FrameName(f) + ".bin");
-    if (!fs::exists(bin)) continue;
-    const size_t fi = static_cast<size_t>(f);
-    if (fi >= velo_fwd.size() || fi >= velo_start.size() || fi >= velo_end.size()) {
-      throw InputError((drive / "velodyne_points").string(), "timestamps", "too few", "no timestamp for scan " + std::to_string(f));
-    }
-    const double period = velo_end[fi] - velo_start[fi];
-    if (!(period > 0.05 && period < 0.2)) throw InputError(bin.string(), "scan period", FormatValue(period) + " s", "expected about 0.1 s");
-    std::ifstream in(bin, std::ios::binary);
-    const auto bytes = fs::file_size(bin);
-    if (bytes % 16 != 0) throw InputError(bin.string(), "size", std::to_string(bytes) + " bytes", "expected a multiple of 16 (x y z reflectance float32)");
-    std::vector<float> v(bytes / 4);
-    in.read(reinterpret_cast<char*>(v.data()), static_cast<std::streamsize>(bytes));
-    if (!in) throw InputError(bin.string(), "data", "truncated", "could not read " + std::to_string(bytes) + " bytes");
-    const Eigen::Vector3d velo_centre = (world_from_imu.At(velo_fwd[fi]) * imu_from_velo).translation;
-    stations << f << "," << velo_centre.x() << "," << velo_centre.y() << "," << velo_centre.z() << "\n";
+    const std::vector<float>& v = scan.xyzr;
+    const Eigen::Vector3d velo_centre = (world_from_imu.At(scan.forward_time) * imu_from_velo).translation;
+    stations << scan.frame << "," << velo_centre.x() << "," << velo_centre.y() << "," << velo_centre.z() << "\n";
     for (size_t i = 0; i + 3 < v.size(); i += 4) {
       const Eigen::Vector3d pv(v[i], v[i + 1], v[i + 2]);
       const double range = pv.norm();
       if (!std::isfinite(range) || range < o.min_range_m || range > o.max_range_m) continue;
-      const double t = velo_fwd[fi] + o.velodyne_time_offset_s - std::atan2(pv.y(), pv.x()) / (2 * kPi) * period;
+      const double t = scan.forward_time + o.velodyne_time_offset_s - (o.deskew ? std::atan2(pv.y(), pv.x()) / (2 * kPi) * scan.period : 0.0);
       cloud.xyz.push_back(world_from_imu.At(t) * (imu_from_velo * pv));
       cloud.intensity.push_back(static_cast<std::uint16_t>(std::clamp(v[i + 3], 0.f, 1.f) * 65535.f));
-      cloud.point_source_id.push_back(static_cast<std::uint16_t>(f));
+      cloud.point_source_id.push_back(static_cast<std::uint16_t>(scan.frame));
     }
-    ++scans;
   }
   progress.Finish();
-  if (scans == 0) throw InputError((drive / "velodyne_points").string(), "scans", "0", "no velodyne scan among the frames");
   WriteLas((fs::path(o.out) / "velodyne.las").string(), cloud);
   WriteFileAtomically((fs::path(o.out) / "stations.csv").string(), stations.str());
   std::ostringstream crs;
   crs << std::setprecision(12) << "ENU:" << o0.position.lat_deg << "," << o0.position.lon_deg << "," << o0.position.h_m << "\n";
   WriteFileAtomically((fs::path(o.out) / "crs.txt").string(), crs.str());
-  std::cout << "KITTI " << drive.filename().string() << ": " << frames.size() << " frames, " << scans << " velodyne scans ("
+  std::cout << "KITTI " << drive.filename().string() << ": " << frames.size() << " frames, " << scans.size() << " velodyne scans ("
             << cloud.size() << " points) in ENU at frame " << frames[0] << " (" << crs.str().substr(0, crs.str().size() - 1)
             << "); wrote poses.txt, cameras.txt, velodyne.las (point source id = frame), stations.csv, map_images.txt, query_images.txt, crs.txt to " << o.out << "\n";
   return cli::kExitOk;
@@ -274,6 +488,15 @@ void AddKittiCommand(CLI::App& app) {
   c->add_option("--min-range", o->min_range_m, "Velodyne points nearer than this are dropped (the car), metres")->capture_default_str();
   c->add_option("--max-range", o->max_range_m, "Velodyne points farther than this are dropped, metres")->capture_default_str();
   c->add_option("--velodyne-time-offset", o->velodyne_time_offset_s, "Added to the velodyne timestamps, seconds")->capture_default_str();
+  c->add_option("--positions", o->position_source,
+                 "gps: the OXTS positions as they are (KITTI devkit); velocity: the integrated INS velocity, following the GPS beyond --gps-smoothing")
+      ->check(CLI::IsMember({"gps", "velocity"}))->capture_default_str();
+  c->add_option("--gps-smoothing", o->gps_smoothing_s, "With --positions velocity: time scale beyond which the positions follow the GPS, seconds")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  c->add_option("--heading-offset", o->heading_offset,
+                 "Added to the OXTS yaw (a heading bias of the INS), degrees; auto: fitted so that velodyne scans about 6 m apart agree")
+      ->capture_default_str();
+  c->add_flag("!--no-deskew", o->deskew, "Place every point of a velodyne scan at the scan's forward time (default: each point at the time its azimuth was measured)");
   cli::SetRun(c, [o] { return RunKitti(*o); });
 }
 
