@@ -155,6 +155,13 @@ PointRaycaster::~PointRaycaster() = default;
 
 std::optional<PointRayHit> PointRaycaster::Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
                                                      double max_m, double min_m) const {
+  std::optional<PointRayHit> hit = IntersectDisc(origin, direction, max_m, min_m);
+  if (hit) Refine(origin, direction, max_m, min_m, &*hit);
+  return hit;
+}
+
+std::optional<PointRayHit> PointRaycaster::IntersectDisc(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
+                                                         double max_m, double min_m) const {
   const Eigen::Vector3d o = origin - impl_->origin;
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
@@ -171,6 +178,12 @@ std::optional<PointRayHit> PointRaycaster::Intersect(const Eigen::Vector3d& orig
     const Eigen::Vector3d d = points_[hit.point_index] - origin;
     hit.lateral_m = (d - d.dot(direction) * direction).norm();
   }
+  return hit;
+}
+
+void PointRaycaster::Refine(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction, double max_m, double min_m,
+                            PointRayHit* hit_out) const {
+  PointRayHit& hit = *hit_out;
   // Refine: PCA plane of the cloud points within the support radius of the disc hit.
   const double support = options_.support_radius_scale * radii_[hit.point_index];
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -196,7 +209,7 @@ std::optional<PointRayHit> PointRaycaster::Intersect(const Eigen::Vector3d& orig
       hit.depth_support = static_cast<int>(depths.size());
     }
   }
-  if (static_cast<int>(near.size()) < options_.min_support_points) return hit;
+  if (static_cast<int>(near.size()) < options_.min_support_points) return;
   for (std::uint32_t i : near) sum += points_[i] - hit.point;
   const Eigen::Vector3d mean = hit.point + sum / static_cast<double>(near.size());
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
@@ -207,19 +220,18 @@ std::optional<PointRayHit> PointRaycaster::Intersect(const Eigen::Vector3d& orig
   cov /= static_cast<double>(near.size());
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
   // Points along a line (one scan ring) leave the plane's normal undetermined: no refinement then.
-  if (!(eig.eigenvalues()(0) <= options_.max_planarity_ratio * eig.eigenvalues()(1))) return hit;
+  if (!(eig.eigenvalues()(0) <= options_.max_planarity_ratio * eig.eigenvalues()(1))) return;
   Eigen::Vector3d n = eig.eigenvectors().col(0);
   const double denom = n.dot(direction);
-  if (std::abs(denom) < 1e-6) return hit;  // ray parallel to the local plane: leave unrefined
+  if (std::abs(denom) < 1e-6) return;  // ray parallel to the local plane: leave unrefined
   const double t = n.dot(mean - origin) / denom;
-  if (!(t > min_m) || !(t < max_m) || std::abs(t - hit.distance_m) > support) return hit;
+  if (!(t > min_m) || !(t < max_m) || std::abs(t - hit.distance_m) > support) return;
   if (denom > 0) n = -n;
   hit.distance_m = t;
   hit.point = origin + t * direction;
   hit.normal = n;
   hit.plane_rms_m = std::sqrt(std::max(0.0, eig.eigenvalues()(0)));
   hit.refined = true;
-  return hit;
 }
 
 }  // namespace geoloc

@@ -49,6 +49,11 @@ class PointRaycaster {
   // The first surface along the ray (unit direction) within (min_m, max_m). Thread-safe.
   std::optional<PointRayHit> Intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
                                        double max_m = 1e9, double min_m = 1e-3) const;
+  // The same in two steps: the first disc along the ray (point, distance, lateral offset; refined = false), then
+  // the local-plane refinement that Intersect applies to it. Thread-safe.
+  std::optional<PointRayHit> IntersectDisc(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
+                                           double max_m = 1e9, double min_m = 1e-3) const;
+  void Refine(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction, double max_m, double min_m, PointRayHit* hit) const;
 
   size_t size() const { return points_.size(); }
   double radius(size_t i) const { return radii_[i]; }

@@ -52,7 +52,8 @@ std::string PosedImagesSummary::BriefReport() const {
     << dropped_unobserved << " (" << pct(dropped_unobserved) << " %), contradicted by another view "
     << dropped_contradicted << " (" << pct(dropped_contradicted) << " %), unverified " << dropped_unverified << " (" << pct(dropped_unverified)
     << " %); " << verified << " confirmed by another view; "
-    << seconds_total << " s";
+    << seconds_total << " s (SIFT " << seconds_features << " s and ray casting " << seconds_raycast << " s summed over the threads, multi-view check "
+    << seconds_verify << " s)";
   return s.str();
 }
 
@@ -73,9 +74,12 @@ struct Caster {
   std::optional<PointRayHit> CloseHit(const Camera& camera, const Eigen::Vector3d& centre, const Eigen::Vector3d& dir) const {
     double start = 1e-3;
     for (int step = 0; step < o.max_rim_skips + 1; ++step) {
-      auto hit = cloud.Intersect(centre, dir, o.max_range_m, start);
+      auto hit = cloud.IntersectDisc(centre, dir, o.max_range_m, start);
       if (!hit) return std::nullopt;
-      if (hit->lateral_m <= o.max_lateral_px * hit->distance_m / camera.MeanFocalLength()) return hit;
+      if (hit->lateral_m <= o.max_lateral_px * hit->distance_m / camera.MeanFocalLength()) {
+        cloud.Refine(centre, dir, o.max_range_m, start, &*hit);
+        return hit;
+      }
       start = hit->distance_m + 0.01;
     }
     return std::nullopt;
@@ -127,11 +131,13 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
   const size_t n = images.size();
   std::vector<cv::Mat> desc(n);
   std::vector<std::unique_ptr<cv::flann::Index>> index(n);
-  for (size_t i = 0; i < n; ++i) {
-    const ImageKeypoints& k = (*keypoints)[i];
-    cv::Mat(static_cast<int>(k.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(k.descriptors.data())).convertTo(desc[i], CV_32F);
-    if (!desc[i].empty()) index[i] = std::make_unique<cv::flann::Index>(desc[i], cv::flann::KDTreeIndexParams(4), cvflann::FLANN_DIST_L2);
-  }
+  ParallelFor(n, o.threads, 1, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
+      const ImageKeypoints& k = (*keypoints)[i];
+      cv::Mat(static_cast<int>(k.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(k.descriptors.data())).convertTo(desc[i], CV_32F);
+      if (!desc[i].empty()) index[i] = std::make_unique<cv::flann::Index>(desc[i], cv::flann::KDTreeIndexParams(4), cvflann::FLANN_DIST_L2);
+    }
+  });
   // Neighbours of each image: the nearest centres with a similar viewing direction.
   std::vector<std::vector<size_t>> neighbours(n);
   for (size_t i = 0; i < n; ++i) {
@@ -167,13 +173,21 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
         const ImageKeypoints& kj = (*keypoints)[j];
         cv::Mat idx, dist;
         index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(64));
+        // Ratio test, then the mutual check in one batch: image i's nearest descriptor to j's keypoint must be ours.
+        std::vector<size_t> passed;
         for (size_t r = 0; r < rows.size(); ++r) {
           const int m = idx.at<int>(static_cast<int>(r), 0);
-          if (m < 0 || !(dist.at<float>(static_cast<int>(r), 0) < 0.64f * dist.at<float>(static_cast<int>(r), 1))) continue;
-          // Mutual: image i's nearest descriptor to j's keypoint must be ours.
-          cv::Mat back_idx, back_dist;
-          index[i]->knnSearch(desc[j].row(m), back_idx, back_dist, 1, cv::flann::SearchParams(64));
-          if (back_idx.at<int>(0, 0) != rows[r]) continue;
+          if (m >= 0 && dist.at<float>(static_cast<int>(r), 0) < 0.64f * dist.at<float>(static_cast<int>(r), 1)) passed.push_back(r);
+        }
+        if (passed.empty()) continue;
+        cv::Mat back_q(static_cast<int>(passed.size()), 128, CV_32F);
+        for (size_t b = 0; b < passed.size(); ++b) desc[j].row(idx.at<int>(static_cast<int>(passed[b]), 0)).copyTo(back_q.row(static_cast<int>(b)));
+        cv::Mat back_idx, back_dist;
+        index[i]->knnSearch(back_q, back_idx, back_dist, 1, cv::flann::SearchParams(64));
+        for (size_t b = 0; b < passed.size(); ++b) {
+          const size_t r = passed[b];
+          const int m = idx.at<int>(static_cast<int>(r), 0);
+          if (back_idx.at<int>(static_cast<int>(b), 0) != rows[r]) continue;
           const Eigen::Vector3d& x = ki.points[static_cast<size_t>(rows[r])];
           const auto xy = images[j].camera.Project(images[j].cam_from_map * x);
           const double e = xy ? (*xy - kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()).norm() : 1e9;

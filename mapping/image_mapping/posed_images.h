@@ -22,12 +22,12 @@ struct PosedImagesOptions {
   double max_incidence_deg = 80;     // angle between the ray and the surface normal, degrees
   double max_plane_rms_m = 0.05;     // local flatness of the surface around the hit, metres
   bool accept_rough_surfaces = true; // not flat: keep the laser points' median depth when they agree (see .cc)
-  double max_lateral_px = 4.0;       // a cloud point must lie this close to the ray (in pixels at its depth)
-  int max_rim_skips = 0;             // discs grazed farther than that from their point that the ray passes behind
+  double max_lateral_px = 8.0;       // a cloud point must lie this close to the ray (in pixels at its depth)
+  int max_rim_skips = 8;             // discs grazed farther than that from their point that the ray passes behind
   double probe_offset_px = 1.5;      // probe rays at max(probe_offset_px, probe_scale * keypoint scale) around
   double probe_scale = 0.5;          // each keypoint (8 directions), px
 
-  double max_probe_depth_error = 0.02;  // probe depth vs the local plane, relative to the depth
+  double max_probe_depth_error = 0.04;  // probe depth vs the local plane, relative to the depth
   double min_probe_depth_error_m = 0.05;  // ... but never tighter than this, metres
   // Multi-view check (docs/architecture.md): each 3D point's keypoint, matched in the verify_neighbours nearest
   // prior images (centres within verify_max_distance_m, views within 75 deg), must reproject within verify_px.

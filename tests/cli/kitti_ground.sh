@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Real data: KITTI raw drive 0009, camera 0. Map from the 40 prior frames (OXTS poses) ray-cast into the 26
-# velodyne scans; the 11 queries (frames 0, 5, ..., 50) must all be localized, median error < 10 cm.
+# velodyne scans; the 11 queries (frames 0, 5, ..., 50) must all be localized, median error < 3 cm (0.8 cm measured).
 # Usage: kitti_ground.sh BUILD_TOOLS_DIR SHARED_DATA_DIR
 set -euo pipefail
 tools=$1; data=$2
@@ -8,15 +8,45 @@ kitti=$data/kitti-raw-2011_09_26_drive_0009/2011_09_26
 [ -d "$kitti" ] || { echo "missing test data in $kitti"; exit 1; }
 dir=$(mktemp -d); trap 'rm -rf "$dir"' EXIT
 images=$kitti/2011_09_26_drive_0009_sync/image_00/data
-"$tools/geoloc-dataset" --log-level warning kitti --root "$kitti" --out "$dir/in" >/dev/null
+"$tools/geoloc-dataset" --log-level warning kitti --root "$kitti" --out "$dir/in" > "$dir/adapter.txt"
+cat "$dir/adapter.txt"
+# The heading offset fitted to the velodyne scans (-0.5 deg on this drive, docs/benchmarks.md) is a known answer
+# once the data are changed: the same drive with every OXTS yaw turned by +1 deg must fit an offset 1 deg lower.
+fit0=$(sed -n 's/^heading offset \([-0-9.]*\) deg.*/\1/p' "$dir/adapter.txt")
+[ -n "$fit0" ] || { echo "FAIL: no heading offset in the adapter output"; exit 1; }
+drive=$kitti/2011_09_26_drive_0009_sync; copy=$dir/turned/2011_09_26; mkdir -p "$copy/2011_09_26_drive_0009_sync/oxts/data"
+for f in "$kitti"/calib_*.txt; do ln -s "$f" "$copy/"; done
+for d in image_00 velodyne_points; do ln -s "$drive/$d" "$copy/2011_09_26_drive_0009_sync/$d"; done
+ln -s "$drive/oxts/timestamps.txt" "$copy/2011_09_26_drive_0009_sync/oxts/timestamps.txt"
+python3 - "$drive/oxts/data" "$copy/2011_09_26_drive_0009_sync/oxts/data" <<'PY'
+import math, os, sys
+for name in os.listdir(sys.argv[1]):
+    v = open(os.path.join(sys.argv[1], name)).read().split()
+    v[5] = repr(float(v[5]) + math.radians(1.0))
+    open(os.path.join(sys.argv[2], name), "w").write(" ".join(v) + "\n")
+PY
+fit1=$("$tools/geoloc-dataset" --log-level warning kitti --root "$copy" --out "$dir/turned/out" | sed -n 's/^heading offset \([-0-9.]*\) deg.*/\1/p')
+python3 -c "import sys; a, b = float('$fit0'), float('$fit1'); d = b - a + 1.0
+print(f'heading offset {a:.2f} deg; with the yaw turned by +1 deg: {b:.2f} deg')
+sys.exit(0 if abs(d) <= 0.05 else f'FAIL: the fit moved by {b - a:.2f} deg, expected -1.00')"
 "$tools/geoloc-map" --log-level warning add-images --map "$dir/map.gpkg" --create --input-crs "$(cat "$dir/in/crs.txt")" \
   --images "$images" --image-list "$dir/in/map_images.txt" --poses "$dir/in/poses.txt" --camera "$dir/in/cameras.txt" \
   --cloud "$dir/in/velodyne.las" --stations "$dir/in/stations.csv"
+# Issue 6 A: the ray-cast points of the map frames reproject into the next map frame through the ground-truth
+# poses (benchmarks: 44 % of the keypoints with a point, 90.3 % of the matched ones within 2 px; the floor here
+# leaves room for small changes of the pipeline, the benchmark reports the figure).
+"$tools/geoloc-map" eval-keypoints --map "$dir/map.gpkg" | tail -1 | tee "$dir/kp.txt"
+python3 - "$dir/kp.txt" <<'PY'
+import re, sys
+t = open(sys.argv[1]).read()
+share = float(re.search(r"([0-9.]+) % with a 3D point", t).group(1)); within = float(re.search(r"([0-9.]+) % reproject within", t).group(1))
+if share < 35 or within < 88: sys.exit(f"FAIL: {share} % of the keypoints with a 3D point (>= 35), {within} % within 2 px (>= 88)")
+PY
 "$tools/geoloc-localize" --log-level warning image --map "$dir/map.gpkg" --camera "$dir/in/cameras.txt" \
   --image $(sed "s|^|$images/|" "$dir/in/query_images.txt") --out-dir "$dir/res"
 "$tools/geoloc-localize" eval --results "$dir/res" --ground-truth "$dir/in/poses.txt" --map "$dir/map.gpkg" | tee "$dir/eval.txt"
 grep -q "localized 11/11" "$dir/eval.txt"
-awk '/^position error m: median/ { m = $5 + 0; if (m > 0.10) { print "median position error " m " m"; exit 1 } }' "$dir/eval.txt"
+awk '/^position error m: median/ { m = $5 + 0; if (m > 0.03) { print "median position error " m " m"; exit 1 } }' "$dir/eval.txt"
 # The result is on Earth: latitude/longitude near Karlsruhe (the OXTS origin 49.0093 N, 8.4371 E).
 grep -q '"lat_deg": 49.009' "$dir/res/0000000010.json"
 
