@@ -12,7 +12,7 @@ namespace geoloc {
 
 struct DescriptorIndexOptions {
   int num_trees = 4;             // randomized kd-trees in the forest
-  int checks = 64;               // leaves visited per query (speed / recall trade-off)
+  int checks = 32;               // leaves visited per query (speed / recall trade-off; docs/benchmarks.md: 32 and 64 gave the same poses)
   bool only_with_points = true;  // index only keypoints that have a 3D point (the only ones PnP can use)
   unsigned seed = 1;             // of the random kd-tree splits
   bool Check() const;            // throws InputError naming the bad field

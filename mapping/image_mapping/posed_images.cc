@@ -27,6 +27,7 @@ void PosedImagesOptions::Check() const {
     errors.Add("max_incidence_deg", FormatValue(max_incidence_deg), "expected in (0, 90) degrees");
   }
   if (!(max_plane_rms_m > 0)) errors.Add("max_plane_rms_m", FormatValue(max_plane_rms_m), "expected > 0 m");
+  if (verify_checks < 1) errors.Add("verify_checks", std::to_string(verify_checks), "expected >= 1");
   if (!(max_lateral_px > 0)) errors.Add("max_lateral_px", FormatValue(max_lateral_px), "expected > 0 px");
   if (!(probe_offset_px > 0)) errors.Add("probe_offset_px", FormatValue(probe_offset_px), "expected > 0 px");
   if (!(max_probe_depth_error > 0)) errors.Add("max_probe_depth_error", FormatValue(max_probe_depth_error), "expected > 0");
@@ -172,7 +173,7 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
       for (size_t j : neighbours[i]) {
         const ImageKeypoints& kj = (*keypoints)[j];
         cv::Mat idx, dist;
-        index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(64));
+        index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(o.verify_checks));
         // Ratio test, then the mutual check in one batch: image i's nearest descriptor to j's keypoint must be ours.
         std::vector<size_t> passed;
         for (size_t r = 0; r < rows.size(); ++r) {
@@ -183,7 +184,7 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
         cv::Mat back_q(static_cast<int>(passed.size()), 128, CV_32F);
         for (size_t b = 0; b < passed.size(); ++b) desc[j].row(idx.at<int>(static_cast<int>(passed[b]), 0)).copyTo(back_q.row(static_cast<int>(b)));
         cv::Mat back_idx, back_dist;
-        index[i]->knnSearch(back_q, back_idx, back_dist, 1, cv::flann::SearchParams(64));
+        index[i]->knnSearch(back_q, back_idx, back_dist, 1, cv::flann::SearchParams(o.verify_checks));
         for (size_t b = 0; b < passed.size(); ++b) {
           const size_t r = passed[b];
           const int m = idx.at<int>(static_cast<int>(r), 0);

@@ -37,6 +37,7 @@ struct PosedImagesOptions {
   double contradict_px = 10.0;       // one farther than this contradicts it, px
   double verify_max_distance_m = 40; // metres
   int verify_neighbours = 6;
+  int verify_checks = 32;            // FLANN leaf checks of the descriptor matching in the multi-view check
   int threads = 0;                   // worker threads, 0 = all cores
   void Check() const;                // throws InputError naming the bad field
 };

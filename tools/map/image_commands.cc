@@ -223,7 +223,7 @@ int RunAddImages(const AddImagesCliOptions& o) {
       {"max_range_m", o.mapping.max_range_m}, {"max_incidence_deg", o.mapping.max_incidence_deg},
       {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"accept_rough_surfaces", o.mapping.accept_rough_surfaces}, {"probe_offset_px", o.mapping.probe_offset_px},
       {"max_probe_depth_error", o.mapping.max_probe_depth_error},
-      {"stations", o.stations}, {"free_space_cell_deg", o.free_space.cell_deg}, {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours},
+      {"stations", o.stations}, {"free_space_cell_deg", o.free_space.cell_deg}, {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours}, {"verify_checks", o.mapping.verify_checks},
       {"verify_max_distance_m", o.mapping.verify_max_distance_m}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
       {"summary", {{"images", sum.images}, {"keypoints", sum.keypoints}, {"with_point", sum.with_point},
                    {"dropped_no_hit", sum.dropped_no_hit}, {"dropped_grazing", sum.dropped_grazing},
@@ -482,6 +482,7 @@ void AddImageCommands(CLI::App& app) {
   c->add_option("--verify-px", o->mapping.verify_px, "Reprojection error that confirms a point in another view, px")->capture_default_str();
   c->add_option("--contradict-px", o->mapping.contradict_px, "Reprojection error in another view that contradicts a point (dropped unless confirmed elsewhere), px")->capture_default_str();
   c->add_option("--verify-neighbours", o->mapping.verify_neighbours, "Nearest prior images each point is checked in")->capture_default_str();
+  c->add_option("--verify-checks", o->mapping.verify_checks, "FLANN leaf checks of the descriptor matching of the multi-view check (more: slower, a few more matches)")->capture_default_str();
   c->add_option("--threads", o->mapping.threads, "Worker threads (0 = all cores)")->capture_default_str();
   c->add_option("--index-trees", o->index_trees, "Store the ground localizer's descriptor index with this many kd-trees (as geoloc-localize "
                                                  "--index-trees; 0 = none: the localizer then builds it at every start)")->capture_default_str();
