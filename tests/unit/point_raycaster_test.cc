@@ -62,6 +62,27 @@ TEST(PointRaycaster, TheNearSurfaceHidesTheFarOne) {
   EXPECT_FALSE(rc.Intersect(Eigen::Vector3d::Zero(), Eigen::Vector3d(-1, 0, 0)));
 }
 
+// The two-step form (the ray casting of add-images passes discs it only grazes without refining them): the disc
+// hit is unrefined and off the true surface by up to a disc radius; refining it gives exactly Intersect's hit.
+TEST(PointRaycaster, DiscHitThenRefineIsIntersect) {
+  PointRaycaster rc(Wall(12.0, 6.0, 0.08, 0.003, 5));
+  for (int i = 0; i < 20; ++i) {
+    const Eigen::Vector3d dir = Eigen::Vector3d(1, 0.03 * (i - 10), 0.02 * (i % 5 - 2)).normalized();
+    const auto disc = rc.IntersectDisc(Eigen::Vector3d::Zero(), dir, 100, 1e-3);
+    const auto full = rc.Intersect(Eigen::Vector3d::Zero(), dir, 100, 1e-3);
+    ASSERT_TRUE(disc && full);
+    EXPECT_FALSE(disc->refined);
+    EXPECT_EQ(disc->point_index, full->point_index);
+    EXPECT_NEAR(disc->point.x(), 12.0, 0.2);
+    PointRayHit refined = *disc;
+    rc.Refine(Eigen::Vector3d::Zero(), dir, 100, 1e-3, &refined);
+    EXPECT_TRUE(refined.refined);
+    EXPECT_DOUBLE_EQ(refined.distance_m, full->distance_m);
+    EXPECT_NEAR((refined.point - full->point).norm(), 0.0, 1e-12);
+    EXPECT_NEAR(refined.point.x(), 12.0, 0.01);
+  }
+}
+
 TEST(PointRaycaster, RefusesEmptyAndNonFiniteClouds) {
   EXPECT_THROW(PointRaycaster({}), InputError);
   EXPECT_THROW(PointRaycaster({Eigen::Vector3d(0, 0, std::nan(""))}), InputError);
