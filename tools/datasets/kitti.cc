@@ -418,7 +418,7 @@ int RunKitti(const KittiOptions& o) {
     }
   }
   const Eigen::Matrix3d heading_fix = Eigen::AngleAxisd(heading_offset_deg * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  for (Rigid3d& p : traj_p) p.rotation = Eigen::Quaterniond(heading_fix * p.rotation.toRotationMatrix()).normalized();
+  for (Rigid3d& pose : traj_p) pose.rotation = Eigen::Quaterniond(heading_fix * pose.rotation.toRotationMatrix()).normalized();
   const Trajectory world_from_imu(traj_t, traj_p);
   // Camera poses at the image timestamps (OXTS runs up to ~5 ms off the camera: 6 cm at the drive's 12 m/s).
   const std::vector<double> image_times = ReadTimestamps(drive / "image_00" / "timestamps.txt");
