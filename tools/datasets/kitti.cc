@@ -19,6 +19,7 @@
 #include "formats/core/log.h"
 #include "formats/core/progress.h"
 #include "formats/geodesy/geodesy.h"
+#include "formats/geometry/angles.h"
 #include "formats/pointcloud/las.h"
 #include "tools/common/cli.h"
 
@@ -133,8 +134,6 @@ struct KittiOptions {
   std::string heading_offset = "auto";
 };
 
-constexpr double kPi = 3.14159265358979323846;
-
 struct VelodyneScan {
   int frame = 0;
   double forward_time = 0, period = 0.1;  // seconds
@@ -175,7 +174,6 @@ class VoxelPlanes {
     const auto it = planes_.find(Key(p));
     return it == planes_.end() ? -1.0 : std::abs(it->second.normal.dot(p - it->second.centroid));
   }
-  size_t size() const { return planes_.size(); }
 
  private:
   struct Plane {
@@ -195,13 +193,11 @@ struct HeadingFit {
   int pairs = 0;
 };
 
-
 std::string FrameName(int i) {
   std::ostringstream s;
   s << std::setw(10) << std::setfill('0') << i;
   return s.str();
 }
-
 
 // The heading offset (added to the OXTS yaw) under which overlapping velodyne scans agree best. A heading error
 // e of the INS (or of the IMU-velodyne calibration's yaw) places two scans taken d metres apart with a relative
@@ -404,10 +400,13 @@ int RunKitti(const KittiOptions& o) {
   if (o.heading_offset == "auto") {
     const HeadingFit fit = EstimateHeadingOffset(scans, Trajectory(traj_t, traj_p), imu_from_velo, o);
     heading_offset_deg = fit.offset_deg;
-    std::cout << "heading offset " << std::fixed << std::setprecision(2) << fit.offset_deg << " deg, fitted to " << fit.pairs
-              << " pairs of overlapping velodyne scans (truncated point-to-plane cost " << std::setprecision(4) << fit.cost << " m^2 against "
-              << fit.cost_at_zero << " at 0 deg)" << std::defaultfloat << "\n";
-    if (fit.pairs == 0) GEOLOC_LOG(kWarning) << "no overlapping velodyne scans among the frames: heading offset 0 (give --heading-offset)";
+    if (fit.pairs == 0) {
+      GEOLOC_LOG(kWarning) << "no velodyne scans 4-8 frames apart among the frames: heading offset not fitted, 0 deg (give --heading-offset)";
+    } else {
+      std::cout << "heading offset " << std::fixed << std::setprecision(2) << fit.offset_deg << " deg, fitted to " << fit.pairs
+                << " pairs of overlapping velodyne scans (truncated point-to-plane cost " << std::setprecision(4) << fit.cost << " m^2 against "
+                << fit.cost_at_zero << " at 0 deg)" << std::defaultfloat << "\n";
+    }
   } else {
     try {
       size_t used = 0;

@@ -222,7 +222,7 @@ int RunAddImages(const AddImagesCliOptions& o) {
                      {"min_radius_m", o.raycaster.min_radius_m}, {"max_radius_m", o.raycaster.max_radius_m}}},
       {"max_range_m", o.mapping.max_range_m}, {"max_incidence_deg", o.mapping.max_incidence_deg},
       {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"accept_rough_surfaces", o.mapping.accept_rough_surfaces}, {"probe_offset_px", o.mapping.probe_offset_px},
-      {"max_probe_depth_error", o.mapping.max_probe_depth_error},
+      {"max_probe_depth_error", o.mapping.max_probe_depth_error}, {"max_lateral_px", o.mapping.max_lateral_px}, {"max_rim_skips", o.mapping.max_rim_skips},
       {"stations", o.stations}, {"free_space_cell_deg", o.free_space.cell_deg}, {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours}, {"verify_checks", o.mapping.verify_checks},
       {"verify_max_distance_m", o.mapping.verify_max_distance_m}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
       {"summary", {{"images", sum.images}, {"keypoints", sum.keypoints}, {"with_point", sum.with_point},
