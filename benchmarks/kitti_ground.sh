@@ -2,7 +2,8 @@
 # Ground-image localization on KITTI raw drive 0009 (camera 0), ours against COLMAP 3.8 in the same run, on the
 # protocol of issue 7: map from the prior images with their ground-truth poses, queries localized against it.
 #   geoloc: velodyne scans -> map (add-images, ray casting) -> geoloc-localize image (default and kim2015);
-#           and the SfM map path: build-sfm (COLMAP sequential matching, point_triangulator on the GT poses)
+#           and the SfM map path: build-sfm (COLMAP sequential matching, point_triangulator on the GT poses);
+#           and the fused map: the laser map's keypoints without a point filled from the SfM map (fill-points)
 #   COLMAP: feature_extractor + exhaustive_matcher, point_triangulator on the GT poses, image_registrator
 # Usage: benchmarks/kitti_ground.sh BUILD_DIR [every5|odd] [OUT_DIR]; prints tables (docs/benchmarks.md).
 # GEOLOC_SKIP_COLMAP=1 skips the peer (it takes several minutes on 2 cores); GEOLOC_SKIP_SFM=1 skips our SfM map path.
@@ -29,7 +30,8 @@ t0=$(now)
   --cloud "$out/in/velodyne.las" --stations "$out/in/stations.csv" | head -1
 t1=$(now)
 echo "geoloc add-images: $(secs $t0 $t1) s for $nm images (SIFT + ray casting + checks, 2 threads)"
-"$map" eval-keypoints --map "$out/map.gpkg" | tail -3
+held_out=(--check-images "$images" --check-list "$out/in/query_images.txt" --check-poses "$out/in/poses.txt" --check-camera "$out/in/cameras.txt")
+"$map" eval-keypoints --map "$out/map.gpkg" "${held_out[@]}" | tail -5
 
 queries=$(sed "s|^|$images/|" "$out/in/query_images.txt")
 for method in default kim2015; do
@@ -67,6 +69,20 @@ if [ "${GEOLOC_SKIP_SFM:-0}" != 1 ]; then
   echo
   echo "== geoloc --method default, SfM map: $(secs $t0 $t1) s for $nq queries including map loading, one process"
   "$loc" eval --results "$out/res-sfm" --ground-truth "$out/in/poses.txt" --map "$out/map_sfm.gpkg" | tail -6
+
+  # The fused map: laser points, and the SfM points for the keypoints the laser rays could not give one.
+  echo
+  "$map" --log-level warning fill-points --map "$out/map.gpkg" --from "$out/map_sfm.gpkg" --out "$out/map_fused.gpkg" | head -1
+  "$map" eval-keypoints --map "$out/map_fused.gpkg" "${held_out[@]}" > "$out/fused_eval.txt"
+  tail -5 "$out/fused_eval.txt"
+  echo "fused map, per image: $(grep -E '^[^ ]+\.png +[0-9.]+ %' "$out/fused_eval.txt" | head -n "$nm" | awk '{print $2}' | sort -n | sed -n '1p;$p' | tr '\n' ' ' | awk '{print $1 "-" $2 " % of the keypoints with a 3D point"}')"
+  t0=$(now)
+  "$loc" --log-level warning image --map "$out/map_fused.gpkg" --camera "$out/in/cameras.txt" \
+    --image $queries --out-dir "$out/res-fused" > "$out/res-fused.log" || true
+  t1=$(now)
+  echo
+  echo "== geoloc --method default, fused map: $(secs $t0 $t1) s for $nq queries including map loading, one process"
+  "$loc" eval --results "$out/res-fused" --ground-truth "$out/in/poses.txt" --map "$out/map_fused.gpkg" | tail -6
 fi
 
 [ "${GEOLOC_SKIP_COLMAP:-0}" = 1 ] && exit 0

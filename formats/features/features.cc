@@ -43,28 +43,40 @@ ImageFeatures Extract(const cv::Mat& grey_in, const FeatureOptions& options) {
   }
   cv::Ptr<cv::SIFT> sift = cv::SIFT::create(0, options.octave_layers, options.contrast_threshold,
                                             options.edge_threshold, options.sigma, CV_8U);
-  std::vector<cv::KeyPoint> kps;
-  sift->detect(grey, kps);
+  // Detection and descriptors in one pass over one scale space (detect() then compute() builds it twice).
+  std::vector<cv::KeyPoint> all;
+  cv::Mat all_desc;
+  sift->detectAndCompute(grey, cv::noArray(), all, all_desc);
+  GEOLOC_CHECK(all.empty() || (all_desc.type() == CV_8U && all_desc.cols == 128 && all_desc.rows == static_cast<int>(all.size())),
+               "unexpected SIFT descriptor layout");
   // OpenCV detects in parallel and returns keypoints in thread order: sort them into a total order (strongest
   // first, then position, size and angle) so that the same image always gives the same features.
-  std::sort(kps.begin(), kps.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+  std::vector<size_t> order(all.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t ia, size_t ib) {
+    const cv::KeyPoint& a = all[ia];
+    const cv::KeyPoint& b = all[ib];
     if (a.response != b.response) return a.response > b.response;
     if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
     if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
     if (a.size != b.size) return a.size < b.size;
-    return a.angle < b.angle;
+    if (a.angle != b.angle) return a.angle < b.angle;
+    return ia < ib;
   });
-  if (options.max_features > 0 && kps.size() > static_cast<size_t>(options.max_features)) {
-    kps.resize(static_cast<size_t>(options.max_features));
+  if (options.max_features > 0 && order.size() > static_cast<size_t>(options.max_features)) {
+    order.resize(static_cast<size_t>(options.max_features));
   }
-  cv::Mat desc;
-  if (!kps.empty()) sift->compute(grey, kps, desc);
+  std::vector<cv::KeyPoint> kps;
+  kps.reserve(order.size());
+  cv::Mat desc(static_cast<int>(order.size()), 128, CV_8U);
+  for (size_t i = 0; i < order.size(); ++i) {
+    kps.push_back(all[order[i]]);
+    all_desc.row(static_cast<int>(order[i])).copyTo(desc.row(static_cast<int>(i)));
+  }
   ImageFeatures f;
   f.width = grey.cols;
   f.height = grey.rows;
   f.keypoints.reserve(kps.size());
-  GEOLOC_CHECK(desc.empty() || (desc.type() == CV_8U && desc.cols == 128 && desc.rows == static_cast<int>(kps.size())),
-               "unexpected SIFT descriptor layout");
   f.descriptors.resize(kps.size() * 128);
   constexpr double kPi = 3.14159265358979323846;
   for (size_t i = 0; i < kps.size(); ++i) {

@@ -156,6 +156,8 @@ void GroundLocalizerOptions::Check() const {
   if (method != "default" && method != "kim2015") e.Add("method", method, "expected default or kim2015");
   if (estimate_focal && method != "default") e.Add("estimate_focal", "true", "only the default method estimates the focal length");
   if (!(focal_check_ratio >= 0 && focal_check_ratio < 1)) e.Add("focal_check_ratio", FormatValue(focal_check_ratio), "expected in [0, 1)");
+  if (mutual_trees < 1) e.Add("mutual_trees", std::to_string(mutual_trees), "expected >= 1");
+  if (mutual_checks < 0) e.Add("mutual_checks", std::to_string(mutual_checks), "expected >= 0 (0: exact search)");
   if (knn < 2) e.Add("knn", std::to_string(knn), "expected >= 2");
   if (!(ratio > 0 && ratio <= 1)) e.Add("ratio", FormatValue(ratio), "expected in (0, 1]");
   if (!(same_point_m >= 0)) e.Add("same_point_m", FormatValue(same_point_m), "expected >= 0 m");
@@ -329,21 +331,50 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
   // repetition that agree with each other, and a confidently wrong pose.
   if (options_.mutual_check && !matches.empty()) {
     const auto t_mutual = Clock::now();
-    cv::Mat qd;
-    cv::Mat(static_cast<int>(query.size()), 128, CV_8U, const_cast<std::uint8_t*>(query.descriptors.data())).convertTo(qd, CV_32F);
-    cv::Mat md(static_cast<int>(matches.size()), 128, CV_32F);
-    for (size_t i = 0; i < matches.size(); ++i) {
-      const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
-      for (int k = 0; k < 128; ++k) md.at<float>(static_cast<int>(i), k) = d[k];
-    }
-    // Exact (brute force) search: deterministic, and cheap for the few hundred matched map descriptors.
-    std::vector<std::vector<cv::DMatch>> back;
-    cv::BFMatcher(cv::NORM_L2SQR).knnMatch(md, qd, back, 3);
+    // For each matched map descriptor: its 3 nearest query descriptors (index, squared distance), -1 when fewer.
     cv::Mat idx(static_cast<int>(matches.size()), 3, CV_32S, cv::Scalar(-1)), dist(static_cast<int>(matches.size()), 3, CV_32F, cv::Scalar(0));
-    for (size_t i = 0; i < back.size(); ++i) {
-      for (size_t k = 0; k < back[i].size() && k < 3; ++k) {
-        idx.at<int>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].trainIdx;
-        dist.at<float>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].distance;
+    if (options_.mutual_checks > 0) {
+      // Randomized kd-trees over the query's descriptors (seeded: deterministic), searched approximately: about
+      // 30x fewer distance evaluations than brute force for a query of 4000 keypoints and 1000 matches (KITTI,
+      // docs/benchmarks.md: 18 ms against 51 ms on one core, 1-2 % fewer PnP inliers, poses within 1 mm).
+      std::vector<std::uint8_t> md(128 * matches.size());
+      for (size_t i = 0; i < matches.size(); ++i) {
+        const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
+        std::copy(d, d + 128, md.begin() + static_cast<std::ptrdiff_t>(128 * i));
+      }
+      ImageKeypoints qk;
+      qk.image_id = 0;
+      qk.keypoints = query.keypoints;
+      qk.descriptors = query.descriptors;
+      qk.points.assign(query.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+      DescriptorIndexOptions qo;
+      qo.only_with_points = false;
+      qo.checks = options_.mutual_checks;
+      qo.num_trees = options_.mutual_trees;
+      const DescriptorIndex query_index({qk}, qo);
+      const auto back = query_index.Search(md.data(), matches.size(), 3);
+      for (size_t i = 0; i < back.size(); ++i) {
+        for (size_t k = 0; k < back[i].size() && k < 3; ++k) {
+          idx.at<int>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].keypoint;
+          dist.at<float>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].distance_sq;
+        }
+      }
+    } else {
+      cv::Mat qd;
+      cv::Mat(static_cast<int>(query.size()), 128, CV_8U, const_cast<std::uint8_t*>(query.descriptors.data())).convertTo(qd, CV_32F);
+      cv::Mat md(static_cast<int>(matches.size()), 128, CV_32F);
+      for (size_t i = 0; i < matches.size(); ++i) {
+        const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
+        for (int k = 0; k < 128; ++k) md.at<float>(static_cast<int>(i), k) = d[k];
+      }
+      // Exact (brute force) search.
+      std::vector<std::vector<cv::DMatch>> back;
+      cv::BFMatcher(cv::NORM_L2SQR).knnMatch(md, qd, back, 3);
+      for (size_t i = 0; i < back.size(); ++i) {
+        for (size_t k = 0; k < back[i].size() && k < 3; ++k) {
+          idx.at<int>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].trainIdx;
+          dist.at<float>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].distance;
+        }
       }
     }
     std::vector<Match2d3d> kept;

@@ -37,6 +37,8 @@ struct GroundLocalizerOptions {
   double ratio = 0.8;                // Lowe ratio, against the nearest descriptor of a different 3D point
   double same_point_m = 0.2;         // neighbours whose 3D points are closer than this count as the same point
   bool mutual_check = true;          // the map descriptor's distinctive nearest query descriptor must be the match
+  int mutual_trees = 2;              // that search: randomized kd-trees over the query's descriptors ...
+  int mutual_checks = 32;            // ... and their leaf checks (0: exact search, brute force)
   int num_references = 10;           // best-voted prior images whose matches enter PnP
   double ransac_threshold_px = 6.0;  // PnP inlier reprojection error, px
   int ransac_iterations = 10000;

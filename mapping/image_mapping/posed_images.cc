@@ -107,6 +107,7 @@ struct Caster {
     // The probes cover the keypoint's own support region (its SIFT scale), where the descriptor was computed.
     const double offset = std::max(o.probe_offset_px, o.probe_scale * scale_px);
     static const double kOffsets[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {0.7071, 0.7071}, {-0.7071, 0.7071}, {0.7071, -0.7071}, {-0.7071, -0.7071}};
+    int background_probes = 0;
     for (const auto& off : kOffsets) {
       const auto probe_cam = camera.RayFromImg(xy + offset * Eigen::Vector2d(off[0], off[1]));
       if (!probe_cam) return KeypointOutcome::kDiscontinuity;
@@ -115,7 +116,11 @@ struct Caster {
       if (std::abs(denom) < 1e-9) return KeypointOutcome::kDiscontinuity;
       const double expected = normal.dot(hit_point - centre) / denom;
       const auto probe = CloseHit(camera, centre, pdir);
-      if (!probe || std::abs(probe->distance_m - expected) > tolerance) return KeypointOutcome::kDiscontinuity;
+      if (probe && std::abs(probe->distance_m - expected) <= tolerance) continue;
+      // A probe that meets a surface behind the local plane (or nothing) looks past an occluding edge of the
+      // surface the keypoint is on; one that meets a surface in front of it means the keypoint may be background.
+      const bool behind = !probe ? o.no_hit_probe_is_background : probe->distance_m > expected + tolerance;
+      if (!behind || ++background_probes > o.max_background_probes) return KeypointOutcome::kDiscontinuity;
     }
     if (free_space && !free_space->RayFreeUpTo(centre, dir, (hit_point - centre).norm())) return KeypointOutcome::kUnobserved;
     *point = hit_point;

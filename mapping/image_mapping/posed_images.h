@@ -27,6 +27,8 @@ struct PosedImagesOptions {
   double probe_offset_px = 1.5;      // probe rays at max(probe_offset_px, probe_scale * keypoint scale) around
   double probe_scale = 0.5;          // each keypoint (8 directions), px
 
+  int max_background_probes = 0;     // probes (of 8) allowed to meet a surface behind the local plane
+  bool no_hit_probe_is_background = false;  // a probe that meets nothing counts as background
   double max_probe_depth_error = 0.04;  // probe depth vs the local plane, relative to the depth
   double min_probe_depth_error_m = 0.05;  // ... but never tighter than this, metres
   // Multi-view check (docs/architecture.md): each 3D point's keypoint, matched in the verify_neighbours nearest

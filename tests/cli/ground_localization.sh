@@ -33,6 +33,10 @@ grep -q "12 common images" "$dir/cmp.txt" || fail "compare-map: $(head -3 "$dir/
 [ "$(grep -cE '^  [0-9]+.* m: ' "$dir/cmp.txt")" -ge 1 ] || fail "compare-map printed no depth bin"
 ! grep -E "^  [0-9]+.* m: " "$dir/cmp.txt" | grep -vq "10 % 1, median 1, 90 % 1" || fail "compare-map ratios: $(grep -E '^  ' "$dir/cmp.txt")"
 [ "$(sqlite3 "$dir/map.gpkg" 'SELECT num_bytes > 0 FROM geoloc_descriptor_index')" = 1 ] || fail "stored index"
+# fill-points needs a keypoint map to take points from: the scan map has none (a clear error, nothing written).
+if "$map" fill-points --map "$dir/map.gpkg" --from "$dir/scan.gpkg" --out "$dir/filled.gpkg" > "$dir/fill.txt" 2>&1; then fail "fill-points from a map without keypoints"; fi
+grep -q "scan.gpkg.*keypoints.*no keypoints to take points from" "$dir/fill.txt" || fail "fill-points error: $(cat "$dir/fill.txt")"
+[ ! -e "$dir/filled.gpkg" ] || fail "fill-points wrote a package after an error"
 "$loc" --log-level debug image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg" > "$dir/idx.txt" 2>&1 || true
 grep -q "descriptor index read from the map" "$dir/idx.txt" || fail "the localizer did not read the stored index"
 "$map" --log-level warning index --map "$dir/map.gpkg" --trees 2 --out "$dir/map2.gpkg" | grep -q "unchanged" || fail "index keeps the revision"

@@ -95,3 +95,26 @@ for feat in json.load(open(sys.argv[2]))["features"]:
     worst = max(worst, d)
 print(f"exported lat/lon/h of 11 queries within {worst:.3f} m of the OXTS ground truth (= their localization errors)")
 PY
+
+# Issue 6: the fused map. The same map frames through COLMAP (geoloc's SIFT, point_triangulator on the same poses),
+# then fill-points gives the laser map's keypoints without a point the triangulated one (and drops points the two
+# disagree on): every map frame then has >= 50 % of its keypoints with a point (51.6-61 % measured), and the
+# points reproject within 2 px, also into the 11 held-out query frames no check of the mapping has seen
+# (benchmarks: 93.9 % and 92 %; floors below leave room for small changes of the pipeline).
+QT_QPA_PLATFORM=offscreen "$tools/geoloc-map" --log-level warning build-sfm --images "$images" --image-list "$dir/in/map_images.txt" \
+  --poses "$dir/in/poses.txt" --camera "$dir/in/cameras.txt" --matcher sequential --out "$dir/map_sfm.gpkg" \
+  --workspace "$dir/sfm_ws" --input-crs "$(cat "$dir/in/crs.txt")" | head -2
+"$tools/geoloc-map" --log-level warning fill-points --map "$dir/map.gpkg" --from "$dir/map_sfm.gpkg" --out "$dir/map_fused.gpkg" | tee "$dir/fill.txt"
+grep -q "40 prior images in common" "$dir/fill.txt" || { echo "FAIL: fill-points summary"; exit 1; }
+"$tools/geoloc-map" eval-keypoints --map "$dir/map_fused.gpkg" --check-images "$images" --check-list "$dir/in/query_images.txt" \
+  --check-poses "$dir/in/poses.txt" --check-camera "$dir/in/cameras.txt" > "$dir/fused.txt"
+tail -5 "$dir/fused.txt"
+python3 - "$dir/fused.txt" <<'PY'
+import re, sys
+t = open(sys.argv[1]).read()
+per_image = [float(v) for v in re.findall(r"^\S+\.png +([0-9.]+) %", t, re.M)][:40]
+held = float(re.search(r"held out \(11 images.*?, ([0-9.]+) % reproject within", t).group(1))
+within = float(re.search(r"total: .* ([0-9.]+) % reproject within", t).group(1))
+print(f"fused map: {min(per_image):.1f}-{max(per_image):.1f} % of each frame's keypoints with a point, {within} % within 2 px, held out {held} %")
+if len(per_image) != 40 or min(per_image) < 50 or within < 92 or held < 90: sys.exit("FAIL: fused map below the issue-6 targets")
+PY

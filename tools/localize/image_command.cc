@@ -60,7 +60,8 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"corner_inlier_px", o.corner_inlier_px}, {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
   const GroundLocalizerOptions& o = c.loc;
-  return {{"mode", "ground"}, {"ratio", o.ratio}, {"knn", o.knn}, {"num_references", o.num_references},
+  return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
+          {"mutual_trees", o.mutual_trees}, {"mutual_checks", o.mutual_checks}, {"gps_radius_m", c.gps_radius_m}, {"ratio", o.ratio}, {"knn", o.knn}, {"num_references", o.num_references},
           {"ransac_threshold_px", o.ransac_threshold_px}, {"min_inliers", o.min_inliers}, {"max_position_sigma_m", o.max_position_sigma_m},
           {"equalization", o.features.equalization}, {"max_features", o.features.max_features}, {"estimate_focal", o.estimate_focal}};
 }
@@ -587,6 +588,27 @@ int RunEval(const EvalOptions& o) {
 }
 
 // The options of the overhead (drone) mode, shared by `image` and `batch`.
+void AddGroundOptions(CLI::App* c, ImageCliOptions& o) {
+  auto& l = o.loc;
+  c->add_option("--method", l.method, "default (global index, LO-RANSAC PnP, Ceres refinement) or kim2015 (the seed 001 pipeline)")
+      ->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
+  c->add_flag("--estimate-focal", l.estimate_focal, "Unknown focal length: search it (1/4x-4x the camera's or EXIF's; 1.0 x the long image "
+                                                   "side when neither gives one) by PnP over a focal grid; the result carries the estimate");
+  c->add_option("--equalization", l.features.equalization, "Contrast normalization before SIFT: none, global or clahe (kim2015: global unless given)")->capture_default_str();
+  c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
+  c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
+  c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
+  c->add_option("--ransac-threshold", l.ransac_threshold_px, "PnP inlier threshold, px")->capture_default_str();
+  c->add_option("--min-inliers", l.min_inliers, "Fewest PnP inliers for a localized status")->capture_default_str();
+  c->add_option("--max-position-sigma", l.max_position_sigma_m, "Largest position sigma of the pose covariance (RMS per axis, metres) "
+                                                                "for a localized status (0: no limit)")->capture_default_str();
+  c->add_option("--index-trees", l.index.num_trees, "Randomized kd-trees of the descriptor index")->capture_default_str();
+  c->add_option("--index-checks", l.index.checks, "Leaves visited per descriptor search")->capture_default_str();
+  c->add_option("--mutual-trees", l.mutual_trees, "Randomized kd-trees over the query's descriptors for the query-side check of each match")->capture_default_str();
+  c->add_option("--mutual-checks", l.mutual_checks, "Leaves visited per search of that check (0 = exact brute-force search)")->capture_default_str();
+  c->add_option("--gps-radius", o.gps_radius_m, "With EXIF GPS (and a georeferenced map): ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
+}
+
 void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--mode", o.mode, "ground: street-level photos against the map's prior images; overhead: nadir drone photos "
                                   "against the map's wall-top segments and corners (shape matching, seed 000)")
@@ -629,22 +651,7 @@ void AddImageCommand(CLI::App& app) {
   c->add_option("--camera", o->camera, "COLMAP cameras.txt with the query camera (default: from EXIF, with a warning)")->check(CLI::ExistingFile);
   c->add_option("--camera-id", o->camera_id, "Camera of --camera when it holds several");
   c->add_option("--out-dir", o->out_dir, "Write <image stem>.json per image here (default: print the JSON of a single image)");
-  auto& l = o->loc;
-  c->add_option("--method", l.method, "default (global index, LO-RANSAC PnP, Ceres refinement) or kim2015 (the seed 001 pipeline)")
-      ->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
-  c->add_flag("--estimate-focal", l.estimate_focal, "Unknown focal length: search it (1/4x-4x the camera's or EXIF's; 1.0 x the long image "
-                                                   "side when neither gives one) by PnP over a focal grid; the result carries the estimate");
-  c->add_option("--equalization", l.features.equalization, "Contrast normalization before SIFT: none, global or clahe (kim2015: global unless given)")->capture_default_str();
-  c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
-  c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
-  c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
-  c->add_option("--ransac-threshold", l.ransac_threshold_px, "PnP inlier threshold, px")->capture_default_str();
-  c->add_option("--min-inliers", l.min_inliers, "Fewest PnP inliers for a localized status")->capture_default_str();
-  c->add_option("--max-position-sigma", l.max_position_sigma_m, "Largest position sigma of the pose covariance (RMS per axis, metres) "
-                                                                "for a localized status (0: no limit)")->capture_default_str();
-  c->add_option("--index-trees", l.index.num_trees, "Randomized kd-trees of the descriptor index")->capture_default_str();
-  c->add_option("--index-checks", l.index.checks, "Leaves visited per descriptor search")->capture_default_str();
-  c->add_option("--gps-radius", o->gps_radius_m, "With EXIF GPS (and a georeferenced map): ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
+  AddGroundOptions(c, *o);
   AddOverheadOptions(c, *o);
   cli::SetRun(c, [o] { return RunImage(*o); });
 }
@@ -664,9 +671,7 @@ void AddBatchCommand(CLI::App& app) {
   c->add_option("--shard", o->shard, "K/N: only the K-th of N deterministic parts of the sorted archive (several machines)");
   c->add_option("--ground-truth", o->ground_truth, "Poses file: print the error statistics of the whole results file at the end (as eval --map M)")->check(CLI::ExistingFile);
   c->add_option("--plots", o->plots, "With --ground-truth: the plots of eval --plots into this directory");
-  c->add_option("--method", o->image.loc.method, "default or kim2015")->check(CLI::IsMember({"default", "kim2015"}))->capture_default_str();
-  c->add_flag("--estimate-focal", o->image.loc.estimate_focal, "Unknown focal length: search it per image (as image --estimate-focal)");
-  c->add_option("--gps-radius", o->image.gps_radius_m, "With EXIF GPS: ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
+  AddGroundOptions(c, o->image);
   AddOverheadOptions(c, o->image);
   cli::SetRun(c, [o] { return RunBatch(*o); });
 }

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -242,6 +243,106 @@ int RunAddImages(const AddImagesCliOptions& o) {
   return cli::kExitOk;
 }
 
+// fill-points: keypoints of this map's prior images that have no 3D point take the point another keypoint map of
+// the same images and the same features (build-sfm with the prior poses) triangulated for them. Laser rays miss
+// what lies above the scanner's field of view; multi-view triangulation reaches it. Where both maps have a point,
+// they must agree within max_depth_disagreement of the depth, or the keypoint keeps neither (one of them is wrong).
+struct FillPointsOptions {
+  std::string map, from, out;
+  double max_depth_disagreement = 0.05;  // |depth here - depth there| / depth here, at most
+  bool drop_disagreeing = true;
+  double max_pose_mismatch_m = 0.01;     // the same image's camera centre in the two maps, metres
+  int index_trees = DescriptorIndexOptions().num_trees;
+};
+
+int RunFillPoints(const FillPointsOptions& o) {
+  if (!(o.max_depth_disagreement > 0)) throw InputError("--max-disagreement", "value", FormatValue(o.max_depth_disagreement), "expected > 0");
+  MapPackage m = ReadMapPackage(o.map);
+  const MapPackage f = ReadMapPackage(o.from);
+  if (m.keypoints.empty()) throw InputError(o.map, "keypoints", "0", "the map has no keypoints to fill");
+  if (f.keypoints.empty()) throw InputError(o.from, "keypoints", "0", "the map has no keypoints to take points from");
+  // this map's frame from the other's: through both georeferences (the same CRS), or the same frame.
+  Sim3d here_from_there;
+  if (m.georeference.IsGeoreferenced() || f.georeference.IsGeoreferenced()) {
+    if (!m.georeference.IsGeoreferenced() || !f.georeference.IsGeoreferenced() || m.georeference.crs() != f.georeference.crs()) {
+      throw InputError(o.from, "georeference", f.georeference.IsGeoreferenced() ? f.georeference.crs().ToString() : "none",
+                       "expected the CRS of " + o.map + " (" + (m.georeference.IsGeoreferenced() ? m.georeference.crs().ToString() : "none") + ")");
+    }
+    here_from_there = m.georeference.crs_from_map().Inverse() * f.georeference.crs_from_map();
+  }
+  std::map<int, ImageKeypoints*> kps;
+  for (ImageKeypoints& k : m.keypoints) kps[k.image_id] = &k;
+  std::map<std::string, std::pair<const PriorImage*, const ImageKeypoints*>> theirs;
+  std::map<int, const ImageKeypoints*> fkps;
+  for (const ImageKeypoints& k : f.keypoints) fkps[k.image_id] = &k;
+  for (const PriorImage& im : f.images) {
+    if (fkps.count(im.id)) theirs[im.name] = {&im, fkps.at(im.id)};
+  }
+  size_t images = 0, keypoints = 0, same = 0, before = 0, filled = 0, agreeing = 0, disagreeing = 0;
+  for (const PriorImage& im : m.images) {
+    if (!kps.count(im.id)) continue;
+    ImageKeypoints& a = *kps.at(im.id);
+    keypoints += a.keypoints.size();
+    before += a.NumWithPoint();
+    const auto it = theirs.find(im.name);
+    if (it == theirs.end()) continue;
+    const Eigen::Vector3d centre = im.cam_from_map.InverseTranslation();
+    const Eigen::Vector3d their_centre = here_from_there * it->second.first->cam_from_map.InverseTranslation();
+    if ((centre - their_centre).norm() > o.max_pose_mismatch_m) {
+      throw InputError(o.from, "pose of " + im.name, FormatValue((centre - their_centre).norm()) + " m from " + o.map + "'s",
+                       "the two maps must hold the same prior poses (within " + FormatValue(o.max_pose_mismatch_m) + " m)");
+    }
+    ++images;
+    const ImageKeypoints& b = *it->second.second;
+    // The same keypoint: the same position (to 0.05 px) and scale (to 1 %), as eval-keypoints --compare-map.
+    std::map<std::pair<long, long>, size_t> at;
+    for (size_t k = 0; k < b.keypoints.size(); ++k) at[{std::lround(b.keypoints[k].x() * 20), std::lround(b.keypoints[k].y() * 20)}] = k;
+    for (size_t k = 0; k < a.keypoints.size(); ++k) {
+      const auto j = at.find({std::lround(a.keypoints[k].x() * 20), std::lround(a.keypoints[k].y() * 20)});
+      if (j == at.end() || std::abs(b.keypoints[j->second].z() - a.keypoints[k].z()) > 0.01 * a.keypoints[k].z()) continue;
+      ++same;
+      if (!b.points[j->second].allFinite()) continue;
+      const Eigen::Vector3d theirs_here = here_from_there * b.points[j->second];
+      Eigen::Vector3d& p = a.points[k];
+      if (!p.allFinite()) {
+        p = theirs_here;
+        ++filled;
+        continue;
+      }
+      const double depth = (p - centre).norm();
+      if (std::abs((theirs_here - centre).norm() - depth) <= o.max_depth_disagreement * depth) {
+        ++agreeing;
+      } else {
+        ++disagreeing;
+        if (o.drop_disagreeing) p = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+      }
+    }
+  }
+  if (images == 0) throw InputError(o.from, "prior images", "none in common", "no prior image of " + o.map + " has the same name there");
+  if (same == 0) throw InputError(o.from, "keypoints", "none in common", "the maps' keypoints differ (build-sfm imports add-images' features only with the same feature options)");
+  size_t after = 0;
+  for (const ImageKeypoints& k : m.keypoints) after += k.NumWithPoint();
+  const auto pct = [&](size_t n) { return FormatValue(std::round(1000.0 * static_cast<double>(n) / static_cast<double>(std::max<size_t>(1, keypoints))) / 10.0); };
+  std::cout << images << " prior images in common, " << same << " of their " << keypoints << " keypoints the same in both maps; " << filled
+            << " given the other map's point, " << agreeing << " points agree within " << 100 * o.max_depth_disagreement << " % of the depth, "
+            << disagreeing << " disagree" << (o.drop_disagreeing ? " (dropped)" : " (kept)") << "; keypoints with a 3D point: " << before
+            << " (" << pct(before) << " %) -> " << after << " (" << pct(after) << " %)\n";
+  const nlohmann::ordered_json params = {
+      {"from_map", o.from}, {"from_revision", f.revision}, {"max_depth_disagreement", o.max_depth_disagreement}, {"drop_disagreeing", o.drop_disagreeing},
+      {"summary", {{"images", images}, {"same_keypoints", same}, {"filled", filled}, {"agreeing", agreeing}, {"disagreeing", disagreeing},
+                   {"with_point_before", before}, {"with_point_after", after}}}};
+  nlohmann::ordered_json in = nlohmann::ordered_json::array();
+  in.push_back({{"file", o.from}, {"sha256", FileSha256(o.from)}});
+  m.provenance.push_back(MakeProvenance("keypoints", params, in));
+  m.parent_revision = m.revision;
+  m.descriptor_index.reset();
+  if (o.index_trees > 0) StoreDescriptorIndex(&m, o.index_trees);
+  const std::string out = o.out.empty() ? o.map : o.out;
+  WriteMapPackage(out, &m);
+  std::cout << "wrote " << out << " revision " << m.revision << (m.descriptor_index ? ", with the descriptor index" : "") << "\n";
+  return cli::kExitOk;
+}
+
 // The check of issue 6: keypoints matched between two prior images of known pose (SIFT, ratio test, mutual); the
 // 3D point one image gave its keypoint must reproject onto the matched keypoint of the other.
 // Share of each prior image's keypoints with a point of `cloud_files` (in `frame`: crs, map or scans) projected
@@ -349,15 +450,174 @@ void CompareKeypointDepths(const MapPackage& m, const std::string& other_path) {
   }
 }
 
+// Keypoints of image A matched (SIFT, ratio 0.8, mutual) to image B; A's 3D points reprojected into B through
+// B's known pose. Matches off their epipolar line by more than the tolerance reproject outside it whatever the
+// depth: they are wrong matches (or moving objects), a check of the matching rather than of the depths, counted apart.
+struct PairCheck {
+  std::vector<double> errors;             // px, every matched keypoint of A with a 3D point
+  std::vector<double> on_epipolar_errors; // px, those whose match lies within the tolerance of its epipolar line
+  std::vector<double> epipolar;           // px, every match (with or without a 3D point)
+  std::vector<double> depth_ratio;        // ray-cast depth / two-view triangulated depth
+};
+
+struct ViewKeypoints {
+  const Camera* camera;
+  Rigid3d cam_from_map;
+  const std::vector<Eigen::Vector4f>* keypoints;
+  const std::vector<std::uint8_t>* descriptors;
+};
+
+PairCheck CheckPair(const ViewKeypoints& a, const std::vector<Eigen::Vector3d>& points_a, const ViewKeypoints& b, double tolerance_px) {
+  PairCheck out;
+  const auto& kpa = *a.keypoints;
+  const auto& kpb = *b.keypoints;
+  if (kpa.empty() || kpb.empty()) return out;
+  const cv::Mat da(static_cast<int>(kpa.size()), 128, CV_8U, const_cast<std::uint8_t*>(a.descriptors->data()));
+  const cv::Mat db(static_cast<int>(kpb.size()), 128, CV_8U, const_cast<std::uint8_t*>(b.descriptors->data()));
+  cv::Mat fa, fb;
+  da.convertTo(fa, CV_32F);
+  db.convertTo(fb, CV_32F);
+  cv::BFMatcher matcher(cv::NORM_L2);
+  std::vector<std::vector<cv::DMatch>> ab, ba;
+  matcher.knnMatch(fa, fb, ab, 2);
+  matcher.knnMatch(fb, fa, ba, 1);
+  const Rigid3d b_from_a = b.cam_from_map * a.cam_from_map.Inverse();
+  Eigen::Matrix3d tx;
+  tx << 0, -b_from_a.translation.z(), b_from_a.translation.y(), b_from_a.translation.z(), 0, -b_from_a.translation.x(),
+      -b_from_a.translation.y(), b_from_a.translation.x(), 0;
+  const Eigen::Matrix3d essential = tx * b_from_a.rotation.toRotationMatrix();
+  const Rigid3d ma = a.cam_from_map.Inverse(), mb = b.cam_from_map.Inverse();
+  for (const auto& mm : ab) {
+    if (mm.size() < 2 || mm[0].distance > 0.8f * mm[1].distance) continue;
+    if (ba[static_cast<size_t>(mm[0].trainIdx)].empty() || ba[static_cast<size_t>(mm[0].trainIdx)][0].trainIdx != mm[0].queryIdx) continue;
+    const Eigen::Vector2d xya = kpa[static_cast<size_t>(mm[0].queryIdx)].head<2>().cast<double>();
+    const Eigen::Vector2d xyb = kpb[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>();
+    double epipolar_px = 0;
+    const auto ua = a.camera->CamFromImg(xya);
+    const auto ub = b.camera->CamFromImg(xyb);
+    if (ua && ub) {
+      const Eigen::Vector3d xa(ua->x(), ua->y(), 1), xb(ub->x(), ub->y(), 1);
+      const Eigen::Vector3d l = essential * xa;
+      epipolar_px = std::abs(xb.dot(l)) / l.head<2>().norm() * b.camera->MeanFocalLength();
+      out.epipolar.push_back(epipolar_px);
+    }
+    const Eigen::Vector3d& p = points_a[static_cast<size_t>(mm[0].queryIdx)];
+    if (!p.allFinite()) continue;
+    // Two-view midpoint triangulation with the known poses, depth along A's ray.
+    const auto ra = a.camera->RayFromImg(xya);
+    const auto rb = b.camera->RayFromImg(xyb);
+    if (ra && rb) {
+      const Eigen::Vector3d ray_a = ma.rotation * *ra, ray_b = mb.rotation * *rb, w = ma.translation - mb.translation;
+      const double aa = ray_a.dot(ray_a), bb = ray_a.dot(ray_b), cc = ray_b.dot(ray_b), dd = ray_a.dot(w), ee = ray_b.dot(w);
+      const double den = aa * cc - bb * bb;
+      if (den > 1e-6) {
+        const double sa = (bb * ee - cc * dd) / den;
+        if (sa > 0) out.depth_ratio.push_back((p - ma.translation).norm() / sa);
+      }
+    }
+    const auto xy = b.camera->Project(b.cam_from_map * p);
+    if (!xy) continue;
+    out.errors.push_back((*xy - xyb).norm());
+    if (epipolar_px <= tolerance_px) out.on_epipolar_errors.push_back(out.errors.back());
+  }
+  return out;
+}
+
+double ShareWithin(const std::vector<double>& v, double tolerance) {
+  if (v.empty()) return 0.0;
+  return 100.0 * static_cast<double>(std::count_if(v.begin(), v.end(), [&](double e) { return e <= tolerance; })) / static_cast<double>(v.size());
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+void PrintPairTotals(const PairCheck& t, double tolerance_px, const std::string& what) {
+  std::cout << std::fixed << std::setprecision(1) << what << ": " << t.errors.size() << " matched keypoints with a 3D point, "
+            << ShareWithin(t.errors, tolerance_px) << " % reproject within " << tolerance_px << " px, median " << std::setprecision(2)
+            << Median(t.errors) << " px\n"
+            << std::setprecision(1) << "  of those, " << t.errors.size() - t.on_epipolar_errors.size() << " lie farther than " << tolerance_px
+            << " px from their epipolar line (wrong matches or moving objects: no depth reprojects them within it); of the other "
+            << t.on_epipolar_errors.size() << ", " << ShareWithin(t.on_epipolar_errors, tolerance_px) << " % reproject within " << tolerance_px << " px\n";
+}
+
+void Append(const PairCheck& from, PairCheck* to) {
+  to->errors.insert(to->errors.end(), from.errors.begin(), from.errors.end());
+  to->on_epipolar_errors.insert(to->on_epipolar_errors.end(), from.on_epipolar_errors.begin(), from.on_epipolar_errors.end());
+  to->epipolar.insert(to->epipolar.end(), from.epipolar.begin(), from.epipolar.end());
+  to->depth_ratio.insert(to->depth_ratio.end(), from.depth_ratio.begin(), from.depth_ratio.end());
+}
+
+// Images of known pose that are not in the map (held out): none of the map's checks (the multi-view check of
+// add-images uses the other prior images) has seen them, so their reprojection errors are an independent check.
+struct HeldOutCheck {
+  std::string images_dir, list, poses, camera, frame = "crs";
+  int neighbours = 2;  // nearest prior images (camera centres) each held-out image is compared with
+};
+
+void RunHeldOutCheck(const MapPackage& m, const std::string& map_path, const HeldOutCheck& h, double tolerance_px,
+                     const std::map<int, const ImageKeypoints*>& kps) {
+  Sim3d map_from_input;
+  if (h.frame == "scans") {
+    map_from_input = MapFromScans(m, map_path);
+  } else if (h.frame == "crs") {
+    if (!m.georeference.IsGeoreferenced()) throw InputError(map_path, "georeference", "none", "--check-frame crs needs a georeferenced map");
+    map_from_input = m.georeference.crs_from_map().Inverse();
+  }
+  if (std::abs(map_from_input.scale - 1.0) > 1e-9) throw InputError(map_path, "georeference scale", FormatValue(map_from_input.scale), "held-out poses need a metric map frame");
+  const Rigid3d input_from_map(map_from_input.rotation.conjugate(), map_from_input.rotation.conjugate() * (-map_from_input.translation));
+  const std::vector<NamedPose> poses = ReadPosesFile(h.poses);
+  std::map<std::string, const NamedPose*> by_name;
+  for (const NamedPose& p : poses) by_name[p.name] = &p;
+  const std::map<int, Camera> cameras = ReadCamerasFile(h.camera);
+  const Camera camera = SelectCamera(cameras, -1, h.camera);
+  const std::vector<std::string> names = ReadImageNames(h.images_dir, h.list);
+  std::set<std::string> in_map;
+  for (const PriorImage& im : m.images) in_map.insert(im.name);
+  PairCheck total;
+  size_t checked_images = 0;
+  std::cout << "held-out image        prior images        checked  within " << tolerance_px << " px  median px\n";
+  for (const std::string& n : names) {
+    if (in_map.count(n)) continue;
+    if (!by_name.count(n)) throw InputError(h.poses, "poses", n, "no pose for this held-out image");
+    const Rigid3d cam_from_map = by_name.at(n)->cam_from_world * input_from_map;
+    const ImageFeatures f = ExtractFeaturesFromFile((fs::path(h.images_dir) / n).string(), FeatureOptions());
+    if (f.width != camera.width || f.height != camera.height) {
+      throw InputError(h.camera, "size", std::to_string(camera.width) + "x" + std::to_string(camera.height), n + " is " + std::to_string(f.width) + "x" + std::to_string(f.height));
+    }
+    std::vector<std::pair<double, const PriorImage*>> near;
+    for (const PriorImage& im : m.images) near.emplace_back((im.cam_from_map.InverseTranslation() - cam_from_map.InverseTranslation()).norm(), &im);
+    std::sort(near.begin(), near.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+    const ViewKeypoints b{&camera, cam_from_map, &f.keypoints, &f.descriptors};
+    PairCheck here;
+    std::string used;
+    for (size_t i = 0; i < near.size() && static_cast<int>(i) < h.neighbours; ++i) {
+      const PriorImage& a = *near[i].second;
+      const ImageKeypoints& ka = *kps.at(a.id);
+      Append(CheckPair(ViewKeypoints{&a.camera, a.cam_from_map, &ka.keypoints, &ka.descriptors}, ka.points, b, tolerance_px), &here);
+      used += (used.empty() ? "" : " ") + fs::path(a.name).stem().string();
+    }
+    std::cout << std::left << std::setw(22) << n << std::setw(20) << used << std::right << std::setw(8) << here.errors.size()
+              << std::fixed << std::setprecision(1) << std::setw(12) << ShareWithin(here.errors, tolerance_px) << " %" << std::setw(11)
+              << std::setprecision(2) << Median(here.errors) << "\n";
+    Append(here, &total);
+    ++checked_images;
+  }
+  if (checked_images == 0) throw InputError(h.images_dir, "held-out images", "0", "every listed image is in the map");
+  PrintPairTotals(total, tolerance_px, "held out (" + std::to_string(checked_images) + " images, each against its " + std::to_string(h.neighbours) + " nearest prior images)");
+}
+
 int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px, const std::vector<std::string>& clouds,
-                     const std::string& cloud_frame, const std::string& compare_map) {
+                     const std::string& cloud_frame, const std::string& compare_map, const HeldOutCheck& held_out) {
   const MapPackage m = ReadMapPackage(map_path);
   if (m.images.size() < 2) throw InputError(map_path, "prior images", std::to_string(m.images.size()), "expected at least 2");
   if (!clouds.empty()) ReportCloudCoverage(m, map_path, clouds, cloud_frame, tolerance_px);
   if (!compare_map.empty()) CompareKeypointDepths(m, compare_map);
   std::map<int, const ImageKeypoints*> kps;
   for (const ImageKeypoints& k : m.keypoints) kps[k.image_id] = &k;
-  std::vector<double> errors, epipolar, depth_ratio;
+  PairCheck total;
   size_t keypoints = 0, with_point = 0;
   std::cout << "image                with 3D point   checked  within " << tolerance_px << " px  median px\n";
   for (size_t i = 0; i < m.images.size(); ++i) {
@@ -365,78 +625,35 @@ int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px, 
     const ImageKeypoints& ka = *kps.at(a.id);
     keypoints += ka.keypoints.size();
     with_point += ka.NumWithPoint();
-    if (i + static_cast<size_t>(gap) >= m.images.size()) continue;
+    if (i + static_cast<size_t>(gap) >= m.images.size()) {
+      std::cout << std::left << std::setw(20) << a.name << std::right << std::fixed << std::setprecision(1) << std::setw(8)
+                << 100.0 * static_cast<double>(ka.NumWithPoint()) / static_cast<double>(std::max<size_t>(1, ka.keypoints.size())) << " %"
+                << std::setw(12) << "-" << "\n";
+      continue;
+    }
     const PriorImage& b = m.images[i + static_cast<size_t>(gap)];
     const ImageKeypoints& kb = *kps.at(b.id);
-    const cv::Mat da(static_cast<int>(ka.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(ka.descriptors.data()));
-    const cv::Mat db(static_cast<int>(kb.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(kb.descriptors.data()));
-    cv::Mat fa, fb;
-    da.convertTo(fa, CV_32F);
-    db.convertTo(fb, CV_32F);
-    cv::BFMatcher matcher(cv::NORM_L2);
-    std::vector<std::vector<cv::DMatch>> ab, ba;
-    matcher.knnMatch(fa, fb, ab, 2);
-    matcher.knnMatch(fb, fa, ba, 1);
-    std::vector<double> pair_errors;
-    const Rigid3d b_from_a = b.cam_from_map * a.cam_from_map.Inverse();
-    Eigen::Matrix3d tx;
-    tx << 0, -b_from_a.translation.z(), b_from_a.translation.y(), b_from_a.translation.z(), 0, -b_from_a.translation.x(),
-        -b_from_a.translation.y(), b_from_a.translation.x(), 0;
-    const Eigen::Matrix3d essential = tx * b_from_a.rotation.toRotationMatrix();
-    for (const auto& mm : ab) {
-      if (mm.size() < 2 || mm[0].distance > 0.8f * mm[1].distance) continue;
-      if (ba[static_cast<size_t>(mm[0].trainIdx)].empty() || ba[static_cast<size_t>(mm[0].trainIdx)][0].trainIdx != mm[0].queryIdx) continue;
-      {
-        const auto ua = a.camera.CamFromImg(ka.keypoints[static_cast<size_t>(mm[0].queryIdx)].head<2>().cast<double>());
-        const auto ub = b.camera.CamFromImg(kb.keypoints[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>());
-        if (ua && ub) {
-          const Eigen::Vector3d xa(ua->x(), ua->y(), 1), xb(ub->x(), ub->y(), 1);
-          const Eigen::Vector3d l = essential * xa;
-          epipolar.push_back(std::abs(xb.dot(l)) / l.head<2>().norm() * b.camera.MeanFocalLength());
-        }
-      }
-      const Eigen::Vector3d& p = ka.points[static_cast<size_t>(mm[0].queryIdx)];
-      if (!p.allFinite()) continue;
-      {
-        // Two-view midpoint triangulation with the known poses, depth along A's ray.
-        const auto ra = a.camera.RayFromImg(ka.keypoints[static_cast<size_t>(mm[0].queryIdx)].head<2>().cast<double>());
-        const auto rb = b.camera.RayFromImg(kb.keypoints[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>());
-        if (ra && rb) {
-          const Rigid3d ma = a.cam_from_map.Inverse(), mb = b.cam_from_map.Inverse();
-          const Eigen::Vector3d ray_a = ma.rotation * *ra, ray_b = mb.rotation * *rb, w = ma.translation - mb.translation;
-          const double aa = ray_a.dot(ray_a), bb = ray_a.dot(ray_b), cc = ray_b.dot(ray_b), dd = ray_a.dot(w), ee = ray_b.dot(w);
-          const double den = aa * cc - bb * bb;
-          if (den > 1e-6) {
-            const double sa = (bb * ee - cc * dd) / den;
-            const double cast = (p - ma.translation).norm();
-            if (sa > 0) depth_ratio.push_back(cast / sa);
-          }
-        }
-      }
-      const auto xy = b.camera.Project(b.cam_from_map * p);
-      if (!xy) continue;
-      pair_errors.push_back((*xy - kb.keypoints[static_cast<size_t>(mm[0].trainIdx)].head<2>().cast<double>()).norm());
-    }
-    const size_t ok = static_cast<size_t>(std::count_if(pair_errors.begin(), pair_errors.end(), [&](double e) { return e <= tolerance_px; }));
-    std::vector<double> sorted = pair_errors;
-    std::sort(sorted.begin(), sorted.end());
+    const PairCheck pair = CheckPair(ViewKeypoints{&a.camera, a.cam_from_map, &ka.keypoints, &ka.descriptors}, ka.points,
+                                     ViewKeypoints{&b.camera, b.cam_from_map, &kb.keypoints, &kb.descriptors}, tolerance_px);
     std::cout << std::left << std::setw(20) << a.name << std::right << std::fixed << std::setprecision(1) << std::setw(8)
               << 100.0 * static_cast<double>(ka.NumWithPoint()) / static_cast<double>(std::max<size_t>(1, ka.keypoints.size())) << " %"
-              << std::setw(12) << pair_errors.size() << std::setw(12)
-              << (pair_errors.empty() ? 0.0 : 100.0 * static_cast<double>(ok) / static_cast<double>(pair_errors.size())) << " %"
-              << std::setw(11) << std::setprecision(2) << (sorted.empty() ? 0.0 : sorted[sorted.size() / 2]) << "\n";
-    errors.insert(errors.end(), pair_errors.begin(), pair_errors.end());
+              << std::setw(12) << pair.errors.size() << std::setw(12) << ShareWithin(pair.errors, tolerance_px) << " %"
+              << std::setw(11) << std::setprecision(2) << Median(pair.errors) << "\n";
+    Append(pair, &total);
   }
-  std::sort(errors.begin(), errors.end());
+  std::vector<double>& epipolar = total.epipolar;
   std::sort(epipolar.begin(), epipolar.end());
   if (!epipolar.empty()) std::cout << "distance of the matched keypoints to their epipolar lines (a check of the poses): median " << epipolar[epipolar.size() / 2] << " px, 90 % " << epipolar[epipolar.size() * 9 / 10] << " px\n";
+  std::vector<double>& depth_ratio = total.depth_ratio;
   std::sort(depth_ratio.begin(), depth_ratio.end());
   if (!depth_ratio.empty()) std::cout << "ray-cast depth / two-view triangulated depth: 10 % " << depth_ratio[depth_ratio.size() / 10] << ", median " << depth_ratio[depth_ratio.size() / 2] << ", 90 % " << depth_ratio[depth_ratio.size() * 9 / 10] << "\n";
-  const size_t ok = static_cast<size_t>(std::count_if(errors.begin(), errors.end(), [&](double e) { return e <= tolerance_px; }));
+  std::cout << std::setprecision(1) << "of the " << total.errors.size() << " matched keypoints with a 3D point, " << total.errors.size() - total.on_epipolar_errors.size()
+            << " lie farther than " << tolerance_px << " px from their epipolar line (wrong matches or moving objects: no depth reprojects them within it); of the other "
+            << total.on_epipolar_errors.size() << ", " << ShareWithin(total.on_epipolar_errors, tolerance_px) << " % reproject within " << tolerance_px << " px\n";
+  if (!held_out.images_dir.empty()) RunHeldOutCheck(m, map_path, held_out, tolerance_px, kps);
   std::cout << std::setprecision(1) << "total: " << keypoints << " keypoints, " << 100.0 * static_cast<double>(with_point) / static_cast<double>(std::max<size_t>(1, keypoints))
-            << " % with a 3D point; " << errors.size() << " matched keypoints checked, "
-            << (errors.empty() ? 0.0 : 100.0 * static_cast<double>(ok) / static_cast<double>(errors.size())) << " % reproject within "
-            << tolerance_px << " px, median " << std::setprecision(2) << (errors.empty() ? 0.0 : errors[errors.size() / 2]) << " px\n";
+            << " % with a 3D point; " << total.errors.size() << " matched keypoints checked, " << ShareWithin(total.errors, tolerance_px)
+            << " % reproject within " << tolerance_px << " px, median " << std::setprecision(2) << Median(total.errors) << " px\n";
   return cli::kExitOk;
 }
 
@@ -474,6 +691,8 @@ void AddImageCommands(CLI::App& app) {
   c->add_option("--max-probe-error", o->mapping.max_probe_depth_error, "Largest probe depth deviation from the local plane, share of the depth")->capture_default_str();
   c->add_option("--max-lateral", o->mapping.max_lateral_px, "A cloud point must lie this close to a keypoint's ray, px at its depth")->capture_default_str();
   c->add_option("--rim-skips", o->mapping.max_rim_skips, "Foreground discs a ray may pass behind when it only grazes their rim (their point beyond --max-lateral)")->capture_default_str();
+  c->add_option("--background-probes", o->mapping.max_background_probes, "Probe rays (of 8) that may meet a surface behind the keypoint's plane (an occluding edge)")->capture_default_str();
+  c->add_flag("--no-hit-probes-background", o->mapping.no_hit_probe_is_background, "Count a probe ray that meets nothing as background");
   c->add_option("--probe-scale", o->mapping.probe_scale, "Probe rays at this many keypoint scales from the keypoint")->capture_default_str();
   c->add_option("--max-planarity", o->raycaster.max_planarity_ratio, "Smallest/middle eigenvalue of the support points' covariance, at most (points on a line have no plane)")->capture_default_str();
   c->add_option("--disc-scale", o->raycaster.radius_scale, "Disc radius of each cloud point, in local point spacings")->capture_default_str();
@@ -514,6 +733,18 @@ void AddImageCommands(CLI::App& app) {
     return cli::kExitOk;
   });
 
+  auto fo = std::make_shared<FillPointsOptions>();
+  CLI::App* fp = app.add_subcommand("fill-points", "Give keypoints without a 3D point the point another keypoint map of the same prior images "
+                                                   "and features triangulated (build-sfm --poses of the images add-images ray-cast); where both "
+                                                   "have one they must agree, else the keypoint keeps none");
+  fp->add_option("--map", fo->map, "Keypoint map to fill (add-images)")->required()->check(CLI::ExistingFile);
+  fp->add_option("--from", fo->from, "Keypoint map of the same images, poses and features (build-sfm)")->required()->check(CLI::ExistingFile);
+  fp->add_option("--out", fo->out, "Package to write (default: --map, replaced atomically; the new revision records the old as parent)");
+  fp->add_option("--max-disagreement", fo->max_depth_disagreement, "Largest depth difference of a keypoint's two points, share of the depth")->capture_default_str();
+  fp->add_flag("!--keep-disagreeing", fo->drop_disagreeing, "Keep this map's point where the two disagree (default: drop it)");
+  fp->add_option("--index-trees", fo->index_trees, "Store the descriptor index with this many kd-trees (0 = none)")->capture_default_str()->check(CLI::Range(0, 64));
+  cli::SetRun(fp, [fo] { return RunFillPoints(*fo); });
+
   auto map = std::make_shared<std::string>();
   auto gap = std::make_shared<int>(1);
   auto tol = std::make_shared<double>(2.0);
@@ -532,7 +763,21 @@ void AddImageCommands(CLI::App& app) {
   auto compare = std::make_shared<std::string>();
   e->add_option("--compare-map", *compare, "Another keypoint map of the same prior images with the same features (e.g. build-sfm of "
                                            "the frames add-images ray-cast): the depth ratio of their 3D points, by depth")->check(CLI::ExistingFile);
-  cli::SetRun(e, [map, gap, tol, clouds, cloud_frame, compare] { return RunEvalKeypoints(*map, *gap, *tol, *clouds, *cloud_frame, *compare); });
+  auto held = std::make_shared<HeldOutCheck>();
+  e->add_option("--check-images", held->images_dir, "Also check against images of known pose that are NOT in the map (held out: none of "
+                                                    "add-images' checks saw them): each is matched with its nearest prior images")->check(CLI::ExistingDirectory);
+  e->add_option("--check-list", held->list, "Names (relative to --check-images) of the held-out images (default: every image there not in the map)")->check(CLI::ExistingFile);
+  e->add_option("--check-poses", held->poses, "Poses file (docs/formats/poses.md) of the held-out images")->check(CLI::ExistingFile);
+  e->add_option("--check-camera", held->camera, "COLMAP cameras.txt of the held-out images")->check(CLI::ExistingFile);
+  e->add_option("--check-frame", held->frame, "Frame of --check-poses: crs (as add-images --create --input-crs took them), map, or scans")
+      ->capture_default_str()->check(CLI::IsMember({"crs", "map", "scans"}));
+  e->add_option("--check-neighbours", held->neighbours, "Nearest prior images each held-out image is matched with")->capture_default_str()->check(CLI::PositiveNumber);
+  cli::SetRun(e, [map, gap, tol, clouds, cloud_frame, compare, held] {
+    if (!held->images_dir.empty() && (held->poses.empty() || held->camera.empty())) {
+      throw InputError("--check-images", "value", held->images_dir, "needs --check-poses and --check-camera");
+    }
+    return RunEvalKeypoints(*map, *gap, *tol, *clouds, *cloud_frame, *compare, *held);
+  });
 }
 
 }  // namespace geoloc::tools
