@@ -52,6 +52,17 @@ PY
   "$loc" eval --results "$out/res-$method" --ground-truth "$out/in/poses.txt" --map "$out/map.gpkg" | tail -6
 done
 
+# The default method against another map: LABEL MAP RESULTS_DIR.
+localize_default() {
+  local t0 t1
+  t0=$(now)
+  "$loc" --log-level warning image --map "$2" --camera "$out/in/cameras.txt" --image $queries --out-dir "$3" > "$3.log" || true
+  t1=$(now)
+  echo
+  echo "== geoloc --method default, $1: $(secs $t0 $t1) s for $nq queries including map loading, one process"
+  "$loc" eval --results "$3" --ground-truth "$out/in/poses.txt" --map "$2" | tail -6
+}
+
 # The second map path (issue 6 B): the same map frames through COLMAP (geoloc's SIFT, sequential matching,
 # point_triangulator on the GT poses), no laser; the same queries against it.
 if [ "${GEOLOC_SKIP_SFM:-0}" != 1 ]; then
@@ -62,13 +73,7 @@ if [ "${GEOLOC_SKIP_SFM:-0}" != 1 ]; then
   t1=$(now)
   echo "geoloc build-sfm: $(secs $t0 $t1) s for $nm images (SIFT, COLMAP sequential matching + point_triangulator)"
   "$map" eval-keypoints --map "$out/map_sfm.gpkg" | tail -1
-  t0=$(now)
-  "$loc" --log-level warning image --map "$out/map_sfm.gpkg" --camera "$out/in/cameras.txt" \
-    --image $queries --out-dir "$out/res-sfm" > "$out/res-sfm.log" || true
-  t1=$(now)
-  echo
-  echo "== geoloc --method default, SfM map: $(secs $t0 $t1) s for $nq queries including map loading, one process"
-  "$loc" eval --results "$out/res-sfm" --ground-truth "$out/in/poses.txt" --map "$out/map_sfm.gpkg" | tail -6
+  localize_default "SfM map" "$out/map_sfm.gpkg" "$out/res-sfm"
 
   # The fused map: laser points, and the SfM points for the keypoints the laser rays could not give one.
   echo
@@ -76,13 +81,7 @@ if [ "${GEOLOC_SKIP_SFM:-0}" != 1 ]; then
   "$map" eval-keypoints --map "$out/map_fused.gpkg" "${held_out[@]}" > "$out/fused_eval.txt"
   tail -5 "$out/fused_eval.txt"
   echo "fused map, per image: $(grep -E '^[^ ]+\.png +[0-9.]+ %' "$out/fused_eval.txt" | head -n "$nm" | awk '{print $2}' | sort -n | sed -n '1p;$p' | tr '\n' ' ' | awk '{print $1 "-" $2 " % of the keypoints with a 3D point"}')"
-  t0=$(now)
-  "$loc" --log-level warning image --map "$out/map_fused.gpkg" --camera "$out/in/cameras.txt" \
-    --image $queries --out-dir "$out/res-fused" > "$out/res-fused.log" || true
-  t1=$(now)
-  echo
-  echo "== geoloc --method default, fused map: $(secs $t0 $t1) s for $nq queries including map loading, one process"
-  "$loc" eval --results "$out/res-fused" --ground-truth "$out/in/poses.txt" --map "$out/map_fused.gpkg" | tail -6
+  localize_default "fused map" "$out/map_fused.gpkg" "$out/res-fused"
 fi
 
 [ "${GEOLOC_SKIP_COLMAP:-0}" = 1 ] && exit 0

@@ -27,6 +27,17 @@ cov = float(re.search(r"cloud coverage: .*\(([0-9.]+) %\) have one within", t).g
 got = float(re.search(r"total: \d+ keypoints, ([0-9.]+) % with a 3D point", t).group(1))
 assert got > 0 and cov >= got, (cov, got)
 PY
+# Held-out images (the queries: not in the map, their exact poses in the scans' frame): the matches that lie on
+# their epipolar line reproject within 2 px (98.4 % measured; the synthetic facades' repeated windows make the
+# off-epipolar mismatches, counted apart).
+"$map" eval-keypoints --map "$dir/map.gpkg" --check-images "$dir/s/street" --check-list "$dir/in/street-query_images.txt" \
+  --check-poses "$dir/in/street-query_poses.txt" --check-camera "$dir/in/street_cameras.txt" --check-frame scans > "$dir/held.txt"
+python3 - "$dir/held.txt" <<'PY' || fail "eval-keypoints --check-images: $(tail -4 "$dir/held.txt")"
+import re, sys
+t = open(sys.argv[1]).read()
+m = re.search(r"held out \(6 images.*\n  of those, \d+ lie .* of the other (\d+), ([0-9.]+) % reproject within", t)
+assert m and int(m.group(1)) > 1000 and float(m.group(2)) >= 95, m and m.groups()
+PY
 # A map against itself: every depth ratio is 1.
 "$map" eval-keypoints --map "$dir/map.gpkg" --compare-map "$dir/map.gpkg" > "$dir/cmp.txt"
 grep -q "12 common images" "$dir/cmp.txt" || fail "compare-map: $(head -3 "$dir/cmp.txt")"

@@ -243,6 +243,20 @@ int RunAddImages(const AddImagesCliOptions& o) {
   return cli::kExitOk;
 }
 
+// The same keypoint in two maps of the same image and features: the same position (to 0.05 px) and scale (to 1 %);
+// the orders of the two maps may differ. Returns, for each keypoint of `a`, its index in `b` or -1.
+std::vector<long> SameKeypoints(const ImageKeypoints& a, const ImageKeypoints& b) {
+  std::map<std::pair<long, long>, size_t> at;
+  for (size_t k = 0; k < b.keypoints.size(); ++k) at[{std::lround(b.keypoints[k].x() * 20), std::lround(b.keypoints[k].y() * 20)}] = k;
+  std::vector<long> same(a.keypoints.size(), -1);
+  for (size_t k = 0; k < a.keypoints.size(); ++k) {
+    const auto j = at.find({std::lround(a.keypoints[k].x() * 20), std::lround(a.keypoints[k].y() * 20)});
+    if (j == at.end() || std::abs(b.keypoints[j->second].z() - a.keypoints[k].z()) > 0.01 * a.keypoints[k].z()) continue;
+    same[k] = static_cast<long>(j->second);
+  }
+  return same;
+}
+
 // fill-points: keypoints of this map's prior images that have no 3D point take the point another keypoint map of
 // the same images and the same features (build-sfm with the prior poses) triangulated for them. Laser rays miss
 // what lies above the scanner's field of view; multi-view triangulation reaches it. Where both maps have a point,
@@ -294,15 +308,13 @@ int RunFillPoints(const FillPointsOptions& o) {
     }
     ++images;
     const ImageKeypoints& b = *it->second.second;
-    // The same keypoint: the same position (to 0.05 px) and scale (to 1 %), as eval-keypoints --compare-map.
-    std::map<std::pair<long, long>, size_t> at;
-    for (size_t k = 0; k < b.keypoints.size(); ++k) at[{std::lround(b.keypoints[k].x() * 20), std::lround(b.keypoints[k].y() * 20)}] = k;
+    const std::vector<long> in_b = SameKeypoints(a, b);
     for (size_t k = 0; k < a.keypoints.size(); ++k) {
-      const auto j = at.find({std::lround(a.keypoints[k].x() * 20), std::lround(a.keypoints[k].y() * 20)});
-      if (j == at.end() || std::abs(b.keypoints[j->second].z() - a.keypoints[k].z()) > 0.01 * a.keypoints[k].z()) continue;
+      if (in_b[k] < 0) continue;
       ++same;
-      if (!b.points[j->second].allFinite()) continue;
-      const Eigen::Vector3d theirs_here = here_from_there * b.points[j->second];
+      const Eigen::Vector3d& pb = b.points[static_cast<size_t>(in_b[k])];
+      if (!pb.allFinite()) continue;
+      const Eigen::Vector3d theirs_here = here_from_there * pb;
       Eigen::Vector3d& p = a.points[k];
       if (!p.allFinite()) {
         p = theirs_here;
@@ -418,17 +430,14 @@ void CompareKeypointDepths(const MapPackage& m, const std::string& other_path) {
     if (it == theirs.end() || !kps.count(im.id)) continue;
     const ImageKeypoints& a = *kps.at(im.id);
     const ImageKeypoints& b = *it->second.second;
-    // The same keypoint: the same position (to 0.05 px) and scale (to 1 %); the orders of the two maps may differ.
-    std::map<std::pair<long, long>, size_t> at;
-    for (size_t k = 0; k < b.keypoints.size(); ++k) at[{std::lround(b.keypoints[k].x() * 20), std::lround(b.keypoints[k].y() * 20)}] = k;
+    const std::vector<long> in_b = SameKeypoints(a, b);
     const Eigen::Vector3d ca = im.cam_from_map.InverseTranslation(), cb = it->second.first->cam_from_map.InverseTranslation();
     size_t same = 0;
     for (size_t k = 0; k < a.keypoints.size(); ++k) {
-      const auto j = at.find({std::lround(a.keypoints[k].x() * 20), std::lround(a.keypoints[k].y() * 20)});
-      if (j == at.end() || std::abs(b.keypoints[j->second].z() - a.keypoints[k].z()) > 0.01 * a.keypoints[k].z()) continue;
+      if (in_b[k] < 0) continue;
       ++same;
       const Eigen::Vector3d& pa = a.points[k];
-      const Eigen::Vector3d& pb = b.points[j->second];
+      const Eigen::Vector3d& pb = b.points[static_cast<size_t>(in_b[k])];
       if (!pa.allFinite() || !pb.allFinite()) continue;
       const double da = (pa - ca).norm(), db = (pb - cb).norm();
       if (!(db > 0)) continue;
