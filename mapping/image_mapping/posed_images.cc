@@ -38,6 +38,10 @@ void PosedImagesOptions::Check() const {
   if (!(verify_max_distance_m > 0)) errors.Add("verify_max_distance_m", FormatValue(verify_max_distance_m), "expected > 0 m");
   if (verify_neighbours < 1) errors.Add("verify_neighbours", std::to_string(verify_neighbours), "expected >= 1");
   if (threads < 0) errors.Add("threads", std::to_string(threads), "expected >= 0");
+  if (triangulate_neighbours < 1) errors.Add("triangulate_neighbours", std::to_string(triangulate_neighbours), "expected >= 1");
+  if (triangulate_min_views < 2) errors.Add("triangulate_min_views", std::to_string(triangulate_min_views), "expected >= 2");
+  if (!(triangulate_min_angle_deg > 0 && triangulate_min_angle_deg < 90)) errors.Add("triangulate_min_angle_deg", FormatValue(triangulate_min_angle_deg), "expected in (0, 90) degrees");
+  if (!(triangulate_max_px > 0)) errors.Add("triangulate_max_px", FormatValue(triangulate_max_px), "expected > 0 px");
   errors.ThrowIfAny();
 }
 
@@ -52,10 +56,103 @@ std::string PosedImagesSummary::BriefReport() const {
     << " %), depth discontinuity " << dropped_discontinuity << " (" << pct(dropped_discontinuity) << " %), space in front unobserved by the scanners "
     << dropped_unobserved << " (" << pct(dropped_unobserved) << " %), contradicted by another view "
     << dropped_contradicted << " (" << pct(dropped_contradicted) << " %), unverified " << dropped_unverified << " (" << pct(dropped_unverified)
-    << " %); " << verified << " confirmed by another view; "
+    << " %); " << verified << " confirmed by another view; " << triangulated << " triangulated from other prior images (with no laser point); "
     << seconds_total << " s (SIFT " << seconds_features << " s and ray casting " << seconds_raycast << " s summed over the threads, multi-view check "
     << seconds_verify << " s)";
   return s.str();
+}
+
+namespace {
+
+double ReprojectionError(const TriangulationView& v, const Eigen::Vector3d& x) {
+  const Eigen::Vector3d c = *v.cam_from_map * x;
+  if (c.z() <= 1e-6) return 1e9;
+  const auto q = v.camera->Project(c);
+  return q ? (*q - v.xy).norm() : 1e9;
+}
+
+}  // namespace
+
+std::optional<Eigen::Vector3d> TriangulateViews(std::vector<TriangulationView> views, int min_views, double min_angle_rad, double max_px) {
+  std::vector<Eigen::Vector3d> centre, dir;
+  const auto rays = [&]() -> bool {
+    centre.clear();
+    dir.clear();
+    for (const TriangulationView& v : views) {
+      const auto r = v.camera->RayFromImg(v.xy);
+      if (!r) return false;
+      const Rigid3d map_from_cam = v.cam_from_map->Inverse();
+      centre.push_back(map_from_cam.translation);
+      dir.push_back((map_from_cam.rotation * *r).normalized());
+    }
+    return true;
+  };
+  while (static_cast<int>(views.size()) >= min_views) {
+    if (!rays()) return std::nullopt;
+    double max_angle = 0;
+    for (size_t v = 1; v < views.size(); ++v) max_angle = std::max(max_angle, std::acos(std::clamp(dir[0].dot(dir[v]), -1.0, 1.0)));
+    if (max_angle < min_angle_rad) return std::nullopt;
+    Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d b = Eigen::Vector3d::Zero();
+    for (size_t v = 0; v < views.size(); ++v) {
+      const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - dir[v] * dir[v].transpose();
+      a += p;
+      b += p * centre[v];
+    }
+    Eigen::Vector3d x = a.ldlt().solve(b);
+    if (!x.allFinite()) return std::nullopt;
+    // Gauss-Newton on the reprojection errors (numeric Jacobian, steps of 0.1 mm per metre of depth).
+    for (int it = 0; it < 5; ++it) {
+      Eigen::Matrix3d jtj = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d jtr = Eigen::Vector3d::Zero();
+      bool ok = true;
+      for (const TriangulationView& v : views) {
+        const Eigen::Vector3d c = *v.cam_from_map * x;
+        const auto q = c.z() > 1e-6 ? v.camera->Project(c) : std::nullopt;
+        if (!q) {
+          ok = false;
+          break;
+        }
+        const double h = 1e-4 * std::max(1.0, c.z());
+        Eigen::Matrix<double, 2, 3> j;
+        for (int d = 0; d < 3; ++d) {
+          Eigen::Vector3d xd = x;
+          xd[d] += h;
+          const auto qd = v.camera->Project(*v.cam_from_map * xd);
+          if (!qd) {
+            ok = false;
+            break;
+          }
+          j.col(d) = (*qd - *q) / h;
+        }
+        if (!ok) break;
+        const Eigen::Vector2d r = *q - v.xy;
+        jtj += j.transpose() * j;
+        jtr += j.transpose() * r;
+      }
+      if (!ok) return std::nullopt;
+      const Eigen::Vector3d step = jtj.ldlt().solve(-jtr);
+      if (!step.allFinite()) return std::nullopt;
+      x += step;
+      if (step.norm() < 1e-6) break;
+    }
+    size_t worst = 0;
+    double worst_e = -1;
+    for (size_t v = 0; v < views.size(); ++v) {
+      const double e = ReprojectionError(views[v], x);
+      if (v > 0 && e > worst_e) {
+        worst_e = e;
+        worst = v;
+      }
+      if (v == 0 && e > max_px) worst_e = std::max(worst_e, e);  // the own view off: drop the worst other one
+    }
+    bool all_ok = true;
+    for (const TriangulationView& v : views) all_ok = all_ok && ReprojectionError(v, x) <= max_px;
+    if (all_ok) return x;
+    if (worst == 0) return std::nullopt;
+    views.erase(views.begin() + static_cast<std::ptrdiff_t>(worst));
+  }
+  return std::nullopt;
 }
 
 namespace {
@@ -158,7 +255,8 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
       if (d < o.verify_max_distance_m && vi.dot(vj) > std::cos(75.0 * 3.14159265358979323846 / 180.0)) near.emplace_back(d, j);
     }
     std::sort(near.begin(), near.end());
-    for (size_t k = 0; k < near.size() && static_cast<int>(k) < o.verify_neighbours; ++k) neighbours[i].push_back(near[k].second);
+    const int keep = o.triangulate ? std::max(o.verify_neighbours, o.triangulate_neighbours) : o.verify_neighbours;
+    for (size_t k = 0; k < near.size() && static_cast<int>(k) < keep; ++k) neighbours[i].push_back(near[k].second);
   }
   std::vector<std::vector<std::uint8_t>> verified(n), contradicted(n);
   for (size_t i = 0; i < n; ++i) {
@@ -175,7 +273,8 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
       if (rows.empty()) continue;
       cv::Mat q(static_cast<int>(rows.size()), 128, CV_32F);
       for (size_t r = 0; r < rows.size(); ++r) desc[i].row(rows[r]).copyTo(q.row(static_cast<int>(r)));
-      for (size_t j : neighbours[i]) {
+      for (size_t nb = 0; nb < neighbours[i].size() && static_cast<int>(nb) < o.verify_neighbours; ++nb) {
+        const size_t j = neighbours[i][nb];
         const ImageKeypoints& kj = (*keypoints)[j];
         cv::Mat idx, dist;
         index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(o.verify_checks));
@@ -220,6 +319,61 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
         ++sum->dropped_unverified;
       }
     }
+  }
+  if (!o.triangulate) return;
+  // Triangulation of the keypoints left without a point, from their matches in the same neighbours (ratio test,
+  // mutual), with the known poses. Computed for all images first, then stored (the matching reads no points).
+  std::vector<std::vector<std::pair<size_t, Eigen::Vector3d>>> found(n);
+  const double min_angle = o.triangulate_min_angle_deg * 3.14159265358979323846 / 180.0;
+  ParallelFor(n, o.threads, 1, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
+      const ImageKeypoints& ki = (*keypoints)[i];
+      std::vector<int> rows;
+      for (size_t k = 0; k < ki.keypoints.size(); ++k) {
+        if (!ki.points[k].allFinite()) rows.push_back(static_cast<int>(k));
+      }
+      if (rows.empty() || !index[i]) continue;
+      cv::Mat q(static_cast<int>(rows.size()), 128, CV_32F);
+      for (size_t r = 0; r < rows.size(); ++r) desc[i].row(rows[r]).copyTo(q.row(static_cast<int>(r)));
+      std::vector<std::vector<TriangulationView>> views(rows.size());
+      for (size_t r = 0; r < rows.size(); ++r) {
+        views[r].push_back({&images[i].camera, &images[i].cam_from_map, ki.keypoints[static_cast<size_t>(rows[r])].head<2>().cast<double>()});
+      }
+      for (size_t nb = 0; nb < neighbours[i].size() && static_cast<int>(nb) < o.triangulate_neighbours; ++nb) {
+        const size_t j = neighbours[i][nb];
+        const ImageKeypoints& kj = (*keypoints)[j];
+        cv::Mat idx, dist;
+        index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(o.verify_checks));
+        std::vector<size_t> passed;
+        for (size_t r = 0; r < rows.size(); ++r) {
+          const int m = idx.at<int>(static_cast<int>(r), 0);
+          if (m >= 0 && dist.at<float>(static_cast<int>(r), 0) < 0.64f * dist.at<float>(static_cast<int>(r), 1)) passed.push_back(r);
+        }
+        if (passed.empty()) continue;
+        cv::Mat back_q(static_cast<int>(passed.size()), 128, CV_32F);
+        for (size_t b = 0; b < passed.size(); ++b) desc[j].row(idx.at<int>(static_cast<int>(passed[b]), 0)).copyTo(back_q.row(static_cast<int>(b)));
+        cv::Mat back_idx, back_dist;
+        index[i]->knnSearch(back_q, back_idx, back_dist, 1, cv::flann::SearchParams(o.verify_checks));
+        for (size_t b = 0; b < passed.size(); ++b) {
+          const size_t r = passed[b];
+          if (back_idx.at<int>(static_cast<int>(b), 0) != rows[r]) continue;
+          const int m = idx.at<int>(static_cast<int>(r), 0);
+          views[r].push_back({&images[j].camera, &images[j].cam_from_map, kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()});
+        }
+      }
+      for (size_t r = 0; r < rows.size(); ++r) {
+        if (static_cast<int>(views[r].size()) < o.triangulate_min_views) continue;
+        const auto x = TriangulateViews(views[r], o.triangulate_min_views, min_angle, o.triangulate_max_px);
+        if (!x) continue;
+        if ((*x - images[i].cam_from_map.InverseTranslation()).norm() > o.max_range_m) continue;
+        found[i].emplace_back(static_cast<size_t>(rows[r]), *x);
+      }
+    }
+  });
+  for (size_t i = 0; i < n; ++i) {
+    for (const auto& [k, x] : found[i]) (*keypoints)[i].points[k] = x;
+    sum->triangulated += found[i].size();
+    sum->with_point += found[i].size();
   }
 }
 
@@ -304,7 +458,7 @@ PosedImagesSummary AddPosedImages(const std::vector<PosedImage>& images, const P
     sum.seconds_features += s.seconds_features;
     sum.seconds_raycast += s.seconds_raycast;
   }
-  if (options.min_views > 1 || options.drop_contradicted) {
+  if (options.min_views > 1 || options.drop_contradicted || options.triangulate) {
     const auto tv = std::chrono::steady_clock::now();
     VerifyAcrossImages(new_images, options, &new_keypoints, &sum);
     sum.seconds_verify = std::chrono::duration<double>(std::chrono::steady_clock::now() - tv).count();

@@ -4,6 +4,7 @@
 // when the ray meets nothing, meets the surface at a grazing angle, meets a surface that is not locally flat, or
 // lands on a depth discontinuity (probe rays around the keypoint disagree with the local plane): a wrong depth is
 // worse than none, since the localizer trusts every 2D-3D match it is given.
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,15 @@ struct PosedImagesOptions {
   double verify_max_distance_m = 40; // metres
   int verify_neighbours = 6;
   int verify_checks = 32;            // FLANN leaf checks of the descriptor matching in the multi-view check
+  // Keypoints the laser gave no point (rays above the scanner's field of view, depth edges, ...) may take one
+  // triangulated from their matches in the same neighbouring prior images (known poses): at least
+  // triangulate_min_views views (this one included), rays at least triangulate_min_angle_deg apart, every view's
+  // reprojection within triangulate_max_px after the refinement (views beyond it are dropped one by one).
+  bool triangulate = true;
+  int triangulate_neighbours = 10;   // nearest prior images searched for its matches (as verify_neighbours)
+  int triangulate_min_views = 2;
+  double triangulate_min_angle_deg = 1.0;
+  double triangulate_max_px = 1.5;
   int threads = 0;                   // worker threads, 0 = all cores
   void Check() const;                // throws InputError naming the bad field
 };
@@ -56,9 +66,23 @@ struct PosedImagesSummary {
   size_t dropped_no_hit = 0, dropped_grazing = 0, dropped_not_flat = 0, dropped_discontinuity = 0;
   size_t dropped_contradicted = 0, dropped_unverified = 0, verified = 0;
   size_t dropped_unobserved = 0;  // the space in front of the hit was never seen empty by a scanner
+  size_t triangulated = 0;        // of the keypoints without a laser point, given a triangulated one (counted in with_point)
   double seconds_features = 0, seconds_raycast = 0, seconds_verify = 0, seconds_total = 0;  // features/raycast summed over threads
   std::string BriefReport() const;
 };
+
+// One observation of a point for TriangulateViews: a camera, its pose, the keypoint position (px).
+struct TriangulationView {
+  const Camera* camera;
+  const Rigid3d* cam_from_map;
+  Eigen::Vector2d xy;
+};
+
+// The point seen in views[0] (the keypoint's own image) and the others: midpoint of the rays, then Gauss-Newton on
+// the reprojection errors; while a view's error exceeds max_px the worst of the others is dropped. Nothing (nullopt)
+// when fewer than min_views remain, no other ray is min_angle_rad away from views[0]'s, views[0] itself does not fit,
+// or a view sees the point behind it.
+std::optional<Eigen::Vector3d> TriangulateViews(std::vector<TriangulationView> views, int min_views, double min_angle_rad, double max_px);
 
 // Appends the images (ids after the map's largest) and their keypoints to `map`. The cloud must be in the map
 // frame. Throws InputError naming the image for an unreadable image or one whose size differs from its camera's;

@@ -32,16 +32,27 @@ sys.exit(0 if abs(d) <= 0.05 else f'FAIL: the fit moved by {b - a:.2f} deg, expe
 "$tools/geoloc-map" --log-level warning add-images --map "$dir/map.gpkg" --create --input-crs "$(cat "$dir/in/crs.txt")" \
   --images "$images" --image-list "$dir/in/map_images.txt" --poses "$dir/in/poses.txt" --camera "$dir/in/cameras.txt" \
   --cloud "$dir/in/velodyne.las" --stations "$dir/in/stations.csv"
-# Issue 6 A: the ray-cast points of the map frames reproject into the next map frame through the ground-truth
-# poses (benchmarks: 44 % of the keypoints with a point, 90.3 % of the matched ones within 2 px; the floor here
-# leaves room for small changes of the pipeline, the benchmark reports the figure).
-"$tools/geoloc-map" eval-keypoints --map "$dir/map.gpkg" | tail -1 | tee "$dir/kp.txt"
-python3 - "$dir/kp.txt" <<'PY'
+# Issue 6 A: the map frames' points (ray-cast into the scans, or triangulated from the other map frames where the
+# laser gives none) reproject into the next map frame and into the 11 held-out query frames through the
+# ground-truth poses; every frame has >= 50 % of its keypoints with a point (benchmarks: 57.7 %, per frame 52.7-61.1 %,
+# 93.2 % within 2 px, 91.4 % held out; the floors leave room for small changes, the benchmark reports the figures).
+held_out=(--check-images "$images" --check-list "$dir/in/query_images.txt" --check-poses "$dir/in/poses.txt" --check-camera "$dir/in/cameras.txt")
+check_keypoint_map() {  # MAP LABEL
+  "$tools/geoloc-map" eval-keypoints --map "$1" "${held_out[@]}" > "$dir/$2.txt"
+  tail -5 "$dir/$2.txt" >&2
+  python3 - "$dir/$2.txt" "$2" <<'PY'
 import re, sys
 t = open(sys.argv[1]).read()
-share = float(re.search(r"([0-9.]+) % with a 3D point", t).group(1)); within = float(re.search(r"([0-9.]+) % reproject within", t).group(1))
-if share < 35 or within < 88: sys.exit(f"FAIL: {share} % of the keypoints with a 3D point (>= 35), {within} % within 2 px (>= 88)")
+per_image = [float(v) for v in re.findall(r"^\S+\.png +([0-9.]+) %", t, re.M)][:40]
+held = float(re.search(r"held out \(11 images.*?, ([0-9.]+) % reproject within", t).group(1))
+share = float(re.search(r"total: .* ([0-9.]+) % with a 3D point", t).group(1))
+within = float(re.search(r"total: .* ([0-9.]+) % reproject within", t).group(1))
+print(f"{sys.argv[2]}: {share} % with a point, {min(per_image):.1f}-{max(per_image):.1f} % per frame, {within} % within 2 px, held out {held} %", file=sys.stderr)
+if len(per_image) != 40 or min(per_image) < 50 or within < 92 or held < 90: sys.exit(f"FAIL: {sys.argv[2]} below the issue-6 targets")
+print(share)
 PY
+}
+share=$(check_keypoint_map "$dir/map.gpkg" laser | tail -1)
 "$tools/geoloc-localize" --log-level warning image --map "$dir/map.gpkg" --camera "$dir/in/cameras.txt" \
   --image $(sed "s|^|$images/|" "$dir/in/query_images.txt") --out-dir "$dir/res"
 "$tools/geoloc-localize" eval --results "$dir/res" --ground-truth "$dir/in/poses.txt" --map "$dir/map.gpkg" | tee "$dir/eval.txt"
@@ -97,24 +108,12 @@ print(f"exported lat/lon/h of 11 queries within {worst:.3f} m of the OXTS ground
 PY
 
 # Issue 6: the fused map. The same map frames through COLMAP (geoloc's SIFT, point_triangulator on the same poses),
-# then fill-points gives the laser map's keypoints without a point the triangulated one (and drops points the two
-# disagree on): every map frame then has >= 50 % of its keypoints with a point (51.6-61 % measured), and the
-# points reproject within 2 px, also into the 11 held-out query frames no check of the mapping has seen
-# (benchmarks: 93.9 % and 92 %; floors below leave room for small changes of the pipeline).
+# then fill-points gives the map's keypoints still without a point COLMAP's (and drops points the two disagree on):
+# more points, the same checks (benchmarks: 60.5 %, per frame 55.6-64.9 %, 94.2 %, held out 92.2 %).
 QT_QPA_PLATFORM=offscreen "$tools/geoloc-map" --log-level warning build-sfm --images "$images" --image-list "$dir/in/map_images.txt" \
   --poses "$dir/in/poses.txt" --camera "$dir/in/cameras.txt" --matcher sequential --out "$dir/map_sfm.gpkg" \
   --workspace "$dir/sfm_ws" --input-crs "$(cat "$dir/in/crs.txt")" | head -2
 "$tools/geoloc-map" --log-level warning fill-points --map "$dir/map.gpkg" --from "$dir/map_sfm.gpkg" --out "$dir/map_fused.gpkg" | tee "$dir/fill.txt"
 grep -q "40 prior images in common" "$dir/fill.txt" || { echo "FAIL: fill-points summary"; exit 1; }
-"$tools/geoloc-map" eval-keypoints --map "$dir/map_fused.gpkg" --check-images "$images" --check-list "$dir/in/query_images.txt" \
-  --check-poses "$dir/in/poses.txt" --check-camera "$dir/in/cameras.txt" > "$dir/fused.txt"
-tail -5 "$dir/fused.txt"
-python3 - "$dir/fused.txt" <<'PY'
-import re, sys
-t = open(sys.argv[1]).read()
-per_image = [float(v) for v in re.findall(r"^\S+\.png +([0-9.]+) %", t, re.M)][:40]
-held = float(re.search(r"held out \(11 images.*?, ([0-9.]+) % reproject within", t).group(1))
-within = float(re.search(r"total: .* ([0-9.]+) % reproject within", t).group(1))
-print(f"fused map: {min(per_image):.1f}-{max(per_image):.1f} % of each frame's keypoints with a point, {within} % within 2 px, held out {held} %")
-if len(per_image) != 40 or min(per_image) < 50 or within < 92 or held < 90: sys.exit("FAIL: fused map below the issue-6 targets")
-PY
+fused=$(check_keypoint_map "$dir/map_fused.gpkg" fused | tail -1)
+python3 -c "import sys; sys.exit(0 if $fused > $share else 'FAIL: fill-points did not add points ($share -> $fused %)')"

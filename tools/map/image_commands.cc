@@ -225,11 +225,14 @@ int RunAddImages(const AddImagesCliOptions& o) {
       {"max_plane_rms_m", o.mapping.max_plane_rms_m}, {"accept_rough_surfaces", o.mapping.accept_rough_surfaces}, {"probe_offset_px", o.mapping.probe_offset_px},
       {"max_probe_depth_error", o.mapping.max_probe_depth_error}, {"max_lateral_px", o.mapping.max_lateral_px}, {"max_rim_skips", o.mapping.max_rim_skips},
       {"stations", o.stations}, {"free_space_cell_deg", o.free_space.cell_deg}, {"min_views", o.mapping.min_views}, {"verify_px", o.mapping.verify_px}, {"contradict_px", o.mapping.contradict_px}, {"verify_neighbours", o.mapping.verify_neighbours}, {"verify_checks", o.mapping.verify_checks},
+      {"triangulate", o.mapping.triangulate}, {"triangulate_neighbours", o.mapping.triangulate_neighbours}, {"triangulate_min_views", o.mapping.triangulate_min_views},
+      {"triangulate_min_angle_deg", o.mapping.triangulate_min_angle_deg}, {"triangulate_max_px", o.mapping.triangulate_max_px},
       {"verify_max_distance_m", o.mapping.verify_max_distance_m}, {"input_frame", o.input_frame}, {"input_crs", o.input_crs},
       {"summary", {{"images", sum.images}, {"keypoints", sum.keypoints}, {"with_point", sum.with_point},
                    {"dropped_no_hit", sum.dropped_no_hit}, {"dropped_grazing", sum.dropped_grazing},
                    {"dropped_not_flat", sum.dropped_not_flat}, {"dropped_discontinuity", sum.dropped_discontinuity}, {"dropped_unobserved", sum.dropped_unobserved},
-                   {"dropped_contradicted", sum.dropped_contradicted}, {"dropped_unverified", sum.dropped_unverified}, {"verified", sum.verified}}}};
+                   {"dropped_contradicted", sum.dropped_contradicted}, {"dropped_unverified", sum.dropped_unverified}, {"verified", sum.verified},
+                   {"triangulated", sum.triangulated}}}};
   nlohmann::ordered_json in = nlohmann::ordered_json::array();
   in.push_back({{"file", o.poses}, {"sha256", FileSha256(o.poses)}});
   in.push_back({{"file", o.camera}, {"sha256", FileSha256(o.camera)}});
@@ -700,6 +703,12 @@ void AddImageCommands(CLI::App& app) {
   c->add_option("--max-probe-error", o->mapping.max_probe_depth_error, "Largest probe depth deviation from the local plane, share of the depth")->capture_default_str();
   c->add_option("--max-lateral", o->mapping.max_lateral_px, "A cloud point must lie this close to a keypoint's ray, px at its depth")->capture_default_str();
   c->add_option("--rim-skips", o->mapping.max_rim_skips, "Foreground discs a ray may pass behind when it only grazes their rim (their point beyond --max-lateral)")->capture_default_str();
+  c->add_flag("!--no-triangulate", o->mapping.triangulate, "Keypoints the laser gives no point (above the scanner's view, depth edges) keep none "
+                                                          "(default: they take one triangulated from their matches in the nearest prior images, known poses)");
+  c->add_option("--tri-neighbours", o->mapping.triangulate_neighbours, "Nearest prior images searched for a keypoint's matches to triangulate")->capture_default_str();
+  c->add_option("--tri-min-views", o->mapping.triangulate_min_views, "With --triangulate: fewest views of a triangulated point (its own included)")->capture_default_str();
+  c->add_option("--tri-min-angle", o->mapping.triangulate_min_angle_deg, "With --triangulate: smallest angle between its own ray and another view's, degrees")->capture_default_str();
+  c->add_option("--tri-max-px", o->mapping.triangulate_max_px, "With --triangulate: largest reprojection error in each kept view, px")->capture_default_str();
   c->add_option("--background-probes", o->mapping.max_background_probes, "Probe rays (of 8) that may meet a surface behind the keypoint's plane (an occluding edge)")->capture_default_str();
   c->add_flag("--no-hit-probes-background", o->mapping.no_hit_probe_is_background, "Count a probe ray that meets nothing as background");
   c->add_option("--probe-scale", o->mapping.probe_scale, "Probe rays at this many keypoint scales from the keypoint")->capture_default_str();
