@@ -5,6 +5,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <map>
 #include <memory>
 #include <optional>
 #include <opencv2/core.hpp>
@@ -258,6 +259,47 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
     const int keep = o.triangulate ? std::max(o.verify_neighbours, o.triangulate_neighbours) : o.verify_neighbours;
     for (size_t k = 0; k < near.size() && static_cast<int>(k) < keep; ++k) neighbours[i].push_back(near[k].second);
   }
+  // The matches of every neighbouring pair, computed once for both images (each unordered pair once, all
+  // keypoints): SIFT ratio test from the first image, then the mutual check from the second. The multi-view check
+  // and the triangulation below both read them.
+  std::map<std::pair<size_t, size_t>, size_t> pair_at;
+  std::vector<std::pair<size_t, size_t>> pairs;
+  for (size_t i = 0; i < n; ++i) {
+    for (size_t j : neighbours[i]) {
+      const auto key = std::make_pair(std::min(i, j), std::max(i, j));
+      if (pair_at.emplace(key, pairs.size()).second) pairs.push_back(key);
+    }
+  }
+  std::vector<std::vector<std::pair<int, int>>> pair_matches(pairs.size());  // (keypoint of first, keypoint of second)
+  ParallelFor(pairs.size(), o.threads, 1, [&](size_t begin, size_t end) {
+    for (size_t p = begin; p < end; ++p) {
+      const auto [a, b] = pairs[p];
+      if (!index[a] || !index[b]) continue;
+      cv::Mat idx, dist;
+      index[b]->knnSearch(desc[a], idx, dist, 2, cv::flann::SearchParams(o.verify_checks));
+      std::vector<int> passed;
+      for (int r = 0; r < desc[a].rows; ++r) {
+        const int m = idx.at<int>(r, 0);
+        if (m >= 0 && dist.at<float>(r, 0) < 0.64f * dist.at<float>(r, 1)) passed.push_back(r);
+      }
+      if (passed.empty()) continue;
+      cv::Mat back_q(static_cast<int>(passed.size()), 128, CV_32F);
+      for (size_t k = 0; k < passed.size(); ++k) desc[b].row(idx.at<int>(passed[k], 0)).copyTo(back_q.row(static_cast<int>(k)));
+      cv::Mat back_idx, back_dist;
+      index[a]->knnSearch(back_q, back_idx, back_dist, 1, cv::flann::SearchParams(o.verify_checks));
+      for (size_t k = 0; k < passed.size(); ++k) {
+        if (back_idx.at<int>(static_cast<int>(k), 0) == passed[k]) pair_matches[p].emplace_back(passed[k], idx.at<int>(passed[k], 0));
+      }
+    }
+  });
+  // The matches of image i's keypoints in image j: (keypoint of i, keypoint of j).
+  const auto matches_of = [&](size_t i, size_t j) {
+    std::vector<std::pair<int, int>> out = pair_matches[pair_at.at(std::make_pair(std::min(i, j), std::max(i, j)))];
+    if (i > j) {
+      for (auto& m : out) std::swap(m.first, m.second);
+    }
+    return out;
+  };
   std::vector<std::vector<std::uint8_t>> verified(n), contradicted(n);
   for (size_t i = 0; i < n; ++i) {
     verified[i].assign((*keypoints)[i].keypoints.size(), 0);
@@ -266,38 +308,16 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
   ParallelFor(n, o.threads, 1, [&](size_t begin, size_t end) {
     for (size_t i = begin; i < end; ++i) {
       const ImageKeypoints& ki = (*keypoints)[i];
-      std::vector<int> rows;
-      for (size_t k = 0; k < ki.keypoints.size(); ++k) {
-        if (ki.points[k].allFinite()) rows.push_back(static_cast<int>(k));
-      }
-      if (rows.empty()) continue;
-      cv::Mat q(static_cast<int>(rows.size()), 128, CV_32F);
-      for (size_t r = 0; r < rows.size(); ++r) desc[i].row(rows[r]).copyTo(q.row(static_cast<int>(r)));
       for (size_t nb = 0; nb < neighbours[i].size() && static_cast<int>(nb) < o.verify_neighbours; ++nb) {
         const size_t j = neighbours[i][nb];
         const ImageKeypoints& kj = (*keypoints)[j];
-        cv::Mat idx, dist;
-        index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(o.verify_checks));
-        // Ratio test, then the mutual check in one batch: image i's nearest descriptor to j's keypoint must be ours.
-        std::vector<size_t> passed;
-        for (size_t r = 0; r < rows.size(); ++r) {
-          const int m = idx.at<int>(static_cast<int>(r), 0);
-          if (m >= 0 && dist.at<float>(static_cast<int>(r), 0) < 0.64f * dist.at<float>(static_cast<int>(r), 1)) passed.push_back(r);
-        }
-        if (passed.empty()) continue;
-        cv::Mat back_q(static_cast<int>(passed.size()), 128, CV_32F);
-        for (size_t b = 0; b < passed.size(); ++b) desc[j].row(idx.at<int>(static_cast<int>(passed[b]), 0)).copyTo(back_q.row(static_cast<int>(b)));
-        cv::Mat back_idx, back_dist;
-        index[i]->knnSearch(back_q, back_idx, back_dist, 1, cv::flann::SearchParams(o.verify_checks));
-        for (size_t b = 0; b < passed.size(); ++b) {
-          const size_t r = passed[b];
-          const int m = idx.at<int>(static_cast<int>(r), 0);
-          if (back_idx.at<int>(static_cast<int>(b), 0) != rows[r]) continue;
-          const Eigen::Vector3d& x = ki.points[static_cast<size_t>(rows[r])];
+        for (const auto& [k, m] : matches_of(i, j)) {
+          const Eigen::Vector3d& x = ki.points[static_cast<size_t>(k)];
+          if (!x.allFinite()) continue;
           const auto xy = images[j].camera.Project(images[j].cam_from_map * x);
           const double e = xy ? (*xy - kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()).norm() : 1e9;
-          if (e <= o.verify_px) verified[i][static_cast<size_t>(rows[r])] = 1;
-          if (e > o.contradict_px) contradicted[i][static_cast<size_t>(rows[r])] = 1;
+          if (e <= o.verify_px) verified[i][static_cast<size_t>(k)] = 1;
+          if (e > o.contradict_px) contradicted[i][static_cast<size_t>(k)] = 1;
         }
       }
     }
@@ -328,13 +348,14 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
   ParallelFor(n, o.threads, 1, [&](size_t begin, size_t end) {
     for (size_t i = begin; i < end; ++i) {
       const ImageKeypoints& ki = (*keypoints)[i];
+      std::vector<int> row_of(ki.keypoints.size(), -1);
       std::vector<int> rows;
       for (size_t k = 0; k < ki.keypoints.size(); ++k) {
-        if (!ki.points[k].allFinite()) rows.push_back(static_cast<int>(k));
+        if (ki.points[k].allFinite()) continue;
+        row_of[k] = static_cast<int>(rows.size());
+        rows.push_back(static_cast<int>(k));
       }
-      if (rows.empty() || !index[i]) continue;
-      cv::Mat q(static_cast<int>(rows.size()), 128, CV_32F);
-      for (size_t r = 0; r < rows.size(); ++r) desc[i].row(rows[r]).copyTo(q.row(static_cast<int>(r)));
+      if (rows.empty()) continue;
       std::vector<std::vector<TriangulationView>> views(rows.size());
       for (size_t r = 0; r < rows.size(); ++r) {
         views[r].push_back({&images[i].camera, &images[i].cam_from_map, ki.keypoints[static_cast<size_t>(rows[r])].head<2>().cast<double>()});
@@ -342,23 +363,10 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
       for (size_t nb = 0; nb < neighbours[i].size() && static_cast<int>(nb) < o.triangulate_neighbours; ++nb) {
         const size_t j = neighbours[i][nb];
         const ImageKeypoints& kj = (*keypoints)[j];
-        cv::Mat idx, dist;
-        index[j]->knnSearch(q, idx, dist, 2, cv::flann::SearchParams(o.verify_checks));
-        std::vector<size_t> passed;
-        for (size_t r = 0; r < rows.size(); ++r) {
-          const int m = idx.at<int>(static_cast<int>(r), 0);
-          if (m >= 0 && dist.at<float>(static_cast<int>(r), 0) < 0.64f * dist.at<float>(static_cast<int>(r), 1)) passed.push_back(r);
-        }
-        if (passed.empty()) continue;
-        cv::Mat back_q(static_cast<int>(passed.size()), 128, CV_32F);
-        for (size_t b = 0; b < passed.size(); ++b) desc[j].row(idx.at<int>(static_cast<int>(passed[b]), 0)).copyTo(back_q.row(static_cast<int>(b)));
-        cv::Mat back_idx, back_dist;
-        index[i]->knnSearch(back_q, back_idx, back_dist, 1, cv::flann::SearchParams(o.verify_checks));
-        for (size_t b = 0; b < passed.size(); ++b) {
-          const size_t r = passed[b];
-          if (back_idx.at<int>(static_cast<int>(b), 0) != rows[r]) continue;
-          const int m = idx.at<int>(static_cast<int>(r), 0);
-          views[r].push_back({&images[j].camera, &images[j].cam_from_map, kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()});
+        for (const auto& [k, m] : matches_of(i, j)) {
+          const int r = row_of[static_cast<size_t>(k)];
+          if (r < 0) continue;
+          views[static_cast<size_t>(r)].push_back({&images[j].camera, &images[j].cam_from_map, kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()});
         }
       }
       for (size_t r = 0; r < rows.size(); ++r) {
