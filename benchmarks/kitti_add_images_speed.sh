@@ -6,6 +6,7 @@ set -euo pipefail
 build=$(cd "${1:?usage: kitti_add_images_speed.sh BUILD_DIR [OUT_DIR]}" && pwd)
 out=${2:-/tmp/geoloc-kitti-speed}
 here=$(cd "$(dirname "$0")/.." && pwd)
+. "$here/benchmarks/lib/colmap_kitti.sh"
 kitti=$here/../shared/data/kitti-raw-2011_09_26_drive_0009/2011_09_26
 images=$kitti/2011_09_26_drive_0009_sync/image_00/data
 [ -d "$images" ] || { echo "KITTI data not found at $kitti" >&2; exit 1; }
@@ -26,12 +27,9 @@ run() {  # LABEL [add-images options]
 }
 run laser-only --no-triangulate
 run default
-export QT_QPA_PLATFORM=offscreen
 mkdir -p "$out/colmap/images"
 while read -r n; do ln -sf "$images/$n" "$out/colmap/images/$n"; done < "$out/frames.txt"
-cam=$(grep -v '^#' "$out/in/cameras.txt" | head -1 | awk '{print $5","$6","$7","$8}')
 t0=$(now)
-colmap feature_extractor --database_path "$out/colmap/db.db" --image_path "$out/colmap/images" --ImageReader.camera_model PINHOLE \
-  --ImageReader.single_camera 1 --ImageReader.camera_params "$cam" --SiftExtraction.use_gpu 0 > "$out/colmap/log.txt" 2>&1
+colmap_extract "$out/colmap/db.db" "$out/colmap/images" "$out/in/cameras.txt" "$out/colmap/log.txt"
 t1=$(now)
 echo "COLMAP feature_extractor: $(secs "$t0" "$t1") s wall for the same 50 images"

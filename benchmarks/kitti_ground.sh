@@ -12,6 +12,7 @@ build=$(cd "${1:?usage: kitti_ground.sh BUILD_DIR [every5|odd] [OUT_DIR]}" && pw
 split=${2:-every5}
 out=${3:-/tmp/geoloc-kitti-$split}
 here=$(cd "$(dirname "$0")/.." && pwd)
+. "$here/benchmarks/lib/colmap_kitti.sh"
 kitti=$here/../shared/data/kitti-raw-2011_09_26_drive_0009/2011_09_26
 images=$kitti/2011_09_26_drive_0009_sync/image_00/data
 [ -d "$images" ] || { echo "KITTI data not found at $kitti" >&2; exit 1; }
@@ -90,10 +91,8 @@ echo "== COLMAP $(colmap -h 2>&1 | sed -n 1p | awk '{print $2}') (CPU), same ima
 export QT_QPA_PLATFORM=offscreen
 ws=$out/colmap; mkdir -p "$ws/images" "$ws/gt" "$ws/tri" "$ws/reg"
 while read -r n; do ln -sf "$images/$n" "$ws/images/$n"; done < "$out/in/map_images.txt"
-cam=$(grep -v '^#' "$out/in/cameras.txt" | head -1 | awk '{print $5","$6","$7","$8}')
 t0=$(now)
-colmap feature_extractor --database_path "$ws/db.db" --image_path "$ws/images" --ImageReader.camera_model PINHOLE \
-  --ImageReader.single_camera 1 --ImageReader.camera_params "$cam" --SiftExtraction.use_gpu 0 > "$ws/log.txt" 2>&1
+colmap_extract "$ws/db.db" "$ws/images" "$out/in/cameras.txt" "$ws/log.txt"
 t1=$(now)
 colmap exhaustive_matcher --database_path "$ws/db.db" --SiftMatching.use_gpu 0 >> "$ws/log.txt" 2>&1
 t2=$(now)
@@ -104,8 +103,7 @@ t3=$(now)
 echo "COLMAP map: feature_extractor $(secs $t0 $t1) s for $nm images, exhaustive_matcher $(secs $t1 $t2) s, point_triangulator $(secs $t2 $t3) s"
 while read -r n; do ln -sf "$images/$n" "$ws/images/$n"; done < "$out/in/query_images.txt"
 t0=$(now)
-colmap feature_extractor --database_path "$ws/db.db" --image_path "$ws/images" --ImageReader.camera_model PINHOLE \
-  --ImageReader.single_camera 1 --ImageReader.camera_params "$cam" --SiftExtraction.use_gpu 0 >> "$ws/log.txt" 2>&1
+colmap_extract "$ws/db.db" "$ws/images" "$out/in/cameras.txt" "$ws/log.txt"
 t1=$(now)
 colmap exhaustive_matcher --database_path "$ws/db.db" --SiftMatching.use_gpu 0 >> "$ws/log.txt" 2>&1
 t2=$(now)
