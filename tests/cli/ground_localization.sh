@@ -20,12 +20,16 @@ grep -q "with a 3D point" "$dir/add.txt" || fail "add-images summary"; cat "$dir
 grep -q "with the descriptor index" "$dir/add.txt" || fail "add-images stores the descriptor index"
 # The cloud projected with the poses bounds what ray casting can give: at least the share that got a point.
 "$map" eval-keypoints --map "$dir/map.gpkg" --cloud "$dir"/s/scans/*.las --cloud-frame scans > "$dir/evk.txt"
-python3 - "$dir/evk.txt" <<'PY' || fail "eval-keypoints --cloud: $(cat "$dir/evk.txt")"
+# (The laser's points only: add-images also triangulates keypoints from the other priors, which the cloud bounds not.)
+python3 - "$dir/evk.txt" "$dir/add.txt" <<'PY' || fail "eval-keypoints --cloud: $(cat "$dir/evk.txt")"
 import re, sys
-t = open(sys.argv[1]).read()
+t = open(sys.argv[1]).read(); a = open(sys.argv[2]).read()
 cov = float(re.search(r"cloud coverage: .*\(([0-9.]+) %\) have one within", t).group(1))
-got = float(re.search(r"total: \d+ keypoints, ([0-9.]+) % with a 3D point", t).group(1))
-assert got > 0 and cov >= got, (cov, got)
+m = re.search(r"(\d+) keypoints, (\d+) with a 3D point", a)
+keypoints, with_point = int(m.group(1)), int(m.group(2))
+triangulated = int(re.search(r"(\d+) triangulated from other prior images", a).group(1))
+laser = 100.0 * (with_point - triangulated) / keypoints
+assert with_point > triangulated > 0 and cov >= laser, (cov, laser, triangulated)
 PY
 # Held-out images (the queries: not in the map, their exact poses in the scans' frame): the matches that lie on
 # their epipolar line reproject within 2 px (98.4 % measured; the synthetic facades' repeated windows make the
