@@ -332,21 +332,19 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
   if (options_.mutual_check && !matches.empty()) {
     const auto t_mutual = Clock::now();
     // For each matched map descriptor: its 3 nearest query descriptors (index, squared distance), -1 when fewer.
+    std::vector<std::uint8_t> md(128 * matches.size());
+    for (size_t i = 0; i < matches.size(); ++i) {
+      const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
+      std::copy(d, d + 128, md.begin() + static_cast<std::ptrdiff_t>(128 * i));
+    }
     cv::Mat idx(static_cast<int>(matches.size()), 3, CV_32S, cv::Scalar(-1)), dist(static_cast<int>(matches.size()), 3, CV_32F, cv::Scalar(0));
     if (options_.mutual_checks > 0) {
       // Randomized kd-trees over the query's descriptors (seeded: deterministic), searched approximately: about
       // 30x fewer distance evaluations than brute force for a query of 4000 keypoints and 1000 matches (KITTI,
       // docs/benchmarks.md: 18 ms against 51 ms on one core, 1-2 % fewer PnP inliers, poses within 1 mm).
-      std::vector<std::uint8_t> md(128 * matches.size());
-      for (size_t i = 0; i < matches.size(); ++i) {
-        const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
-        std::copy(d, d + 128, md.begin() + static_cast<std::ptrdiff_t>(128 * i));
-      }
-      ImageKeypoints qk;
-      qk.image_id = 0;
+      ImageKeypoints qk;  // every keypoint indexed (only_with_points off): no points needed
       qk.keypoints = query.keypoints;
       qk.descriptors = query.descriptors;
-      qk.points.assign(query.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
       DescriptorIndexOptions qo;
       qo.only_with_points = false;
       qo.checks = options_.mutual_checks;
@@ -360,16 +358,12 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
         }
       }
     } else {
-      cv::Mat qd;
-      cv::Mat(static_cast<int>(query.size()), 128, CV_8U, const_cast<std::uint8_t*>(query.descriptors.data())).convertTo(qd, CV_32F);
-      cv::Mat md(static_cast<int>(matches.size()), 128, CV_32F);
-      for (size_t i = 0; i < matches.size(); ++i) {
-        const std::uint8_t* d = &map_.keypoints[keypoint_index_.at(matches[i].image_id)].descriptors[128 * static_cast<size_t>(matches[i].keypoint)];
-        for (int k = 0; k < 128; ++k) md.at<float>(static_cast<int>(i), k) = d[k];
-      }
       // Exact (brute force) search.
+      cv::Mat qd, mdf;
+      cv::Mat(static_cast<int>(query.size()), 128, CV_8U, const_cast<std::uint8_t*>(query.descriptors.data())).convertTo(qd, CV_32F);
+      cv::Mat(static_cast<int>(matches.size()), 128, CV_8U, md.data()).convertTo(mdf, CV_32F);
       std::vector<std::vector<cv::DMatch>> back;
-      cv::BFMatcher(cv::NORM_L2SQR).knnMatch(md, qd, back, 3);
+      cv::BFMatcher(cv::NORM_L2SQR).knnMatch(mdf, qd, back, 3);
       for (size_t i = 0; i < back.size(); ++i) {
         for (size_t k = 0; k < back[i].size() && k < 3; ++k) {
           idx.at<int>(static_cast<int>(i), static_cast<int>(k)) = back[i][k].trainIdx;

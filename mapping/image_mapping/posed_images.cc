@@ -17,6 +17,7 @@
 #include "formats/core/log.h"
 #include "formats/core/progress.h"
 #include "formats/core/sha256.h"
+#include "formats/geometry/angles.h"
 
 namespace geoloc {
 
@@ -88,7 +89,7 @@ std::optional<Eigen::Vector3d> TriangulateViews(std::vector<TriangulationView> v
     }
     return true;
   };
-  while (static_cast<int>(views.size()) >= min_views) {
+  while (static_cast<int>(views.size()) >= std::max(2, min_views)) {
     if (!rays()) return std::nullopt;
     double max_angle = 0;
     for (size_t v = 1; v < views.size(); ++v) max_angle = std::max(max_angle, std::acos(std::clamp(dir[0].dot(dir[v]), -1.0, 1.0)));
@@ -137,20 +138,12 @@ std::optional<Eigen::Vector3d> TriangulateViews(std::vector<TriangulationView> v
       x += step;
       if (step.norm() < 1e-6) break;
     }
-    size_t worst = 0;
-    double worst_e = -1;
-    for (size_t v = 0; v < views.size(); ++v) {
-      const double e = ReprojectionError(views[v], x);
-      if (v > 0 && e > worst_e) {
-        worst_e = e;
-        worst = v;
-      }
-      if (v == 0 && e > max_px) worst_e = std::max(worst_e, e);  // the own view off: drop the worst other one
-    }
-    bool all_ok = true;
-    for (const TriangulationView& v : views) all_ok = all_ok && ReprojectionError(v, x) <= max_px;
-    if (all_ok) return x;
-    if (worst == 0) return std::nullopt;
+    // Every view within max_px: done. Else drop the worst of the other views, unless the own view is the worst.
+    std::vector<double> errors;
+    for (const TriangulationView& v : views) errors.push_back(ReprojectionError(v, x));
+    if (*std::max_element(errors.begin(), errors.end()) <= max_px) return x;
+    const size_t worst = static_cast<size_t>(std::max_element(errors.begin() + 1, errors.end()) - errors.begin());
+    if (errors[0] > max_px && errors[0] >= errors[worst]) return std::nullopt;
     views.erase(views.begin() + static_cast<std::ptrdiff_t>(worst));
   }
   return std::nullopt;
@@ -292,13 +285,15 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
       }
     }
   });
-  // The matches of image i's keypoints in image j: (keypoint of i, keypoint of j).
-  const auto matches_of = [&](size_t i, size_t j) {
-    std::vector<std::pair<int, int>> out = pair_matches[pair_at.at(std::make_pair(std::min(i, j), std::max(i, j)))];
-    if (i > j) {
-      for (auto& m : out) std::swap(m.first, m.second);
+  // Calls f(keypoint of i, keypoint of j) for each match of image i's keypoints in image j.
+  const auto for_each_match = [&](size_t i, size_t j, const auto& f) {
+    for (const auto& [first, second] : pair_matches[pair_at.at(std::make_pair(std::min(i, j), std::max(i, j)))]) {
+      if (i < j) {
+        f(first, second);
+      } else {
+        f(second, first);
+      }
     }
-    return out;
   };
   std::vector<std::vector<std::uint8_t>> verified(n), contradicted(n);
   for (size_t i = 0; i < n; ++i) {
@@ -311,14 +306,14 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
       for (size_t nb = 0; nb < neighbours[i].size() && static_cast<int>(nb) < o.verify_neighbours; ++nb) {
         const size_t j = neighbours[i][nb];
         const ImageKeypoints& kj = (*keypoints)[j];
-        for (const auto& [k, m] : matches_of(i, j)) {
+        for_each_match(i, j, [&](int k, int m) {
           const Eigen::Vector3d& x = ki.points[static_cast<size_t>(k)];
-          if (!x.allFinite()) continue;
+          if (!x.allFinite()) return;
           const auto xy = images[j].camera.Project(images[j].cam_from_map * x);
           const double e = xy ? (*xy - kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()).norm() : 1e9;
           if (e <= o.verify_px) verified[i][static_cast<size_t>(k)] = 1;
           if (e > o.contradict_px) contradicted[i][static_cast<size_t>(k)] = 1;
-        }
+        });
       }
     }
   });
@@ -344,7 +339,7 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
   // Triangulation of the keypoints left without a point, from their matches in the same neighbours (ratio test,
   // mutual), with the known poses. Computed for all images first, then stored (the matching reads no points).
   std::vector<std::vector<std::pair<size_t, Eigen::Vector3d>>> found(n);
-  const double min_angle = o.triangulate_min_angle_deg * 3.14159265358979323846 / 180.0;
+  const double min_angle = o.triangulate_min_angle_deg * kPi / 180.0;
   ParallelFor(n, o.threads, 1, [&](size_t begin, size_t end) {
     for (size_t i = begin; i < end; ++i) {
       const ImageKeypoints& ki = (*keypoints)[i];
@@ -363,11 +358,10 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
       for (size_t nb = 0; nb < neighbours[i].size() && static_cast<int>(nb) < o.triangulate_neighbours; ++nb) {
         const size_t j = neighbours[i][nb];
         const ImageKeypoints& kj = (*keypoints)[j];
-        for (const auto& [k, m] : matches_of(i, j)) {
+        for_each_match(i, j, [&](int k, int m) {
           const int r = row_of[static_cast<size_t>(k)];
-          if (r < 0) continue;
-          views[static_cast<size_t>(r)].push_back({&images[j].camera, &images[j].cam_from_map, kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()});
-        }
+          if (r >= 0) views[static_cast<size_t>(r)].push_back({&images[j].camera, &images[j].cam_from_map, kj.keypoints[static_cast<size_t>(m)].head<2>().cast<double>()});
+        });
       }
       for (size_t r = 0; r < rows.size(); ++r) {
         if (static_cast<int>(views[r].size()) < o.triangulate_min_views) continue;

@@ -587,7 +587,7 @@ int RunEval(const EvalOptions& o) {
   return cli::kExitOk;
 }
 
-// The options of the overhead (drone) mode, shared by `image` and `batch`.
+// The options of the ground (street) mode, shared by `image` and `batch`.
 void AddGroundOptions(CLI::App* c, ImageCliOptions& o) {
   auto& l = o.loc;
   c->add_option("--method", l.method, "default (global index, LO-RANSAC PnP, Ceres refinement) or kim2015 (the seed 001 pipeline)")
@@ -609,6 +609,7 @@ void AddGroundOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--gps-radius", o.gps_radius_m, "With EXIF GPS (and a georeferenced map): ignore prior images and poses farther than this, metres (0 = ignore GPS)")->capture_default_str();
 }
 
+// The options of the overhead (drone) mode, shared by `image` and `batch`.
 void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--mode", o.mode, "ground: street-level photos against the map's prior images; overhead: nadir drone photos "
                                   "against the map's wall-top segments and corners (shape matching, seed 000)")

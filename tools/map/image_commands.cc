@@ -14,6 +14,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 #include <set>
+#include <sstream>
 
 #include "formats/camera/pose_files.h"
 #include "formats/core/error.h"
@@ -546,13 +547,19 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// "M lie farther than T px from their epipolar line (...); of the other K, S % reproject within T px".
+std::string EpipolarSplit(const PairCheck& t, double tolerance_px) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(1) << t.errors.size() - t.on_epipolar_errors.size() << " lie farther than " << tolerance_px
+    << " px from their epipolar line (wrong matches or moving objects: no depth reprojects them within it); of the other "
+    << t.on_epipolar_errors.size() << ", " << ShareWithin(t.on_epipolar_errors, tolerance_px) << " % reproject within " << tolerance_px << " px";
+  return s.str();
+}
+
 void PrintPairTotals(const PairCheck& t, double tolerance_px, const std::string& what) {
   std::cout << std::fixed << std::setprecision(1) << what << ": " << t.errors.size() << " matched keypoints with a 3D point, "
             << ShareWithin(t.errors, tolerance_px) << " % reproject within " << tolerance_px << " px, median " << std::setprecision(2)
-            << Median(t.errors) << " px\n"
-            << std::setprecision(1) << "  of those, " << t.errors.size() - t.on_epipolar_errors.size() << " lie farther than " << tolerance_px
-            << " px from their epipolar line (wrong matches or moving objects: no depth reprojects them within it); of the other "
-            << t.on_epipolar_errors.size() << ", " << ShareWithin(t.on_epipolar_errors, tolerance_px) << " % reproject within " << tolerance_px << " px\n";
+            << Median(t.errors) << " px\n  of those, " << EpipolarSplit(t, tolerance_px) << "\n";
 }
 
 void Append(const PairCheck& from, PairCheck* to) {
@@ -579,7 +586,8 @@ void RunHeldOutCheck(const MapPackage& m, const std::string& map_path, const Hel
     map_from_input = m.georeference.crs_from_map().Inverse();
   }
   if (std::abs(map_from_input.scale - 1.0) > 1e-9) throw InputError(map_path, "georeference scale", FormatValue(map_from_input.scale), "held-out poses need a metric map frame");
-  const Rigid3d input_from_map(map_from_input.rotation.conjugate(), map_from_input.rotation.conjugate() * (-map_from_input.translation));
+  const Sim3d input_from_map_sim = map_from_input.Inverse();
+  const Rigid3d input_from_map(input_from_map_sim.rotation, input_from_map_sim.translation);
   const std::vector<NamedPose> poses = ReadPosesFile(h.poses);
   std::map<std::string, const NamedPose*> by_name;
   for (const NamedPose& p : poses) by_name[p.name] = &p;
@@ -659,9 +667,7 @@ int RunEvalKeypoints(const std::string& map_path, int gap, double tolerance_px, 
   std::vector<double>& depth_ratio = total.depth_ratio;
   std::sort(depth_ratio.begin(), depth_ratio.end());
   if (!depth_ratio.empty()) std::cout << "ray-cast depth / two-view triangulated depth: 10 % " << depth_ratio[depth_ratio.size() / 10] << ", median " << depth_ratio[depth_ratio.size() / 2] << ", 90 % " << depth_ratio[depth_ratio.size() * 9 / 10] << "\n";
-  std::cout << std::setprecision(1) << "of the " << total.errors.size() << " matched keypoints with a 3D point, " << total.errors.size() - total.on_epipolar_errors.size()
-            << " lie farther than " << tolerance_px << " px from their epipolar line (wrong matches or moving objects: no depth reprojects them within it); of the other "
-            << total.on_epipolar_errors.size() << ", " << ShareWithin(total.on_epipolar_errors, tolerance_px) << " % reproject within " << tolerance_px << " px\n";
+  std::cout << "of the " << total.errors.size() << " matched keypoints with a 3D point, " << EpipolarSplit(total, tolerance_px) << "\n";
   if (!held_out.images_dir.empty()) RunHeldOutCheck(m, map_path, held_out, tolerance_px, kps);
   std::cout << std::setprecision(1) << "total: " << keypoints << " keypoints, " << 100.0 * static_cast<double>(with_point) / static_cast<double>(std::max<size_t>(1, keypoints))
             << " % with a 3D point; " << total.errors.size() << " matched keypoints checked, " << ShareWithin(total.errors, tolerance_px)
