@@ -31,6 +31,8 @@ constexpr double kOwnTopM = 0.15;  // a wall top whose outline is farther than t
 constexpr double kMaxTopRiseM = 1.0;  // a wall whose outline rises more than this above a level has no top there, metres
 constexpr double kTopSampleM = 0.25;  // spacing of the outline-top test along a wall, metres
 constexpr double kCornerThroughM = 2.0;  // a map corner farther than this from both ends of one of its walls is a T-junction, metres
+constexpr double kFaceMarginM = 0.5;  // a facade is seen when the camera is this far out of its plane on its outer side, metres
+constexpr double kFacadeMinPx = 25.0;  // ... and its top and bottom project this far apart (detail px): no sliver seen edge-on
 
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
@@ -65,6 +67,66 @@ LocalizationResult& Fail(LocalizationResult& r, const std::string& reason) {
   r.reason = reason;
   return r;
 }
+
+// Which side of a level segment the building is on. A ground scanner sees a wall from outside, but a fitted plane
+// has no orientation: rays from just off the segment's middle cross the level's other segments an odd number of
+// times from inside a closed footprint (even-odd rule). A gap in the scanned outline lets some rays out, a
+// neighbouring building adds two crossings: seven rays per side vote. Returns the outward unit normal, or zero
+// when the vote is unclear.
+Eigen::Vector2d OutwardNormal(const LevelSegment& s, const std::vector<const LevelSegment*>& level) {
+  const Eigen::Vector2d e = s.b - s.a;
+  if (e.norm() <= 0) return Eigen::Vector2d::Zero();
+  const Eigen::Vector2d n = Eigen::Vector2d(-e.y(), e.x()).normalized();
+  const Eigen::Vector2d mid = 0.5 * (s.a + s.b);
+  const auto cross = [](const Eigen::Vector2d& p, const Eigen::Vector2d& q) { return p.x() * q.y() - p.y() * q.x(); };
+  int odd[2] = {0, 0};
+  for (int side = 0; side < 2; ++side) {
+    const Eigen::Vector2d ns = side == 0 ? n : Eigen::Vector2d(-n);
+    const Eigen::Vector2d origin = mid + 0.3 * ns;
+    for (int k = -3; k <= 3; ++k) {
+      const Eigen::Vector2d r = Eigen::Rotation2Dd(k * 20.0 * kPi / 180) * ns;
+      int crossings = 0;
+      for (const LevelSegment* o : level) {
+        if (o == &s) continue;
+        const Eigen::Vector2d oe = o->b - o->a;
+        const double den = cross(r, oe);
+        if (std::abs(den) < 1e-12) continue;
+        const Eigen::Vector2d w = o->a - origin;
+        const double t = cross(w, oe) / den, u = cross(w, r) / den;  // origin + t r = a + u (b - a)
+        if (t > 0 && u >= 0 && u < 1) ++crossings;
+      }
+      odd[side] += crossings % 2;
+    }
+  }
+  if (odd[0] >= 5 && odd[1] <= 2) return -n;  // the inside is on the +n side
+  if (odd[1] >= 5 && odd[0] <= 2) return n;
+  return Eigen::Vector2d::Zero();
+}
+
+// The camera (centre xy) sees the outer face of a wall through `on_wall` with outward normal `outward` (zero:
+// unknown, never seen).
+bool FaceSeen(const Eigen::Vector2d& outward, const Eigen::Vector2d& on_wall, const Eigen::Vector2d& camera_xy) {
+  return outward.squaredNorm() > 0.5 && outward.dot(camera_xy - on_wall) > kFaceMarginM;
+}
+
+}  // namespace
+
+double ChiSquareQuantile(int dof, double p) {
+  if (dof < 1 || dof > 3 || !(p > 0 && p < 1)) throw InputError("ChiSquareQuantile", "dof, p", std::to_string(dof) + ", " + Fmt(p, 4), "expected dof 1-3, p in (0, 1)");
+  const auto cdf = [dof](double x) {
+    if (dof == 1) return std::erf(std::sqrt(x / 2));
+    if (dof == 2) return 1 - std::exp(-x / 2);
+    return std::erf(std::sqrt(x / 2)) - std::sqrt(2 * x / kPi) * std::exp(-x / 2);
+  };
+  double lo = 0, hi = 200;
+  for (int i = 0; i < 100; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (cdf(mid) < p ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+namespace {
 
 // A camera pose hypothesis of the chamfer search.
 struct Hypothesis {
@@ -297,6 +359,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(corner_radius_px > 0) || !(corner_inlier_px > 0) || !(corner_end_px > 0)) bad("corner_radius_px", corner_radius_px, "corner radii must be > 0");
   if (min_corners < 4) bad("min_corners", min_corners, "expected >= 4 (a pose has 6 degrees of freedom)");
   if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
+  if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
 }
 
 double EstimateGroundZ(const MapPackage& map) {
@@ -459,12 +522,24 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
   // low part) and several parts at one level (coplanar facades of two buildings): the map gives, per level, the
   // plane's footprint where it reaches that level. A piece of footprint is a wall top at the highest level that
   // reaches it: going down the levels, each level's segments minus what the levels above already cover.
-  std::map<int, std::vector<const LevelSegment*>> by_plane;
+  std::map<int, std::vector<const LevelSegment*>> by_plane, by_level;
   for (const LevelSegment& s : map.segments) {
     if (!level_z.count(s.level_id)) throw InputError("map", "level_segments.level_id", std::to_string(s.level_id), "no such height level");
     if (!(s.a.allFinite() && s.b.allFinite())) throw InputError("map", "level_segments", std::to_string(s.id), "non-finite end point");
+    by_level[s.level_id].push_back(&s);
+  }
+  // Facades: the outer side of every level segment (from the level's closed footprints), and the foot of every wall:
+  // its plane's lowest scanned point. (The outline's lower edge under each end was tried: alpha shapes round the
+  // corners, and the campus scene's median error grew from 4 to 6 cm.)
+  std::map<int, std::vector<const PlaneOutline*>> outlines_of;
+  for (const LevelSegment& s : map.segments) outward_of_segment_[s.id] = OutwardNormal(s, by_level[s.level_id]);
+  for (const PlaneOutline& o : map.outlines) outlines_of[o.plane_id].push_back(&o);
+  for (const VerticalPlane& p : map.planes) {
+    if (std::isfinite(p.z_min_m)) foot_of_plane_[p.id] = p.z_min_m;
+  }
+  for (const LevelSegment& s : map.segments) {
     if (s.plane_id < 0) {
-      template_.push_back({s.a, s.b, level_z[s.level_id], s.level_id, level_z[s.level_id]});
+      template_.push_back({s.a, s.b, level_z[s.level_id], s.level_id, level_z[s.level_id], outward_of_segment_.at(s.id)});
       continue;
     }
     by_plane[s.plane_id].push_back(&s);
@@ -472,8 +547,6 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
   // The plane outlines say where a wall's top is not at a level: a gable's top rises from the eaves to the ridge,
   // so the eaves level's footprint of a gable wall is no wall top except at its ends. Per plane, the outline's top
   // height along the wall, from every ring: top(t) = the highest crossing of the vertical line at t.
-  std::map<int, std::vector<const PlaneOutline*>> outlines_of;
-  for (const PlaneOutline& o : map.outlines) outlines_of[o.plane_id].push_back(&o);
   std::vector<double> level_heights;
   for (const auto& [id, z] : level_z) level_heights.push_back(z);
   std::sort(level_heights.begin(), level_heights.end());
@@ -532,7 +605,8 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
                 std::nth_element(tops.begin(), tops.begin() + static_cast<std::ptrdiff_t>(tops.size() / 2), tops.end());
                 if (std::abs(tops[tops.size() / 2] - z) > kOwnTopM) top = tops[tops.size() / 2];
               }
-              template_.push_back({base + run_start * d, base + run_end * d, z, s.level_id, top});
+              const Eigen::Vector2d pa = base + run_start * d, pb = base + run_end * d;
+              template_.push_back({pa, pb, z, s.level_id, top, outward_of_segment_.at(s.id), FootOf(plane)});
             }
             run_start = std::numeric_limits<double>::quiet_NaN();
           }
@@ -810,6 +884,12 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   r.scores["chamfer_mean_px"] = best.cost;
   r.scores["chamfer_yaw_deg"] = best.yaw * 180 / kPi;
   r.scores["chamfer_camera_z_m"] = best.z;
+  for (const Hypothesis& o : minima) {  // how distinct the best is: the next minimum farther than ambiguity_distance_m
+    if ((o.xy - best.xy).norm() <= options_.ambiguity_distance_m) continue;
+    r.scores["chamfer_next_minimum_ratio"] = o.cost / std::max(1e-9, best.cost);
+    r.scores["chamfer_next_minimum_distance_m"] = (o.xy - best.xy).norm();
+    break;
+  }
   r.seconds["chamfer_refine"] = Since(t);
   // The pose of the chamfer search: the rectification's tilt, turned by the yaw found.
   const Eigen::Matrix3d chamfer_map_from_cam = Eigen::AngleAxisd(best.yaw - yaw0, Eigen::Vector3d::UnitZ()).toRotationMatrix() * r_prior;
@@ -864,6 +944,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     Eigen::Vector3d p;
     Eigen::Vector3d dir_a, dir_b;  // along its two walls, away from the corner, map frame
     bool through_a = false, through_b = false;  // the wall runs on past the corner (a T-junction): either direction
+    // A foot corner (where the vertical building edge meets the ground) is seen where a facade beside it is: by
+    // the lines of the seen walls' feet and of the vertical edge. Zero normals: a top corner, always seen.
+    bool foot = false;
+    Eigen::Vector2d out_a = Eigen::Vector2d::Zero(), out_b = Eigen::Vector2d::Zero();
+    double top_z = 0;  // the top of the vertical edge above a foot corner
   };
   // A corner is seen from above at its highest level: of the corners at one x, y (one per level its walls reach),
   // keep the highest.
@@ -884,6 +969,12 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     if (!replaced && !lower) tops.push_back(&c);
   }
   std::vector<MapCorner> corners;
+  // Vertical building edges above the foot corners (map lines of kind 2), collected with the corners.
+  struct VerticalEdge {
+    Eigen::Vector3d foot, top;
+    Eigen::Vector2d out_a, out_b;
+  };
+  std::vector<VerticalEdge> vertical_edges;
   for (const LevelCorner* cp : tops) {
     const LevelCorner& c = *cp;
     const auto away = [&](const LevelSegment& s) {
@@ -912,6 +1003,24 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       if (count > 0) point.z() = sum / count;
     }
     corners.push_back({point, away(sa), away(sb), through(sa), through(sb)});
+    if (options_.facades) {
+      // The foot under the corner: the lower of its walls' outline feet there (one may stop short of the corner).
+      double foot_z = std::numeric_limits<double>::infinity();
+      for (const LevelSegment* w : {&sa, &sb}) {
+        const double z = FootOf(w->plane_id);
+        if (std::isfinite(z)) foot_z = std::min(foot_z, z);
+      }
+      if (!std::isfinite(foot_z) || foot_z > point.z() - 2.0) continue;
+      MapCorner f = corners.back();
+      f.p.z() = foot_z;
+      f.foot = true;
+      f.out_a = outward_of_segment_.at(sa.id);
+      f.out_b = outward_of_segment_.at(sb.id);
+      f.top_z = point.z();
+      if (f.out_a.squaredNorm() == 0 && f.out_b.squaredNorm() == 0) continue;
+      corners.push_back(f);
+      vertical_edges.push_back({f.p, point, f.out_a, f.out_b});
+    }
   }
   struct ImageSeg {
     Eigen::Vector2d a, b, dir;
@@ -921,15 +1030,38 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   for (const Segment2d& s : image_segments) segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
   const double cos_tol = std::cos(options_.corner_angle_deg * kPi / 180);
   const double end_px = options_.corner_end_px * k;
-  // Wall tops in view, for the line residuals: 3D endpoints at their level.
+  // Map lines for the line residuals, 3D end points: the wall tops (at their level or own top), and with
+  // `facades` the feet of the walls and the vertical building edges, seen only where their facade faces the camera.
+  enum class LineKind { kWallTop, kWallFoot, kVerticalEdge };
   struct MapLine {
     Eigen::Vector3d a, b;
+    LineKind kind = LineKind::kWallTop;
+    Eigen::Vector2d out_a = Eigen::Vector2d::Zero(), out_b = Eigen::Vector2d::Zero();  // outward normals of the facades that show it
+    double top_z = 0;  // a wall foot: the height of its top (the sliver test)
   };
   std::vector<MapLine> map_lines;
   const auto top_z = [&](const TemplateSegment& ts) { return options_.wall_top_heights ? ts.top_z_m : ts.z_m; };
   for (const TemplateSegment& ts : template_) {
     map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), top_z(ts)), Eigen::Vector3d(ts.b.x(), ts.b.y(), top_z(ts))});
   }
+  if (options_.facades) {
+    for (const TemplateSegment& ts : template_) {
+      if (ts.outward.squaredNorm() == 0 || !(ts.foot_z_m < top_z(ts) - 2.0)) continue;
+      map_lines.push_back({Eigen::Vector3d(ts.a.x(), ts.a.y(), ts.foot_z_m), Eigen::Vector3d(ts.b.x(), ts.b.y(), ts.foot_z_m), LineKind::kWallFoot,
+                           ts.outward, Eigen::Vector2d::Zero(), top_z(ts)});
+    }
+    for (const VerticalEdge& v : vertical_edges) map_lines.push_back({v.foot, v.top, LineKind::kVerticalEdge, v.out_a, v.out_b, v.top.z()});
+  }
+  // Is a facade line seen from camera centre `c` (map frame) with `cam_from_map`? Wall tops always are.
+  const auto facade_seen = [&](const MapLine& m, const Eigen::Vector3d& c, const Rigid3d& cam_from_map, const Camera& cam) {
+    if (m.kind == LineKind::kWallTop) return true;
+    const Eigen::Vector2d xy = c.head<2>();
+    if (!FaceSeen(m.out_a, m.a.head<2>(), xy) && !(m.kind == LineKind::kVerticalEdge && FaceSeen(m.out_b, m.a.head<2>(), xy))) return false;
+    // Not a sliver: the foot and the top above it project apart.
+    const Eigen::Vector3d foot = m.kind == LineKind::kVerticalEdge ? m.a : Eigen::Vector3d(0.5 * (m.a + m.b));
+    const auto p0 = cam.Project(cam_from_map * foot), p1 = cam.Project(cam_from_map * Eigen::Vector3d(foot.x(), foot.y(), m.top_z));
+    return p0 && p1 && (*p1 - *p0).norm() >= kFacadeMinPx * k;
+  };
   const auto verify = [&](const Hypothesis& h, LocalizationResult res, int index) -> LocalizationResult {
     const Eigen::Matrix3d map_from_cam0 = Eigen::AngleAxisd(h.yaw - yaw0, Eigen::Vector3d::UnitZ()).toRotationMatrix() * r_prior;
     const Eigen::Vector3d centre0(h.xy.x(), h.xy.y(), h.z);
@@ -949,50 +1081,90 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
                             2 * options_.corner_inlier_px * k};
     const double line_cos = std::cos(options_.line_angle_deg * kPi / 180);
     const double sample_px = options_.line_sample_px * k;
+    std::vector<bool> line_is_facade;  // parallel to obs.line_e
+    // Foot corners: the ground's height at a wall's foot is known to a few decimetres only (terrain, the lowest
+    // scanned point), and a shadow's edge can stand in for the foot line: in the adjustment a foot corner is a point
+    // of its vertical edge (no height), and it counts as a corner when it lies on that edge within 1 m of the foot.
+    struct FootJunction {
+      Eigen::Vector2d xy;
+      Eigen::Vector3d foot, top;
+    };
+    std::vector<FootJunction> foot_junctions;
     const auto associate = [&](double radius) {
       obs = BaObservations();
+      line_is_facade.clear();
+      foot_junctions.clear();
+      const Eigen::Vector3d camera_centre = pose.InverseTranslation();
       for (const MapCorner& c : corners) {
         const auto q = camera.Project(pose * c.p);
         if (!q || q->x() < -radius || q->y() < -radius || q->x() > lines.width + radius || q->y() > lines.height + radius) continue;
-        const auto qa = camera.Project(pose * (c.p + 2.0 * c.dir_a)), qb = camera.Project(pose * (c.p + 2.0 * c.dir_b));
-        if (!qa || !qb) continue;
-        const Eigen::Vector2d da = (*qa - *q).normalized(), db = (*qb - *q).normalized();
-        std::vector<int> along_a, along_b;
-        for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
-          const ImageSeg& g = segs[static_cast<size_t>(i)];
-          const double near = std::min((g.a - *q).norm(), (g.b - *q).norm());
-          if (near > radius + end_px) continue;
-          if (std::abs(g.dir.dot(da)) >= cos_tol) along_a.push_back(i);
-          if (std::abs(g.dir.dot(db)) >= cos_tol) along_b.push_back(i);
+        // The pairs of directions whose image segments meet at it: a top corner's two walls; at a foot corner the
+        // feet of the seen walls and the vertical edge (up).
+        struct Junction {
+          Eigen::Vector3d dir_a, dir_b;
+          bool through_a, through_b;
+        };
+        std::vector<Junction> junctions;
+        if (!c.foot) {
+          junctions.push_back({c.dir_a, c.dir_b, c.through_a, c.through_b});
+        } else {
+          const auto top = camera.Project(pose * Eigen::Vector3d(c.p.x(), c.p.y(), c.top_z));
+          if (!top || (*top - *q).norm() < kFacadeMinPx * k) continue;
+          const bool seen_a = FaceSeen(c.out_a, c.p.head<2>(), camera_centre.head<2>()), seen_b = FaceSeen(c.out_b, c.p.head<2>(), camera_centre.head<2>());
+          const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+          if (seen_a && seen_b) junctions.push_back({c.dir_a, c.dir_b, c.through_a, c.through_b});
+          if (seen_a) junctions.push_back({c.dir_a, up, c.through_a, false});
+          if (seen_b) junctions.push_back({c.dir_b, up, c.through_b, false});
+          if (junctions.empty()) continue;
         }
         double best_d = radius;
         std::optional<Eigen::Vector2d> best_x;
-        for (int i : along_a) {
-          for (int j : along_b) {
-            if (i == j) continue;
+        for (const Junction& jn : junctions) {
+          const auto qa = camera.Project(pose * (c.p + 2.0 * jn.dir_a)), qb = camera.Project(pose * (c.p + 2.0 * jn.dir_b));
+          if (!qa || !qb) continue;
+          const Eigen::Vector2d da = (*qa - *q).normalized(), db = (*qb - *q).normalized();
+          std::vector<int> along_a, along_b;
+          for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
             const ImageSeg& g = segs[static_cast<size_t>(i)];
-            const ImageSeg& u = segs[static_cast<size_t>(j)];
-            const double den = g.dir.x() * u.dir.y() - g.dir.y() * u.dir.x();
-            if (std::abs(den) < 0.2) continue;  // near-parallel
-            const Eigen::Vector2d wv = u.a - g.a;
-            const double tg = (wv.x() * u.dir.y() - wv.y() * u.dir.x()) / den;
-            const Eigen::Vector2d x = g.a + tg * g.dir;
-            const double d = (x - *q).norm();
-            if (d >= best_d) continue;
-            // The corner is at an end of both segments, and both run away from it along their walls.
-            const auto ends_at = [&](const ImageSeg& e, const Eigen::Vector2d& dir, bool either_way) {
-              const bool a_near = (e.a - x).norm() <= (e.b - x).norm();
-              const Eigen::Vector2d nearest = a_near ? e.a : e.b, far = a_near ? e.b : e.a;
-              return (nearest - x).norm() <= end_px && (either_way || (far - x).dot(dir) > 0);
-            };
-            // At a T-junction the through wall's segment may stop at the junction on either side; the other
-            // wall's must still end there, so the point stays pinned along both walls.
-            if (!ends_at(g, da, c.through_a) || !ends_at(u, db, c.through_b)) continue;
-            best_d = d;
-            best_x = x;
+            const double near = std::min((g.a - *q).norm(), (g.b - *q).norm());
+            if (near > radius + end_px) continue;
+            if (std::abs(g.dir.dot(da)) >= cos_tol) along_a.push_back(i);
+            if (std::abs(g.dir.dot(db)) >= cos_tol) along_b.push_back(i);
+          }
+          for (int i : along_a) {
+            for (int j : along_b) {
+              if (i == j) continue;
+              const ImageSeg& g = segs[static_cast<size_t>(i)];
+              const ImageSeg& u = segs[static_cast<size_t>(j)];
+              const double den = g.dir.x() * u.dir.y() - g.dir.y() * u.dir.x();
+              if (std::abs(den) < 0.2) continue;  // near-parallel
+              const Eigen::Vector2d wv = u.a - g.a;
+              const double tg = (wv.x() * u.dir.y() - wv.y() * u.dir.x()) / den;
+              const Eigen::Vector2d x = g.a + tg * g.dir;
+              const double d = (x - *q).norm();
+              if (d >= best_d) continue;
+              // The corner is at an end of both segments, and both run away from it along their walls.
+              const auto ends_at = [&](const ImageSeg& e, const Eigen::Vector2d& dir, bool either_way) {
+                const bool a_near = (e.a - x).norm() <= (e.b - x).norm();
+                const Eigen::Vector2d nearest = a_near ? e.a : e.b, far = a_near ? e.b : e.a;
+                return (nearest - x).norm() <= end_px && (either_way || (far - x).dot(dir) > 0);
+              };
+              // At a T-junction the through wall's segment may stop at the junction on either side; the other
+              // wall's must still end there, so the point stays pinned along both walls.
+              if (!ends_at(g, da, jn.through_a) || !ends_at(u, db, jn.through_b)) continue;
+              best_d = d;
+              best_x = x;
+            }
           }
         }
-        if (best_x) {
+        if (best_x && c.foot) {
+          const Eigen::Vector3d top(c.p.x(), c.p.y(), c.top_z);
+          foot_junctions.push_back({*best_x, c.p, top});
+          obs.line_e.push_back(*best_x);
+          obs.line_a.push_back(c.p);
+          obs.line_b.push_back(top);
+          line_is_facade.push_back(true);
+        } else if (best_x) {
           obs.corner_xy.push_back(*best_x);
           obs.corner_x.push_back(c.p);
         }
@@ -1003,6 +1175,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       for (size_t m = 0; m < map_lines.size(); ++m) {
         const auto pa = camera.Project(pose * map_lines[m].a), pb = camera.Project(pose * map_lines[m].b);
         if (!pa || !pb || (*pb - *pa).norm() < 4) continue;
+        if (!facade_seen(map_lines[m], camera_centre, pose, camera)) continue;
         projected[m] = {*pa, *pb};
         visible[m] = true;
       }
@@ -1054,6 +1227,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
             obs.line_e.push_back(g.a + (g.b - g.a) * (static_cast<double>(i) / (samples - 1)));
             obs.line_a.push_back(map_lines[m].a);
             obs.line_b.push_back(map_lines[m].b);
+            line_is_facade.push_back(map_lines[m].kind != LineKind::kWallTop);
           }
         }
       }
@@ -1086,6 +1260,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const Eigen::Vector2d dir = (*pb - *pa).normalized();
       return std::abs(Eigen::Vector2d(-dir.y(), dir.x()).dot(obs.line_e[i] - *pa));
     };
+    int foot_corners = 0, facade_points = 0;
     for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
       const auto q = adjusted.Project(pose * obs.corner_x[i]);
       if (q && (*q - obs.corner_xy[i]).norm() <= inlier_px) {
@@ -1093,21 +1268,35 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         in.corner_x.push_back(obs.corner_x[i]);
       }
     }
+    for (const FootJunction& fj : foot_junctions) {
+      const auto qf = adjusted.Project(pose * fj.foot), qt = adjusted.Project(pose * fj.top);
+      if (!qf || !qt) continue;
+      const Eigen::Vector2d edge = *qt - *qf;
+      const double px_per_m = edge.norm() / std::max(1e-6, fj.top.z() - fj.foot.z());
+      const Eigen::Vector2d dir = edge.normalized(), off = fj.xy - *qf;
+      if (std::abs(Eigen::Vector2d(-dir.y(), dir.x()).dot(off)) <= inlier_px && std::abs(dir.dot(off)) <= std::max(inlier_px, 1.0 * px_per_m)) ++foot_corners;
+    }
     Eigen::Matrix2d direction_tensor = Eigen::Matrix2d::Zero();
     for (size_t i = 0; i < obs.line_e.size(); ++i) {
       if (line_error(adjusted, pose, i) > inlier_px) continue;
       in.line_e.push_back(obs.line_e[i]);
       in.line_a.push_back(obs.line_a[i]);
       in.line_b.push_back(obs.line_b[i]);
-      const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>().normalized();
-      direction_tensor += d * d.transpose();
+      facade_points += line_is_facade[i];
+      const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>();
+      if (d.norm() < 1e-6) continue;  // a vertical edge: no wall direction
+      direction_tensor += d.normalized() * d.normalized().transpose();
     }
     res.num_matches = static_cast<int>(obs.corner_xy.size() + obs.line_e.size());
     res.num_inliers = static_cast<int>(in.corner_xy.size() + in.line_e.size());
-    res.scores["corner_inliers"] = static_cast<double>(in.corner_xy.size());
-    res.scores["corner_candidates"] = static_cast<double>(obs.corner_xy.size());
+    res.scores["corner_inliers"] = static_cast<double>(in.corner_xy.size() + static_cast<size_t>(foot_corners));
+    res.scores["corner_candidates"] = static_cast<double>(obs.corner_xy.size() + foot_junctions.size());
     res.scores["line_point_inliers"] = static_cast<double>(in.line_e.size());
     res.scores["line_point_candidates"] = static_cast<double>(obs.line_e.size());
+    if (options_.facades) {
+      res.scores["foot_corner_inliers"] = foot_corners;
+      res.scores["facade_line_point_inliers"] = facade_points;
+    }
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(direction_tensor);
     const double spread = eig.eigenvalues()(1) > 0 ? eig.eigenvalues()(0) / eig.eigenvalues()(1) : 0.0;
     res.scores["line_direction_spread"] = spread;
@@ -1117,8 +1306,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const auto P = [&](const Eigen::Vector2d& v) { return cv::Point2d(v.x() * ds, v.y() * ds); };
       for (const ImageSeg& g : segs) cv::line(img, P(g.a), P(g.b), cv::Scalar(160, 160, 160), 1, cv::LINE_AA);
       for (const MapLine& m : map_lines) {
+        if (!facade_seen(m, pose.InverseTranslation(), pose, adjusted)) continue;
         const auto pa = adjusted.Project(pose * m.a), pb = adjusted.Project(pose * m.b);
-        if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+        if (pa && pb) cv::line(img, P(*pa), P(*pb), m.kind == LineKind::kWallTop ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255), 1, cv::LINE_AA);
       }
       for (const Eigen::Vector2d& e : in.line_e) cv::circle(img, P(e), 2, cv::Scalar(255, 120, 0), -1, cv::LINE_AA);
       // A known pose to compare with (diagnosis of synthetic scenes): GEOLOC_DEBUG_POSE="qw,qx,qy,qz,tx,ty,tz" (cam_from_map).
@@ -1127,6 +1317,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         if (std::sscanf(gt, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) == 7) {
           const Rigid3d truth(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
           for (const MapLine& m : map_lines) {
+            if (!facade_seen(m, truth.InverseTranslation(), truth, camera)) continue;
             const auto pa = camera.Project(truth * m.a), pb = camera.Project(truth * m.b);
             if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
           }
@@ -1143,7 +1334,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     res.seconds["total_localizer"] = Since(t0);
     // Lines alone can be matched to a parallel edge one step off (a facade's window rows, a lower roof next to the
     // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
-    const int corner_inliers = static_cast<int>(in.corner_xy.size());
+    const int corner_inliers = static_cast<int>(in.corner_xy.size()) + foot_corners;
     std::string corner_problem;
     // A single corner and the lines of its two walls were tried (benchmarks: 2 of 70 such photos localized 12-13 m
     // off, one roof corner matched to another): 2 corners at least.
@@ -1176,6 +1367,29 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       if (options_.refine_focal) res.scores["focal_factor"] = focal_factor;
     }
     res.scores["refinement_shift_m"] = (pose.InverseTranslation() - centre0).norm();
+    // With --debug-dir and a known pose (GEOLOC_DEBUG_POSE, as for the drawings): the corners and line residuals at both.
+    const char* gt = options_.debug_dir.empty() ? nullptr : std::getenv("GEOLOC_DEBUG_POSE");
+    if (gt) {
+      double v[7];
+      if (std::sscanf(gt, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) == 7) {
+        const Rigid3d truth(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
+        const Camera fin = WithFocalFactor(camera, focal_factor);
+        for (size_t i = 0; i < in.corner_xy.size(); ++i) {
+          const auto q = fin.Project(pose * in.corner_x[i]), qt = camera.Project(truth * in.corner_x[i]);
+          std::fprintf(stderr, "corner %zu X %.2f %.2f %.2f obs %.1f %.1f ours %.1f %.1f truth %.1f %.1f\n", i, in.corner_x[i].x(), in.corner_x[i].y(), in.corner_x[i].z(),
+                       in.corner_xy[i].x(), in.corner_xy[i].y(), q ? q->x() : -1, q ? q->y() : -1, qt ? qt->x() : -1, qt ? qt->y() : -1);
+        }
+        double sq = 0, sqt = 0;
+        for (size_t i = 0; i < in.line_e.size(); ++i) {
+          const double e = line_error(fin, pose, i), et = line_error(camera, truth, i);
+          sq += e * e;
+          sqt += et * et;
+        }
+        std::fprintf(stderr, "lines %zu rms ours %.2f truth %.2f; centre ours %.2f %.2f %.2f truth %.2f %.2f %.2f\n", in.line_e.size(), std::sqrt(sq / std::max<size_t>(1, in.line_e.size())),
+                     std::sqrt(sqt / std::max<size_t>(1, in.line_e.size())), pose.InverseTranslation().x(), pose.InverseTranslation().y(), pose.InverseTranslation().z(),
+                     truth.InverseTranslation().x(), truth.InverseTranslation().y(), truth.InverseTranslation().z());
+      }
+    }
     if (prior.position_xy) {
       const double off = (pose.InverseTranslation().head<2>() - *prior.position_xy).norm();
       res.scores["gps_offset_m"] = off;
@@ -1186,6 +1400,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     {
       int total = 0, explained = 0;
       for (const MapLine& m : map_lines) {
+        if (m.kind != LineKind::kWallTop) continue;
         const auto pa = camera.Project(pose * m.a), pb = camera.Project(pose * m.b);
         if (!pa || !pb) continue;
         const Eigen::Vector2d d = *pb - *pa;
@@ -1218,6 +1433,24 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     const double shift = (pose.InverseTranslation() - centre0).norm();
     res.scores["refinement_shift_m"] = shift;
     if (shift > options_.max_refine_shift_m) return Fail(res, "refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
+    // The sensors gate the pose: a corner of another building that fits the image lands the camera metres off the GPS
+    // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square).
+    if (options_.prior_gate_probability > 0) {
+      const Eigen::Vector3d c = pose.InverseTranslation();
+      double d2 = std::pow((c.z() - height_prior.z_m) / height_prior.sigma_m, 2);
+      int dof = 1;
+      if (prior.position_xy) {
+        d2 += (c.head<2>() - *prior.position_xy).squaredNorm() / std::pow(prior.position_sigma_m, 2);
+        dof += 2;
+      }
+      res.scores["prior_chi2"] = d2;
+      const double gate = ChiSquareQuantile(dof, options_.prior_gate_probability);
+      if (d2 > gate) {
+        return Fail(res, "inconsistent with the sensor priors: the refined camera is " + (prior.position_xy ? Fmt((c.head<2>() - *prior.position_xy).norm(), 1) + " m from the GPS fix and " : std::string()) +
+                             Fmt(c.z() - height_prior.z_m) + " m from the altitude (chi-square " + Fmt(d2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(dof) +
+                             " degrees of freedom)");
+      }
+    }
     if (res.reprojection_rms_px > options_.max_rms_px * k) return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high");
     // Accepted on 2-3 corners and lines: the weaker the geometry, the better the fit must be.
     if (corner_inliers < options_.min_corners && res.reprojection_rms_px > options_.max_rms_few_corners_px * k) {

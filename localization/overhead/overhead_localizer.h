@@ -17,6 +17,8 @@
 //     sec. 6), re-association, and the covariance.
 // Every result has a status and a reason; nothing is reported localized without agreeing corners.
 #include <Eigen/Core>
+#include <limits>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -71,6 +73,7 @@ struct OverheadLocalizerOptions {
   int working_size_px = 800;             // FDCM works at this long side
   double min_segment_px = 15;            // shortest image segment kept, at the detail size
   bool colour_edges = true;              // also detect segments on the chroma channels (Lab a, b) of colour photos
+  bool facades = true;                   // low views: wall feet, vertical building edges and foot corners of the facades in view join the 6-DoF refinement
   bool wall_top_heights = true;          // the 6-DoF refinement puts wall tops and corners at their own tops (outlines), not at the levels
   FdcmOptions fdcm;
   HoughSpectrumOptions hough;
@@ -100,6 +103,7 @@ struct OverheadLocalizerOptions {
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
   double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
+  double prior_gate_probability = 0.999;  // refined centre outside this chi-square quantile of the GPS and altitude priors: not localized (0: off)
   double max_tilt_deg = 20;              // gimbal further from nadir: oblique, not localized
   double min_clearance_m = 3.0;          // camera must be this far above the highest level
   int min_image_segments = 4;            // fewer: "no edges"
@@ -123,6 +127,8 @@ struct TemplateSegment {
   double z_m = 0;        // height of its level (the chamfer search's scale)
   int level_id = -1;
   double top_z_m = 0;    // the 6-DoF refinement's height: the wall's own top from its outline (median along it) when > 0.15 m from z_m, else z_m
+  Eigen::Vector2d outward = Eigen::Vector2d::Zero();  // unit normal to the wall's outer side (zero: unknown)
+  double foot_z_m = std::numeric_limits<double>::quiet_NaN();  // the wall's foot: its plane's lowest scanned point (NaN: unknown)
 };
 
 class OverheadLocalizer {
@@ -145,9 +151,19 @@ class OverheadLocalizer {
   const MapPackage& map_;
   OverheadLocalizerOptions options_;
   std::vector<TemplateSegment> template_;
+  std::map<int, Eigen::Vector2d> outward_of_segment_;  // by LevelSegment id: unit normal to the outer side, zero if unknown
+  std::map<int, double> foot_of_plane_;  // by plane id: the wall's foot, its lowest scanned point (map z, metres)
+  double FootOf(int plane_id) const {
+    const auto it = foot_of_plane_.find(plane_id);
+    return it == foot_of_plane_.end() ? std::numeric_limits<double>::quiet_NaN() : it->second;
+  }
   double max_level_z_ = 0, single_scale_z_ = 0;
   Eigen::Vector2d map_min_, map_max_;
 };
+
+// The p-quantile of the chi-square distribution with `dof` = 1-3 degrees of freedom (closed-form CDFs, bisection);
+// the overhead localizer's prior gate. Throws InputError outside those.
+double ChiSquareQuantile(int dof, double p);
 
 // world_from_cam of a nadir camera with yaw `yaw_rad` in the map frame: camera x = map (cos, sin, 0), camera
 // y = map (sin, -cos, 0), camera z = straight down.

@@ -157,7 +157,7 @@ struct Scene {
   Rigid3d cam_from_map;
 };
 
-Scene MakeScene(double yaw_deg, double tilt_deg) {
+Scene MakeScene(double yaw_deg, double tilt_deg, const Eigen::Vector3d& centre = Eigen::Vector3d(-2, 3, 80)) {
   Scene s;
   s.map.levels = {{0, 12.0, 0.5}, {1, 24.0, 0.5}};
   const auto add_box = [&](const Eigen::Vector2d& o, double w, double h, double angle, int level) {
@@ -184,16 +184,43 @@ Scene MakeScene(double yaw_deg, double tilt_deg) {
   add_box({8, 5}, 20, 20, -0.3, 0);
   const Eigen::Matrix3d tilt = Eigen::AngleAxisd(DegToRad(tilt_deg), Eigen::Vector3d(0.6, 0.8, 0)).toRotationMatrix();
   const Eigen::Matrix3d map_from_cam = tilt * NadirMapFromCam(DegToRad(yaw_deg));
-  const Eigen::Vector3d centre(-2, 3, 80);
   s.cam_from_map = Rigid3d(map_from_cam.transpose(), -(map_from_cam.transpose() * centre));
   return s;
 }
 
-ImageLines ProjectLines(const Scene& s, std::mt19937& rng) {
+// With `facades`, also the feet (z = 0) of the walls that face the camera and the vertical edges beside them, as a
+// low view shows them (the boxes' walls come in fours, counter-clockwise or not: the outer side is away from the
+// box's centre).
+ImageLines ProjectLines(const Scene& s, std::mt19937& rng, bool facades = false) {
   ImageLines lines;
   lines.width = s.camera.width;
   lines.height = s.camera.height;
   std::normal_distribution<double> noise(0, 0.4);
+  if (facades) {
+    const Eigen::Vector3d c = s.cam_from_map.InverseTranslation();
+    const auto project = [&](const Eigen::Vector2d& xy, double z) { return s.camera.Project(s.cam_from_map * Eigen::Vector3d(xy.x(), xy.y(), z)); };
+    for (size_t first = 0; first + 4 <= s.map.segments.size(); first += 4) {
+      Eigen::Vector2d mid = Eigen::Vector2d::Zero();
+      for (size_t i = 0; i < 4; ++i) mid += 0.25 * s.map.segments[first + i].a;
+      bool seen[4];
+      for (size_t i = 0; i < 4; ++i) {
+        const LevelSegment& w = s.map.segments[first + i];
+        Eigen::Vector2d n(-(w.b - w.a).y(), (w.b - w.a).x());
+        n.normalize();
+        if (n.dot(w.a - mid) < 0) n = -n;
+        seen[i] = n.dot(c.head<2>() - w.a) > 1.0;
+        if (!seen[i]) continue;
+        const auto pa = project(w.a, 0), pb = project(w.b, 0);
+        if (pa && pb) lines.segments.push_back({*pa + (*pb - *pa) * 0.01, *pa + (*pb - *pa) * 0.99});
+      }
+      for (size_t i = 0; i < 4; ++i) {  // the edge at segment i's start, between walls i - 1 and i
+        if (!seen[i] && !seen[(i + 3) % 4]) continue;
+        const LevelSegment& w = s.map.segments[first + i];
+        const auto pf = project(w.a, 0), pt = project(w.a, s.map.levels[static_cast<size_t>(w.level_id)].z_m);
+        if (pf && pt) lines.segments.push_back({*pf + (*pt - *pf) * 0.02, *pf + (*pt - *pf) * 0.98});
+      }
+    }
+  }
   for (const LevelSegment& seg : s.map.segments) {
     const double z = s.map.levels[static_cast<size_t>(seg.level_id)].z_m;
     // Each wall top as a few pieces, like a line detector breaks it.
@@ -236,6 +263,102 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
     EXPECT_TRUE(r.has_covariance);
     EXPECT_LT(r.reprojection_rms_px, 1.0);
   }
+}
+
+// The facades' outer sides come from the level's closed footprints, the feet from the planes' lowest points; a lone
+// wall has no inside.
+TEST(OverheadLocalizer, FacadeOuterSidesAndFeet) {
+  Scene s = MakeScene(35, 0);
+  s.map.planes[0].z_min_m = -0.4;
+  s.map.segments.push_back(LevelSegment{100, 0, -1, {80, 80}, {100, 80}});  // no plane: no foot
+  const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
+  int known = 0;
+  for (const TemplateSegment& t : loc.template_segments()) {
+    if (t.a.y() > 70) {
+      EXPECT_EQ(t.outward.norm(), 0.0);
+      EXPECT_TRUE(std::isnan(t.foot_z_m));
+      continue;
+    }
+    // Which box: the template keeps the segment's line; the box whose segment it lies on.
+    Eigen::Vector2d mid = Eigen::Vector2d::Zero();
+    bool found = false;
+    for (size_t first = 0; first + 4 <= 12 && !found; first += 4) {
+      for (size_t i = 0; i < 4 && !found; ++i) {
+        const LevelSegment& w = s.map.segments[first + i];
+        const Eigen::Vector2d d = (w.b - w.a).normalized();
+        if (std::abs(Eigen::Vector2d(-d.y(), d.x()).dot(t.a - w.a)) > 1e-6 || std::abs(Eigen::Vector2d(-d.y(), d.x()).dot(t.b - w.a)) > 1e-6) continue;
+        found = true;
+        for (size_t j = 0; j < 4; ++j) mid += 0.25 * s.map.segments[first + j].a;
+        EXPECT_NEAR(t.foot_z_m, first + i == 0 ? -0.4 : 0.0, 1e-12);
+      }
+    }
+    ASSERT_TRUE(found);
+    ASSERT_NEAR(t.outward.norm(), 1.0, 1e-9);
+    EXPECT_GT(t.outward.dot(0.5 * (t.a + t.b) - mid), 0) << t.a.transpose() << " - " << t.b.transpose();
+    ++known;
+  }
+  EXPECT_EQ(known, 12);
+}
+
+// 40 m over buildings of 12 and 24 m the facades facing the camera show their feet and vertical edges: they join
+// the refinement and foot corners count as corners.
+TEST(OverheadLocalizer, LowViewUsesTheFacades) {
+  const Eigen::Vector3d centre(0, 2, 40);
+  const Scene s = MakeScene(70, 2, centre);
+  std::mt19937 rng(5);
+  const ImageLines lines = ProjectLines(s, rng, true);
+  OverheadPrior prior;
+  prior.camera_z_m = 40.3;
+  prior.camera_z_sigma_m = 1.0;
+  prior.position_xy = Eigen::Vector2d(2, 0);
+  prior.position_sigma_m = 3;
+  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(2), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  for (const bool facades : {true, false}) {
+    OverheadLocalizerOptions o;
+    o.facades = facades;
+    const OverheadLocalizer loc(s.map, o);
+    const LocalizationResult r = loc.Localize(lines, s.camera, prior);
+    ASSERT_TRUE(r.localized) << "facades " << facades << ": " << r.reason;
+    EXPECT_LT((r.CameraCentre() - centre).norm(), 0.05) << "facades " << facades;
+    if (facades) {
+      EXPECT_GT(r.scores.at("facade_line_point_inliers"), 20);
+      EXPECT_GE(r.scores.at("foot_corner_inliers"), 2);
+    } else {
+      EXPECT_EQ(r.scores.count("facade_line_point_inliers"), 0u);
+    }
+  }
+}
+
+// The refined camera 4.5 sigmas from the GPS fix (the truth, found in the search window) is refused by the prior
+// gate; without the gate it is localized.
+TEST(OverheadLocalizer, PriorGate) {
+  EXPECT_NEAR(ChiSquareQuantile(1, 0.999), 10.828, 1e-3);
+  EXPECT_NEAR(ChiSquareQuantile(2, 0.999), 13.816, 1e-3);
+  EXPECT_NEAR(ChiSquareQuantile(3, 0.999), 16.266, 1e-3);
+  EXPECT_NEAR(ChiSquareQuantile(3, 0.95), 7.815, 1e-3);
+  const Scene s = MakeScene(35, 0);
+  std::mt19937 rng(3);
+  const ImageLines lines = ProjectLines(s, rng);
+  OverheadPrior prior;
+  prior.camera_z_m = 80;
+  prior.camera_z_sigma_m = 1.0;
+  prior.position_xy = Eigen::Vector2d(-2 + 9, 3);
+  prior.position_sigma_m = 2;
+  prior.map_from_cam_attitude = s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 2;
+  const OverheadLocalizer gated(s.map, OverheadLocalizerOptions());
+  const LocalizationResult r = gated.Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r.localized);
+  EXPECT_NE(r.reason.find("inconsistent with the sensor priors"), std::string::npos) << r.reason;
+  EXPECT_NEAR(r.scores.at("prior_chi2"), 20.25, 1.0);
+  OverheadLocalizerOptions off;
+  off.prior_gate_probability = 0;
+  const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r_off.localized) << r_off.reason;
+  EXPECT_LT((r_off.CameraCentre() - Eigen::Vector3d(-2, 3, 80)).norm(), 0.1);
 }
 
 // A red roof on green grass with the same luminance (Y = 105 both): the luminance alone has no edge, the chroma

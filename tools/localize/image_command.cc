@@ -57,7 +57,9 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px},
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
-            {"corner_inlier_px", o.corner_inlier_px}, {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
+            {"corner_inlier_px", o.corner_inlier_px}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
+            {"prior_gate_probability", o.prior_gate_probability},
+            {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
@@ -631,6 +633,10 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
   c->add_flag("--no-wall-top-heights{false}", v.wall_top_heights, "overhead: refine with wall tops and corners at their levels' heights (default: "
                                                                  "at each wall's own top from its outline when that is more than 0.15 m from its level)");
+  c->add_flag("--no-facades{false}", v.facades, "overhead: refine with the wall tops only (default: also the feet of the walls, the vertical "
+                                               "building edges and their foot corners where a facade faces the camera, as low views show them)");
+  c->add_option("--prior-gate", v.prior_gate_probability, "overhead: a refined camera outside this chi-square quantile of the GPS and altitude "
+                                                        "priors (their sigmas) is not localized; 0 turns the gate off")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % of the best cost) refined in 6-DoF and "
