@@ -1084,7 +1084,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     std::vector<bool> line_is_facade;  // parallel to obs.line_e
     // Foot corners: the ground's height at a wall's foot is known to a few decimetres only (terrain, the lowest
     // scanned point), and a shadow's edge can stand in for the foot line: in the adjustment a foot corner is a point
-    // of its vertical edge (no height), and it counts as a corner when it lies on that edge within 1 m of the foot.
+    // of its vertical edge (no height); the ones on that edge within 1 m of the foot are reported (foot_corner_inliers).
     struct FootJunction {
       Eigen::Vector2d xy;
       Eigen::Vector3d foot, top;
@@ -1289,8 +1289,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
     res.num_matches = static_cast<int>(obs.corner_xy.size() + obs.line_e.size());
     res.num_inliers = static_cast<int>(in.corner_xy.size() + in.line_e.size());
-    res.scores["corner_inliers"] = static_cast<double>(in.corner_xy.size() + static_cast<size_t>(foot_corners));
-    res.scores["corner_candidates"] = static_cast<double>(obs.corner_xy.size() + foot_junctions.size());
+    res.scores["corner_inliers"] = static_cast<double>(in.corner_xy.size());
+    res.scores["corner_candidates"] = static_cast<double>(obs.corner_xy.size());
     res.scores["line_point_inliers"] = static_cast<double>(in.line_e.size());
     res.scores["line_point_candidates"] = static_cast<double>(obs.line_e.size());
     if (options_.facades) {
@@ -1334,7 +1334,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     res.seconds["total_localizer"] = Since(t0);
     // Lines alone can be matched to a parallel edge one step off (a facade's window rows, a lower roof next to the
     // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
-    const int corner_inliers = static_cast<int>(in.corner_xy.size()) + foot_corners;
+    // Foot corners do not count: on a map of another campus two foot corners and a few lines fitted a photo (the
+    // height of a foot is not known well enough to pin the point along its edge, so they are weaker than top corners).
+    const int corner_inliers = static_cast<int>(in.corner_xy.size());
     std::string corner_problem;
     // A single corner and the lines of its two walls were tried (benchmarks: 2 of 70 such photos localized 12-13 m
     // off, one roof corner matched to another): 2 corners at least.

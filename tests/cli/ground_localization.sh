@@ -105,11 +105,7 @@ printf '1 FISHEYE_X 1280 720 1000 640 360\n' > "$dir/badcam.txt"
 bash "$(dirname "$0")/expect.sh" 1 "FISHEYE_X" -- "$map" add-images --map "$dir/scan.gpkg" --out "$dir/x.gpkg" \
   --images "$dir/s/street" --image-list "$dir/in/street-prior_images.txt" --poses "$dir/in/street-prior_poses.txt" --camera "$dir/badcam.txt" --cloud "$dir"/s/scans/station_000.las
 bash "$(dirname "$0")/expect.sh" 1 "scan.gpkg.*needs a map with prior images" -- "$loc" image --map "$dir/scan.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg"
-convert -size 1280x720 xc:gray50 "$dir/grey.png" 2>/dev/null || python3 -c "
-import zlib,struct
-w,h=1280,720; raw=b''.join(b'\x00'+b'\x80'*w for _ in range(h))
-def c(t,d): return struct.pack('>I',len(d))+t+d+struct.pack('>I',zlib.crc32(t+d)&0xffffffff)
-open('$dir/grey.png','wb').write(b'\x89PNG\r\n\x1a\n'+c(b'IHDR',struct.pack('>IIBBBBB',w,h,8,0,0,0,0))+c(b'IDAT',zlib.compress(raw))+c(b'IEND',b''))"
+python3 "$(dirname "$0")/grey_png.py" 1280 720 "$dir/grey.png"
 bash "$(dirname "$0")/expect.sh" 2 "too few features" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/grey.png"
 head -c 2000 "$dir/s/street/query_000.jpg" > "$dir/truncated.jpg"
 bash "$(dirname "$0")/expect.sh" 2 "truncated" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/truncated.jpg"

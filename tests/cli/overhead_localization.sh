@@ -64,8 +64,9 @@ expect 2 "below the highest roof" -- "$loc" image --mode overhead --map "$dir/ma
 cp "$img" "$dir/oblique.jpg"
 exiftool -q -overwrite_original -XMP-drone-dji:GimbalPitchDegree=-40 "$dir/oblique.jpg"
 expect 2 "oblique photo" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/oblique.jpg"
-convert -size 1600x1200 xc:gray50 "$dir/fog.png"
+python3 "$(dirname "$0")/grey_png.py" 1600 1200 "$dir/fog.png"  # a uniform grey photo (fog)
 expect 2 "no edges" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/fog.png" --altitude 100
-convert "$img" -strip "$dir/no_exif.png"
-expect 2 "altitude.*give --altitude" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/no_exif.png"
+exiftool -q -all= -o "$dir/no_exif.jpg" "$img"
+exiftool -q -s -s -s -GPSLatitude -RelativeAltitude "$dir/no_exif.jpg" | grep -q . && fail "exiftool left metadata in no_exif.jpg"
+expect 2 "altitude.*give --altitude" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/no_exif.jpg"
 echo "overhead localization: ok"

@@ -301,7 +301,7 @@ TEST(OverheadLocalizer, FacadeOuterSidesAndFeet) {
 }
 
 // 40 m over buildings of 12 and 24 m the facades facing the camera show their feet and vertical edges: they join
-// the refinement and foot corners count as corners.
+// the refinement, and the foot corners are found (reported; they do not count as corners).
 TEST(OverheadLocalizer, LowViewUsesTheFacades) {
   const Eigen::Vector3d centre(0, 2, 40);
   const Scene s = MakeScene(70, 2, centre);
