@@ -1261,6 +1261,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       return std::abs(Eigen::Vector2d(-dir.y(), dir.x()).dot(obs.line_e[i] - *pa));
     };
     int foot_corners = 0, facade_points = 0;
+    std::vector<bool> in_is_facade;  // parallel to in.line_e
     for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
       const auto q = adjusted.Project(pose * obs.corner_x[i]);
       if (q && (*q - obs.corner_xy[i]).norm() <= inlier_px) {
@@ -1283,9 +1284,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       in.line_a.push_back(obs.line_a[i]);
       in.line_b.push_back(obs.line_b[i]);
       facade_points += line_is_facade[i];
-      const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>();
-      if (d.norm() < 1e-6) continue;  // a vertical edge: no wall direction
-      direction_tensor += d.normalized() * d.normalized().transpose();
+      in_is_facade.push_back(line_is_facade[i]);
+      if (line_is_facade[i]) continue;  // the spread is that of the wall tops (as the acceptance rule was set on them)
+      const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>().normalized();
+      direction_tensor += d * d.transpose();
     }
     res.num_matches = static_cast<int>(obs.corner_xy.size() + obs.line_e.size());
     res.num_inliers = static_cast<int>(in.corner_xy.size() + in.line_e.size());
@@ -1356,15 +1358,27 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     res.cam_from_map = pose;
     {
       const Camera fin = WithFocalFactor(camera, focal_factor);
-      double sq = 0, sq_corner = 0;
+      // The RMS that gates the pose is that of the corners and wall tops: the facade lines (feet at the plane's lowest
+      // point, shadows beside them) are noisier and reported apart (facade_rms_px).
+      double sq = 0, sq_corner = 0, sq_facade = 0;
+      size_t n_top_lines = 0;
       for (size_t i = 0; i < in.corner_xy.size(); ++i) {
         const auto q = fin.Project(pose * in.corner_x[i]);
         const double e2 = q ? (*q - in.corner_xy[i]).squaredNorm() : 1e6;
         sq += e2;
         sq_corner += e2;
       }
-      for (size_t i = 0; i < in.line_e.size(); ++i) sq += std::pow(line_error(fin, pose, i), 2);
-      res.reprojection_rms_px = std::sqrt(sq / static_cast<double>(std::max<size_t>(1, in.corner_xy.size() + in.line_e.size())));
+      for (size_t i = 0; i < in.line_e.size(); ++i) {
+        const double e2 = std::pow(line_error(fin, pose, i), 2);
+        if (in_is_facade[i]) {
+          sq_facade += e2;
+        } else {
+          sq += e2;
+          ++n_top_lines;
+        }
+      }
+      res.reprojection_rms_px = std::sqrt(sq / static_cast<double>(std::max<size_t>(1, in.corner_xy.size() + n_top_lines)));
+      if (facade_points > 0) res.scores["facade_rms_px"] = std::sqrt(sq_facade / facade_points);
       if (!in.corner_xy.empty()) res.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
       if (options_.refine_focal) res.scores["focal_factor"] = focal_factor;
     }
