@@ -359,6 +359,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(corner_radius_px > 0) || !(corner_inlier_px > 0) || !(corner_end_px > 0)) bad("corner_radius_px", corner_radius_px, "corner radii must be > 0");
   if (min_corners < 4) bad("min_corners", min_corners, "expected >= 4 (a pose has 6 degrees of freedom)");
   if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
+  if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
 }
 
@@ -484,8 +485,12 @@ ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOpti
         return false;
       };
       for (int c = 1; c <= 2; ++c) {
+        // The chroma channels span a fraction of the 8 bits (a green roof on grey ground: a differs by 10-20): their
+        // contrast is stretched about the neutral 128 before the detector's fixed gradient thresholds.
+        cv::Mat stretched;
+        channels[static_cast<size_t>(c)].convertTo(stretched, CV_8U, options.chroma_gain, 128.0 * (1.0 - options.chroma_gain));
         std::vector<cv::Vec4f> chroma;
-        fld->detect(channels[static_cast<size_t>(c)], chroma);
+        fld->detect(stretched, chroma);
         for (const cv::Vec4f& l : chroma) {
           if (!covered(l)) found.push_back(l);
         }

@@ -73,6 +73,7 @@ struct OverheadLocalizerOptions {
   int working_size_px = 800;             // FDCM works at this long side
   double min_segment_px = 15;            // shortest image segment kept, at the detail size
   bool colour_edges = true;              // also detect segments on the chroma channels (Lab a, b) of colour photos
+  double chroma_gain = 2.0;              // ... after stretching their contrast about 128 by this factor (a and b span a fraction of the 8 bits)
   bool facades = true;                   // low views: wall feet, vertical building edges and foot corners of the facades in view join the 6-DoF refinement
   bool wall_top_heights = true;          // the 6-DoF refinement puts wall tops and corners at their own tops (outlines), not at the levels
   FdcmOptions fdcm;

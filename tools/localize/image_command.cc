@@ -631,6 +631,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--detail-size", v.detail_size_px, "overhead: long side at which line segments are detected, px")->capture_default_str();
   c->add_flag("--no-colour-edges{false}", v.colour_edges, "overhead: detect line segments on the luminance only (default: also on the "
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
+  c->add_option("--chroma-gain", v.chroma_gain, "overhead: contrast stretch of the Lab chroma channels about 128 before their line detection (1 = none)")
+      ->capture_default_str();
   c->add_flag("--no-wall-top-heights{false}", v.wall_top_heights, "overhead: refine with wall tops and corners at their levels' heights (default: "
                                                                  "at each wall's own top from its outline when that is more than 0.15 m from its level)");
   c->add_flag("--no-facades{false}", v.facades, "overhead: refine with the wall tops only (default: also the feet of the walls, the vertical "
