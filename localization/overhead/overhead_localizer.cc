@@ -950,7 +950,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     Eigen::Vector3d dir_a, dir_b;  // along its two walls, away from the corner, map frame
     bool through_a = false, through_b = false;  // the wall runs on past the corner (a T-junction): either direction
     // A foot corner (where the vertical building edge meets the ground) is seen where a facade beside it is: by
-    // the lines of the seen walls' feet and of the vertical edge. Zero normals: a top corner, always seen.
+    // the lines of the seen walls' feet and of the vertical edge. A top corner (foot = false) is always seen.
     bool foot = false;
     Eigen::Vector2d out_a = Eigen::Vector2d::Zero(), out_b = Eigen::Vector2d::Zero();
     double top_z = 0;  // the top of the vertical edge above a foot corner
@@ -974,7 +974,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     if (!replaced && !lower) tops.push_back(&c);
   }
   std::vector<MapCorner> corners;
-  // Vertical building edges above the foot corners (map lines of kind 2), collected with the corners.
+  // Vertical building edges above the foot corners (map lines of kind kVerticalEdge), collected with the corners.
   struct VerticalEdge {
     Eigen::Vector3d foot, top;
     Eigen::Vector2d out_a, out_b;
@@ -1009,7 +1009,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
     corners.push_back({point, away(sa), away(sb), through(sa), through(sb)});
     if (options_.facades) {
-      // The foot under the corner: the lower of its walls' outline feet there (one may stop short of the corner).
+      // The foot under the corner: the lower of its two walls' feet (their planes' lowest scanned points).
       double foot_z = std::numeric_limits<double>::infinity();
       for (const LevelSegment* w : {&sa, &sb}) {
         const double z = FootOf(w->plane_id);
