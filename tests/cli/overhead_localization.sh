@@ -27,6 +27,8 @@ code=$?
 set -e
 [ "$code" = 0 ] || [ "$code" = 2 ] || fail "localize exit code $code"
 check_eval "$dir/res" 1
+# The example's photos all look at mapped walls (the coverage line counts them by the true pose).
+grep -Eq "over mapped walls .*: [0-3]/3 localized .*; 0 see no mapped wall" "$dir/eval.txt" || fail "coverage line of eval"
 f=$(ls "$dir"/res/*.json | head -1)
 for key in status reason map_revision scores altitude_source chamfer_mean_px corner_inliers seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
 grep -q '"method": "overhead-multi-level"' "$f" || fail "method in $f"

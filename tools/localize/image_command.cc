@@ -464,9 +464,20 @@ int RunEval(const EvalOptions& o) {
   Sim3d map_from_gt;
   std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> walls;  // for the plan view
   std::vector<Eigen::Vector2d> priors;
+  std::vector<Eigen::Vector3d> wall_top_samples;  // every 0.5 m along the level segments, at their level (overhead coverage)
   if (!o.map.empty()) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
     for (const VerticalPlane& p : m.planes) walls.emplace_back(p.a, p.b);
+    std::map<int, double> level_z;
+    for (const HeightLevel& l : m.levels) level_z[l.id] = l.z_m;
+    for (const LevelSegment& sg : m.segments) {
+      if (!level_z.count(sg.level_id)) continue;
+      const int n = std::max(1, static_cast<int>((sg.b - sg.a).norm() / 0.5));
+      for (int i = 0; i < n; ++i) {
+        const Eigen::Vector2d xy = sg.a + (sg.b - sg.a) * ((i + 0.5) / n);
+        wall_top_samples.emplace_back(xy.x(), xy.y(), level_z[sg.level_id]);
+      }
+    }
     for (const PriorImage& im : m.images) priors.push_back(im.cam_from_map.InverseTranslation().head<2>());
     if (m.georeference_quality.method == "input-crs") {
       map_from_gt = m.georeference.crs_from_map().Inverse();
@@ -479,6 +490,7 @@ int RunEval(const EvalOptions& o) {
   struct Entry {
     std::string stem, status, reason;
     std::optional<Rigid3d> cam_from_map;
+    std::optional<Camera> overhead_camera;  // overhead results: their camera, for the map coverage at the true pose
   };
   std::vector<Entry> entries;
   std::set<std::string> only;
@@ -492,18 +504,31 @@ int RunEval(const EvalOptions& o) {
   if (fs::exists(fs::path(o.results) / "images.txt")) {
     std::set<std::string> seen;
     for (const NamedPose& p : ReadColmapImagesFile((fs::path(o.results) / "images.txt").string())) {
-      Entry e{fs::path(p.name).stem().string(), "localized", "registered by COLMAP", p.cam_from_world};
+      Entry e{fs::path(p.name).stem().string(), "localized", "registered by COLMAP", p.cam_from_world, std::nullopt};
       seen.insert(e.stem);
       entries.push_back(e);
     }
     for (const std::string& s : only) {
-      if (!seen.count(s)) entries.push_back({s, "not_localized", "not registered by COLMAP", std::nullopt});
+      if (!seen.count(s)) entries.push_back({s, "not_localized", "not registered by COLMAP", std::nullopt, std::nullopt});
     }
   } else {
     for (const StoredResult& sr : ReadResults(o.results)) {
       const auto j = nlohmann::json::parse(sr.json, nullptr, false);
       if (j.is_discarded() || !j.contains("status") || !j.contains("image")) throw InputError(o.results + ": " + sr.key, "JSON", "unparsable", "expected a geoloc-localize result");
-      Entry e{fs::path(j["image"].get<std::string>()).stem().string(), j["status"], j.value("reason", ""), std::nullopt};
+      Entry e{fs::path(j["image"].get<std::string>()).stem().string(), j["status"], j.value("reason", ""), std::nullopt, std::nullopt};
+      if (j.value("method", "").rfind("overhead", 0) == 0 && j.contains("camera") && j["camera"].is_object()) {
+        try {
+          Camera c;
+          c.model_id = CameraModelFromName(j["camera"]["model"].get<std::string>());
+          c.width = j["camera"]["width"].get<int>();
+          c.height = j["camera"]["height"].get<int>();
+          c.params = j["camera"]["params"].get<std::vector<double>>();
+          c.Check(o.results + ": " + sr.key + " camera");
+          e.overhead_camera = c;
+        } catch (const std::exception&) {
+          // No coverage figure for this one (said below as "without a camera").
+        }
+      }
       if (e.status == "localized") {
         const auto& q = j["pose"]["cam_from_map"]["qvec_wxyz"];
         const auto& t = j["pose"]["cam_from_map"]["tvec_m"];
@@ -519,6 +544,9 @@ int RunEval(const EvalOptions& o) {
   std::map<std::string, int> reasons;
   std::vector<double> horiz, vert, yaw_err;
   std::vector<PlanViewCamera> plan;
+  // Overhead photos over ground the map does not cover cannot be localized and must not be: how much wall top the
+  // true pose sees (>= 10 m in the image: "over mapped walls").
+  int over_mapped = 0, over_mapped_localized = 0, unmapped = 0, unmapped_localized = 0;
   std::cout << "image              status           position error m   rotation error deg   horizontal m   height m   yaw deg\n";
   for (const Entry& e : entries) {
     if (!only.empty() && !only.count(e.stem)) continue;
@@ -531,6 +559,16 @@ int RunEval(const EvalOptions& o) {
     const Rigid3d gt_cam_from_map(it->second.rotation * map_from_gt.rotation.conjugate(),
                                   it->second.translation - it->second.rotation * map_from_gt.rotation.conjugate() * map_from_gt.translation);
     plan.push_back({gt_cam_from_map.InverseTranslation().head<2>(), std::nullopt});
+    if (e.overhead_camera && !wall_top_samples.empty()) {
+      int in_view = 0;
+      for (const Eigen::Vector3d& x : wall_top_samples) {
+        const auto q = e.overhead_camera->Project(gt_cam_from_map * x);
+        in_view += q && q->x() >= 0 && q->y() >= 0 && q->x() < e.overhead_camera->width && q->y() < e.overhead_camera->height;
+      }
+      const bool mapped = in_view * 0.5 >= 10.0;
+      (mapped ? over_mapped : unmapped) += 1;
+      (mapped ? over_mapped_localized : unmapped_localized) += e.status == "localized";
+    }
     if (e.status != "localized") {
       ++reasons[e.reason.substr(0, e.reason.find(':'))];
       std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << "-                  -\n";
@@ -567,6 +605,11 @@ int RunEval(const EvalOptions& o) {
             << (total ? 100.0 * localized / total : 0.0) << " %)";
   if (without_gt) std::cout << "; " << without_gt << " results without ground truth ignored";
   std::cout << "\n";
+  if (over_mapped + unmapped > 0) {
+    std::cout << "  over mapped walls (>= 10 m of wall top in view at the true pose): " << over_mapped_localized << "/" << over_mapped << " localized"
+              << " (" << (over_mapped ? 100.0 * over_mapped_localized / over_mapped : 0.0) << " %); " << unmapped
+              << " see no mapped wall (" << unmapped_localized << " of them localized)\n";
+  }
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
   const auto mean = [](const std::vector<double>& v) {
     double sum = 0;
