@@ -128,6 +128,15 @@ double ChiSquareQuantile(int dof, double p) {
 
 namespace {
 
+// A known pose to compare with in the --debug-dir output (diagnosis of synthetic scenes):
+// GEOLOC_DEBUG_POSE="qw,qx,qy,qz,tx,ty,tz" (cam_from_map).
+std::optional<Rigid3d> DebugTruthPose() {
+  const char* text = std::getenv("GEOLOC_DEBUG_POSE");
+  double v[7];
+  if (!text || std::sscanf(text, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) != 7) return std::nullopt;
+  return Rigid3d(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
+}
+
 // A camera pose hypothesis of the chamfer search.
 struct Hypothesis {
   Eigen::Vector2d xy = Eigen::Vector2d::Zero();
@@ -1318,16 +1327,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         if (pa && pb) cv::line(img, P(*pa), P(*pb), m.kind == LineKind::kWallTop ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 140, 255), 1, cv::LINE_AA);
       }
       for (const Eigen::Vector2d& e : in.line_e) cv::circle(img, P(e), 2, cv::Scalar(255, 120, 0), -1, cv::LINE_AA);
-      // A known pose to compare with (diagnosis of synthetic scenes): GEOLOC_DEBUG_POSE="qw,qx,qy,qz,tx,ty,tz" (cam_from_map).
-      if (const char* gt = std::getenv("GEOLOC_DEBUG_POSE")) {
-        double v[7];
-        if (std::sscanf(gt, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) == 7) {
-          const Rigid3d truth(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
-          for (const MapLine& m : map_lines) {
-            if (!facade_seen(m, truth.InverseTranslation(), truth, camera)) continue;
-            const auto pa = camera.Project(truth * m.a), pb = camera.Project(truth * m.b);
-            if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
-          }
+      if (const auto truth = DebugTruthPose()) {
+        for (const MapLine& m : map_lines) {
+          if (!facade_seen(m, truth->InverseTranslation(), *truth, camera)) continue;
+          const auto pa = camera.Project(*truth * m.a), pb = camera.Project(*truth * m.b);
+          if (pa && pb) cv::line(img, P(*pa), P(*pb), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
         }
       }
       for (const MapCorner& c : corners) {
@@ -1388,28 +1392,24 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       if (options_.refine_focal) res.scores["focal_factor"] = focal_factor;
     }
     res.scores["refinement_shift_m"] = (pose.InverseTranslation() - centre0).norm();
-    // With --debug-dir and a known pose (GEOLOC_DEBUG_POSE, as for the drawings): the corners and line residuals at both.
-    const char* gt = options_.debug_dir.empty() ? nullptr : std::getenv("GEOLOC_DEBUG_POSE");
-    if (gt) {
-      double v[7];
-      if (std::sscanf(gt, "%lf,%lf,%lf,%lf,%lf,%lf,%lf", v, v + 1, v + 2, v + 3, v + 4, v + 5, v + 6) == 7) {
-        const Rigid3d truth(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
-        const Camera fin = WithFocalFactor(camera, focal_factor);
-        for (size_t i = 0; i < in.corner_xy.size(); ++i) {
-          const auto q = fin.Project(pose * in.corner_x[i]), qt = camera.Project(truth * in.corner_x[i]);
-          std::fprintf(stderr, "corner %zu X %.2f %.2f %.2f obs %.1f %.1f ours %.1f %.1f truth %.1f %.1f\n", i, in.corner_x[i].x(), in.corner_x[i].y(), in.corner_x[i].z(),
-                       in.corner_xy[i].x(), in.corner_xy[i].y(), q ? q->x() : -1, q ? q->y() : -1, qt ? qt->x() : -1, qt ? qt->y() : -1);
-        }
-        double sq = 0, sqt = 0;
-        for (size_t i = 0; i < in.line_e.size(); ++i) {
-          const double e = line_error(fin, pose, i), et = line_error(camera, truth, i);
-          sq += e * e;
-          sqt += et * et;
-        }
-        std::fprintf(stderr, "lines %zu rms ours %.2f truth %.2f; centre ours %.2f %.2f %.2f truth %.2f %.2f %.2f\n", in.line_e.size(), std::sqrt(sq / std::max<size_t>(1, in.line_e.size())),
-                     std::sqrt(sqt / std::max<size_t>(1, in.line_e.size())), pose.InverseTranslation().x(), pose.InverseTranslation().y(), pose.InverseTranslation().z(),
-                     truth.InverseTranslation().x(), truth.InverseTranslation().y(), truth.InverseTranslation().z());
+    // With --debug-dir and a known pose (as for the drawings): the corners and line residuals at both, on stderr.
+    if (const auto truth = options_.debug_dir.empty() ? std::nullopt : DebugTruthPose()) {
+      const Camera fin = WithFocalFactor(camera, focal_factor);
+      for (size_t i = 0; i < in.corner_xy.size(); ++i) {
+        const auto q = fin.Project(pose * in.corner_x[i]), qt = camera.Project(*truth * in.corner_x[i]);
+        std::fprintf(stderr, "corner %zu X %.2f %.2f %.2f obs %.1f %.1f ours %.1f %.1f truth %.1f %.1f\n", i, in.corner_x[i].x(), in.corner_x[i].y(), in.corner_x[i].z(),
+                     in.corner_xy[i].x(), in.corner_xy[i].y(), q ? q->x() : -1, q ? q->y() : -1, qt ? qt->x() : -1, qt ? qt->y() : -1);
       }
+      double sq = 0, sqt = 0;
+      for (size_t i = 0; i < in.line_e.size(); ++i) {
+        const double e = line_error(fin, pose, i), et = line_error(camera, *truth, i);
+        sq += e * e;
+        sqt += et * et;
+      }
+      const size_t n_lines = std::max<size_t>(1, in.line_e.size());
+      const Eigen::Vector3d c = pose.InverseTranslation(), ct = truth->InverseTranslation();
+      std::fprintf(stderr, "lines %zu rms ours %.2f truth %.2f; centre ours %.2f %.2f %.2f truth %.2f %.2f %.2f\n", in.line_e.size(), std::sqrt(sq / n_lines), std::sqrt(sqt / n_lines),
+                   c.x(), c.y(), c.z(), ct.x(), ct.y(), ct.z());
     }
     if (prior.position_xy) {
       const double off = (pose.InverseTranslation().head<2>() - *prior.position_xy).norm();

@@ -491,6 +491,7 @@ int RunEval(const EvalOptions& o) {
     std::string stem, status, reason;
     std::optional<Rigid3d> cam_from_map;
     std::optional<Camera> overhead_camera;  // overhead results: their camera, for the map coverage at the true pose
+    bool camera_unreadable = false;         // an overhead result whose camera field could not be read
   };
   std::vector<Entry> entries;
   std::set<std::string> only;
@@ -526,7 +527,7 @@ int RunEval(const EvalOptions& o) {
           c.Check(o.results + ": " + sr.key + " camera");
           e.overhead_camera = c;
         } catch (const std::exception&) {
-          // No coverage figure for this one (said below as "without a camera").
+          e.camera_unreadable = true;  // no coverage figure for this one; counted in the coverage line
         }
       }
       if (e.status == "localized") {
@@ -546,7 +547,7 @@ int RunEval(const EvalOptions& o) {
   std::vector<PlanViewCamera> plan;
   // Overhead photos over ground the map does not cover cannot be localized and must not be: how much wall top the
   // true pose sees (>= 10 m in the image: "over mapped walls").
-  int over_mapped = 0, over_mapped_localized = 0, unmapped = 0, unmapped_localized = 0;
+  int over_mapped = 0, over_mapped_localized = 0, unmapped = 0, unmapped_localized = 0, coverage_unknown = 0;
   std::cout << "image              status           position error m   rotation error deg   horizontal m   height m   yaw deg\n";
   for (const Entry& e : entries) {
     if (!only.empty() && !only.count(e.stem)) continue;
@@ -559,6 +560,7 @@ int RunEval(const EvalOptions& o) {
     const Rigid3d gt_cam_from_map(it->second.rotation * map_from_gt.rotation.conjugate(),
                                   it->second.translation - it->second.rotation * map_from_gt.rotation.conjugate() * map_from_gt.translation);
     plan.push_back({gt_cam_from_map.InverseTranslation().head<2>(), std::nullopt});
+    coverage_unknown += e.camera_unreadable && !wall_top_samples.empty();
     if (e.overhead_camera && !wall_top_samples.empty()) {
       int in_view = 0;
       for (const Eigen::Vector3d& x : wall_top_samples) {
@@ -605,10 +607,12 @@ int RunEval(const EvalOptions& o) {
             << (total ? 100.0 * localized / total : 0.0) << " %)";
   if (without_gt) std::cout << "; " << without_gt << " results without ground truth ignored";
   std::cout << "\n";
-  if (over_mapped + unmapped > 0) {
+  if (over_mapped + unmapped + coverage_unknown > 0) {
     std::cout << "  over mapped walls (>= 10 m of wall top in view at the true pose): " << over_mapped_localized << "/" << over_mapped << " localized"
               << " (" << (over_mapped ? 100.0 * over_mapped_localized / over_mapped : 0.0) << " %); " << unmapped
-              << " see no mapped wall (" << unmapped_localized << " of them localized)\n";
+              << " see no mapped wall (" << unmapped_localized << " of them localized)";
+    if (coverage_unknown > 0) std::cout << "; " << coverage_unknown << " without a readable camera in their result (not counted)";
+    std::cout << "\n";
   }
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
   const auto mean = [](const std::vector<double>& v) {
