@@ -356,6 +356,10 @@ void OverheadLocalizerOptions::Check() const {
   if (min_image_segments < 1) bad("min_image_segments", min_image_segments, "expected >= 1");
   if (verify_hypotheses < 1) bad("verify_hypotheses", verify_hypotheses, "expected >= 1");
   if (!(verify_cost_margin >= 0)) bad("verify_cost_margin", verify_cost_margin, "expected >= 0");
+  if (!(verify_cost_margin_px >= 0)) bad("verify_cost_margin_px", verify_cost_margin_px, "expected >= 0");
+  if (!(min_facade_share >= 0 && min_facade_share <= 1)) bad("min_facade_share", min_facade_share, "expected [0, 1]");
+  if (!(min_facade_view_px >= 0)) bad("min_facade_view_px", min_facade_view_px, "expected >= 0");
+  if (!(single_corner_facade_share >= 0 && single_corner_facade_share <= 1)) bad("single_corner_facade_share", single_corner_facade_share, "expected [0, 1]");
   if (!(min_edge_length >= 0)) bad("min_edge_length", min_edge_length, "expected >= 0");
   fdcm.Check();
   hough.Check();
@@ -894,6 +898,14 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   }
   std::sort(minima.begin(), minima.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
   const Hypothesis best = minima.front();
+  if (const auto truth = options_.debug_dir.empty() ? std::nullopt : DebugTruthPose()) {  // the chamfer cost at a known pose, on stderr
+    const Eigen::Matrix3d map_from_cam = truth->rotation.conjugate().toRotationMatrix();
+    const Hypothesis at{truth->InverseTranslation().head<2>(), WrapTwoPi(std::atan2(map_from_cam(1, 0), map_from_cam(0, 0))), truth->InverseTranslation().z(), 0};
+    size_t nearest = 0;
+    for (size_t i = 0; i < minima.size(); ++i) nearest = (minima[i].xy - at.xy).norm() < (minima[nearest].xy - at.xy).norm() ? i : nearest;
+    std::fprintf(stderr, "chamfer at the known pose %.2f %.2f %.2f: %.3f px (best %.3f; %zu minima, window +-%.1f m; nearest minimum rank %zu, %.2f m off, %.3f px)\n", at.xy.x(),
+                 at.xy.y(), at.z, cost_at(at), best.cost, minima.size(), half, nearest, (minima[nearest].xy - at.xy).norm(), minima[nearest].cost);
+  }
   r.scores["chamfer_evaluations"] = static_cast<double>(evaluations);
   r.scores["chamfer_mean_px"] = best.cost;
   r.scores["chamfer_yaw_deg"] = best.yaw * 180 / kPi;
@@ -922,6 +934,17 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const double w = (z - ground_z) / std::max(1e-6, max_level_z_ - ground_z);
       cv::line(img, cv::Point2d(pa.x(), pa.y()), cv::Point2d(pb.x(), pb.y()), cv::Scalar(255 * (1 - w), 0, 255 * w), 2, cv::LINE_AA);
     }
+    if (const auto truth = DebugTruthPose()) {  // green: the template at a known pose
+      const Eigen::Matrix3d map_from_cam = truth->rotation.conjugate().toRotationMatrix();
+      const Eigen::Vector3d c = truth->InverseTranslation();
+      const Eigen::Matrix2d at = NadirA(std::atan2(map_from_cam(1, 0), map_from_cam(0, 0)));
+      for (const TemplateSegment& ts : template_) {
+        const double z = options_.strategy == "single-scale" ? single_scale_z_ : ts.z_m;
+        const double sc = fv / (c.z() - z);
+        const Eigen::Vector2d pa = cv + sc * (at * (ts.a - c.head<2>())), pb = cv + sc * (at * (ts.b - c.head<2>()));
+        cv::line(img, cv::Point2d(pa.x(), pa.y()), cv::Point2d(pb.x(), pb.y()), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
+      }
+    }
     cv::imwrite(options_.debug_dir + "/chamfer.png", img);
   }
   if (best.cost > options_.max_chamfer_px) {
@@ -945,7 +968,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // the verified one is kept. Two distinct verified poses: ambiguous.
   std::vector<const Hypothesis*> candidates;
   for (const Hypothesis& h : minima) {
-    if (h.cost > options_.max_chamfer_px || h.cost > best.cost * (1 + options_.verify_cost_margin)) break;
+    if (h.cost > options_.max_chamfer_px || h.cost > std::max(best.cost * (1 + options_.verify_cost_margin), best.cost + options_.verify_cost_margin_px)) break;
     bool distinct = true;
     for (const Hypothesis* c : candidates) distinct = distinct && (c->xy - h.xy).norm() > options_.ambiguity_distance_m;
     if (distinct) candidates.push_back(&h);
@@ -1416,13 +1439,26 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       res.scores["gps_offset_m"] = off;
       res.scores["gps_offset_sigmas"] = off / prior.position_sigma_m;
     }
+    // The Mahalanobis distance of the refined centre to the GPS fix and the altitude (the prior gate below).
+    int prior_dof = 1;
+    double prior_chi2 = std::pow((pose.InverseTranslation().z() - height_prior.z_m) / height_prior.sigma_m, 2);
+    if (prior.position_xy) {
+      prior_chi2 += (pose.InverseTranslation().head<2>() - *prior.position_xy).squaredNorm() / std::pow(prior.position_sigma_m, 2);
+      prior_dof += 2;
+    }
+    res.scores["prior_chi2"] = prior_chi2;
     // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
     // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
     {
-      int total = 0, explained = 0;
+      const Camera fin = WithFocalFactor(camera, focal_factor);
+      const Eigen::Vector3d final_centre = pose.InverseTranslation();
+      int total = 0, explained = 0, facade_total = 0, facade_explained = 0;
       for (const MapLine& m : map_lines) {
-        if (m.kind != LineKind::kWallTop) continue;
-        const auto pa = camera.Project(pose * m.a), pb = camera.Project(pose * m.b);
+        const bool facade = m.kind != LineKind::kWallTop;
+        if (facade && !facade_seen(m, final_centre, pose, fin)) continue;
+        int& n_total = facade ? facade_total : total;
+        int& n_explained = facade ? facade_explained : explained;
+        const auto pa = fin.Project(pose * m.a), pb = fin.Project(pose * m.b);
         if (!pa || !pb) continue;
         const Eigen::Vector2d d = *pb - *pa;
         const double len = d.norm();
@@ -1432,23 +1468,46 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         for (int i = 0; i <= pieces; ++i) {
           const Eigen::Vector2d q = *pa + d * (static_cast<double>(i) / pieces);
           if (q.x() < 0 || q.y() < 0 || q.x() >= lines.width || q.y() >= lines.height) continue;
-          ++total;
+          ++n_total;
           for (const ImageSeg& g : segs) {
             if (std::abs(g.dir.dot(dir)) < line_cos) continue;
             const double along = g.dir.dot(q - g.a);
             if (along < -inlier_px || along > g.length + inlier_px) continue;
             if (std::abs(Eigen::Vector2d(-g.dir.y(), g.dir.x()).dot(q - g.a)) > 2 * inlier_px) continue;
-            ++explained;
+            ++n_explained;
             break;
           }
         }
       }
       const double share = total > 0 ? static_cast<double>(explained) / total : 0.0;
       res.scores["explained_wall_share"] = share;
+      // The facades in view (their feet and vertical edges, where the map says the camera sees their outer side) are
+      // evidence the wall tops lack: a roof corner matched to a clean step inside another roof predicts a facade
+      // beside it where the photo shows flat roof.
+      const double facade_px = facade_total * sample_px / k;  // detail px
+      const double facade_share = facade_total > 0 ? static_cast<double>(facade_explained) / facade_total : 0.0;
+      const bool facades_in_view = options_.facades && facade_px >= options_.min_facade_view_px;
+      if (options_.facades) {
+        res.scores["facade_px_in_view"] = facade_px;
+        if (facade_total > 0) res.scores["explained_facade_share"] = facade_share;
+      }
+      // One corner and wall tops in two directions fix the pose where a wrong match would show: the facades in view
+      // confirm it (a corner matched to another roof's corner of the same orientation stays refused without them).
+      if (!corner_problem.empty() && corner_inliers == 1 && spread >= options_.min_line_spread && options_.single_corner_facade_share > 0 &&
+          facades_in_view && facade_share >= options_.single_corner_facade_share) {
+        corner_problem.clear();
+        res.scores["single_corner_with_facades"] = 1;
+      }
       if (!corner_problem.empty()) return Fail(res, corner_problem);
       if (share < options_.min_explained_share) {
         return Fail(res, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
                            Fmt(100 * options_.min_explained_share, 0) + " %)");
+      }
+      // (Only for poses on fewer than min_corners corners: with more, the corners decide, and the facades of real
+      // buildings are often poorly seen: Rotterdam photos with 11-15 corners explain 11-33 % of theirs.)
+      if (corner_inliers < options_.min_corners && facades_in_view && facade_share < options_.min_facade_share) {
+        return Fail(res, "unverified: image edges explain " + Fmt(100 * facade_share, 0) + " % of the " + Fmt(facade_px, 0) +
+                           " px of facade lines in view at the refined pose (at least " + Fmt(100 * options_.min_facade_share, 0) + " %)");
       }
     }
     const double shift = (pose.InverseTranslation() - centre0).norm();
@@ -1458,13 +1517,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square).
     if (options_.prior_gate_probability > 0) {
       const Eigen::Vector3d c = pose.InverseTranslation();
-      double d2 = std::pow((c.z() - height_prior.z_m) / height_prior.sigma_m, 2);
-      int dof = 1;
-      if (prior.position_xy) {
-        d2 += (c.head<2>() - *prior.position_xy).squaredNorm() / std::pow(prior.position_sigma_m, 2);
-        dof += 2;
-      }
-      res.scores["prior_chi2"] = d2;
+      const double d2 = prior_chi2;
+      const int dof = prior_dof;
       const double gate = ChiSquareQuantile(dof, options_.prior_gate_probability);
       if (d2 > gate) {
         return Fail(res, "inconsistent with the sensor priors: the refined camera is " + (prior.position_xy ? Fmt((c.head<2>() - *prior.position_xy).norm(), 1) + " m from the GPS fix and " : std::string()) +
@@ -1487,7 +1541,20 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     return res;
   };
   std::vector<LocalizationResult> verified;
-  for (size_t i = 0; i < candidates.size(); ++i) verified.push_back(verify(*candidates[i], r, static_cast<int>(i)));
+  for (size_t i = 0; i < candidates.size(); ++i) {
+    verified.push_back(verify(*candidates[i], r, static_cast<int>(i)));
+    if (!options_.debug_dir.empty()) {  // each hypothesis on stderr, for diagnosis (the distance to a known pose with GEOLOC_DEBUG_POSE)
+      const LocalizationResult& v = verified.back();
+      const auto score = [&](const char* key) { const auto it = v.scores.find(key); return it == v.scores.end() ? std::nan("") : it->second; };
+      const auto truth = DebugTruthPose();
+      const Eigen::Vector3d c = v.cam_from_map.InverseTranslation();
+      std::fprintf(stderr, "hypothesis %zu: chamfer %.3f at %.2f %.2f; refined %.2f %.2f %.2f%s; corners %.0f lines %.0f facade %.0f spread %.2f share %.2f facade share %.2f of %.0f px chi2 %.1f rms %.2f; %s\n", i,
+                   candidates[i]->cost, candidates[i]->xy.x(), candidates[i]->xy.y(), c.x(), c.y(), c.z(),
+                   truth ? (" (" + Fmt((c - truth->InverseTranslation()).norm()) + " m from the known pose)").c_str() : "", score("corner_inliers"),
+                   score("line_point_inliers"), score("facade_line_point_inliers"), score("line_direction_spread"), score("explained_wall_share"), score("explained_facade_share"), score("facade_px_in_view"), score("prior_chi2"),
+                   v.reprojection_rms_px, v.reason.c_str());
+    }
+  }
   r.scores["verified_hypotheses"] = static_cast<double>(verified.size());
   int chosen = -1;
   for (int i = 0; i < static_cast<int>(verified.size()); ++i) {

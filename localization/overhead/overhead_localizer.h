@@ -88,7 +88,8 @@ struct OverheadLocalizerOptions {
   double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
   int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
-  double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best
+  double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best ...
+  double verify_cost_margin_px = 1.5;    // ... or within this many working px of it (a low view: a roof's clean inner step can beat its true, facade-fringed edge)
   double corner_radius_px = 30;          // first corner association radius, px at the detail size
   double corner_angle_deg = 12;          // image segment vs projected map segment direction
   double corner_end_px = 20;             // an image corner must lie this close to an end of both segments (detail px; line detectors stop 12-18 px short of corners)
@@ -101,6 +102,9 @@ struct OverheadLocalizerOptions {
   bool refine_focal = false;             // also adjust the focal length (a factor on the camera's)
   double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
+  double min_facade_share = 0.35;        // facade lines in view (seen feet, vertical edges) that image edges must explain ...
+  double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
+  double single_corner_facade_share = 0.45;  // one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
   double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged

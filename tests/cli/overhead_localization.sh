@@ -41,6 +41,13 @@ check_eval "$dir/res_nogps" 0
   --image "$dir"/s/drone/*.jpg --out-dir "$dir/res_single" >/dev/null || true
 check_eval "$dir/res_single" 0
 grep -q '"method": "overhead-single-scale"' "$dir"/res_single/*.json || fail "single-scale method"
+# eval gives each refused pose's error and counts them (refused though right, or refused and wrong).
+for r in res res_nogps res_single; do
+  "$loc" eval --results "$dir/$r" --ground-truth "$dir/in/drone_poses.txt" --map "$dir/map.gpkg" > "$dir/eval_$r.txt"
+  awk '/\(rejected pose [0-9.]+ m off\)/ { rows++ } /^  rejected poses: / { n = $3 + 0; seen = 1 }
+       END { if (rows != n || (rows > 0) != (seen == 1)) { print "rejected rows " rows+0 ", summary " n+0; exit 1 } }' "$dir/eval_$r.txt" ||
+    fail "rejected-pose lines of eval ($r)"
+done
 
 # Batch (two workers, resumable) and export for GIS.
 "$loc" --log-level warning batch --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \

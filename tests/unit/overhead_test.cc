@@ -331,6 +331,43 @@ TEST(OverheadLocalizer, LowViewUsesTheFacades) {
   }
 }
 
+// A low view beside a building that shows one corner of the map and its two walls (the rest of the frame: ground).
+// With the facades in view explained by the photo's edges, the one corner suffices; the same photo without its
+// facade edges (as when the corner was matched to a clean step inside another roof) is refused.
+TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
+  const Eigen::Vector3d centre(1, -31, 30);
+  const Scene s = MakeScene(25, 2, centre);
+  OverheadPrior prior;
+  prior.camera_z_m = 30.2;
+  prior.camera_z_sigma_m = 1.0;
+  prior.position_xy = Eigen::Vector2d(2, -30);
+  prior.position_sigma_m = 3;
+  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
+  std::mt19937 rng(7);
+  const ImageLines with = ProjectLines(s, rng, true);
+  const LocalizationResult r = loc.Localize(with, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_EQ(r.scores.at("corner_inliers"), 1);
+  EXPECT_EQ(r.scores.at("single_corner_with_facades"), 1);
+  EXPECT_GT(r.scores.at("explained_facade_share"), 0.8);
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+  // The rule off: the same photo is refused on its one corner.
+  OverheadLocalizerOptions off;
+  off.single_corner_facade_share = 0;
+  const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(with, s.camera, prior);
+  EXPECT_FALSE(r_off.localized);
+  EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;
+  // Without its facade edges: the map's facades in view go unexplained, refused.
+  std::mt19937 rng2(7);
+  const LocalizationResult q = loc.Localize(ProjectLines(s, rng2, false), s.camera, prior);
+  EXPECT_FALSE(q.localized);
+  EXPECT_LT(q.scores.at("explained_facade_share"), 0.1);
+  EXPECT_GT(q.scores.at("facade_px_in_view"), 400);
+}
+
 // The refined camera 4.5 sigmas from the GPS fix (the truth, found in the search window) is refused by the prior
 // gate; without the gate it is localized.
 TEST(OverheadLocalizer, PriorGate) {

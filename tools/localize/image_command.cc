@@ -490,6 +490,7 @@ int RunEval(const EvalOptions& o) {
   struct Entry {
     std::string stem, status, reason;
     std::optional<Rigid3d> cam_from_map;
+    std::optional<Rigid3d> rejected_cam_from_map;  // a not-localized result's rejected pose (written for diagnosis)
     std::optional<Camera> overhead_camera;  // overhead results: their camera, for the map coverage at the true pose
     bool camera_unreadable = false;         // an overhead result whose camera field could not be read
   };
@@ -505,18 +506,18 @@ int RunEval(const EvalOptions& o) {
   if (fs::exists(fs::path(o.results) / "images.txt")) {
     std::set<std::string> seen;
     for (const NamedPose& p : ReadColmapImagesFile((fs::path(o.results) / "images.txt").string())) {
-      Entry e{fs::path(p.name).stem().string(), "localized", "registered by COLMAP", p.cam_from_world, std::nullopt};
+      Entry e{fs::path(p.name).stem().string(), "localized", "registered by COLMAP", p.cam_from_world, std::nullopt, std::nullopt};
       seen.insert(e.stem);
       entries.push_back(e);
     }
     for (const std::string& s : only) {
-      if (!seen.count(s)) entries.push_back({s, "not_localized", "not registered by COLMAP", std::nullopt, std::nullopt});
+      if (!seen.count(s)) entries.push_back({s, "not_localized", "not registered by COLMAP", std::nullopt, std::nullopt, std::nullopt});
     }
   } else {
     for (const StoredResult& sr : ReadResults(o.results)) {
       const auto j = nlohmann::json::parse(sr.json, nullptr, false);
       if (j.is_discarded() || !j.contains("status") || !j.contains("image")) throw InputError(o.results + ": " + sr.key, "JSON", "unparsable", "expected a geoloc-localize result");
-      Entry e{fs::path(j["image"].get<std::string>()).stem().string(), j["status"], j.value("reason", ""), std::nullopt, std::nullopt};
+      Entry e{fs::path(j["image"].get<std::string>()).stem().string(), j["status"], j.value("reason", ""), std::nullopt, std::nullopt, std::nullopt};
       if (j.value("method", "").rfind("overhead", 0) == 0 && j.contains("camera") && j["camera"].is_object()) {
         try {
           Camera c;
@@ -530,11 +531,20 @@ int RunEval(const EvalOptions& o) {
           e.camera_unreadable = true;  // no coverage figure for this one; counted in the coverage line
         }
       }
+      const auto pose_of = [&](const char* key) {
+        const auto& q = j[key]["cam_from_map"]["qvec_wxyz"];
+        const auto& t = j[key]["cam_from_map"]["tvec_m"];
+        return Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>())),
+                       Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>()));
+      };
       if (e.status == "localized") {
-        const auto& q = j["pose"]["cam_from_map"]["qvec_wxyz"];
-        const auto& t = j["pose"]["cam_from_map"]["tvec_m"];
-        e.cam_from_map = Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>())),
-                                 Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>()));
+        e.cam_from_map = pose_of("pose");
+      } else if (j.contains("rejected_pose")) {
+        try {
+          e.rejected_cam_from_map = pose_of("rejected_pose");
+        } catch (const std::exception&) {
+          // an unreadable rejected pose only loses its diagnosis column
+        }
       }
       entries.push_back(e);
     }
@@ -545,6 +555,7 @@ int RunEval(const EvalOptions& o) {
   std::map<std::string, int> reasons;
   std::vector<double> horiz, vert, yaw_err;
   std::vector<PlanViewCamera> plan;
+  std::vector<double> rejected_errors;  // position errors of the rejected poses of not-localized results, metres
   // Overhead photos over ground the map does not cover cannot be localized and must not be: how much wall top the
   // true pose sees (>= 10 m in the image: "over mapped walls").
   int over_mapped = 0, over_mapped_localized = 0, unmapped = 0, unmapped_localized = 0, coverage_unknown = 0;
@@ -573,7 +584,14 @@ int RunEval(const EvalOptions& o) {
     }
     if (e.status != "localized") {
       ++reasons[e.reason.substr(0, e.reason.find(':'))];
-      std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << "-                  -\n";
+      std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << "-                  -";
+      if (e.rejected_cam_from_map) {
+        // The refused pose's error, for diagnosis: a right pose refused costs recall, a wrong one refused is the gate working.
+        const double rpe = (e.rejected_cam_from_map->InverseTranslation() - gt_cam_from_map.InverseTranslation()).norm();
+        rejected_errors.push_back(rpe);
+        std::cout << "   (rejected pose " << std::fixed << std::setprecision(2) << rpe << " m off)";
+      }
+      std::cout << "\n";
       continue;
     }
     ++localized;
@@ -615,6 +633,11 @@ int RunEval(const EvalOptions& o) {
     std::cout << "\n";
   }
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
+  if (!rejected_errors.empty()) {
+    const auto near = std::count_if(rejected_errors.begin(), rejected_errors.end(), [](double x) { return x <= 0.5; });
+    std::cout << "  rejected poses: " << rejected_errors.size() << ", of them " << near << " within 0.5 m of the truth (refused though right), "
+              << rejected_errors.size() - static_cast<size_t>(near) << " farther (refused and wrong)\n";
+  }
   const auto mean = [](const std::vector<double>& v) {
     double sum = 0;
     for (const double x : v) sum += x;
