@@ -102,7 +102,7 @@ struct OverheadLocalizerOptions {
   bool refine_focal = false;             // also adjust the focal length (a factor on the camera's)
   double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
-  double min_facade_share = 0.35;        // facade lines in view (seen feet, vertical edges) that image edges must explain ...
+  double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
   double single_corner_facade_share = 0.45;  // one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized

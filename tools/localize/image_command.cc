@@ -58,7 +58,8 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_inlier_px", o.corner_inlier_px}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
-            {"prior_gate_probability", o.prior_gate_probability},
+            {"prior_gate_probability", o.prior_gate_probability}, {"single_corner_facade_share", o.single_corner_facade_share},
+            {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
   const GroundLocalizerOptions& o = c.loc;
@@ -709,6 +710,11 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                                                "building edges and their foot corners where a facade faces the camera, as low views show them)");
   c->add_option("--prior-gate", v.prior_gate_probability, "overhead: a refined camera outside this chi-square quantile of the GPS and altitude "
                                                         "priors (their sigmas) is not localized; 0 turns the gate off")->capture_default_str();
+  c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: one corner and wall tops in two directions localize "
+                "a photo when at least this share of the facade lines in view (>= 400 px) is explained by its edges; 0: never (4 corners, or 2 and two directions)")
+      ->capture_default_str();
+  c->add_option("--min-facade-share", v.min_facade_share, "overhead: a pose on fewer than --min-corners corners whose facade lines in view "
+                "(>= 400 px) are explained less than this is unverified")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % of the best cost) refined in 6-DoF and "
