@@ -1493,7 +1493,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       }
       // One corner and wall tops in two directions fix the pose where a wrong match would show: the facades in view
       // confirm it (a corner matched to another roof's corner of the same orientation stays refused without them).
-      if (!corner_problem.empty() && corner_inliers == 1 && spread >= options_.min_line_spread && options_.single_corner_facade_share > 0 &&
+      // Only inside a GPS window: over a whole campus look-alikes abound (without GPS, 20 minima per yaw verified
+      // two single-corner poses of one campus photo 142 m apart).
+      if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.single_corner_facade_share > 0 &&
           facades_in_view && facade_share >= options_.single_corner_facade_share) {
         corner_problem.clear();
         res.scores["single_corner_with_facades"] = 1;

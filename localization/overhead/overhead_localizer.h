@@ -104,7 +104,7 @@ struct OverheadLocalizerOptions {
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
   double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
-  double single_corner_facade_share = 0.45;  // one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
+  double single_corner_facade_share = 0.45;  // with a GPS prior, one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
   double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged

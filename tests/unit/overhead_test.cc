@@ -360,6 +360,12 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(with, s.camera, prior);
   EXPECT_FALSE(r_off.localized);
   EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;
+  // Without a GPS fix the search spans the whole map, where look-alike corners abound: one corner is not enough.
+  OverheadPrior no_gps = prior;
+  no_gps.position_xy.reset();
+  const LocalizationResult r_no_gps = loc.Localize(with, s.camera, no_gps);
+  EXPECT_FALSE(r_no_gps.localized) << "without GPS";
+  EXPECT_EQ(r_no_gps.scores.count("single_corner_with_facades"), 0u);
   // Without its facade edges: the map's facades in view go unexplained, refused.
   std::mt19937 rng2(7);
   const LocalizationResult q = loc.Localize(ProjectLines(s, rng2, false), s.camera, prior);

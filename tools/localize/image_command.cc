@@ -710,15 +710,16 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                                                "building edges and their foot corners where a facade faces the camera, as low views show them)");
   c->add_option("--prior-gate", v.prior_gate_probability, "overhead: a refined camera outside this chi-square quantile of the GPS and altitude "
                                                         "priors (their sigmas) is not localized; 0 turns the gate off")->capture_default_str();
-  c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: one corner and wall tops in two directions localize "
+  c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: with a GPS position, one corner and wall tops in two directions localize "
                 "a photo when at least this share of the facade lines in view (>= 400 px) is explained by its edges; 0: never (4 corners, or 2 and two directions)")
       ->capture_default_str();
   c->add_option("--min-facade-share", v.min_facade_share, "overhead: a pose on fewer than --min-corners corners whose facade lines in view "
                 "(>= 400 px) are explained less than this is unverified")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
-  c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % of the best cost) refined in 6-DoF and "
+  c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % or 1.5 working px of the best cost) refined in 6-DoF and "
                                                            "verified; the verified one is kept, two verified: ambiguous")->capture_default_str();
+  c->add_option("--refine-candidates", v.refine_candidates, "overhead: coarse chamfer minima per yaw hypothesis refined by local descent")->capture_default_str();
   c->add_option("--max-chamfer", v.max_chamfer_px, "overhead: best mean directional chamfer distance above this means no match, working px")->capture_default_str();
   c->add_option("--debug-dir", v.debug_dir, "overhead: write drawings of the chamfer match and the corners here (PNG; one image at a time)");
   c->add_option("--min-corners", v.min_corners, "overhead: fewest inlier corner correspondences for a localized status")->capture_default_str();
