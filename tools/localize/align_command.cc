@@ -31,8 +31,21 @@ struct AlignOptions {
 
 double Since(std::chrono::steady_clock::time_point t) { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count(); }
 
-// The similarity part of the SIFT homography B -> A: rotation (rad) and where B's centre lands, minus A's centre.
-bool SiftReference(const std::string& pa, const std::string& pb, double* rotation, Eigen::Vector2d* translation, int* inliers) {
+// SIFT references of B -> A. The similarity part of a RANSAC homography: rotation (rad) and where B's centre lands,
+// minus A's centre. And, when the focal length is known (`f_px` > 0, px), the relative rotation of a RANSAC essential
+// matrix (recoverPose): tall buildings seen from 100 m break the homography's one-plane model, not the epipolar
+// geometry; its turn about the optical axis is the in-image rotation of B's content in A.
+struct SiftPair {
+  double rotation = 0;  // homography, rad
+  Eigen::Vector2d translation = Eigen::Vector2d::Zero();
+  int inliers = 0;
+  std::optional<double> essential_rotation;  // rad
+  int essential_inliers = 0;
+};
+bool SiftReference(const std::string& pa, const std::string& pb, double f_px, SiftPair* out) {
+  double* rotation = &out->rotation;
+  Eigen::Vector2d* translation = &out->translation;
+  int* inliers = &out->inliers;
   FeatureOptions fo;
   fo.max_features = 4000;
   const ImageFeatures a = ExtractFeaturesFromFile(pa, fo), b = ExtractFeaturesFromFile(pb, fo);
@@ -64,6 +77,17 @@ bool SiftReference(const std::string& pa, const std::string& pb, double* rotatio
   const double u = (h.at<double>(0, 0) * cx + h.at<double>(0, 1) * cy + h.at<double>(0, 2)) / w;
   const double v = (h.at<double>(1, 0) * cx + h.at<double>(1, 1) * cy + h.at<double>(1, 2)) / w;
   *translation = Eigen::Vector2d(u - 0.5 * a.width, v - 0.5 * a.height);
+  if (f_px > 0) {
+    const cv::Mat k = (cv::Mat_<double>(3, 3) << f_px, 0, 0.5 * a.width, 0, f_px, 0.5 * a.height, 0, 0, 1);
+    cv::Mat emask;
+    const cv::Mat e = cv::findEssentialMat(xb, xa, k, cv::RANSAC, 0.999, 1.5, emask);
+    if (e.rows == 3 && e.cols == 3) {
+      cv::Mat r, t;
+      out->essential_inliers = cv::recoverPose(e, xb, xa, k, r, t, emask);  // x_A = R x_B + t (camera frames)
+      if (out->essential_inliers >= 8) out->essential_rotation = std::atan2(r.at<double>(1, 0), r.at<double>(0, 0));
+      GEOLOC_LOG(kDebug) << pa << " <- " << pb << ": " << out->essential_inliers << " essential-matrix inliers, R = " << r;
+    }
+  }
   return true;
 }
 
@@ -82,7 +106,7 @@ std::optional<Eigen::Vector2d> GpsShift(const ImageGeoTags& ta, const ImageGeoTa
 int RunAlign(const AlignOptions& o) {
   if (o.images.size() < 2) throw InputError("--image", "count", std::to_string(o.images.size()), "give at least two overlapping nadir photos");
   std::cout << "pair                        alt A/B m   hough+fdcm rot deg  shift px        sift rot deg  shift px        "
-               "d rot deg  d shift px  gimbal d yaw  gps shift px    d gps px    s\n";
+               "d rot deg  d shift px  gimbal d yaw  gps shift px    d gps px    E rot deg   E inl     d E rot   s\n";
   for (size_t i = 0; i + 1 < o.images.size(); ++i) {
     const std::string& pa = o.images[i];
     const std::string& pb = o.images[i + 1];
@@ -107,10 +131,11 @@ int RunAlign(const AlignOptions& o) {
     }
     const PairAlignment al = AlignOverlappingNadirImages(la, lb, scale, o.overhead, max_shift, priors);
     const double seconds = Since(t0);
-    double srot = 0;
-    Eigen::Vector2d st = Eigen::Vector2d::Zero();
-    int inl = 0;
-    const bool have_sift = SiftReference(pa, pb, &srot, &st, &inl);
+    SiftPair sift;
+    const double f_px = ta.focal_length_35mm ? *ta.focal_length_35mm / 36.0 * std::max(la.width, la.height) : 0.0;
+    const bool have_sift = SiftReference(pa, pb, f_px, &sift);
+    const double srot = sift.rotation;
+    const Eigen::Vector2d st = sift.translation;
     const double rot = RadToDeg(al.rotation_rad);
     const double drot = WrapDeg180(rot - RadToDeg(srot));
     std::cout << std::left << std::setw(28) << (std::filesystem::path(pa).filename().string() + "/" + std::filesystem::path(pb).filename().string())
@@ -129,10 +154,17 @@ int RunAlign(const AlignOptions& o) {
     } else {
       std::cout << std::setw(16) << "-" << std::setw(12) << "-";
     }
+    if (sift.essential_rotation) {
+      std::cout << std::setprecision(1) << std::setw(12) << RadToDeg(*sift.essential_rotation) << std::setw(10) << sift.essential_inliers << std::setprecision(2)
+                << std::setw(10) << WrapDeg180(rot - RadToDeg(*sift.essential_rotation));
+    } else {
+      std::cout << std::setw(12) << "-" << std::setw(10) << "-" << std::setw(10) << "-";
+    }
     std::cout << std::setprecision(2) << seconds << (al.rotation_from_prior ? "  (rotation: no Hough peak near the gimbal prior, the prior refined)" : "") << "\n";
   }
   std::cout << "(rotation: of B's content in A's image, positive clockwise on screen; gimbal d yaw = yaw B - yaw A; SIFT: "
-               "the similarity part of a RANSAC homography; gps shift: where B's nadir point falls in A from the two GPS fixes, "
+               "the similarity part of a RANSAC homography; E: the turn about the optical axis of the relative rotation of a RANSAC "
+               "essential matrix with the EXIF focal length, and its inliers; gps shift: where B's nadir point falls in A from the two GPS fixes, "
                "the gimbal yaw of A and the altitude, flat ground)\n";
   return cli::kExitOk;
 }
