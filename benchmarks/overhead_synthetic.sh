@@ -49,4 +49,4 @@ if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
 fi
 scene speed --seed 14 --buildings 10 --stations 30 --levels 6,14,24 --drone-images 5 --drone-width 4000 --drone-height 2250 --drone-tilt 3
 run speed nogps-200m --no-gps --search-radius 100
-"$build/benchmarks/overhead_bench" --benchmark_filter='Search|Build' 2>/dev/null | grep -E "optimum|BM_"
+"$build/benchmarks/overhead_bench" --benchmark_filter='Search|Build' --benchmark_repetitions=5 --benchmark_report_aggregates_only=true 2>/dev/null | grep -E "optimum|_median"
