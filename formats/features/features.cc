@@ -23,6 +23,7 @@ void FeatureOptions::Check() const {
   if (!(clahe_clip_limit > 0)) errors.Add("clahe_clip_limit", FormatValue(clahe_clip_limit), "expected > 0");
   if (clahe_tile_grid < 1) errors.Add("clahe_tile_grid", std::to_string(clahe_tile_grid), "expected >= 1");
   if (octave_layers < 1) errors.Add("octave_layers", std::to_string(octave_layers), "expected >= 1");
+  if (first_octave != -1 && first_octave != 0) errors.Add("first_octave", std::to_string(first_octave), "expected -1 (image doubled) or 0 (native resolution)");
   if (!(contrast_threshold > 0)) errors.Add("contrast_threshold", FormatValue(contrast_threshold), "expected > 0");
   if (!(edge_threshold > 0)) errors.Add("edge_threshold", FormatValue(edge_threshold), "expected > 0");
   if (!(sigma > 0)) errors.Add("sigma", FormatValue(sigma), "expected > 0 px");
@@ -46,7 +47,20 @@ ImageFeatures Extract(const cv::Mat& grey_in, const FeatureOptions& options) {
   // Detection and descriptors in one pass over one scale space (detect() then compute() builds it twice).
   std::vector<cv::KeyPoint> all;
   cv::Mat all_desc;
-  sift->detectAndCompute(grey, cv::noArray(), all, all_desc);
+  if (options.first_octave == 0 && grey.cols >= 32 && grey.rows >= 32) {
+    cv::Mat half;
+    cv::resize(grey, half, cv::Size(grey.cols / 2, grey.rows / 2), 0, 0, cv::INTER_AREA);
+    sift->detectAndCompute(half, cv::noArray(), all, all_desc);
+    // Back to the full image (OpenCV's pixel centres at integer coordinates): half-image pixel i covers full pixels
+    // 2i and 2i + 1, centre 2i + 0.5.
+    const float sx = static_cast<float>(grey.cols) / static_cast<float>(half.cols), sy = static_cast<float>(grey.rows) / static_cast<float>(half.rows);
+    for (cv::KeyPoint& k : all) {
+      k.pt = cv::Point2f((k.pt.x + 0.5f) * sx - 0.5f, (k.pt.y + 0.5f) * sy - 0.5f);
+      k.size *= 0.5f * (sx + sy);
+    }
+  } else {
+    sift->detectAndCompute(grey, cv::noArray(), all, all_desc);
+  }
   GEOLOC_CHECK(all.empty() || (all_desc.type() == CV_8U && all_desc.cols == 128 && all_desc.rows == static_cast<int>(all.size())),
                "unexpected SIFT descriptor layout");
   // OpenCV detects in parallel and returns keypoints in thread order: sort them into a total order (strongest

@@ -19,6 +19,11 @@ struct FeatureOptions {
   double contrast_threshold = 0.02;     // SIFT DoG contrast threshold (OpenCV default 0.04; lower = more features)
   double edge_threshold = 10;           // SIFT edge response threshold
   double sigma = 1.6;                   // SIFT base blur, px
+  // First octave of the SIFT scale space (COLMAP's SiftExtraction.first_octave): -1 doubles the image first (finer
+  // keypoints, ~3-4x the time; OpenCV's and COLMAP's default), 0 starts at the native resolution. OpenCV 4.6 always
+  // doubles, so 0 detects on the image halved (area average) and doubled back by OpenCV: the native grid, without
+  // the frequencies above half its Nyquist (the 1.6 px base blur keeps 4 % of them there anyway).
+  int first_octave = -1;
   int max_image_pixels = 200'000'000;   // larger images are refused (memory), px
   // Throws InputError naming the bad field.
   void Check() const;

@@ -44,6 +44,43 @@ TEST(Features, SameImageSameFeaturesStrongestFirstAndBounded) {
   }
 }
 
+// first_octave 0 (native resolution, no doubling): fewer, coarser keypoints, at the same image coordinates as the
+// doubled scale space finds them (a keypoint seen by both: its nearest descriptor in the other set is at the same
+// place), and 4 times fewer scale-space pixels.
+TEST(Features, FirstOctaveZeroKeepsTheCoordinates) {
+  const cv::Mat m = Texture(400, 300);
+  FeatureOptions o;
+  const ImageFeatures full = ExtractFeatures(m.data, m.cols, m.rows, o);
+  o.first_octave = 0;
+  const ImageFeatures native = ExtractFeatures(m.data, m.cols, m.rows, o);
+  ASSERT_GT(native.size(), 30u);
+  EXPECT_LT(native.size(), full.size());
+  std::vector<double> offsets;
+  for (size_t i = 0; i < native.size(); ++i) {
+    int best = -1, second = 1 << 30, best_d = 1 << 30;
+    for (size_t j = 0; j < full.size(); ++j) {
+      int d = 0;
+      for (int c = 0; c < 128; ++c) {
+        const int e = native.descriptors[128 * i + static_cast<size_t>(c)] - full.descriptors[128 * j + static_cast<size_t>(c)];
+        d += e * e;
+      }
+      if (d < best_d) {
+        second = best_d;
+        best_d = d;
+        best = static_cast<int>(j);
+      } else if (d < second) {
+        second = d;
+      }
+    }
+    if (best >= 0 && best_d < 0.36 * second) offsets.push_back((native.keypoints[i].head<2>() - full.keypoints[static_cast<size_t>(best)].head<2>()).norm());
+  }
+  ASSERT_GT(offsets.size(), 10u);
+  std::nth_element(offsets.begin(), offsets.begin() + static_cast<long>(offsets.size() / 2), offsets.end());
+  EXPECT_LT(offsets[offsets.size() / 2], 0.5) << "median offset of " << offsets.size() << " keypoints found by both, px";
+  o.first_octave = 1;
+  EXPECT_THROW(o.Check(), InputError);
+}
+
 TEST(Features, EqualizationOptionsRunAndBadOptionsAreRefused) {
   const cv::Mat m = Texture(200, 200) / 4;  // low contrast
   FeatureOptions o;
