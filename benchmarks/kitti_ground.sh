@@ -35,9 +35,11 @@ held_out=(--check-images "$images" --check-list "$out/in/query_images.txt" --che
 "$map" eval-keypoints --map "$out/map.gpkg" "${held_out[@]}" | tail -5
 
 queries=$(sed "s|^|$images/|" "$out/in/query_images.txt")
-for method in default kim2015; do
+# default-fast: the default method with SIFT from the native resolution (--first-octave 0) for the queries.
+for method in default default-fast kim2015; do
   t0=$(now)
-  "$loc" --log-level warning image --map "$out/map.gpkg" --camera "$out/in/cameras.txt" --method "$method" \
+  args="--method ${method%-fast}"; [ "$method" = default-fast ] && args="$args --first-octave 0"
+  "$loc" --log-level warning image --map "$out/map.gpkg" --camera "$out/in/cameras.txt" $args \
     --image $queries --out-dir "$out/res-$method" > "$out/res-$method.log" || true
   t1=$(now)
   echo
@@ -51,6 +53,24 @@ for f in sorted(os.listdir(d)):
 print("mean seconds per query: " + ", ".join(f"{k} {sum(v)/len(v):.3f}" for k, v in sorted(tot.items())))
 PY
   "$loc" eval --results "$out/res-$method" --ground-truth "$out/in/poses.txt" --map "$out/map.gpkg" | tail -6
+done
+
+# The speed target is for one core: the default method's median time per query (the end-to-end "total" of each
+# result, map loading excluded) with one OpenCV thread on one core, both first octaves, twice each (this VM's speed
+# drifts within minutes).
+for rep in 1 2; do
+  for oct in -1 0; do
+    rm -rf "$out/onecore"
+    OPENCV_FOR_THREADS_NUM=1 taskset -c 0 "$loc" --log-level error image --map "$out/map.gpkg" --camera "$out/in/cameras.txt" \
+      --first-octave "$oct" --image $queries --out-dir "$out/onecore" > /dev/null 2>&1 || true
+    python3 - "$out/onecore" "$oct" <<'PY'
+import json, os, statistics, sys
+d = sys.argv[1]
+t = [json.load(open(os.path.join(d, f)))["seconds"] for f in sorted(os.listdir(d))]
+print(f"one core, --first-octave {sys.argv[2]}: median per query total {statistics.median(x['total'] for x in t):.3f} s, "
+      f"features {statistics.median(x['features'] for x in t):.3f} s, matching {statistics.median(x['matching'] for x in t):.3f} s ({len(t)} queries)")
+PY
+  done
 done
 
 # The default method against another map: LABEL MAP RESULTS_DIR.
