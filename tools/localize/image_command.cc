@@ -669,8 +669,8 @@ void AddGroundOptions(CLI::App* c, ImageCliOptions& o) {
                                                    "side when neither gives one) by PnP over a focal grid; the result carries the estimate");
   c->add_option("--equalization", l.features.equalization, "Contrast normalization before SIFT: none, global or clahe (kim2015: global unless given)")->capture_default_str();
   c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
-  c->add_option("--first-octave", l.features.first_octave, "SIFT first octave of the query: -1 doubles the image first (finer keypoints), 0 starts "
-                "at its native resolution (about 3x faster SIFT and matching; KITTI: 0.15 s instead of 0.45 s per query, median error 1.2 instead of 0.6 cm)")
+  c->add_option("--first-octave", l.features.first_octave, "SIFT first octave of the query: 0 starts at its native resolution, -1 doubles the image "
+                "first (finer keypoints, about 3x the time; KITTI on one core: 0.42 instead of 0.13 s per query, median error 0.6 instead of 1.2 cm)")
       ->check(CLI::IsMember({-1, 0}))->capture_default_str();
   c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
   c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
