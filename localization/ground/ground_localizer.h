@@ -28,19 +28,13 @@
 
 namespace geoloc {
 
-// The default SIFT options of a query image: FeatureOptions with first_octave = 0.
-inline FeatureOptions QueryFeatureOptions() {
-  FeatureOptions o;
-  o.first_octave = 0;
-  return o;
-}
-
 struct GroundLocalizerOptions {
   std::string method = "default";   // "default" or "kim2015"
-  // Of the query; the map's equalization (kim2015 forces global equalization). SIFT from the query's native
-  // resolution (first_octave 0; the maps keep the doubled first octave): 3x faster queries at the issue-7 targets
-  // (KITTI 0.13 s on one core, 0.7-1.2 cm; Strecha 2.6 / 4.5 mm), -1 for the finest keypoints (KITTI 0.44-0.59 cm).
-  FeatureOptions features = QueryFeatureOptions();
+  // Of the query; the map's equalization (kim2015 forces global equalization). first_octave 0 (SIFT from the
+  // query's native resolution) is 3x faster at the issue-7 targets (KITTI 0.13 s on one core, 0.7-1.2 cm; Strecha
+  // 2.6 / 4.5 mm) but not the default: with --estimate-focal it gave a wrong pose reported as localized in 1 of 5
+  // runs of tests/cli/ground_localization.sh (nondeterministic; not understood yet).
+  FeatureOptions features;
   DescriptorIndexOptions index;
   // default method
   int knn = 8;                       // neighbours fetched per query descriptor from the global index

@@ -299,6 +299,16 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
 }
 
 int RunImage(ImageCliOptions o) {
+  if (!o.out_dir.empty()) {  // <stem>.json per image: two images of one name would overwrite each other's result
+    std::map<std::string, std::string> by_stem;
+    for (const std::string& path : o.images) {
+      const auto [it, inserted] = by_stem.emplace(fs::path(path).stem().string(), path);
+      if (!inserted && it->second != path) {
+        throw InputError("--image", "file names", it->second + " and " + path,
+                         "both would write " + it->first + ".json in --out-dir; localize them in separate runs, or use batch (one results file keyed by path)");
+      }
+    }
+  }
   const auto lm = LoadForLocalization(o);
   if (!o.out_dir.empty()) fs::create_directories(o.out_dir);
   int localized = 0;
@@ -669,8 +679,9 @@ void AddGroundOptions(CLI::App* c, ImageCliOptions& o) {
                                                    "side when neither gives one) by PnP over a focal grid; the result carries the estimate");
   c->add_option("--equalization", l.features.equalization, "Contrast normalization before SIFT: none, global or clahe (kim2015: global unless given)")->capture_default_str();
   c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
-  c->add_option("--first-octave", l.features.first_octave, "SIFT first octave of the query: 0 starts at its native resolution, -1 doubles the image "
-                "first (finer keypoints, about 3x the time; KITTI on one core: 0.42 instead of 0.13 s per query, median error 0.6 instead of 1.2 cm)")
+  c->add_option("--first-octave", l.features.first_octave, "SIFT first octave of the query: -1 doubles the image first (finer keypoints), 0 starts at "
+                "its native resolution (about 3x faster; KITTI on one core: 0.13 instead of 0.42 s per query, median error 1.2 instead of 0.6 cm; "
+                "not with --estimate-focal: a wrong pose in 1 of 5 test runs)")
       ->check(CLI::IsMember({-1, 0}))->capture_default_str();
   c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
   c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
