@@ -155,6 +155,9 @@ void GroundLocalizerOptions::Check() const {
   ErrorCollector e("ground localizer options");
   if (method != "default" && method != "kim2015") e.Add("method", method, "expected default or kim2015");
   if (estimate_focal && method != "default") e.Add("estimate_focal", "true", "only the default method estimates the focal length");
+  // The help says so and this enforces it: made the default, first_octave 0 gave a wrong pose reported localized
+  // with the focal search in 1 of 5 runs of tests/cli/ground_localization.sh.
+  if (estimate_focal && features.first_octave == 0) e.Add("features.first_octave", "0", "not with estimate_focal (the focal search needs the doubled first octave, -1)");
   if (!(focal_check_ratio >= 0 && focal_check_ratio < 1)) e.Add("focal_check_ratio", FormatValue(focal_check_ratio), "expected in [0, 1)");
   if (mutual_trees < 1) e.Add("mutual_trees", std::to_string(mutual_trees), "expected >= 1");
   if (mutual_checks < 0) e.Add("mutual_checks", std::to_string(mutual_checks), "expected >= 0 (0: exact search)");

@@ -33,7 +33,7 @@ struct GroundLocalizerOptions {
   // Of the query; the map's equalization (kim2015 forces global equalization). first_octave 0 (SIFT from the
   // query's native resolution) is 3x faster at the issue-7 targets (KITTI 0.13 s on one core, 0.7-1.2 cm; Strecha
   // 2.6 / 4.5 mm) but not the default: with --estimate-focal it gave a wrong pose reported as localized in 1 of 5
-  // runs of tests/cli/ground_localization.sh (nondeterministic; not understood yet).
+  // runs of tests/cli/ground_localization.sh (nondeterministic; not understood yet): Check() refuses the pair.
   FeatureOptions features;
   DescriptorIndexOptions index;
   // default method

@@ -898,9 +898,14 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   }
   std::sort(minima.begin(), minima.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
   const Hypothesis best = minima.front();
-  if (const auto truth = options_.debug_dir.empty() ? std::nullopt : DebugTruthPose()) {  // the chamfer cost at a known pose, on stderr
+  // With --debug-dir and GEOLOC_DEBUG_POSE: the known pose as a nadir hypothesis (centre, yaw of its camera x axis).
+  std::optional<Hypothesis> known;
+  if (const auto truth = options_.debug_dir.empty() ? std::nullopt : DebugTruthPose()) {
     const Eigen::Matrix3d map_from_cam = truth->rotation.conjugate().toRotationMatrix();
-    const Hypothesis at{truth->InverseTranslation().head<2>(), WrapTwoPi(std::atan2(map_from_cam(1, 0), map_from_cam(0, 0))), truth->InverseTranslation().z(), 0};
+    known = Hypothesis{truth->InverseTranslation().head<2>(), WrapTwoPi(std::atan2(map_from_cam(1, 0), map_from_cam(0, 0))), truth->InverseTranslation().z(), 0};
+  }
+  if (known) {  // the chamfer cost at the known pose, on stderr
+    const Hypothesis& at = *known;
     size_t nearest = 0;
     for (size_t i = 0; i < minima.size(); ++i) nearest = (minima[i].xy - at.xy).norm() < (minima[nearest].xy - at.xy).norm() ? i : nearest;
     std::fprintf(stderr, "chamfer at the known pose %.2f %.2f %.2f: %.3f px (best %.3f; %zu minima, window +-%.1f m; nearest minimum rank %zu, %.2f m off, %.3f px)\n", at.xy.x(),
@@ -926,25 +931,21 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // The rectified target (grey) and the template at the chamfer pose (red: highest level, blue: lower).
     cv::Mat img(wh, ww, CV_8UC3, cv::Scalar(255, 255, 255));
     for (const Segment2d& s : target) cv::line(img, cv::Point2d(s.a.x(), s.a.y()), cv::Point2d(s.b.x(), s.b.y()), cv::Scalar(150, 150, 150), 1, cv::LINE_AA);
-    const Eigen::Matrix2d a = NadirA(best.yaw);
-    for (const TemplateSegment& ts : template_) {
-      const double z = options_.strategy == "single-scale" ? single_scale_z_ : ts.z_m;
-      const double sc = fv / (best.z - z);
-      const Eigen::Vector2d pa = cv + sc * (a * (ts.a - best.xy)), pb = cv + sc * (a * (ts.b - best.xy));
-      const double w = (z - ground_z) / std::max(1e-6, max_level_z_ - ground_z);
-      cv::line(img, cv::Point2d(pa.x(), pa.y()), cv::Point2d(pb.x(), pb.y()), cv::Scalar(255 * (1 - w), 0, 255 * w), 2, cv::LINE_AA);
-    }
-    if (const auto truth = DebugTruthPose()) {  // green: the template at a known pose
-      const Eigen::Matrix3d map_from_cam = truth->rotation.conjugate().toRotationMatrix();
-      const Eigen::Vector3d c = truth->InverseTranslation();
-      const Eigen::Matrix2d at = NadirA(std::atan2(map_from_cam(1, 0), map_from_cam(0, 0)));
+    // The template placed with hypothesis `h`; `colour(z)` by the segment's height.
+    const auto draw_template = [&](const Hypothesis& h, const auto& colour, int thickness) {
+      const Eigen::Matrix2d a = NadirA(h.yaw);
       for (const TemplateSegment& ts : template_) {
         const double z = options_.strategy == "single-scale" ? single_scale_z_ : ts.z_m;
-        const double sc = fv / (c.z() - z);
-        const Eigen::Vector2d pa = cv + sc * (at * (ts.a - c.head<2>())), pb = cv + sc * (at * (ts.b - c.head<2>()));
-        cv::line(img, cv::Point2d(pa.x(), pa.y()), cv::Point2d(pb.x(), pb.y()), cv::Scalar(0, 200, 0), 1, cv::LINE_AA);
+        const double sc = fv / (h.z - z);
+        const Eigen::Vector2d pa = cv + sc * (a * (ts.a - h.xy)), pb = cv + sc * (a * (ts.b - h.xy));
+        cv::line(img, cv::Point2d(pa.x(), pa.y()), cv::Point2d(pb.x(), pb.y()), colour(z), thickness, cv::LINE_AA);
       }
-    }
+    };
+    draw_template(best, [&](double z) {
+      const double w = (z - ground_z) / std::max(1e-6, max_level_z_ - ground_z);
+      return cv::Scalar(255 * (1 - w), 0, 255 * w);
+    }, 2);
+    if (known) draw_template(*known, [](double) { return cv::Scalar(0, 200, 0); }, 1);  // green: at the known pose
     cv::imwrite(options_.debug_dir + "/chamfer.png", img);
   }
   if (best.cost > options_.max_chamfer_px) {
@@ -1519,12 +1520,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square).
     if (options_.prior_gate_probability > 0) {
       const Eigen::Vector3d c = pose.InverseTranslation();
-      const double d2 = prior_chi2;
-      const int dof = prior_dof;
-      const double gate = ChiSquareQuantile(dof, options_.prior_gate_probability);
-      if (d2 > gate) {
+      const double gate = ChiSquareQuantile(prior_dof, options_.prior_gate_probability);
+      if (prior_chi2 > gate) {
         return Fail(res, "inconsistent with the sensor priors: the refined camera is " + (prior.position_xy ? Fmt((c.head<2>() - *prior.position_xy).norm(), 1) + " m from the GPS fix and " : std::string()) +
-                             Fmt(c.z() - height_prior.z_m) + " m from the altitude (chi-square " + Fmt(d2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(dof) +
+                             Fmt(c.z() - height_prior.z_m) + " m from the altitude (chi-square " + Fmt(prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(prior_dof) +
                              " degrees of freedom)");
       }
     }

@@ -107,6 +107,8 @@ bash "$(dirname "$0")/expect.sh" 1 "FISHEYE_X" -- "$map" add-images --map "$dir/
 bash "$(dirname "$0")/expect.sh" 1 "scan.gpkg.*needs a map with prior images" -- "$loc" image --map "$dir/scan.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg"
 python3 "$(dirname "$0")/grey_png.py" 1280 720 "$dir/grey.png"
 bash "$(dirname "$0")/expect.sh" 2 "too few features" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/grey.png"
+bash "$(dirname "$0")/expect.sh" 1 "first_octave.*not with estimate_focal" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" \
+  --image "$dir/s/street/query_000.jpg" --estimate-focal --first-octave 0
 mkdir -p "$dir/same_name"; cp "$dir/s/street/query_000.jpg" "$dir/same_name/query_000.jpg"
 bash "$(dirname "$0")/expect.sh" 1 "file names.*both would write query_000.json" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" \
   --image "$dir/s/street/query_000.jpg" "$dir/same_name/query_000.jpg" --out-dir "$dir/same_name_res"

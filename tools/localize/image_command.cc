@@ -504,6 +504,7 @@ int RunEval(const EvalOptions& o) {
     std::optional<Rigid3d> rejected_cam_from_map;  // a not-localized result's rejected pose (written for diagnosis)
     std::optional<Camera> overhead_camera;  // overhead results: their camera, for the map coverage at the true pose
     bool camera_unreadable = false;         // an overhead result whose camera field could not be read
+    bool rejected_pose_unreadable = false;  // a not-localized result whose rejected_pose could not be read
   };
   std::vector<Entry> entries;
   std::set<std::string> only;
@@ -554,7 +555,7 @@ int RunEval(const EvalOptions& o) {
         try {
           e.rejected_cam_from_map = pose_of("rejected_pose");
         } catch (const std::exception&) {
-          // an unreadable rejected pose only loses its diagnosis column
+          e.rejected_pose_unreadable = true;  // loses its diagnosis column; counted in the rejected-poses line
         }
       }
       entries.push_back(e);
@@ -567,6 +568,7 @@ int RunEval(const EvalOptions& o) {
   std::vector<double> horiz, vert, yaw_err;
   std::vector<PlanViewCamera> plan;
   std::vector<double> rejected_errors;  // position errors of the rejected poses of not-localized results, metres
+  int rejected_unreadable = 0;
   // Overhead photos over ground the map does not cover cannot be localized and must not be: how much wall top the
   // true pose sees (>= 10 m in the image: "over mapped walls").
   int over_mapped = 0, over_mapped_localized = 0, unmapped = 0, unmapped_localized = 0, coverage_unknown = 0;
@@ -595,6 +597,7 @@ int RunEval(const EvalOptions& o) {
     }
     if (e.status != "localized") {
       ++reasons[e.reason.substr(0, e.reason.find(':'))];
+      rejected_unreadable += e.rejected_pose_unreadable;
       std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << "-                  -";
       if (e.rejected_cam_from_map) {
         // The refused pose's error, for diagnosis: a right pose refused costs recall, a wrong one refused is the gate working.
@@ -644,10 +647,12 @@ int RunEval(const EvalOptions& o) {
     std::cout << "\n";
   }
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
-  if (!rejected_errors.empty()) {
+  if (!rejected_errors.empty() || rejected_unreadable > 0) {
     const auto near = std::count_if(rejected_errors.begin(), rejected_errors.end(), [](double x) { return x <= 0.5; });
     std::cout << "  rejected poses: " << rejected_errors.size() << ", of them " << near << " within 0.5 m of the truth (refused though right), "
-              << rejected_errors.size() - static_cast<size_t>(near) << " farther (refused and wrong)\n";
+              << rejected_errors.size() - static_cast<size_t>(near) << " farther (refused and wrong)";
+    if (rejected_unreadable > 0) std::cout << "; " << rejected_unreadable << " unreadable (not counted)";
+    std::cout << "\n";
   }
   const auto mean = [](const std::vector<double>& v) {
     double sum = 0;
@@ -681,7 +686,7 @@ void AddGroundOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
   c->add_option("--first-octave", l.features.first_octave, "SIFT first octave of the query: -1 doubles the image first (finer keypoints), 0 starts at "
                 "its native resolution (about 3x faster; KITTI on one core: 0.13 instead of 0.42 s per query, median error 1.2 instead of 0.6 cm; "
-                "not with --estimate-focal: a wrong pose in 1 of 5 test runs)")
+                "refused with --estimate-focal: a wrong pose in 1 of 5 test runs)")
       ->check(CLI::IsMember({-1, 0}))->capture_default_str();
   c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
   c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
