@@ -35,10 +35,11 @@ held_out=(--check-images "$images" --check-list "$out/in/query_images.txt" --che
 "$map" eval-keypoints --map "$out/map.gpkg" "${held_out[@]}" | tail -5
 
 queries=$(sed "s|^|$images/|" "$out/in/query_images.txt")
-# default-fast: the default method with the query's SIFT from its native resolution (--first-octave 0).
-for method in default default-fast kim2015; do
+# default (the query's SIFT from its native resolution, --first-octave 0), default-precise (the query doubled
+# first, --first-octave -1, as the maps are built), and the seed's method.
+for method in default default-precise kim2015; do
   t0=$(now)
-  args="--method ${method%-fast}"; [ "$method" = default-fast ] && args="$args --first-octave 0"
+  args="--method ${method%-precise}"; [ "$method" = default-precise ] && args="$args --first-octave -1"
   "$loc" --log-level warning image --map "$out/map.gpkg" --camera "$out/in/cameras.txt" $args \
     --image $queries --out-dir "$out/res-$method" > "$out/res-$method.log" || true
   t1=$(now)

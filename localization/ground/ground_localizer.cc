@@ -72,6 +72,12 @@ struct ReprojectionCost {
   }
   template <typename T>
   bool operator()(const T* w, const T* c, T* residual) const {
+    const T zero(0);
+    return (*this)(w, c, &zero, residual);
+  }
+  // With the focal length a parameter too: `log_focal` scales the camera's focal(s) by exp(log_focal).
+  template <typename T>
+  bool operator()(const T* w, const T* c, const T* log_focal, T* residual) const {
     const T d[3] = {T(x_.x()) - c[0], T(x_.y()) - c[1], T(x_.z()) - c[2]};
     T rd[3];
     ceres::AngleAxisRotatePoint(w, d, rd);
@@ -84,6 +90,11 @@ struct ReprojectionCost {
     // A fixed array, not a vector: this runs for every residual of every solver iteration.
     T params[kMaxCameraParams];
     for (size_t i = 0; i < camera_.params.size(); ++i) params[i] = T(camera_.params[i]);
+    const T focal_scale = ceres::exp(log_focal[0]);
+    params[0] *= focal_scale;
+    if (camera_.model_id == CameraModelId::kPinhole || camera_.model_id == CameraModelId::kOpenCV || camera_.model_id == CameraModelId::kFullOpenCV) {
+      params[1] *= focal_scale;  // the models with fx, fy (as Camera::WithFocalScaled)
+    }
     T x, y;
     ImgFromCam(camera_.model_id, params, p[0] / p[2], p[1] / p[2], &x, &y);
     residual[0] = x - T(xy_.x());
@@ -155,9 +166,6 @@ void GroundLocalizerOptions::Check() const {
   ErrorCollector e("ground localizer options");
   if (method != "default" && method != "kim2015") e.Add("method", method, "expected default or kim2015");
   if (estimate_focal && method != "default") e.Add("estimate_focal", "true", "only the default method estimates the focal length");
-  // The help says so and this enforces it: made the default, first_octave 0 gave a wrong pose reported localized
-  // with the focal search in 1 of 5 runs of tests/cli/ground_localization.sh.
-  if (estimate_focal && features.first_octave == 0) e.Add("features.first_octave", "0", "not with estimate_focal (the focal search needs the doubled first octave, -1)");
   if (!(focal_check_ratio >= 0 && focal_check_ratio < 1)) e.Add("focal_check_ratio", FormatValue(focal_check_ratio), "expected in [0, 1)");
   if (mutual_trees < 1) e.Add("mutual_trees", std::to_string(mutual_trees), "expected >= 1");
   if (mutual_checks < 0) e.Add("mutual_checks", std::to_string(mutual_checks), "expected >= 0 (0: exact search)");
@@ -188,13 +196,18 @@ void GroundLocalizerOptions::Check() const {
 double LocalizationResult::PositionSigmaM() const {
   return has_covariance ? std::sqrt(std::max(0.0, covariance.block<3, 3>(3, 3).trace() / 3)) : 0.0;
 }
+double LocalizationResult::MaxPositionSigmaM() const {
+  if (!has_covariance) return 0.0;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(covariance.block<3, 3>(3, 3));
+  return std::sqrt(std::max(0.0, eig.eigenvalues().maxCoeff()));
+}
 double LocalizationResult::RotationSigmaDeg() const {
   return has_covariance ? std::sqrt(std::max(0.0, covariance.block<3, 3>(0, 0).trace() / 3)) * 180 / 3.14159265358979323846 : 0.0;
 }
 
 bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points2d,
                 const std::vector<Eigen::Vector3d>& points3d, double loss_scale_px, Rigid3d* cam_from_map,
-                Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance) {
+                Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance, double* focal_factor, double* focal_sigma_rel) {
   GEOLOC_CHECK(points2d.size() == points3d.size(), "2D and 3D point counts differ");
   *has_covariance = false;
   if (points2d.size() < 4) return false;
@@ -202,11 +215,19 @@ bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points
   double w[3] = {0, 0, 0};
   const Eigen::Vector3d c0 = cam_from_map->InverseTranslation();
   double c[3] = {c0.x(), c0.y(), c0.z()};
+  if (focal_factor != nullptr && !(*focal_factor > 0)) return false;
+  double log_f[1] = {focal_factor != nullptr ? std::log(*focal_factor) : 0.0};
   ceres::Problem problem;
   for (size_t i = 0; i < points2d.size(); ++i) {
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
-                                 new ReprojectionCost(camera, r0, points2d[i], points3d[i])),
-                             new ceres::CauchyLoss(loss_scale_px), w, c);
+    if (focal_factor != nullptr) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3, 1>(
+                                   new ReprojectionCost(camera, r0, points2d[i], points3d[i])),
+                               new ceres::CauchyLoss(loss_scale_px), w, c, log_f);
+    } else {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
+                                   new ReprojectionCost(camera, r0, points2d[i], points3d[i])),
+                               new ceres::CauchyLoss(loss_scale_px), w, c);
+    }
   }
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
@@ -222,27 +243,49 @@ bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points
   const Eigen::Quaterniond r = (r0 * dq).normalized();
   const Eigen::Vector3d centre(c[0], c[1], c[2]);
   *cam_from_map = Rigid3d(r, -(r * centre));
+  if (focal_factor != nullptr) {
+    if (!std::isfinite(log_f[0])) return false;
+    *focal_factor = std::exp(log_f[0]);
+  }
+  const Camera solved = focal_factor != nullptr ? camera.WithFocalScaled(*focal_factor) : camera;
 
-  // Covariance at the solution, re-linearized around it (w = 0), scaled by the residual variance.
+  // Covariance at the solution, re-linearized around it (w = 0), scaled by the residual variance. With the focal
+  // a parameter, the pose block is its marginal: it carries the focal-depth ambiguity.
   double w2[3] = {0, 0, 0};
+  double log_f2[1] = {0.0};
   ceres::Problem at_solution;
   double sq = 0;
   int n = 0;
   for (size_t i = 0; i < points2d.size(); ++i) {
-    const double e = ReprojectionError(camera, *cam_from_map, points2d[i], points3d[i]);
+    const double e = ReprojectionError(solved, *cam_from_map, points2d[i], points3d[i]);
     if (e < 3 * loss_scale_px) {
       sq += e * e;
       ++n;
     }
-    at_solution.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
-                                     new ReprojectionCost(camera, r, points2d[i], points3d[i])),
-                                 new ceres::CauchyLoss(loss_scale_px), w2, c);
+    if (focal_factor != nullptr) {
+      at_solution.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3, 1>(
+                                       new ReprojectionCost(solved, r, points2d[i], points3d[i])),
+                                   new ceres::CauchyLoss(loss_scale_px), w2, c, log_f2);
+    } else {
+      at_solution.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
+                                       new ReprojectionCost(solved, r, points2d[i], points3d[i])),
+                                   new ceres::CauchyLoss(loss_scale_px), w2, c);
+    }
   }
-  if (n <= 3) return true;
-  const double sigma2 = sq / std::max(1, 2 * n - 6);
+  const int num_params = focal_factor != nullptr ? 7 : 6;
+  if (n <= num_params / 2) return true;
+  const double sigma2 = sq / std::max(1, 2 * n - num_params);
   if (!internal::ComputePoseCovariance(&at_solution, w2, c, sigma2, ceres::Covariance::Options(), covariance)) return true;
   // w2 rotates map-frame vectors before R (cam_from_map = R exp([w2]x)): it is a perturbation in map axes.
   *has_covariance = true;
+  if (focal_factor != nullptr && focal_sigma_rel != nullptr) {
+    ceres::Covariance cov_f{ceres::Covariance::Options()};
+    const std::vector<std::pair<const double*, const double*>> block = {{log_f2, log_f2}};
+    double var = 0;
+    if (cov_f.Compute(block, &at_solution) && cov_f.GetCovarianceBlock(log_f2, log_f2, &var)) {
+      *focal_sigma_rel = std::sqrt(std::max(0.0, var * sigma2));  // sigma of log(focal): relative
+    }
+  }
   return true;
 }
 
@@ -572,9 +615,24 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     p3.push_back(m.point);
   }
   bool has_cov = false;
-  if (!RefinePose(camera, p2, p3, options_.refine_loss_px, &pose, &r.covariance, &has_cov)) {
+  // With the focal estimated, the refinement refines it too (from the search's value): the search's grid and its
+  // golden section compare focal lengths by costs that are flat along the focal-depth valley, the joint
+  // least-squares solution is not, and its covariance carries what remains of that ambiguity.
+  double focal_step = 1.0;  // the refined focal over `camera`'s
+  double* const refine_focal = options_.estimate_focal ? &focal_step : nullptr;
+  double focal_sigma = std::numeric_limits<double>::quiet_NaN();  // relative
+  const auto take_focal = [&]() {
+    if (refine_focal == nullptr) return;
+    camera = camera.WithFocalScaled(focal_step);
+    r.estimated_camera = camera;
+    r.scores["focal_factor"] *= focal_step;
+    r.scores["focal_px"] = camera.params[0];
+    focal_step = 1.0;
+  };
+  if (!RefinePose(camera, p2, p3, options_.refine_loss_px, &pose, &r.covariance, &has_cov, refine_focal)) {
     return Fail(r, "refinement diverged");
   }
+  take_focal();
   p2.clear();
   p3.clear();
   std::set<int> inlier_refs;
@@ -591,9 +649,11 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     r.num_inliers = static_cast<int>(p2.size());
     return Fail(r, "too few inliers after refinement");
   }
-  if (!RefinePose(camera, p2, p3, options_.refine_loss_px, &pose, &r.covariance, &has_cov)) {
+  if (!RefinePose(camera, p2, p3, options_.refine_loss_px, &pose, &r.covariance, &has_cov, refine_focal, &focal_sigma)) {
     return Fail(r, "refinement diverged");
   }
+  take_focal();
+  if (refine_focal != nullptr && has_cov && std::isfinite(focal_sigma)) r.scores["focal_sigma_rel"] = focal_sigma;
   r.seconds["refinement"] = Since(t);
   r.has_covariance = has_cov;
   r.cam_from_map = pose;
@@ -608,8 +668,8 @@ LocalizationResult GroundLocalizer::LocalizeDefault(const ImageFeatures& query, 
     return Fail(r, "inlier ratio below min_inlier_ratio");
   }
   if (r.reprojection_rms_px > options_.max_refined_rms_px) return Fail(r, "refined reprojection RMS above max_refined_rms_px");
-  if (options_.max_position_sigma_m > 0 && r.has_covariance && r.PositionSigmaM() > options_.max_position_sigma_m) {
-    return Fail(r, "poorly constrained: position sigma " + std::to_string(r.PositionSigmaM()).substr(0, 5) + " m (at most " +
+  if (options_.max_position_sigma_m > 0 && r.has_covariance && r.MaxPositionSigmaM() > options_.max_position_sigma_m) {
+    return Fail(r, "poorly constrained: position sigma " + std::to_string(r.MaxPositionSigmaM()).substr(0, 5) + " m along its worst axis (at most " +
                        std::to_string(options_.max_position_sigma_m).substr(0, 4) + " m)");
   }
   if (!options_.estimate_focal && options_.focal_check_ratio > 0) {

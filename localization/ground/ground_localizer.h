@@ -28,13 +28,20 @@
 
 namespace geoloc {
 
+// The default SIFT options of a query image: FeatureOptions with first_octave 0 (the maps keep -1).
+inline FeatureOptions QueryFeatureOptions() {
+  FeatureOptions o;
+  o.first_octave = 0;
+  return o;
+}
+
 struct GroundLocalizerOptions {
   std::string method = "default";   // "default" or "kim2015"
-  // Of the query; the map's equalization (kim2015 forces global equalization). first_octave 0 (SIFT from the
-  // query's native resolution) is 3x faster at the issue-7 targets (KITTI 0.13 s on one core, 0.7-1.2 cm; Strecha
-  // 2.6 / 4.5 mm) but not the default: with --estimate-focal it gave a wrong pose reported as localized in 1 of 5
-  // runs of tests/cli/ground_localization.sh (nondeterministic; not understood yet): Check() refuses the pair.
-  FeatureOptions features;
+  // Of the query; the map's equalization (kim2015 forces global equalization). SIFT from the query's native
+  // resolution (first_octave 0; the maps keep the doubled first octave, -1): 3x faster queries at the issue-7
+  // targets (KITTI 0.13 s on one core, 0.7-1.2 cm; Strecha 2.6 / 4.5 mm); -1 for the finest keypoints (KITTI
+  // 0.44-0.59 cm, 0.42 s).
+  FeatureOptions features = QueryFeatureOptions();
   DescriptorIndexOptions index;
   // default method
   int knn = 8;                       // neighbours fetched per query descriptor from the global index
@@ -51,8 +58,10 @@ struct GroundLocalizerOptions {
   double min_inlier_ratio = 0.1;     // inliers / matches, at least
   double refine_loss_px = 2.0;       // scale of the Cauchy loss of the refinement, px
   double max_refined_rms_px = 4.0;   // a refinement ending above this reprojection RMS: not localized
-  double max_position_sigma_m = 0.5; // a pose whose covariance gives a larger position sigma (RMS per axis,
-                                     // metres): not localized, "poorly constrained" (0: no limit)
+  double max_position_sigma_m = 0.25; // a pose whose covariance gives a larger position sigma along its worst
+                                      // axis (metres): not localized, "poorly constrained" (0: no limit). The
+                                      // covariance sees pixel noise, not the map's errors: with the focal
+                                      // estimated, real errors reached 2-4x it (docs/benchmarks.md, session 12)
   double ambiguity_ratio = 0.5;      // a second PnP hypothesis with this share of the best one's inliers ...
   double ambiguity_distance_m = 0.5; // ... and a camera centre this far away ...
   double ambiguity_angle_deg = 2.0;  // ... or turned this much: ambiguous, not localized
@@ -95,6 +104,7 @@ struct LocalizationResult {
   std::optional<Camera> estimated_camera;      // the intrinsics when the localizer estimated them (estimate_focal)
   Eigen::Vector3d CameraCentre() const { return cam_from_map.InverseTranslation(); }
   double PositionSigmaM() const;               // sqrt(trace(cov(C)) / 3): RMS per axis, metres
+  double MaxPositionSigmaM() const;            // sqrt(largest eigenvalue of cov(C)): the worst axis, metres
   double RotationSigmaDeg() const;             // sqrt(trace(cov(w)) / 3), degrees
 };
 
@@ -127,9 +137,13 @@ class GroundLocalizer {
 
 // Refines cam_from_map by minimizing the reprojection error of the 2D-3D matches with a Cauchy loss (Ceres), and
 // computes the covariance of [w, C] (rotation perturbation in the map frame, camera centre in metres) scaled by
-// the residual variance. Returns false if the solver fails.
+// the residual variance. Returns false if the solver fails. With `focal_factor` (in: the start, > 0), the focal
+// length is refined too, as camera.WithFocalScaled(*focal_factor) (out: the solution), the covariance is the
+// pose's marginal over the unknown focal, and `focal_sigma_rel` (when given and the covariance is computed) gets
+// the focal's own sigma, relative (of log focal).
 bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points2d,
                 const std::vector<Eigen::Vector3d>& points3d, double loss_scale_px, Rigid3d* cam_from_map,
-                Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance);
+                Eigen::Matrix<double, 6, 6>* covariance, bool* has_covariance, double* focal_factor = nullptr,
+                double* focal_sigma_rel = nullptr);
 
 }  // namespace geoloc

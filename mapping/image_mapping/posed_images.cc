@@ -232,6 +232,9 @@ void VerifyAcrossImages(const std::vector<PriorImage>& images, const PosedImages
     for (size_t i = begin; i < end; ++i) {
       const ImageKeypoints& k = (*keypoints)[i];
       cv::Mat(static_cast<int>(k.keypoints.size()), 128, CV_8U, const_cast<std::uint8_t*>(k.descriptors.data())).convertTo(desc[i], CV_32F);
+      // OpenCV's FLANN draws its random kd-tree splits from this thread's cv::theRNG(): seeded per image, so the
+      // trees (and the map) do not depend on which thread built which image's index, nor on what it built before.
+      cv::setRNGSeed(static_cast<int>(0x5eed + i));
       if (!desc[i].empty()) index[i] = std::make_unique<cv::flann::Index>(desc[i], cv::flann::KDTreeIndexParams(4), cvflann::FLANN_DIST_L2);
     }
   });

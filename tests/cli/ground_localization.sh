@@ -16,6 +16,14 @@ fail() { echo "FAIL: $*"; exit 1; }
   --images "$dir/s/street" --image-list "$dir/in/street-prior_images.txt" --poses "$dir/in/street-prior_poses.txt" \
   --camera "$dir/in/street_cameras.txt" --cloud "$dir"/s/scans/*.las --stations "$dir/in/stations.csv" > "$dir/add.txt"
 grep -q "with a 3D point" "$dir/add.txt" || fail "add-images summary"; cat "$dir/add.txt"
+# The same map from one thread: every table but the provenance (command line, time) is identical (the randomized
+# kd-trees of the multi-view check are seeded per image, not drawn from whichever thread built them).
+"$map" --log-level warning add-images --map "$dir/scan.gpkg" --out "$dir/map_t1.gpkg" --input-frame scans --threads 1 \
+  --images "$dir/s/street" --image-list "$dir/in/street-prior_images.txt" --poses "$dir/in/street-prior_poses.txt" \
+  --camera "$dir/in/street_cameras.txt" --cloud "$dir"/s/scans/*.las --stations "$dir/in/stations.csv" > /dev/null
+sums() { sqlite3 "$1" "SELECT layer, sha256 FROM geoloc_checksums WHERE layer != 'provenance' ORDER BY layer"; }
+[ "$(sums "$dir/map.gpkg")" = "$(sums "$dir/map_t1.gpkg")" ] || fail "add-images differs with --threads 1: $(diff <(sums "$dir/map.gpkg") <(sums "$dir/map_t1.gpkg") | tr '\n' ' ')"
+[ "$(sums "$dir/map.gpkg" | grep -c keypoints)" = 1 ] || fail "no keypoints checksum in $(sums "$dir/map.gpkg")"
 # The descriptor index is stored in the map (format 1.1) and read, not built, by the localizer.
 grep -q "with the descriptor index" "$dir/add.txt" || fail "add-images stores the descriptor index"
 # The cloud projected with the poses bounds what ray casting can give: at least the share that got a point.
@@ -107,8 +115,6 @@ bash "$(dirname "$0")/expect.sh" 1 "FISHEYE_X" -- "$map" add-images --map "$dir/
 bash "$(dirname "$0")/expect.sh" 1 "scan.gpkg.*needs a map with prior images" -- "$loc" image --map "$dir/scan.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/s/street/query_000.jpg"
 python3 "$(dirname "$0")/grey_png.py" 1280 720 "$dir/grey.png"
 bash "$(dirname "$0")/expect.sh" 2 "too few features" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" --image "$dir/grey.png"
-bash "$(dirname "$0")/expect.sh" 1 "first_octave.*not with estimate_focal" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" \
-  --image "$dir/s/street/query_000.jpg" --estimate-focal --first-octave 0
 mkdir -p "$dir/same_name"; cp "$dir/s/street/query_000.jpg" "$dir/same_name/query_000.jpg"
 bash "$(dirname "$0")/expect.sh" 1 "file names.*both would write query_000.json" -- "$loc" image --map "$dir/map.gpkg" --camera "$dir/in/street_cameras.txt" \
   --image "$dir/s/street/query_000.jpg" "$dir/same_name/query_000.jpg" --out-dir "$dir/same_name_res"

@@ -103,6 +103,7 @@ nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage&
   if (r.has_covariance) {
     std::vector<double> cov(r.covariance.data(), r.covariance.data() + 36);
     j[key]["sigma_position_m"] = r.PositionSigmaM();
+    j[key]["sigma_position_max_m"] = r.MaxPositionSigmaM();
     j[key]["sigma_rotation_deg"] = r.RotationSigmaDeg();
     j[key]["covariance_w_rad_centre_m"] = cov;
   }
@@ -684,16 +685,15 @@ void AddGroundOptions(CLI::App* c, ImageCliOptions& o) {
                                                    "side when neither gives one) by PnP over a focal grid; the result carries the estimate");
   c->add_option("--equalization", l.features.equalization, "Contrast normalization before SIFT: none, global or clahe (kim2015: global unless given)")->capture_default_str();
   c->add_option("--max-features", l.features.max_features, "SIFT keypoints of the query, strongest first")->capture_default_str();
-  c->add_option("--first-octave", l.features.first_octave, "SIFT first octave of the query: -1 doubles the image first (finer keypoints), 0 starts at "
-                "its native resolution (about 3x faster; KITTI on one core: 0.13 instead of 0.42 s per query, median error 1.2 instead of 0.6 cm; "
-                "refused with --estimate-focal: a wrong pose in 1 of 5 test runs)")
+  c->add_option("--first-octave", l.features.first_octave, "SIFT first octave of the query: 0 starts at its native resolution, -1 doubles the image "
+                "first (finer keypoints, about 3x the time; KITTI on one core: 0.42 instead of 0.13 s per query, median error 0.6 instead of 1.2 cm)")
       ->check(CLI::IsMember({-1, 0}))->capture_default_str();
   c->add_option("--ratio", l.ratio, "Ratio test against the nearest descriptor of another 3D point")->capture_default_str();
   c->add_option("--references", l.num_references, "Best-voted prior images whose matches enter PnP")->capture_default_str();
   c->add_option("--ransac-threshold", l.ransac_threshold_px, "PnP inlier threshold, px")->capture_default_str();
   c->add_option("--min-inliers", l.min_inliers, "Fewest PnP inliers for a localized status")->capture_default_str();
-  c->add_option("--max-position-sigma", l.max_position_sigma_m, "Largest position sigma of the pose covariance (RMS per axis, metres) "
-                                                                "for a localized status (0: no limit)")->capture_default_str();
+  c->add_option("--max-position-sigma", l.max_position_sigma_m, "Largest position sigma of the pose covariance along its worst axis, "
+                                                                "metres, for a localized status (0: no limit)")->capture_default_str();
   c->add_option("--index-trees", l.index.num_trees, "Randomized kd-trees of the descriptor index")->capture_default_str();
   c->add_option("--index-checks", l.index.checks, "Leaves visited per descriptor search")->capture_default_str();
   c->add_option("--mutual-trees", l.mutual_trees, "Randomized kd-trees over the query's descriptors for the query-side check of each match")->capture_default_str();

@@ -247,16 +247,26 @@ int RunAddImages(const AddImagesCliOptions& o) {
   return cli::kExitOk;
 }
 
-// The same keypoint in two maps of the same image and features: the same position (to 0.05 px) and scale (to 1 %);
-// the orders of the two maps may differ. Returns, for each keypoint of `a`, its index in `b` or -1.
+// The same keypoint in two maps of the same image and features: the same position (to 0.05 px), scale (to 1 %) and
+// orientation (to 0.01 rad: SIFT gives one position several orientations, each with its own descriptor, match
+// and 3D point); the orders of the two maps may differ. Returns, for each keypoint of `a`, its index in `b` or -1.
 std::vector<long> SameKeypoints(const ImageKeypoints& a, const ImageKeypoints& b) {
-  std::map<std::pair<long, long>, size_t> at;
-  for (size_t k = 0; k < b.keypoints.size(); ++k) at[{std::lround(b.keypoints[k].x() * 20), std::lround(b.keypoints[k].y() * 20)}] = k;
+  std::multimap<std::pair<long, long>, size_t> at;
+  for (size_t k = 0; k < b.keypoints.size(); ++k) at.emplace(std::make_pair(std::lround(b.keypoints[k].x() * 20), std::lround(b.keypoints[k].y() * 20)), k);
   std::vector<long> same(a.keypoints.size(), -1);
   for (size_t k = 0; k < a.keypoints.size(); ++k) {
-    const auto j = at.find({std::lround(a.keypoints[k].x() * 20), std::lround(a.keypoints[k].y() * 20)});
-    if (j == at.end() || std::abs(b.keypoints[j->second].z() - a.keypoints[k].z()) > 0.01 * a.keypoints[k].z()) continue;
-    same[k] = static_cast<long>(j->second);
+    const Eigen::Vector4f& ka = a.keypoints[k];
+    const auto [first, last] = at.equal_range({std::lround(ka.x() * 20), std::lround(ka.y() * 20)});
+    double best = 0.01;  // rad
+    for (auto j = first; j != last; ++j) {
+      const Eigen::Vector4f& kb = b.keypoints[j->second];
+      if (std::abs(kb.z() - ka.z()) > 0.01 * ka.z()) continue;
+      const double dw = std::abs(std::remainder(static_cast<double>(kb.w()) - ka.w(), 2 * 3.14159265358979323846));
+      if (dw <= best) {
+        best = dw;
+        same[k] = static_cast<long>(j->second);
+      }
+    }
   }
   return same;
 }
