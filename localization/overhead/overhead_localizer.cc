@@ -360,6 +360,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(min_facade_share >= 0 && min_facade_share <= 1)) bad("min_facade_share", min_facade_share, "expected [0, 1]");
   if (!(min_facade_view_px >= 0)) bad("min_facade_view_px", min_facade_view_px, "expected >= 0");
   if (!(single_corner_facade_share >= 0 && single_corner_facade_share <= 1)) bad("single_corner_facade_share", single_corner_facade_share, "expected [0, 1]");
+  if (!(max_rms_facades_confirm_px > 0)) bad("max_rms_facades_confirm_px", max_rms_facades_confirm_px, "expected > 0 px");
   if (!(min_edge_length >= 0)) bad("min_edge_length", min_edge_length, "expected >= 0");
   fdcm.Check();
   hough.Check();
@@ -1448,6 +1449,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       prior_dof += 2;
     }
     res.scores["prior_chi2"] = prior_chi2;
+    bool facades_confirm = false;  // the facades in view are explained as well as a single-corner pose needs
     // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
     // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
     {
@@ -1488,6 +1490,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const double facade_px = facade_total * sample_px / k;  // detail px
       const double facade_share = facade_total > 0 ? static_cast<double>(facade_explained) / facade_total : 0.0;
       const bool facades_in_view = options_.facades && facade_px >= options_.min_facade_view_px;
+      facades_confirm = facades_in_view && options_.single_corner_facade_share > 0 && facade_share >= options_.single_corner_facade_share;
       if (options_.facades) {
         res.scores["facade_px_in_view"] = facade_px;
         if (facade_total > 0) res.scores["explained_facade_share"] = facade_share;
@@ -1528,8 +1531,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       }
     }
     if (res.reprojection_rms_px > options_.max_rms_px * k) return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high");
-    // Accepted on 2-3 corners and lines: the weaker the geometry, the better the fit must be.
-    if (corner_inliers < options_.min_corners && res.reprojection_rms_px > options_.max_rms_few_corners_px * k) {
+    // Accepted on 1-3 corners and lines: the weaker the geometry, the better the fit must be, unless the facades in
+    // view confirm the pose (LoD2 wall tops are their outline's median top: right Rotterdam poses on one corner
+    // with 43-79 % of their facades explained ended at 1.2-1.8 px).
+    const double few_corners_rms = facades_confirm ? options_.max_rms_facades_confirm_px : options_.max_rms_few_corners_px;
+    if (corner_inliers < options_.min_corners && res.reprojection_rms_px > few_corners_rms * k) {
       return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(corner_inliers) + " corners");
     }
     if (!has_cov) return Fail(res, "degenerate: the pose covariance is rank-deficient");

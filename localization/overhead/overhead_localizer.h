@@ -106,7 +106,8 @@ struct OverheadLocalizerOptions {
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
   double single_corner_facade_share = 0.45;  // with a GPS prior, one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
-  double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree
+  double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree ...
+  double max_rms_facades_confirm_px = 2.0;  // ... unless the facades in view confirm the pose (explained >= single_corner_facade_share): then this
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
   double prior_gate_probability = 0.999;  // refined centre outside this chi-square quantile of the GPS and altitude priors: not localized (0: off)
   double max_tilt_deg = 20;              // gimbal further from nadir: oblique, not localized

@@ -60,6 +60,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"corner_inlier_px", o.corner_inlier_px}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"single_corner_facade_share", o.single_corner_facade_share},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
+            {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
   const GroundLocalizerOptions& o = c.loc;
@@ -732,6 +733,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: with a GPS position, one corner and wall tops in two directions localize "
                 "a photo when at least this share of the facade lines in view (>= 400 px) is explained by its edges; 0: never (4 corners, or 2 and two directions)")
       ->capture_default_str();
+  c->add_option("--max-rms-facades-confirm", v.max_rms_facades_confirm_px, "overhead: a pose on fewer than --min-corners corners ends at most 1 px RMS "
+                "(detail px), or at most this when its facades in view are explained as well as --single-corner-facade-share asks")->capture_default_str();
   c->add_option("--min-facade-share", v.min_facade_share, "overhead: a pose on fewer than --min-corners corners whose facade lines in view "
                 "(>= 400 px) are explained less than this is unverified")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
