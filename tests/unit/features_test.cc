@@ -104,6 +104,19 @@ TEST(Features, UnusableFilesGiveClearErrors) {
   EXPECT_THROW(ExtractFeaturesFromFile(dir + "/tiny.png", o), InputError);
   cv::imwrite(dir + "/ok.jpg", Texture(320, 240));
   EXPECT_GT(ExtractFeaturesFromFile(dir + "/ok.jpg", o).size(), 0u);
+  // A size beyond max_image_pixels (200 MP by default: a 30000x30000 photo) is refused before it is decoded whole,
+  // naming its size; here the same check with a small limit.
+  FeatureOptions small_limit;
+  small_limit.max_image_pixels = 320 * 240 - 1;
+  try {
+    ExtractFeaturesFromFile(dir + "/ok.jpg", small_limit);
+    ADD_FAILURE() << "an image above max_image_pixels was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("about 320x240"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("larger than max_image_pixels"), std::string::npos) << e.what();
+  }
+  small_limit.max_image_pixels = 320 * 240;
+  EXPECT_GT(ExtractFeaturesFromFile(dir + "/ok.jpg", small_limit).size(), 0u);
   {  // truncated copy
     std::ifstream in(dir + "/ok.jpg", std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
