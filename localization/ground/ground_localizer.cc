@@ -217,18 +217,19 @@ bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points
   double c[3] = {c0.x(), c0.y(), c0.z()};
   if (focal_factor != nullptr && !(*focal_factor > 0)) return false;
   double log_f[1] = {focal_factor != nullptr ? std::log(*focal_factor) : 0.0};
-  ceres::Problem problem;
-  for (size_t i = 0; i < points2d.size(); ++i) {
+  // Match i's residual in `p`: over (w, c), and the log focal `lf` when the focal is refined. (The cost keeps a
+  // reference to `cam`: it must outlive the problem.)
+  const auto add_residual = [&](ceres::Problem* p, const Camera& cam, const Eigen::Quaterniond& rot, double* wp, double* lf, size_t i) {
     if (focal_factor != nullptr) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3, 1>(
-                                   new ReprojectionCost(camera, r0, points2d[i], points3d[i])),
-                               new ceres::CauchyLoss(loss_scale_px), w, c, log_f);
+      p->AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3, 1>(new ReprojectionCost(cam, rot, points2d[i], points3d[i])),
+                          new ceres::CauchyLoss(loss_scale_px), wp, c, lf);
     } else {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
-                                   new ReprojectionCost(camera, r0, points2d[i], points3d[i])),
-                               new ceres::CauchyLoss(loss_scale_px), w, c);
+      p->AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(new ReprojectionCost(cam, rot, points2d[i], points3d[i])),
+                          new ceres::CauchyLoss(loss_scale_px), wp, c);
     }
-  }
+  };
+  ceres::Problem problem;
+  for (size_t i = 0; i < points2d.size(); ++i) add_residual(&problem, camera, r0, w, log_f, i);
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
   options.max_num_iterations = 50;
@@ -262,15 +263,7 @@ bool RefinePose(const Camera& camera, const std::vector<Eigen::Vector2d>& points
       sq += e * e;
       ++n;
     }
-    if (focal_factor != nullptr) {
-      at_solution.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3, 1>(
-                                       new ReprojectionCost(solved, r, points2d[i], points3d[i])),
-                                   new ceres::CauchyLoss(loss_scale_px), w2, c, log_f2);
-    } else {
-      at_solution.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost, 2, 3, 3>(
-                                       new ReprojectionCost(solved, r, points2d[i], points3d[i])),
-                                   new ceres::CauchyLoss(loss_scale_px), w2, c);
-    }
+    add_residual(&at_solution, solved, r, w2, log_f2, i);
   }
   const int num_params = focal_factor != nullptr ? 7 : 6;
   if (n <= num_params / 2) return true;
