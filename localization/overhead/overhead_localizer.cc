@@ -766,10 +766,25 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
   }
   if (template_px.empty()) return Fail(r, "no map segment within the search window (is the image over the map?)");
-  const std::vector<RotationPeak> peaks = SpectrumRotationPeaks(HoughSpectrum(template_px, options_.hough), HoughSpectrum(target, options_.hough),
-                                                                options_.max_rotation_peaks, 0.5);
-  std::vector<double> yaws;
   const double yaw_window = std::max(3 * prior.yaw_sigma_deg, 5.0) * kPi / 180;
+  // With the gimbal yaw known, the peaks inside its window (the best of them, and those within half of it), not the
+  // spectrum's best peaks overall: over a whole campus the template's many orientations correlate best at another
+  // building's, and the true rotation, 4 deg off the gimbal, ranked below the first four (campus photo 0, no GPS).
+  std::vector<RotationPeak> peaks;
+  {
+    const auto spectrum_peaks = SpectrumRotationPeaks(HoughSpectrum(template_px, options_.hough), HoughSpectrum(target, options_.hough),
+                                                      yaw_known ? 1000 : options_.max_rotation_peaks, yaw_known ? 0.0 : 0.5);
+    for (const RotationPeak& p : spectrum_peaks) {
+      if (yaw_known) {
+        const bool inside = AngleDiff(WrapTwoPi(yaw0 + p.angle_rad), WrapTwoPi(yaw0)) <= yaw_window ||
+                            AngleDiff(WrapTwoPi(yaw0 + p.angle_rad + kPi), WrapTwoPi(yaw0)) <= yaw_window;
+        if (!inside || (!peaks.empty() && p.score < 0.5 * peaks.front().score)) continue;
+      }
+      peaks.push_back(p);
+      if (static_cast<int>(peaks.size()) >= options_.max_rotation_peaks) break;
+    }
+  }
+  std::vector<double> yaws;
   for (const RotationPeak& p : peaks) {
     for (double twin : {0.0, kPi}) {
       const double y = WrapTwoPi(yaw0 + p.angle_rad + twin);
