@@ -61,7 +61,7 @@ struct GroundLocalizerOptions {
   double max_position_sigma_m = 0.25; // a pose whose covariance gives a larger position sigma along its worst
                                       // axis (metres): not localized, "poorly constrained" (0: no limit). The
                                       // covariance sees pixel noise, not the map's errors: with the focal
-                                      // estimated, real errors reached 2-4x it (docs/benchmarks.md, session 12)
+                                      // estimated, real errors reached 1-4x it (docs/benchmarks.md, session 12)
   double ambiguity_ratio = 0.5;      // a second PnP hypothesis with this share of the best one's inliers ...
   double ambiguity_distance_m = 0.5; // ... and a camera centre this far away ...
   double ambiguity_angle_deg = 2.0;  // ... or turned this much: ambiguous, not localized

@@ -23,6 +23,7 @@
 #include "formats/core/version.h"
 #include "formats/features/features.h"
 #include "formats/geodesy/crs.h"
+#include "formats/geometry/angles.h"
 #include "formats/map_package/map_package_io.h"
 #include "formats/pointcloud/cloud_file.h"
 #include "localization/retrieval/descriptor_index.h"
@@ -261,7 +262,7 @@ std::vector<long> SameKeypoints(const ImageKeypoints& a, const ImageKeypoints& b
     for (auto j = first; j != last; ++j) {
       const Eigen::Vector4f& kb = b.keypoints[j->second];
       if (std::abs(kb.z() - ka.z()) > 0.01 * ka.z()) continue;
-      const double dw = std::abs(std::remainder(static_cast<double>(kb.w()) - ka.w(), 2 * 3.14159265358979323846));
+      const double dw = std::abs(std::remainder(static_cast<double>(kb.w()) - ka.w(), 2 * kPi));
       if (dw <= best) {
         best = dw;
         same[k] = static_cast<long>(j->second);
