@@ -4,7 +4,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <map>
+#include <optional>
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 #include <opencv2/core.hpp>
@@ -772,16 +775,59 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // building's, and the true rotation, 4 deg off the gimbal, ranked below the first four (campus photo 0, no GPS).
   std::vector<RotationPeak> peaks;
   {
-    const auto spectrum_peaks = SpectrumRotationPeaks(HoughSpectrum(template_px, options_.hough), HoughSpectrum(target, options_.hough),
+    const std::vector<double> target_spectrum = HoughSpectrum(target, options_.hough);
+    const auto inside = [&](const RotationPeak& p) {
+      return AngleDiff(WrapTwoPi(yaw0 + p.angle_rad), WrapTwoPi(yaw0)) <= yaw_window || AngleDiff(WrapTwoPi(yaw0 + p.angle_rad + kPi), WrapTwoPi(yaw0)) <= yaw_window;
+    };
+    const auto spectrum_peaks = SpectrumRotationPeaks(HoughSpectrum(template_px, options_.hough), target_spectrum,
                                                       yaw_known ? 1000 : options_.max_rotation_peaks, yaw_known ? 0.0 : 0.5);
     for (const RotationPeak& p : spectrum_peaks) {
-      if (yaw_known) {
-        const bool inside = AngleDiff(WrapTwoPi(yaw0 + p.angle_rad), WrapTwoPi(yaw0)) <= yaw_window ||
-                            AngleDiff(WrapTwoPi(yaw0 + p.angle_rad + kPi), WrapTwoPi(yaw0)) <= yaw_window;
-        if (!inside || (!peaks.empty() && p.score < 0.5 * peaks.front().score)) continue;
-      }
+      if (yaw_known && (!inside(p) || (!peaks.empty() && p.score < 0.5 * peaks.front().score))) continue;
       peaks.push_back(p);
       if (static_cast<int>(peaks.size()) >= options_.max_rotation_peaks) break;
+    }
+    // A window many footprints wide (no GPS): the spectrum of all its walls mixes every building's orientation, and
+    // the one in view can be absorbed by a larger building's a few degrees off (campus photo 13 at 38 m: 78.6 deg
+    // over the whole map, 83.1 over the walls near the truth, truth 83.2; the descent reaches 3 deg). So the window
+    // is also cut into tiles of one footprint, each with its own spectrum: each tile's best peak inside the gimbal's
+    // window is a hypothesis too, the best-correlated first (the spectra are normalized: scores compare).
+    const double tile = 2 * footprint_half;
+    if (yaw_known && half > 2 * tile) {
+      const int nt = std::min(12, static_cast<int>(std::ceil(2 * half / tile)));
+      const double side = 2 * half / nt;
+      const Eigen::Matrix2d a = NadirA(yaw0);
+      const double fz = fv / (z0 - ground_z);
+      std::vector<RotationPeak> tile_peaks;
+      for (int ty = 0; ty < nt; ++ty) {
+        for (int tx = 0; tx < nt; ++tx) {
+          const Eigen::Vector2d lo = centre + Eigen::Vector2d(-half + tx * side, -half + ty * side) - Eigen::Vector2d::Constant(0.25 * side);
+          const Eigen::Vector2d hi = lo + Eigen::Vector2d::Constant(1.5 * side);
+          std::vector<Segment2d> in_tile;
+          for (const TemplateSegment& ts : template_) {
+            const Eigen::Vector2d mid = 0.5 * (ts.a + ts.b);
+            if ((mid.array() < lo.array()).any() || (mid.array() > hi.array()).any()) continue;
+            in_tile.push_back({fz * (a * (ts.a - centre)), fz * (a * (ts.b - centre))});
+          }
+          if (in_tile.empty()) continue;
+          for (const RotationPeak& p : SpectrumRotationPeaks(HoughSpectrum(in_tile, options_.hough), target_spectrum, 1000, 0.0)) {
+            if (!inside(p)) continue;
+            tile_peaks.push_back(p);
+            break;
+          }
+        }
+      }
+      std::sort(tile_peaks.begin(), tile_peaks.end(), [](const RotationPeak& x, const RotationPeak& y) { return x.score > y.score; });
+      const int cap = options_.max_rotation_peaks + static_cast<int>(peaks.size());
+      for (const RotationPeak& p : tile_peaks) {
+        if (static_cast<int>(peaks.size()) >= cap) break;
+        bool near = false;
+        for (const RotationPeak& q : peaks) {  // peak angles are modulo pi
+          const double d = AngleDiff(WrapTwoPi(p.angle_rad), WrapTwoPi(q.angle_rad));
+          near = near || std::min(d, kPi - d) < 3 * kPi / 180;
+        }
+        if (!near) peaks.push_back(p);
+      }
+      r.scores["rotation_tiles"] = static_cast<double>(nt * nt);
     }
   }
   std::vector<double> yaws;
@@ -812,16 +858,33 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   double max_template_z = -1e300;
   for (const TemplateSegment& s : template_) max_template_z = std::max(max_template_z, options_.strategy == "single-scale" ? single_scale_z_ : s.z_m);
   const double s_max = fv / (z0 - max_template_z);
-  double step = options_.coarse_step_px / s_max;
+  const double fine_step = options_.coarse_step_px / s_max;  // m: coarse_step_px at the highest level's scale
+  double step = fine_step;
   const double max_cells = 300000;
   if (std::pow(2 * half / step + 1, 2) > max_cells) step = 2 * half / (std::sqrt(max_cells) - 1);
   const int n = static_cast<int>(std::ceil(2 * half / step)) + 1;
   r.scores["coarse_step_m"] = step;
+  // A large window at a low altitude caps the grid at a step beyond the chamfer's basin (campus, no GPS, 35 m: 0.52 m
+  // = 24 working px against a 20 px truncation; the true minimum, 0.54 px, fell between the cells). The grid then
+  // runs on a pyramid level of the target, reduced so that the step is coarse_step_px again there (its basins are as
+  // many times wider), and each of its minima is searched on the full-size map at the fine step within one cell.
+  const double pyramid = std::max(1.0, step / fine_step);
+  std::optional<DirectionalChamferMap> coarse_dcm;
+  if (pyramid > 1.25) {
+    std::vector<Segment2d> reduced;
+    reduced.reserve(target.size());
+    for (const Segment2d& s : target) reduced.push_back({s.a / pyramid, s.b / pyramid});
+    coarse_dcm.emplace(reduced, std::max(2, static_cast<int>(std::ceil(ww / pyramid))), std::max(2, static_cast<int>(std::ceil(wh / pyramid))), options_.fdcm);
+    r.scores["coarse_pyramid_factor"] = pyramid;
+  }
+  const DirectionalChamferMap& grid_dcm = coarse_dcm ? *coarse_dcm : dcm;
+  const double grid_scale = coarse_dcm ? 1 / pyramid : 1.0;  // grid px per working px
   const auto cost_at = [&](const Hypothesis& h) { return ChamferCostAt(dcm, camera, scale, Eigen::Vector3d(h.xy.x(), h.xy.y(), h.z), h.yaw); };
   std::vector<Hypothesis> minima;
   long evaluations = 0;
   const bool single = options_.strategy == "single-scale";
-  const double tau = options_.fdcm.truncation_px, l_min = options_.min_template_px * std::max(ww, wh);
+  const double tau = options_.fdcm.truncation_px, l_min = options_.min_template_px * std::max(grid_dcm.width(), grid_dcm.height());
+  const int gw = grid_dcm.width(), gh = grid_dcm.height();
   for (double yaw : yaws) {
     // At a fixed yaw and height the template moves rigidly per level: its image positions are c + s_l A (p - C),
     // so everything but the offset s_l A C is computed once (the same cost as ChamferCostAt, without its per-call
@@ -835,24 +898,44 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     std::vector<DirectionalChamferMap::Piece> pieces;
     const Eigen::Matrix2d a_yaw = NadirA(yaw);
     for (const TemplateSegment& ts : template_) {
-      const double sl = fv / (z0 - (single ? single_scale_z_ : ts.z_m));
-      const Eigen::Vector2d pa = cv + sl * (a_yaw * ts.a), pb = cv + sl * (a_yaw * ts.b);
+      const double sl = grid_scale * fv / (z0 - (single ? single_scale_z_ : ts.z_m));
+      const Eigen::Vector2d pa = grid_scale * cv + sl * (a_yaw * ts.a), pb = grid_scale * cv + sl * (a_yaw * ts.b);
       const size_t first = pieces.size();
-      dcm.AppendPieces(pa, pb, dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &pieces);
+      grid_dcm.AppendPieces(pa, pb, grid_dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &pieces);
       placed.push_back({first, pieces.size() - first, sl, pa.cwiseMin(pb), pa.cwiseMax(pb)});
     }
     std::vector<double> grid(static_cast<size_t>(n) * static_cast<size_t>(n));
-    for (int iy = 0; iy < n; ++iy) {
-      for (int ix = 0; ix < n; ++ix) {
-        const Eigen::Vector2d w = a_yaw * (centre + Eigen::Vector2d(-half + ix * step, -half + iy * step));
-        ChamferCost c;
+    // Cells in blocks of 16 x 16: a segment outside the image at every cell of a block (its offset moves by at most
+    // s times the block's half diagonal) is culled once per block. A whole-map search at a low altitude sees a few
+    // of the map's segments at each cell: the per-cell loop then runs over those only. The costs are unchanged.
+    constexpr int kBlock = 16;
+    std::vector<const Placed*> in_block;
+    in_block.reserve(placed.size());
+    const double block_radius = std::sqrt(2.0) * 0.5 * (kBlock - 1) * step;
+    for (int by = 0; by < n; by += kBlock) {
+      for (int bx = 0; bx < n; bx += kBlock) {
+        const int ex = std::min(n, bx + kBlock), ey = std::min(n, by + kBlock);
+        const Eigen::Vector2d wc = a_yaw * (centre + Eigen::Vector2d(-half + 0.5 * (bx + ex - 1) * step, -half + 0.5 * (by + ey - 1) * step));
+        in_block.clear();
         for (const Placed& p : placed) {
-          const Eigen::Vector2d o = -p.s * w;
-          // Segments entirely outside the image cost nothing: skip them before looking at their pieces.
-          if (p.hi.x() + o.x() < 0 || p.hi.y() + o.y() < 0 || p.lo.x() + o.x() > ww - 1 || p.lo.y() + o.y() > wh - 1) continue;
-          dcm.AddPiecesCost(pieces.data() + p.first, p.count, o, &c);
+          const Eigen::Vector2d o = -p.s * wc;
+          const double m = p.s * block_radius + 1;
+          if (p.hi.x() + o.x() < -m || p.hi.y() + o.y() < -m || p.lo.x() + o.x() > gw - 1 + m || p.lo.y() + o.y() > gh - 1 + m) continue;
+          in_block.push_back(&p);
         }
-        grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] = c.PaddedMean(tau, l_min);
+        for (int iy = by; iy < ey; ++iy) {
+          for (int ix = bx; ix < ex; ++ix) {
+            const Eigen::Vector2d w = a_yaw * (centre + Eigen::Vector2d(-half + ix * step, -half + iy * step));
+            ChamferCost c;
+            for (const Placed* p : in_block) {
+              const Eigen::Vector2d o = -p->s * w;
+              // Segments entirely outside the image cost nothing: skip them before looking at their pieces.
+              if (p->hi.x() + o.x() < 0 || p->hi.y() + o.y() < 0 || p->lo.x() + o.x() > gw - 1 || p->lo.y() + o.y() > gh - 1) continue;
+              grid_dcm.AddPiecesCost(pieces.data() + p->first, p->count, o, &c);
+            }
+            grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] = c.PaddedMean(tau, l_min);
+          }
+        }
       }
     }
     evaluations += static_cast<long>(n) * n;
@@ -883,9 +966,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   t = Clock::now();
   if (minima.empty()) return Fail(r, "no chamfer minimum in the search window");
   const double z_lo = z0 - 3 * prior.camera_z_sigma_m, z_hi = z0 + 3 * prior.camera_z_sigma_m;
-  for (Hypothesis& h : minima) {
+  // Local descent over x, y, yaw (within 3 deg of its hypothesis) and camera z (within 3 sigma of the prior), the
+  // steps halved when no move improves, down to 0.2 working px at the highest level.
+  const auto descend = [&](Hypothesis& h, const std::function<double(const Hypothesis&)>& cost, double dxy) {
     const double yaw_centre = h.yaw;
-    double dxy = step, dyaw = 0.5 * kPi / 180, dz = std::min(1.0, std::max(0.05, prior.camera_z_sigma_m));
+    double dyaw = 0.5 * kPi / 180, dz = std::min(1.0, std::max(0.05, prior.camera_z_sigma_m));
     const double min_dxy = 0.2 / s_max;
     for (int iter = 0; iter < 200 && dxy >= min_dxy; ++iter) {
       bool improved = false;
@@ -897,7 +982,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
           if (dim == 2) c.yaw = WrapTwoPi(c.yaw + sign * dyaw);
           if (dim == 3) c.z += sign * dz;
           if (c.z < z_lo || c.z > z_hi || AngleDiff(c.yaw, yaw_centre) > 3 * kPi / 180) continue;
-          c.cost = cost_at(c);
+          c.cost = cost(c);
           ++evaluations;
           if (c.cost < h.cost) {
             h = c;
@@ -910,6 +995,30 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         dyaw *= 0.5;
         dz *= 0.5;
       }
+    }
+  };
+  for (Hypothesis& h : minima) {
+    if (coarse_dcm) {
+      // A pyramid minimum descends on the pyramid level first (its wide basins take the camera height and yaw from
+      // the prior's to near the truth: campus photo 13, 0.75 m of height error, stayed at 0.75 px 0.35 m off when
+      // it descended on the full-size map at once), then on the full-size map from the fine step.
+      descend(h, [&](const Hypothesis& c) { return ChamferCostAt(*coarse_dcm, camera, scale / pyramid, Eigen::Vector3d(c.xy.x(), c.xy.y(), c.z), c.yaw); }, step);
+      // Its position is known to a pyramid cell or so: the best fine cell around it, then the descent.
+      const int m = static_cast<int>(std::ceil(pyramid));
+      Hypothesis centre_cell = h;
+      h.cost = std::numeric_limits<double>::infinity();
+      for (int iy = -m; iy <= m; ++iy) {
+        for (int ix = -m; ix <= m; ++ix) {
+          Hypothesis c = centre_cell;
+          c.xy += fine_step * Eigen::Vector2d(ix, iy);
+          c.cost = cost_at(c);
+          if (c.cost < h.cost) h = c;
+        }
+      }
+      evaluations += static_cast<long>(2 * m + 1) * (2 * m + 1);
+      descend(h, cost_at, fine_step);
+    } else {
+      descend(h, cost_at, step);
     }
   }
   std::sort(minima.begin(), minima.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });

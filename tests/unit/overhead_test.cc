@@ -157,7 +157,9 @@ struct Scene {
   Rigid3d cam_from_map;
 };
 
-Scene MakeScene(double yaw_deg, double tilt_deg, const Eigen::Vector3d& centre = Eigen::Vector3d(-2, 3, 80)) {
+// `far_buildings`: also buildings 150-260 m away (a campus around the three), one of them large and 4.6 deg off the
+// near ones' orientation, so that the spectrum of the whole map peaks at its orientation.
+Scene MakeScene(double yaw_deg, double tilt_deg, const Eigen::Vector3d& centre = Eigen::Vector3d(-2, 3, 80), bool far_buildings = false) {
   Scene s;
   s.map.levels = {{0, 12.0, 0.5}, {1, 24.0, 0.5}};
   const auto add_box = [&](const Eigen::Vector2d& o, double w, double h, double angle, int level) {
@@ -182,6 +184,12 @@ Scene MakeScene(double yaw_deg, double tilt_deg, const Eigen::Vector3d& centre =
   add_box({-30, -20}, 25, 40, 0.1, 1);
   add_box({5, -25}, 30, 18, 0.1, 0);
   add_box({8, 5}, 20, 20, -0.3, 0);
+  if (far_buildings) {
+    add_box({-250, 150}, 140, 70, 0.18, 1);
+    add_box({180, -240}, 35, 22, 0.6, 0);
+    add_box({200, 170}, 28, 45, -0.7, 1);
+    add_box({-240, -200}, 40, 16, 1.1, 0);
+  }
   const Eigen::Matrix3d tilt = Eigen::AngleAxisd(DegToRad(tilt_deg), Eigen::Vector3d(0.6, 0.8, 0)).toRotationMatrix();
   const Eigen::Matrix3d map_from_cam = tilt * NadirMapFromCam(DegToRad(yaw_deg));
   s.cam_from_map = Rigid3d(map_from_cam.transpose(), -(map_from_cam.transpose() * centre));
@@ -263,6 +271,28 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
     EXPECT_TRUE(r.has_covariance);
     EXPECT_LT(r.reprojection_rms_px, 1.0);
   }
+}
+
+// No GPS over a map 500 m wide, the camera 21 m above the highest roof: the coarse grid's cell cap puts its step
+// beyond the chamfer's basin, so it runs on a pyramid level of the target; the rotation hypotheses come from tiles
+// of the map too (the whole map's spectrum peaks at the large far building's orientation, 4.6 deg off).
+TEST(OverheadLocalizer, WholeMapSearchAtLowAltitude) {
+  const Eigen::Vector3d centre(14, -12, 41);
+  const Scene s = MakeScene(60, 2, centre, true);
+  std::mt19937 rng(5);
+  const ImageLines lines = ProjectLines(s, rng);
+  OverheadPrior prior;
+  prior.camera_z_m = 41.5;  // 0.5 m off
+  prior.camera_z_sigma_m = 1.0;
+  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(3), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_GT(r.scores.at("coarse_pyramid_factor"), 2.0);
+  EXPECT_GT(r.scores.at("rotation_tiles"), 1);
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+  EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.05);
 }
 
 // The facades' outer sides come from the level's closed footprints, the feet from the planes' lowest points; a lone
