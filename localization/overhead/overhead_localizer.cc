@@ -358,11 +358,13 @@ void OverheadLocalizerOptions::Check() const {
   if (!(min_segment_px >= 2)) bad("min_segment_px", min_segment_px, "expected >= 2");
   if (min_image_segments < 1) bad("min_image_segments", min_image_segments, "expected >= 1");
   if (verify_hypotheses < 1) bad("verify_hypotheses", verify_hypotheses, "expected >= 1");
+  if (verify_hypotheses_no_gps < 1) bad("verify_hypotheses_no_gps", verify_hypotheses_no_gps, "expected >= 1");
   if (!(verify_cost_margin >= 0)) bad("verify_cost_margin", verify_cost_margin, "expected >= 0");
   if (!(verify_cost_margin_px >= 0)) bad("verify_cost_margin_px", verify_cost_margin_px, "expected >= 0");
   if (!(min_facade_share >= 0 && min_facade_share <= 1)) bad("min_facade_share", min_facade_share, "expected [0, 1]");
   if (!(min_facade_view_px >= 0)) bad("min_facade_view_px", min_facade_view_px, "expected >= 0");
   if (!(single_corner_facade_share >= 0 && single_corner_facade_share <= 1)) bad("single_corner_facade_share", single_corner_facade_share, "expected [0, 1]");
+  if (!(single_corner_max_gps_sigmas >= 0 && single_corner_max_gps_sigmas <= 5)) bad("single_corner_max_gps_sigmas", single_corner_max_gps_sigmas, "expected [0, 5]");
   if (!(max_rms_facades_confirm_px > 0)) bad("max_rms_facades_confirm_px", max_rms_facades_confirm_px, "expected > 0 px");
   if (!(min_edge_length >= 0)) bad("min_edge_length", min_edge_length, "expected >= 0");
   fdcm.Check();
@@ -1092,13 +1094,16 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // 5-6. Each distinct chamfer minimum close to the best (a wall matched to a parallel edge one roof further, a
   // rectangle's 180 deg twin) goes through the corner association, the bundle adjustment and the verification;
   // the verified one is kept. Two distinct verified poses: ambiguous.
+  // Without a GPS fix more of them: on a second campus (seed 21) a photo's best minimum, 83 m off, verified on 2
+  // corners, and the truth, on 3, was the 4th distinct minimum: verified too, the photo is "ambiguous", not wrong.
+  const int max_candidates = prior.position_xy ? options_.verify_hypotheses : options_.verify_hypotheses_no_gps;
   std::vector<const Hypothesis*> candidates;
   for (const Hypothesis& h : minima) {
     if (h.cost > options_.max_chamfer_px || h.cost > std::max(best.cost * (1 + options_.verify_cost_margin), best.cost + options_.verify_cost_margin_px)) break;
     bool distinct = true;
     for (const Hypothesis* c : candidates) distinct = distinct && (c->xy - h.xy).norm() > options_.ambiguity_distance_m;
     if (distinct) candidates.push_back(&h);
-    if (static_cast<int>(candidates.size()) >= options_.verify_hypotheses) break;
+    if (static_cast<int>(candidates.size()) >= max_candidates) break;
   }
   // What the hypotheses share: the map corners seen from above and the wall tops (map frame), the image segments.
   std::map<int, const LevelSegment*> segment_by_id;
@@ -1623,10 +1628,22 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // confirm it (a corner matched to another roof's corner of the same orientation stays refused without them).
       // Only inside a GPS window: over a whole campus look-alikes abound (without GPS, 20 minima per yaw verified
       // two single-corner poses of one campus photo 142 m apart).
+      // The facade length explained must itself be in view's minimum: at 123 m (campus seed 21) 60 % of 625 px, a
+      // pose 3.6 m off on one corner.
       if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.single_corner_facade_share > 0 &&
-          facades_in_view && facade_share >= options_.single_corner_facade_share) {
+          facades_in_view && facade_share >= options_.single_corner_facade_share && facade_share * facade_px >= options_.min_facade_view_px) {
         corner_problem.clear();
         res.scores["single_corner_with_facades"] = 1;
+      }
+      // One corner and wall tops in two directions with no facade in view (the camera over the roof: every wall faces
+      // away): nothing in the lines separates it from a clean corner inside the roof (a courtyard's inner ring, a
+      // step), and such look-alikes lie 8-17 m off (low scenes, 35-50 m over 15-25 m roofs; 3 m GPS sigma: the wrong
+      // poses 2.9-4.8 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides, within this many sigmas.
+      const double gps_sigmas = prior.position_xy ? (pose.InverseTranslation().head<2>() - *prior.position_xy).norm() / prior.position_sigma_m : 1e9;
+      if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades && !facades_in_view &&
+          options_.single_corner_max_gps_sigmas > 0 && gps_sigmas <= options_.single_corner_max_gps_sigmas) {
+        corner_problem.clear();
+        res.scores["single_corner_by_gps"] = 1;
       }
       if (!corner_problem.empty()) return Fail(res, corner_problem);
       if (share < options_.min_explained_share) {

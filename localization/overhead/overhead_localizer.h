@@ -88,6 +88,7 @@ struct OverheadLocalizerOptions {
   double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
   int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
+  int verify_hypotheses_no_gps = 6;      // ... without a GPS fix (look-alikes abound over a whole map: the truth verified too makes a wrong pose "ambiguous")
   double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best ...
   double verify_cost_margin_px = 1.5;    // ... or within this many working px of it (a low view: a roof's clean inner step can beat its true, facade-fringed edge)
   double corner_radius_px = 30;          // first corner association radius, px at the detail size
@@ -105,6 +106,7 @@ struct OverheadLocalizerOptions {
   double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
   double single_corner_facade_share = 0.45;  // with a GPS prior, one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
+  double single_corner_max_gps_sigmas = 2.0;  // ... and, with no facade in view (camera over the roof), when the pose is at most this many GPS sigmas from the fix (0: never)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
   double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree ...
   double max_rms_facades_confirm_px = 2.0;  // ... unless the facades in view confirm the pose (explained >= single_corner_facade_share): then this

@@ -59,7 +59,9 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_inlier_px", o.corner_inlier_px}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"single_corner_facade_share", o.single_corner_facade_share},
+            {"single_corner_max_gps_sigmas", o.single_corner_max_gps_sigmas},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
+            {"verify_hypotheses", o.verify_hypotheses}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
@@ -733,6 +735,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: with a GPS position, one corner and wall tops in two directions localize "
                 "a photo when at least this share of the facade lines in view (>= 400 px) is explained by its edges; 0: never (4 corners, or 2 and two directions)")
       ->capture_default_str();
+  c->add_option("--single-corner-max-gps-sigmas", v.single_corner_max_gps_sigmas, "overhead: with a GPS position, one corner and wall tops in two "
+                "directions with no facade in view (the camera over the roof) localize a photo when the pose is at most this many GPS sigmas from the "
+                "fix; 0: never")->capture_default_str();
   c->add_option("--max-rms-facades-confirm", v.max_rms_facades_confirm_px, "overhead: a pose on fewer than --min-corners corners ends at most 1 px RMS "
                 "(detail px), or at most this when its facades in view are explained as well as --single-corner-facade-share asks")->capture_default_str();
   c->add_option("--min-facade-share", v.min_facade_share, "overhead: a pose on fewer than --min-corners corners whose facade lines in view "
@@ -741,6 +746,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
       ->capture_default_str();
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % or 1.5 working px of the best cost) refined in 6-DoF and "
                                                            "verified; the verified one is kept, two verified: ambiguous")->capture_default_str();
+  c->add_option("--verify-hypotheses-no-gps", v.verify_hypotheses_no_gps, "overhead: the same without a GPS position (a search over the whole map or "
+                "--search-radius)")->capture_default_str();
   c->add_option("--refine-candidates", v.refine_candidates, "overhead: coarse chamfer minima per yaw hypothesis refined by local descent")->capture_default_str();
   c->add_option("--max-chamfer", v.max_chamfer_px, "overhead: best mean directional chamfer distance above this means no match, working px")->capture_default_str();
   c->add_option("--debug-dir", v.debug_dir, "overhead: write drawings of the chamfer match and the corners here (PNG; one image at a time)");
