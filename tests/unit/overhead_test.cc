@@ -295,6 +295,45 @@ TEST(OverheadLocalizer, WholeMapSearchAtLowAltitude) {
   EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.05);
 }
 
+// The camera 6 m above a roof near one of its corners: one corner and its two walls in view, every wall facing away
+// (no facade in view). Only the GPS fix separates that from a clean corner inside another roof: within
+// single_corner_max_gps_sigmas of the fix it localizes, farther (still inside the prior gate) it is refused.
+TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
+  const Eigen::Matrix2d rot = Eigen::Rotation2Dd(0.1).toRotationMatrix();
+  const Eigen::Vector2d xy = Eigen::Vector2d(-30, -20) + rot * Eigen::Vector2d(2.5, 2.0);
+  const Eigen::Vector3d centre(xy.x(), xy.y(), 30);
+  const Scene s = MakeScene(40, 1, centre);
+  std::mt19937 rng(3);
+  const ImageLines lines = ProjectLines(s, rng, true);
+  OverheadPrior prior;
+  prior.camera_z_m = 30.2;
+  prior.camera_z_sigma_m = 1.0;
+  prior.position_xy = xy + Eigen::Vector2d(2, -1.5);  // 2.5 m off: 0.83 sigma
+  prior.position_sigma_m = 3;
+  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
+  const LocalizationResult r = loc.Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_EQ(r.scores.at("corner_inliers"), 1);
+  EXPECT_EQ(r.scores.at("single_corner_by_gps"), 1);
+  EXPECT_LT(r.scores.at("facade_px_in_view"), 400);
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+  // The rule off: refused on its one corner.
+  OverheadLocalizerOptions off;
+  off.single_corner_max_gps_sigmas = 0;
+  const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r_off.localized);
+  EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;
+  // The fix 2.5 sigmas off (7.5 m; the prior gate passes it, chi-square 6.3 of 16.3): refused too.
+  OverheadPrior far = prior;
+  far.position_xy = xy + Eigen::Vector2d(6, -4.5);
+  const LocalizationResult r_far = loc.Localize(lines, s.camera, far);
+  EXPECT_FALSE(r_far.localized);
+  EXPECT_NE(r_far.reason.find("too few corner correspondences"), std::string::npos) << r_far.reason;
+}
+
 // The facades' outer sides come from the level's closed footprints, the feet from the planes' lowest points; a lone
 // wall has no inside.
 TEST(OverheadLocalizer, FacadeOuterSidesAndFeet) {
@@ -384,6 +423,13 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   EXPECT_EQ(r.scores.at("single_corner_with_facades"), 1);
   EXPECT_GT(r.scores.at("explained_facade_share"), 0.8);
   EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+  // The explained facade length must reach min_facade_view_px itself: a larger minimum that the facades in view
+  // still reach but their explained part does not refuses the pose.
+  const double facade_px = r.scores.at("facade_px_in_view"), share = r.scores.at("explained_facade_share");
+  ASSERT_LT(share, 0.99);
+  OverheadLocalizerOptions longer;
+  longer.min_facade_view_px = 0.5 * (1 + share) * facade_px;
+  EXPECT_FALSE(OverheadLocalizer(s.map, longer).Localize(with, s.camera, prior).localized);
   // The rule off: the same photo is refused on its one corner.
   OverheadLocalizerOptions off;
   off.single_corner_facade_share = 0;
