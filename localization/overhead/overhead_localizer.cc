@@ -1095,7 +1095,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // rectangle's 180 deg twin) goes through the corner association, the bundle adjustment and the verification;
   // the verified one is kept. Two distinct verified poses: ambiguous.
   // Without a GPS fix more of them: on a second campus (seed 21) a photo's best minimum, 83 m off, verified on 2
-  // corners, and the truth, on 3, was the 4th distinct minimum: verified too, the photo is "ambiguous", not wrong.
+  // corners, and the truth, on 3, was the 4th distinct minimum: verified too, the photo is "ambiguous", not wrong;
+  // on the first (seed 11) a photo's truth was the 10th, behind one-corner look-alikes. (20 coarse minima per yaw
+  // instead of 6 found two more truths on seed 21 and lost one on each of the others, at more time: not taken.)
   const int max_candidates = prior.position_xy ? options_.verify_hypotheses : options_.verify_hypotheses_no_gps;
   std::vector<const Hypothesis*> candidates;
   for (const Hypothesis& h : minima) {

@@ -88,7 +88,7 @@ struct OverheadLocalizerOptions {
   double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
   int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
-  int verify_hypotheses_no_gps = 6;      // ... without a GPS fix (look-alikes abound over a whole map: the truth verified too makes a wrong pose "ambiguous")
+  int verify_hypotheses_no_gps = 10;     // ... without a GPS fix (look-alikes abound over a whole map: the truth verified too makes a wrong pose "ambiguous")
   double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best ...
   double verify_cost_margin_px = 1.5;    // ... or within this many working px of it (a low view: a roof's clean inner step can beat its true, facade-fringed edge)
   double corner_radius_px = 30;          // first corner association radius, px at the detail size
