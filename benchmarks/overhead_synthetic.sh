@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Overhead (drone) localization on synthetic scenes with exact ground truth (issue 8's targets), one table per run:
 #   A. procedural campus, altitudes 30-150 m, tilt up to 5 deg, GPS sigma 3 m: with GPS, and without (whole map);
-#   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m;
+#      A2. the same on two more campuses (seeds 21 and 31), which no default was tuned on;
+#   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m; B2. two more such scenes (seeds 22, 32);
 #   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over;
 #   D. speed: 4000 x 2250 photos, 3 levels, no GPS, a 200 x 200 m search window, one core;
 #   E. FDCM vs brute-force chamfer matching on the same search (Google Benchmark kernel).
-# Usage: benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 10 minutes on 2 cores)
+# Usage: benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 15 minutes on 2 cores)
 set -euo pipefail
 build=${1:-build}; work=${2:-$(mktemp -d)}
 tools="$build/tools"; data="$(cd "$(dirname "$0")/.." && pwd)/../shared/data"
@@ -40,9 +41,19 @@ EOF
 scene campus --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
 run campus gps
 run campus nogps --no-gps
+for seed in 21 31; do
+  scene campus$seed --seed $seed --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
+  run campus$seed gps
+  run campus$seed nogps --no-gps
+done
 scene low --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 30 --drone-altitude 35,50 --drone-tilt 5
 run low multi-level --strategy multi-level
 run low single-scale --strategy single-scale
+for seed in 22 32; do
+  scene low$seed --seed $seed --buildings 10 --stations 40 --levels 15,20,25 --drone-images 30 --drone-altitude 35,50 --drone-tilt 5
+  run low$seed multi-level --strategy multi-level
+  run low$seed single-scale --strategy single-scale
+done
 if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
   scene rotterdam --seed 13 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
   run rotterdam gps
