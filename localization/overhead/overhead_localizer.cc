@@ -376,6 +376,7 @@ void OverheadLocalizerOptions::Check() const {
   if (refine_candidates < 1) bad("refine_candidates", refine_candidates, "expected >= 1");
   if (!(max_chamfer_px > 0)) bad("max_chamfer_px", max_chamfer_px, "expected > 0");
   if (!(corner_radius_px > 0) || !(corner_inlier_px > 0) || !(corner_end_px > 0)) bad("corner_radius_px", corner_radius_px, "corner radii must be > 0");
+  if (!(corner_inlier_m >= 0 && corner_inlier_m <= 1)) bad("corner_inlier_m", corner_inlier_m, "expected [0, 1] m");
   if (min_corners < 4) bad("min_corners", min_corners, "expected >= 4 (a pose has 6 degrees of freedom)");
   if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
@@ -1432,9 +1433,14 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     };
     int foot_corners = 0, facade_points = 0;
     std::vector<bool> in_is_facade;  // parallel to in.line_e
+    // A corner agrees within corner_inlier_px, or within corner_inlier_m of the map at its depth when that is more:
+    // the map's corners are known to a few centimetres, which at a low altitude is more than 3 px (campus seed 31
+    // photo 23 at 46 m, 28 m above the roof: a right pose whose one corner was 3.5 px off, 6 cm).
     for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
-      const auto q = adjusted.Project(pose * obs.corner_x[i]);
-      if (q && (*q - obs.corner_xy[i]).norm() <= inlier_px) {
+      const Eigen::Vector3d x_cam = pose * obs.corner_x[i];
+      const auto q = adjusted.Project(x_cam);
+      const double radius = x_cam.z() > 0 ? std::max(inlier_px, options_.corner_inlier_m * adjusted.MeanFocalLength() / x_cam.z()) : inlier_px;
+      if (q && (*q - obs.corner_xy[i]).norm() <= radius) {
         in.corner_xy.push_back(obs.corner_xy[i]);
         in.corner_x.push_back(obs.corner_x[i]);
       }

@@ -94,7 +94,8 @@ struct OverheadLocalizerOptions {
   double corner_radius_px = 30;          // first corner association radius, px at the detail size
   double corner_angle_deg = 12;          // image segment vs projected map segment direction
   double corner_end_px = 20;             // an image corner must lie this close to an end of both segments (detail px; line detectors stop 12-18 px short of corners)
-  double corner_inlier_px = 3.0;         // reprojection error of an inlier corner, px at the detail size
+  double corner_inlier_px = 3.0;         // reprojection error of an inlier corner, px at the detail size ...
+  double corner_inlier_m = 0.10;         // ... or this much of the map (its corners' accuracy) at the corner's depth, when more
   int min_corners = 4;                   // inlier corners for a localized status ...
   double min_line_spread = 0.2;          // ... or 2 corners and line points in two directions (min/max eigenvalue of their direction tensor)
   double line_angle_deg = 4;             // image segment vs projected wall top direction, for line residuals

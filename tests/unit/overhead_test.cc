@@ -334,6 +334,34 @@ TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   EXPECT_NE(r_far.reason.find("too few corner correspondences"), std::string::npos) << r_far.reason;
 }
 
+// Map corners are known to a few centimetres: 9 cm off the walls' lines, at 26-38 m depth 3.4-4.9 px, a corner
+// still agrees (corner_inlier_m, 0.1 m of the map at its depth), not with the 3 px gate alone.
+TEST(OverheadLocalizer, CornersAgreeWithinTheMapAccuracy) {
+  const Eigen::Vector3d centre(-2, 3, 50);
+  Scene s = MakeScene(35, 1, centre);
+  std::mt19937 rng(11);
+  const ImageLines lines = ProjectLines(s, rng, true);
+  for (size_t i = 0; i < s.map.corners.size(); ++i) {  // 9 cm each, in turn in four directions: no pose absorbs it
+    const double a = DegToRad(45 + 90 * static_cast<double>(i % 4));
+    s.map.corners[i].point += 0.09 * Eigen::Vector3d(std::cos(a), std::sin(a), 0);
+  }
+  OverheadPrior prior;
+  prior.camera_z_m = 50.3;
+  prior.camera_z_sigma_m = 1.0;
+  prior.position_xy = Eigen::Vector2d(0, 1);
+  prior.position_sigma_m = 3;
+  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(2), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason << " corners " << r.scores.at("corner_inliers") << " of " << r.scores.at("corner_candidates") << " rms " << r.reprojection_rms_px << " chamfer " << r.scores.at("chamfer_mean_px");
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.15);
+  OverheadLocalizerOptions px_only;
+  px_only.corner_inlier_m = 0;
+  const LocalizationResult r_px = OverheadLocalizer(s.map, px_only).Localize(lines, s.camera, prior);
+  EXPECT_LT(r_px.scores.at("corner_inliers"), r.scores.at("corner_inliers"));
+}
+
 // The facades' outer sides come from the level's closed footprints, the feet from the planes' lowest points; a lone
 // wall has no inside.
 TEST(OverheadLocalizer, FacadeOuterSidesAndFeet) {

@@ -57,7 +57,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px},
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
-            {"corner_inlier_px", o.corner_inlier_px}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
+            {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"single_corner_facade_share", o.single_corner_facade_share},
             {"single_corner_max_gps_sigmas", o.single_corner_max_gps_sigmas},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
@@ -742,6 +742,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                 "(detail px), or at most this when its facades in view are explained as well as --single-corner-facade-share asks")->capture_default_str();
   c->add_option("--min-facade-share", v.min_facade_share, "overhead: a pose on fewer than --min-corners corners whose facade lines in view "
                 "(>= 400 px) are explained less than this is unverified")->capture_default_str();
+  c->add_option("--corner-inlier-m", v.corner_inlier_m, "overhead: a corner agrees within 3 px (detail size) or within this many metres of the map "
+                "at its depth, whichever is more (the map corners' accuracy; 0: 3 px only)")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % or 1.5 working px of the best cost) refined in 6-DoF and "
