@@ -870,7 +870,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // A large window at a low altitude caps the grid at a step beyond the chamfer's basin (campus, no GPS, 35 m: 0.52 m
   // = 24 working px against a 20 px truncation; the true minimum, 0.54 px, fell between the cells). The grid then
   // runs on a pyramid level of the target, reduced so that the step is coarse_step_px again there (its basins are as
-  // many times wider), and each of its minima is searched on the full-size map at the fine step within one cell.
+  // many times wider); its minima descend there first, then on the full-size map (below).
   const double pyramid = std::max(1.0, step / fine_step);
   std::optional<DirectionalChamferMap> coarse_dcm;
   if (pyramid > 1.25) {
@@ -1636,8 +1636,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // confirm it (a corner matched to another roof's corner of the same orientation stays refused without them).
       // Only inside a GPS window: over a whole campus look-alikes abound (without GPS, 20 minima per yaw verified
       // two single-corner poses of one campus photo 142 m apart).
-      // The facade length explained must itself be in view's minimum: at 123 m (campus seed 21) 60 % of 625 px, a
-      // pose 3.6 m off on one corner.
+      // The explained facade length must itself reach min_facade_view_px: at 123 m (campus seed 21) 60 % of 625 px
+      // explained confirmed a pose 3.6 m off on one corner.
       if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.single_corner_facade_share > 0 &&
           facades_in_view && facade_share >= options_.single_corner_facade_share && facade_share * facade_px >= options_.min_facade_view_px) {
         corner_problem.clear();
