@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <unistd.h>
+#include <optional>
 #include <random>
 #include <tuple>
 #include <algorithm>
@@ -249,6 +250,22 @@ ImageLines ProjectLines(const Scene& s, std::mt19937& rng, bool facades = false)
   return lines;
 }
 
+// A drone's sensor prior over a scene: the altitude (1 m sigma), a GPS fix (3 m sigma; none without `gps_xy`) and
+// the gimbal attitude with its yaw `yaw_off_deg` off the truth (5 deg sigma).
+OverheadPrior MakePrior(const Scene& s, double camera_z_m, const std::optional<Eigen::Vector2d>& gps_xy, double yaw_off_deg) {
+  OverheadPrior prior;
+  prior.camera_z_m = camera_z_m;
+  prior.camera_z_sigma_m = 1.0;
+  if (gps_xy) {
+    prior.position_xy = *gps_xy;
+    prior.position_sigma_m = 3;
+  }
+  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(yaw_off_deg), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  return prior;
+}
+
 TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   for (const auto& [yaw, tilt] : std::vector<std::pair<double, double>>{{35, 0}, {200, 3}, {290, 5}}) {
     const Scene s = MakeScene(yaw, tilt);
@@ -281,12 +298,7 @@ TEST(OverheadLocalizer, WholeMapSearchAtLowAltitude) {
   const Scene s = MakeScene(60, 2, centre, true);
   std::mt19937 rng(5);
   const ImageLines lines = ProjectLines(s, rng);
-  OverheadPrior prior;
-  prior.camera_z_m = 41.5;  // 0.5 m off
-  prior.camera_z_sigma_m = 1.0;
-  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(3), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
-  prior.has_yaw = true;
-  prior.yaw_sigma_deg = 5;
+  const OverheadPrior prior = MakePrior(s, 41.5, std::nullopt, 3);  // no GPS; the altitude 0.5 m off
   const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
   ASSERT_TRUE(r.localized) << r.reason;
   EXPECT_GT(r.scores.at("coarse_pyramid_factor"), 2.0);
@@ -305,14 +317,7 @@ TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   const Scene s = MakeScene(40, 1, centre);
   std::mt19937 rng(3);
   const ImageLines lines = ProjectLines(s, rng, true);
-  OverheadPrior prior;
-  prior.camera_z_m = 30.2;
-  prior.camera_z_sigma_m = 1.0;
-  prior.position_xy = xy + Eigen::Vector2d(2, -1.5);  // 2.5 m off: 0.83 sigma
-  prior.position_sigma_m = 3;
-  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
-  prior.has_yaw = true;
-  prior.yaw_sigma_deg = 5;
+  const OverheadPrior prior = MakePrior(s, 30.2, Eigen::Vector2d(xy + Eigen::Vector2d(2, -1.5)), 1);  // the fix 2.5 m off: 0.83 sigma
   const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
   const LocalizationResult r = loc.Localize(lines, s.camera, prior);
   ASSERT_TRUE(r.localized) << r.reason;
@@ -345,14 +350,7 @@ TEST(OverheadLocalizer, CornersAgreeWithinTheMapAccuracy) {
     const double a = DegToRad(45 + 90 * static_cast<double>(i % 4));
     s.map.corners[i].point += 0.09 * Eigen::Vector3d(std::cos(a), std::sin(a), 0);
   }
-  OverheadPrior prior;
-  prior.camera_z_m = 50.3;
-  prior.camera_z_sigma_m = 1.0;
-  prior.position_xy = Eigen::Vector2d(0, 1);
-  prior.position_sigma_m = 3;
-  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(2), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
-  prior.has_yaw = true;
-  prior.yaw_sigma_deg = 5;
+  const OverheadPrior prior = MakePrior(s, 50.3, Eigen::Vector2d(0, 1), 2);
   const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
   ASSERT_TRUE(r.localized) << r.reason << " corners " << r.scores.at("corner_inliers") << " of " << r.scores.at("corner_candidates") << " rms " << r.reprojection_rms_px << " chamfer " << r.scores.at("chamfer_mean_px");
   EXPECT_LT((r.CameraCentre() - centre).norm(), 0.15);
@@ -404,14 +402,7 @@ TEST(OverheadLocalizer, LowViewUsesTheFacades) {
   const Scene s = MakeScene(70, 2, centre);
   std::mt19937 rng(5);
   const ImageLines lines = ProjectLines(s, rng, true);
-  OverheadPrior prior;
-  prior.camera_z_m = 40.3;
-  prior.camera_z_sigma_m = 1.0;
-  prior.position_xy = Eigen::Vector2d(2, 0);
-  prior.position_sigma_m = 3;
-  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(2), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
-  prior.has_yaw = true;
-  prior.yaw_sigma_deg = 5;
+  const OverheadPrior prior = MakePrior(s, 40.3, Eigen::Vector2d(2, 0), 2);
   for (const bool facades : {true, false}) {
     OverheadLocalizerOptions o;
     o.facades = facades;
@@ -434,14 +425,7 @@ TEST(OverheadLocalizer, LowViewUsesTheFacades) {
 TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   const Eigen::Vector3d centre(1, -31, 30);
   const Scene s = MakeScene(25, 2, centre);
-  OverheadPrior prior;
-  prior.camera_z_m = 30.2;
-  prior.camera_z_sigma_m = 1.0;
-  prior.position_xy = Eigen::Vector2d(2, -30);
-  prior.position_sigma_m = 3;
-  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
-  prior.has_yaw = true;
-  prior.yaw_sigma_deg = 5;
+  const OverheadPrior prior = MakePrior(s, 30.2, Eigen::Vector2d(2, -30), 1);
   const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
   std::mt19937 rng(7);
   const ImageLines with = ProjectLines(s, rng, true);
