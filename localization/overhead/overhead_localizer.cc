@@ -1647,9 +1647,13 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // away): nothing in the lines separates it from a clean corner inside the roof (a courtyard's inner ring, a
       // step), and such look-alikes lie 8-17 m off (low scenes, 35-50 m over 15-25 m roofs; 3 m GPS sigma: the wrong
       // poses 2.9-4.8 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides, within this many sigmas.
+      // A fix too coarse to tell such look-alikes apart (its admitted radius beyond the nearest of them, 8 m) never
+      // decides.
+      constexpr double kRoofLookAlikeM = 8.0;
       const double gps_sigmas = prior.position_xy ? (pose.InverseTranslation().head<2>() - *prior.position_xy).norm() / prior.position_sigma_m : 1e9;
       if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades && !facades_in_view &&
-          options_.single_corner_max_gps_sigmas > 0 && gps_sigmas <= options_.single_corner_max_gps_sigmas) {
+          options_.single_corner_max_gps_sigmas > 0 && gps_sigmas <= options_.single_corner_max_gps_sigmas &&
+          options_.single_corner_max_gps_sigmas * prior.position_sigma_m <= kRoofLookAlikeM) {
         corner_problem.clear();
         res.scores["single_corner_by_gps"] = 1;
       }

@@ -331,6 +331,10 @@ TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
   EXPECT_FALSE(r_off.localized);
   EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;
+  // A fix of 10 m sigma (2 sigmas: 20 m, beyond the look-alikes inside roofs) never decides.
+  OverheadPrior coarse = prior;
+  coarse.position_sigma_m = 10;
+  EXPECT_FALSE(loc.Localize(lines, s.camera, coarse).localized);
   // The fix 2.5 sigmas off (7.5 m; the prior gate passes it, chi-square 6.3 of 16.3): refused too.
   OverheadPrior far = prior;
   far.position_xy = xy + Eigen::Vector2d(6, -4.5);
