@@ -737,7 +737,7 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
       ->capture_default_str();
   c->add_option("--single-corner-max-gps-sigmas", v.single_corner_max_gps_sigmas, "overhead: with a GPS position, one corner and wall tops in two "
                 "directions with no facade in view (the camera over the roof) localize a photo when the pose is at most this many GPS sigmas from the "
-                "fix; 0: never")->capture_default_str();
+                "fix, and those sigmas are at most 8 m (look-alike corners inside roofs lie 8-17 m off); 0: never")->capture_default_str();
   c->add_option("--max-rms-facades-confirm", v.max_rms_facades_confirm_px, "overhead: a pose on fewer than --min-corners corners ends at most 1 px RMS "
                 "(detail px), or at most this when its facades in view are explained as well as --single-corner-facade-share asks")->capture_default_str();
   c->add_option("--min-facade-share", v.min_facade_share, "overhead: a pose on fewer than --min-corners corners whose facade lines in view "
