@@ -159,7 +159,7 @@ struct Scene {
 };
 
 // `far_buildings`: also buildings 150-260 m away (a campus around the three), one of them large and 4.6 deg off the
-// near ones' orientation, so that the spectrum of the whole map peaks at its orientation.
+// near ones' orientation.
 Scene MakeScene(double yaw_deg, double tilt_deg, const Eigen::Vector3d& centre = Eigen::Vector3d(-2, 3, 80), bool far_buildings = false) {
   Scene s;
   s.map.levels = {{0, 12.0, 0.5}, {1, 24.0, 0.5}};
@@ -290,16 +290,20 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   }
 }
 
-// No GPS over a map 500 m wide, the camera 21 m above the highest roof: the coarse grid's cell cap puts its step
-// beyond the chamfer's basin, so it runs on a pyramid level of the target; the rotation hypotheses come from tiles
-// of the map too (the whole map's spectrum peaks at the large far building's orientation, 4.6 deg off).
+// No GPS over a map 500 m wide, the camera 17 m above the highest roof: the coarse grid's cell cap puts its step
+// (0.92 m, 33 working px) beyond the chamfer's basin, so it runs on a pyramid level of the target; the rotation
+// hypotheses come from tiles of the map too.
 TEST(OverheadLocalizer, WholeMapSearchAtLowAltitude) {
   const Eigen::Vector3d centre(14, -12, 41);
   const Scene s = MakeScene(60, 2, centre, true);
   std::mt19937 rng(5);
   const ImageLines lines = ProjectLines(s, rng);
   const OverheadPrior prior = MakePrior(s, 41.5, std::nullopt, 3);  // no GPS; the altitude 0.5 m off
-  const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  // Truncated at 10 px (half the default), the chamfer's basins are narrower than the capped step, as fragmented
+  // edges and clutter make them on real photos: without the pyramid the grid misses the truth here (checked).
+  OverheadLocalizerOptions o;
+  o.fdcm.truncation_px = 10;
+  const LocalizationResult r = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
   ASSERT_TRUE(r.localized) << r.reason;
   EXPECT_GT(r.scores.at("coarse_pyramid_factor"), 2.0);
   EXPECT_GT(r.scores.at("rotation_tiles"), 1);
