@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Overhead (drone) localization on synthetic scenes with exact ground truth (issue 8's targets), one table per run:
 #   A. procedural campus, altitudes 30-150 m, tilt up to 5 deg, GPS sigma 3 m: with GPS, and without (whole map);
-#      A2. the same on two more campuses (seeds 21 and 31), which no default was tuned on;
+#      A2. the same on two more campuses (seeds 21 and 31), not the scenes the defaults were first set on;
 #   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m; B2. two more such scenes (seeds 22, 32);
 #   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over;
 #   D. speed: 4000 x 2250 photos, 3 levels, no GPS, a 200 x 200 m search window, one core;
