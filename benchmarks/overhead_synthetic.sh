@@ -3,7 +3,7 @@
 #   A. procedural campus, altitudes 30-150 m, tilt up to 5 deg, GPS sigma 3 m: with GPS, and without (whole map);
 #      A2. the same on two more campuses (seeds 21 and 31), not the scenes the defaults were first set on;
 #   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m; B2. two more such scenes (seeds 22, 32);
-#   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over;
+#   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over (seed 13; and seed 23);
 #   D. speed: 4000 x 2250 photos, 3 levels, no GPS, a 200 x 200 m search window, one core;
 #   E. FDCM vs brute-force chamfer matching on the same search (Google Benchmark kernel).
 # Usage: benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 15 minutes on 2 cores)
@@ -57,6 +57,8 @@ done
 if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
   scene rotterdam --seed 13 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
   run rotterdam gps
+  scene rotterdam23 --seed 23 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
+  run rotterdam23 gps
 fi
 scene speed --seed 14 --buildings 10 --stations 30 --levels 6,14,24 --drone-images 5 --drone-width 4000 --drone-height 2250 --drone-tilt 3
 run speed nogps-200m --no-gps --search-radius 100

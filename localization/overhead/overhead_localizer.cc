@@ -366,6 +366,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(single_corner_facade_share >= 0 && single_corner_facade_share <= 1)) bad("single_corner_facade_share", single_corner_facade_share, "expected [0, 1]");
   if (!(single_corner_max_gps_sigmas >= 0 && single_corner_max_gps_sigmas <= 5)) bad("single_corner_max_gps_sigmas", single_corner_max_gps_sigmas, "expected [0, 5]");
   if (!(max_rms_facades_confirm_px > 0)) bad("max_rms_facades_confirm_px", max_rms_facades_confirm_px, "expected > 0 px");
+  if (!(max_rms_few_corners_m >= 0 && max_rms_few_corners_m <= 1)) bad("max_rms_few_corners_m", max_rms_few_corners_m, "expected [0, 1] m");
   if (!(min_edge_length >= 0)) bad("min_edge_length", min_edge_length, "expected >= 0");
   fdcm.Check();
   hough.Check();
@@ -1687,8 +1688,14 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // Accepted on 1-3 corners and lines: the weaker the geometry, the better the fit must be, unless the facades in
     // view confirm the pose (LoD2 wall tops are their outline's median top: right Rotterdam poses on one corner
     // with 43-79 % of their facades explained ended at 1.2-1.8 px).
-    const double few_corners_rms = facades_confirm ? options_.max_rms_facades_confirm_px : options_.max_rms_few_corners_px;
-    if (corner_inliers < options_.min_corners && res.reprojection_rms_px > few_corners_rms * k) {
+    // The gate is never tighter than the map's wall tops allow at the corners' depth (max_rms_few_corners_m): at
+    // 24 m depth 1 px is 1.7 cm, and LoD2 wall tops, their outline's median top, fit a right Rotterdam pose on
+    // 2 corners at 1.24 px (1.56 px at the true pose).
+    double corner_depth = 0;
+    for (const Eigen::Vector3d& x : in.corner_x) corner_depth += (pose * x).z() / static_cast<double>(in.corner_x.size());
+    const double few_corners_rms = std::max(facades_confirm ? options_.max_rms_facades_confirm_px * k : options_.max_rms_few_corners_px * k,
+                                            corner_depth > 0 ? options_.max_rms_few_corners_m * camera.MeanFocalLength() / corner_depth : 0.0);
+    if (corner_inliers < options_.min_corners && res.reprojection_rms_px > few_corners_rms) {
       return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(corner_inliers) + " corners");
     }
     if (!has_cov) return Fail(res, "degenerate: the pose covariance is rank-deficient");

@@ -110,6 +110,7 @@ struct OverheadLocalizerOptions {
   double single_corner_max_gps_sigmas = 2.0;  // ... and, with no facade in view (camera over the roof), when the pose is at most this many GPS sigmas from the fix (0: never)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
   double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree ...
+  double max_rms_few_corners_m = 0.04;   // ... or above this much of the map at the corners' depth, when more (the wall tops' accuracy) ...
   double max_rms_facades_confirm_px = 2.0;  // ... unless the facades in view confirm the pose (explained >= single_corner_facade_share): then this
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
   double prior_gate_probability = 0.999;  // refined centre outside this chi-square quantile of the GPS and altitude priors: not localized (0: off)

@@ -458,12 +458,17 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;
   // The fit of a pose on few corners: its RMS gate is max_rms_few_corners_px, or max_rms_facades_confirm_px when
   // its facades confirm it (this one's do): a gate below the pose's RMS on the one refuses it, on the other not.
+  // (The px gates alone here: the metric floor, 0.04 m at the corner's depth, is above them at 30 m.)
   OverheadLocalizerOptions strict_few;
+  strict_few.max_rms_few_corners_m = 0;
   strict_few.max_rms_few_corners_px = 0.5 * r.reprojection_rms_px;
   EXPECT_TRUE(OverheadLocalizer(s.map, strict_few).Localize(with, s.camera, prior).localized) << "the facades confirm it";
   strict_few.max_rms_facades_confirm_px = 0.5 * r.reprojection_rms_px;
   const LocalizationResult r_strict = OverheadLocalizer(s.map, strict_few).Localize(with, s.camera, prior);
   EXPECT_FALSE(r_strict.localized) << "(the reason reported is that of another hypothesis)";
+  // With the metric floor the same strict px gates let it through: 0.04 m of the map at its depth is more.
+  strict_few.max_rms_few_corners_m = 0.04;
+  EXPECT_TRUE(OverheadLocalizer(s.map, strict_few).Localize(with, s.camera, prior).localized);
   // Without a GPS fix the search spans the whole map, where look-alike corners abound: one corner is not enough.
   OverheadPrior no_gps = prior;
   no_gps.position_xy.reset();

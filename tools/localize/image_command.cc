@@ -62,7 +62,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"single_corner_max_gps_sigmas", o.single_corner_max_gps_sigmas},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
             {"verify_hypotheses", o.verify_hypotheses}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
-            {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px},
+            {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
   const GroundLocalizerOptions& o = c.loc;
@@ -738,6 +738,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--single-corner-max-gps-sigmas", v.single_corner_max_gps_sigmas, "overhead: with a GPS position, one corner and wall tops in two "
                 "directions with no facade in view (the camera over the roof) localize a photo when the pose is at most this many GPS sigmas from the "
                 "fix, and those sigmas are at most 8 m (look-alike corners inside roofs lie 8-17 m off); 0: never")->capture_default_str();
+  c->add_option("--max-rms-few-corners-m", v.max_rms_few_corners_m, "overhead: the RMS gates of poses on few corners (1 px, or "
+                "--max-rms-facades-confirm) are never below this many metres of the map at the corners' depth (the wall tops' accuracy; 0: px only)")
+      ->capture_default_str();
   c->add_option("--max-rms-facades-confirm", v.max_rms_facades_confirm_px, "overhead: a pose on fewer than --min-corners corners ends at most 1 px RMS "
                 "(detail px), or at most this when its facades in view are explained as well as --single-corner-facade-share asks")->capture_default_str();
   c->add_option("--min-facade-share", v.min_facade_share, "overhead: a pose on fewer than --min-corners corners whose facade lines in view "
