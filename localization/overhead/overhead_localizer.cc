@@ -1694,7 +1694,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     double corner_depth = 0;
     for (const Eigen::Vector3d& x : in.corner_x) corner_depth += (pose * x).z() / static_cast<double>(in.corner_x.size());
     const double few_corners_rms = std::max(facades_confirm ? options_.max_rms_facades_confirm_px * k : options_.max_rms_few_corners_px * k,
-                                            corner_depth > 0 ? options_.max_rms_few_corners_m * camera.MeanFocalLength() / corner_depth : 0.0);
+                                            corner_depth > 0 ? options_.max_rms_few_corners_m * WithFocalFactor(camera, focal_factor).MeanFocalLength() / corner_depth : 0.0);
     if (corner_inliers < options_.min_corners && res.reprojection_rms_px > few_corners_rms) {
       return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(corner_inliers) + " corners");
     }
