@@ -379,6 +379,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(corner_radius_px > 0) || !(corner_inlier_px > 0) || !(corner_end_px > 0)) bad("corner_radius_px", corner_radius_px, "corner radii must be > 0");
   if (!(corner_inlier_m >= 0 && corner_inlier_m <= 1)) bad("corner_inlier_m", corner_inlier_m, "expected [0, 1] m");
   if (min_corners < 4) bad("min_corners", min_corners, "expected >= 4 (a pose has 6 degrees of freedom)");
+  if (spread_points_per_wall < 0) bad("spread_points_per_wall", spread_points_per_wall, "expected >= 0 (0: every point)");
   if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
@@ -1254,6 +1255,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     const double line_cos = std::cos(options_.line_angle_deg * kPi / 180);
     const double sample_px = options_.line_sample_px * k;
     std::vector<bool> line_is_facade;  // parallel to obs.line_e
+    std::vector<int> line_map_index;   // parallel to obs.line_e: the map line (-1: a foot junction)
     // Foot corners: the ground's height at a wall's foot is known to a few decimetres only (terrain, the lowest
     // scanned point), and a shadow's edge can stand in for the foot line: in the adjustment a foot corner is a point
     // of its vertical edge (no height); the ones on that edge within 1 m of the foot are reported (foot_corner_inliers).
@@ -1265,6 +1267,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     const auto associate = [&](double radius) {
       obs = BaObservations();
       line_is_facade.clear();
+      line_map_index.clear();
       foot_junctions.clear();
       const Eigen::Vector3d camera_centre = pose.InverseTranslation();
       for (const MapCorner& c : corners) {
@@ -1336,6 +1339,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
           obs.line_a.push_back(c.p);
           obs.line_b.push_back(top);
           line_is_facade.push_back(true);
+          line_map_index.push_back(-1);
         } else if (best_x) {
           obs.corner_xy.push_back(*best_x);
           obs.corner_x.push_back(c.p);
@@ -1400,6 +1404,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
             obs.line_a.push_back(map_lines[m].a);
             obs.line_b.push_back(map_lines[m].b);
             line_is_facade.push_back(map_lines[m].kind != LineKind::kWallTop);
+            line_map_index.push_back(static_cast<int>(m));
           }
         }
       }
@@ -1454,7 +1459,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const Eigen::Vector2d dir = edge.normalized(), off = fj.xy - *qf;
       if (std::abs(Eigen::Vector2d(-dir.y(), dir.x()).dot(off)) <= inlier_px && std::abs(dir.dot(off)) <= std::max(inlier_px, 1.0 * px_per_m)) ++foot_corners;
     }
+    // The spread of the wall-top directions: each wall top counts at most spread_points_per_wall of its points, so
+    // that a short wall counts as a direction beside long ones (Rotterdam photo 3: two corners at the ends of a
+    // 2.2 m notch between three long parallel walls, spread 0.04 by points, right at 12 cm).
     Eigen::Matrix2d direction_tensor = Eigen::Matrix2d::Zero();
+    std::map<int, int> top_points_of_line;  // wall-top inlier points per map line
     for (size_t i = 0; i < obs.line_e.size(); ++i) {
       if (line_error(adjusted, pose, i) > inlier_px) continue;
       in.line_e.push_back(obs.line_e[i]);
@@ -1463,8 +1472,12 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       facade_points += line_is_facade[i];
       in_is_facade.push_back(line_is_facade[i]);
       if (line_is_facade[i]) continue;  // the spread is that of the wall tops (as the acceptance rule was set on them)
-      const Eigen::Vector2d d = (obs.line_b[i] - obs.line_a[i]).head<2>().normalized();
-      direction_tensor += d * d.transpose();
+      ++top_points_of_line[line_map_index[i]];
+    }
+    for (const auto& [m, points] : top_points_of_line) {
+      const Eigen::Vector2d d = (map_lines[static_cast<size_t>(m)].b - map_lines[static_cast<size_t>(m)].a).head<2>().normalized();
+      const int weight = options_.spread_points_per_wall > 0 ? std::min(points, options_.spread_points_per_wall) : points;
+      direction_tensor += weight * d * d.transpose();
     }
     res.num_matches = static_cast<int>(obs.corner_xy.size() + obs.line_e.size());
     res.num_inliers = static_cast<int>(in.corner_xy.size() + in.line_e.size());

@@ -93,11 +93,12 @@ struct OverheadLocalizerOptions {
   double verify_cost_margin_px = 1.5;    // ... or within this many working px of it (a low view: a roof's clean inner step can beat its true, facade-fringed edge)
   double corner_radius_px = 30;          // first corner association radius, px at the detail size
   double corner_angle_deg = 12;          // image segment vs projected map segment direction
-  double corner_end_px = 20;             // an image corner must lie this close to an end of both segments (detail px; line detectors stop 12-18 px short of corners)
+  double corner_end_px = 30;             // an image corner must lie this close to an end of both segments (detail px; line detectors stop 12-28 px short of corners)
   double corner_inlier_px = 3.0;         // reprojection error of an inlier corner, px at the detail size ...
   double corner_inlier_m = 0.10;         // ... or this much of the map (its corners' accuracy) at the corner's depth, when more
   int min_corners = 4;                   // inlier corners for a localized status ...
   double min_line_spread = 0.2;          // ... or 2 corners and line points in two directions (min/max eigenvalue of their direction tensor)
+  int spread_points_per_wall = 4;        // ... each wall top counting at most this many of its points there (0: all; a short wall between two corners is a direction too)
   double line_angle_deg = 4;             // image segment vs projected wall top direction, for line residuals
   double line_sample_px = 25;            // image segments give a line residual every this many px (detail px)
   double tilt_sigma_deg = 0.2;           // 1-sigma of the gimbal tilt prior in the adjustment (stabilized gimbal: ~0.1-0.3 deg)

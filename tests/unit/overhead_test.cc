@@ -158,38 +158,40 @@ struct Scene {
   Rigid3d cam_from_map;
 };
 
+// A box building: four walls from corner `o`, w x h metres, turned by `angle` (radians), its top at level `level`.
+void AddBox(Scene& s, const Eigen::Vector2d& o, double w, double h, double angle, int level) {
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(angle).toRotationMatrix();
+  const Eigen::Vector2d c[4] = {o, o + r * Eigen::Vector2d(w, 0), o + r * Eigen::Vector2d(w, h), o + r * Eigen::Vector2d(0, h)};
+  const int first = static_cast<int>(s.map.segments.size());
+  for (int i = 0; i < 4; ++i) {
+    const int id = static_cast<int>(s.map.segments.size());
+    s.map.planes.push_back(VerticalPlane{});
+    s.map.planes.back().id = id;
+    s.map.planes.back().z_min_m = 0;
+    s.map.planes.back().z_max_m = s.map.levels[static_cast<size_t>(level)].z_m;
+    s.map.planes.back().num_points = 1000;
+    s.map.segments.push_back(LevelSegment{id, level, id, c[i], c[(i + 1) % 4]});
+  }
+  for (int i = 0; i < 4; ++i) {
+    const double z = s.map.levels[static_cast<size_t>(level)].z_m;
+    s.map.corners.push_back(LevelCorner{static_cast<int>(s.map.corners.size()), level, Eigen::Vector3d(c[i].x(), c[i].y(), z),
+                                        first + (i + 3) % 4, first + i});
+  }
+}
+
 // `far_buildings`: also buildings 150-260 m away (a campus around the three), one of them large and 4.6 deg off the
 // near ones' orientation.
 Scene MakeScene(double yaw_deg, double tilt_deg, const Eigen::Vector3d& centre = Eigen::Vector3d(-2, 3, 80), bool far_buildings = false) {
   Scene s;
   s.map.levels = {{0, 12.0, 0.5}, {1, 24.0, 0.5}};
-  const auto add_box = [&](const Eigen::Vector2d& o, double w, double h, double angle, int level) {
-    const Eigen::Matrix2d r = Eigen::Rotation2Dd(angle).toRotationMatrix();
-    const Eigen::Vector2d c[4] = {o, o + r * Eigen::Vector2d(w, 0), o + r * Eigen::Vector2d(w, h), o + r * Eigen::Vector2d(0, h)};
-    const int first = static_cast<int>(s.map.segments.size());
-    for (int i = 0; i < 4; ++i) {
-      const int id = static_cast<int>(s.map.segments.size());
-      s.map.planes.push_back(VerticalPlane{});
-      s.map.planes.back().id = id;
-      s.map.planes.back().z_min_m = 0;
-      s.map.planes.back().z_max_m = s.map.levels[static_cast<size_t>(level)].z_m;
-      s.map.planes.back().num_points = 1000;
-      s.map.segments.push_back(LevelSegment{id, level, id, c[i], c[(i + 1) % 4]});
-    }
-    for (int i = 0; i < 4; ++i) {
-      const double z = s.map.levels[static_cast<size_t>(level)].z_m;
-      s.map.corners.push_back(LevelCorner{static_cast<int>(s.map.corners.size()), level, Eigen::Vector3d(c[i].x(), c[i].y(), z),
-                                          first + (i + 3) % 4, first + i});
-    }
-  };
-  add_box({-30, -20}, 25, 40, 0.1, 1);
-  add_box({5, -25}, 30, 18, 0.1, 0);
-  add_box({8, 5}, 20, 20, -0.3, 0);
+  AddBox(s, {-30, -20}, 25, 40, 0.1, 1);
+  AddBox(s, {5, -25}, 30, 18, 0.1, 0);
+  AddBox(s, {8, 5}, 20, 20, -0.3, 0);
   if (far_buildings) {
-    add_box({-250, 150}, 140, 70, 0.18, 1);
-    add_box({180, -240}, 35, 22, 0.6, 0);
-    add_box({200, 170}, 28, 45, -0.7, 1);
-    add_box({-240, -200}, 40, 16, 1.1, 0);
+    AddBox(s, {-250, 150}, 140, 70, 0.18, 1);
+    AddBox(s, {180, -240}, 35, 22, 0.6, 0);
+    AddBox(s, {200, 170}, 28, 45, -0.7, 1);
+    AddBox(s, {-240, -200}, 40, 16, 1.1, 0);
   }
   const Eigen::Matrix3d tilt = Eigen::AngleAxisd(DegToRad(tilt_deg), Eigen::Vector3d(0.6, 0.8, 0)).toRotationMatrix();
   const Eigen::Matrix3d map_from_cam = tilt * NadirMapFromCam(DegToRad(yaw_deg));
@@ -345,6 +347,60 @@ TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   const LocalizationResult r_far = loc.Localize(lines, s.camera, far);
   EXPECT_FALSE(r_far.localized);
   EXPECT_NE(r_far.reason.find("too few corner correspondences"), std::string::npos) << r_far.reason;
+}
+
+// A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
+// walls running out of the frame. By points the wall-top directions hardly spread (0.10: the long walls have ten times
+// the points of the end wall) and two corners would be refused; counted per wall (spread_points_per_wall; 0.5), the
+// end wall is the second direction the two corners need.
+TEST(OverheadLocalizer, TwoCornersOfAShortWallBetweenLongOnes) {
+  const Eigen::Vector2d o(100, 0);
+  const Eigen::Vector2d xy = o + Eigen::Rotation2Dd(0.1).toRotationMatrix() * Eigen::Vector2d(1.5, 9);
+  const Eigen::Vector3d centre(xy.x(), xy.y(), 44);
+  Scene s = MakeScene(30, 1, centre);
+  AddBox(s, o, 3, 80, 0.1, 1);
+  std::mt19937 rng(9);
+  ImageLines lines = ProjectLines(s, rng);
+  // What a photo shows: the walls inside its frame.
+  std::vector<Segment2d> in_frame;
+  for (Segment2d g : lines.segments) {
+    if (ClipSegment(lines.width, lines.height, &g.a, &g.b) && g.Length() > 5) in_frame.push_back(g);
+  }
+  lines.segments = in_frame;
+  const OverheadPrior prior = MakePrior(s, 44.3, Eigen::Vector2d(xy + Eigen::Vector2d(1.5, 2)), 2);
+  const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_EQ(r.scores.at("corner_inliers"), 2);
+  EXPECT_GE(r.scores.at("line_direction_spread"), 0.2);
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+  EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.1);
+  // Every point counted: the spread falls below min_line_spread and the two corners are too few.
+  OverheadLocalizerOptions by_points;
+  by_points.spread_points_per_wall = 0;
+  const LocalizationResult q = OverheadLocalizer(s.map, by_points).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(q.localized);
+  EXPECT_LT(q.scores.at("line_direction_spread"), 0.2);  // 0.10
+  EXPECT_NE(q.reason.find("too few corner correspondences: 2 corners"), std::string::npos) << q.reason;
+  // The segments stopping 25 px short of the two corners, as a line detector's often do at a roof corner of low
+  // contrast: still two corners with the default corner_end_px (30), refused with 20.
+  ImageLines short_of = lines;
+  for (const LevelCorner& c : s.map.corners) {
+    if (c.segment_a < static_cast<int>(s.map.segments.size()) - 4) continue;  // the long building's corners only
+    const auto q_c = s.camera.Project(s.cam_from_map * c.point);
+    if (!q_c) continue;
+    for (Segment2d& g : short_of.segments) {
+      for (Eigen::Vector2d* end : {&g.a, &g.b}) {
+        Eigen::Vector2d& other = end == &g.a ? g.b : g.a;
+        if ((*end - *q_c).norm() < 3 && (other - *end).norm() > 50) *end += 25 * (other - *end).normalized();
+      }
+    }
+  }
+  const LocalizationResult r_short = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(short_of, s.camera, prior);
+  ASSERT_TRUE(r_short.localized) << r_short.reason;
+  EXPECT_EQ(r_short.scores.at("corner_inliers"), 2);
+  OverheadLocalizerOptions strict_end;
+  strict_end.corner_end_px = 20;
+  EXPECT_FALSE(OverheadLocalizer(s.map, strict_end).Localize(short_of, s.camera, prior).localized);
 }
 
 // Map corners are known to a few centimetres: 9 cm off the walls' lines, at 26-38 m depth 3.4-4.9 px, a corner

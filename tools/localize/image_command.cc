@@ -57,6 +57,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px},
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
+            {"corner_end_px", o.corner_end_px}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"single_corner_facade_share", o.single_corner_facade_share},
             {"single_corner_max_gps_sigmas", o.single_corner_max_gps_sigmas},
@@ -757,6 +758,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--max-chamfer", v.max_chamfer_px, "overhead: best mean directional chamfer distance above this means no match, working px")->capture_default_str();
   c->add_option("--debug-dir", v.debug_dir, "overhead: write drawings of the chamfer match and the corners here (PNG; one image at a time)");
   c->add_option("--min-corners", v.min_corners, "overhead: fewest inlier corner correspondences for a localized status")->capture_default_str();
+  c->add_option("--spread-points-per-wall", v.spread_points_per_wall, "overhead: in the spread of the wall-top directions (2 corners need it >= 0.2, "
+                "min/max eigenvalue of the direction tensor of the inlier line points) each wall top counts at most this many of its points "
+                "(0: all; the short wall between two corners is a direction too)")->capture_default_str();
 }
 
 }  // namespace
