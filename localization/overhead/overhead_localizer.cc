@@ -220,22 +220,31 @@ struct LineCost {
   Eigen::Vector3d a_, b_;
 };
 
+// The gimbal prior. The tilt is that of gravity in the camera frame (what the gimbal's accelerometers measure: a
+// yaw error of its compass turns the camera about the vertical and leaves it unchanged); the yaw that of the
+// camera's x axis in the map frame.
 struct AttitudePriorCost {
   AttitudePriorCost(const Eigen::Matrix3d& r0, const Eigen::Matrix3d& map_from_cam_prior, double tilt_sigma_rad, double yaw_sigma_rad, bool with_yaw)
-      : r0t_(r0.transpose()), prior_(map_from_cam_prior), tilt_sigma_(tilt_sigma_rad), yaw_sigma_(yaw_sigma_rad), with_yaw_(with_yaw) {}
+      : r0_(r0), r0t_(r0.transpose()), prior_(map_from_cam_prior), tilt_sigma_(tilt_sigma_rad), yaw_sigma_(yaw_sigma_rad), with_yaw_(with_yaw) {}
   template <typename T>
   bool operator()(const T* w, T* residual) const {
-    // map_from_cam = exp(-[w]x) R0^T: the camera's optical axis and x axis in the map frame.
-    const T mw[3] = {-w[0], -w[1], -w[2]};
-    const Eigen::Vector3d z0 = r0t_.col(2), x0 = r0t_.col(0);
-    const T zc[3] = {T(z0.x()), T(z0.y()), T(z0.z())}, xc[3] = {T(x0.x()), T(x0.y()), T(x0.z())};
-    T z[3], x[3];
-    ceres::AngleAxisRotatePoint(mw, zc, z);
-    ceres::AngleAxisRotatePoint(mw, xc, x);
-    const Eigen::Vector3d zp = prior_.col(2), xp = prior_.col(0);
-    residual[0] = (z[0] - T(zp.x())) / T(tilt_sigma_);
-    residual[1] = (z[1] - T(zp.y())) / T(tilt_sigma_);
+    // cam_from_map = R0 exp([w]x): gravity (map -z) in the camera frame.
+    const T down[3] = {T(0), T(0), T(-1)};
+    T v[3];
+    ceres::AngleAxisRotatePoint(w, down, v);
+    const Eigen::Vector3d g_prior = prior_.transpose() * Eigen::Vector3d(0, 0, -1);
+    for (int i = 0; i < 2; ++i) {
+      const T g = T(r0_(i, 0)) * v[0] + T(r0_(i, 1)) * v[1] + T(r0_(i, 2)) * v[2];
+      residual[i] = (g - T(g_prior(i))) / T(tilt_sigma_);
+    }
     if (with_yaw_) {
+      // map_from_cam = exp(-[w]x) R0^T: the camera's x axis in the map frame.
+      const T mw[3] = {-w[0], -w[1], -w[2]};
+      const Eigen::Vector3d x0 = r0t_.col(0);
+      const T xc[3] = {T(x0.x()), T(x0.y()), T(x0.z())};
+      T x[3];
+      ceres::AngleAxisRotatePoint(mw, xc, x);
+      const Eigen::Vector3d xp = prior_.col(0);
       const T cross = x[0] * T(xp.y()) - x[1] * T(xp.x()), dot = x[0] * T(xp.x()) + x[1] * T(xp.y());
       residual[2] = ceres::atan2(cross, dot) / T(yaw_sigma_);
     } else {
@@ -243,7 +252,7 @@ struct AttitudePriorCost {
     }
     return true;
   }
-  Eigen::Matrix3d r0t_, prior_;
+  Eigen::Matrix3d r0_, r0t_, prior_;
   double tilt_sigma_, yaw_sigma_;
   bool with_yaw_;
 };
@@ -1600,6 +1609,12 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       prior_dof += 2;
     }
     res.scores["prior_chi2"] = prior_chi2;
+    // How far gravity in the refined camera frame is from the gimbal's (the tilt prior's residual, degrees).
+    if (attitude) {
+      const Eigen::Vector3d down(0, 0, -1);
+      const Eigen::Vector3d g = pose.rotation.toRotationMatrix() * down, g_gimbal = attitude->transpose() * down;
+      res.scores["tilt_from_gimbal_deg"] = std::acos(std::clamp(g.dot(g_gimbal), -1.0, 1.0)) * 180 / kPi;
+    }
     bool facades_confirm = false;  // the facades in view are explained as well as a single-corner pose needs
     // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
     // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.

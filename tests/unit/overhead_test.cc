@@ -403,6 +403,23 @@ TEST(OverheadLocalizer, TwoCornersOfAShortWallBetweenLongOnes) {
   EXPECT_FALSE(OverheadLocalizer(s.map, strict_end).Localize(short_of, s.camera, prior).localized);
 }
 
+// The gimbal's tilt is gravity in the camera frame: its compass's yaw error turns the whole camera about the
+// vertical and leaves that unchanged. A 5 deg tilt at 150 m with the gimbal yaw 8 deg off: the refined pose keeps
+// the gimbal's gravity, 0.03 deg and 7 cm from the truth (a prior on the optical axis in the map frame, 0.7 deg off
+// the truth's there, pulled the pose 0.29 deg and 0.69 m off).
+TEST(OverheadLocalizer, TiltPriorIsGravityInTheCameraFrame) {
+  const Eigen::Vector3d centre(-2, 3, 150);
+  const Scene s = MakeScene(120, 5, centre);
+  std::mt19937 rng(4);
+  const ImageLines lines = ProjectLines(s, rng);
+  const OverheadPrior prior = MakePrior(s, 150.4, Eigen::Vector2d(0, 1), 8);
+  const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_LT(r.scores.at("tilt_from_gimbal_deg"), 0.1);
+  EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.1);
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.2);
+}
+
 // Map corners are known to a few centimetres: 9 cm off the walls' lines, at 26-38 m depth 3.4-4.9 px, a corner
 // still agrees (corner_inlier_m, 0.1 m of the map at its depth), not with the 3 px gate alone.
 TEST(OverheadLocalizer, CornersAgreeWithinTheMapAccuracy) {
