@@ -29,6 +29,12 @@ set -e
 check_eval "$dir/res" 1
 # The example's photos all look at mapped walls (the coverage line counts them by the true pose).
 grep -Eq "over mapped walls .*: [0-3]/3 localized .*; 0 see no mapped wall" "$dir/eval.txt" || fail "coverage line of eval"
+# ... and by the map corners each true view holds: the bins cover the 3 photos and add up to the localized count.
+awk '/^localized [0-9]+\// { split($2, a, "/"); loc = a[1] + 0 }
+     /by map corners in view at the true pose:/ { line = $0; sub(/.*pose:/, "", line); n = split(line, bins, ";")
+       for (i = 1; i <= n; i++) { split(bins[i], kv, ": "); split(kv[2], lt, "/"); l += lt[1]; t += lt[2] + 0 } seen = 1 }
+     END { if (!seen || t != 3 || l != loc) { print "corner bins: seen " seen+0 ", photos " t+0 ", localized " l+0 " of " loc+0; exit 1 } }' \
+  "$dir/eval.txt" || fail "corners-in-view line of eval"
 f=$(ls "$dir"/res/*.json | head -1)
 for key in status reason map_revision scores altitude_source chamfer_mean_px corner_inliers seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
 grep -q '"method": "overhead-multi-level"' "$f" || fail "method in $f"

@@ -1,6 +1,7 @@
 #include "tools/localize/image_command.h"
 
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <atomic>
 #include <mutex>
@@ -481,6 +482,7 @@ int RunEval(const EvalOptions& o) {
   std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> walls;  // for the plan view
   std::vector<Eigen::Vector2d> priors;
   std::vector<Eigen::Vector3d> wall_top_samples;  // every 0.5 m along the level segments, at their level (overhead coverage)
+  std::vector<Eigen::Vector3d> top_corners;  // the map's corners seen from above: of those at one x, y, the highest
   if (!o.map.empty()) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
     for (const VerticalPlane& p : m.planes) walls.emplace_back(p.a, p.b);
@@ -493,6 +495,16 @@ int RunEval(const EvalOptions& o) {
         const Eigen::Vector2d xy = sg.a + (sg.b - sg.a) * ((i + 0.5) / n);
         wall_top_samples.emplace_back(xy.x(), xy.y(), level_z[sg.level_id]);
       }
+    }
+    for (const LevelCorner& c : m.corners) {
+      bool merged = false;
+      for (Eigen::Vector3d& t : top_corners) {
+        if ((t.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
+        t.z() = std::max(t.z(), c.point.z());
+        merged = true;
+        break;
+      }
+      if (!merged) top_corners.push_back(c.point);
     }
     for (const PriorImage& im : m.images) priors.push_back(im.cam_from_map.InverseTranslation().head<2>());
     if (m.georeference_quality.method == "input-crs") {
@@ -577,6 +589,9 @@ int RunEval(const EvalOptions& o) {
   // Overhead photos over ground the map does not cover cannot be localized and must not be: how much wall top the
   // true pose sees (>= 10 m in the image: "over mapped walls").
   int over_mapped = 0, over_mapped_localized = 0, unmapped = 0, unmapped_localized = 0, coverage_unknown = 0;
+  // What a pose can rest on: the map corners in the true view (0, 1, 2-3, >= 4: a 6-DoF pose needs 2 with wall tops
+  // in two directions, or 4), photos and localized photos per bin.
+  std::array<int, 4> corner_bin_total{}, corner_bin_localized{};
   std::cout << "image              status           position error m   rotation error deg   horizontal m   height m   yaw deg\n";
   for (const Entry& e : entries) {
     if (!only.empty() && !only.count(e.stem)) continue;
@@ -599,6 +614,14 @@ int RunEval(const EvalOptions& o) {
       const bool mapped = in_view * 0.5 >= 10.0;
       (mapped ? over_mapped : unmapped) += 1;
       (mapped ? over_mapped_localized : unmapped_localized) += e.status == "localized";
+      int corners_in_view = 0;
+      for (const Eigen::Vector3d& x : top_corners) {
+        const auto q = e.overhead_camera->Project(gt_cam_from_map * x);
+        corners_in_view += q && q->x() >= 0 && q->y() >= 0 && q->x() < e.overhead_camera->width && q->y() < e.overhead_camera->height;
+      }
+      const int bin = corners_in_view >= 4 ? 3 : corners_in_view >= 2 ? 2 : corners_in_view;
+      ++corner_bin_total[bin];
+      corner_bin_localized[bin] += e.status == "localized";
     }
     if (e.status != "localized") {
       ++reasons[e.reason.substr(0, e.reason.find(':'))];
@@ -650,6 +673,14 @@ int RunEval(const EvalOptions& o) {
               << " see no mapped wall (" << unmapped_localized << " of them localized)";
     if (coverage_unknown > 0) std::cout << "; " << coverage_unknown << " without a readable camera in their result (not counted)";
     std::cout << "\n";
+    if (!top_corners.empty()) {
+      static const char* const kBins[] = {"0", "1", "2-3", ">= 4"};
+      std::cout << "  by map corners in view at the true pose:";
+      for (int b = 0; b < 4; ++b) {
+        std::cout << (b ? ";" : "") << " " << kBins[b] << ": " << corner_bin_localized[b] << "/" << corner_bin_total[b];
+      }
+      std::cout << " localized\n";
+    }
   }
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
   if (!rejected_errors.empty() || rejected_unreadable > 0) {
