@@ -373,7 +373,8 @@ void OverheadLocalizerOptions::Check() const {
   if (!(min_facade_share >= 0 && min_facade_share <= 1)) bad("min_facade_share", min_facade_share, "expected [0, 1]");
   if (!(min_facade_view_px >= 0)) bad("min_facade_view_px", min_facade_view_px, "expected >= 0");
   if (!(single_corner_facade_share >= 0 && single_corner_facade_share <= 1)) bad("single_corner_facade_share", single_corner_facade_share, "expected [0, 1]");
-  if (!(single_corner_max_gps_sigmas >= 0 && single_corner_max_gps_sigmas <= 5)) bad("single_corner_max_gps_sigmas", single_corner_max_gps_sigmas, "expected [0, 5]");
+  if (!(gps_decides_max_sigmas >= 0 && gps_decides_max_sigmas <= 5)) bad("gps_decides_max_sigmas", gps_decides_max_sigmas, "expected [0, 5]");
+  if (!(gps_decides_max_tilt_sigmas >= 0)) bad("gps_decides_max_tilt_sigmas", gps_decides_max_tilt_sigmas, "expected >= 0");
   if (!(max_rms_facades_confirm_px > 0)) bad("max_rms_facades_confirm_px", max_rms_facades_confirm_px, "expected > 0 px");
   if (!(max_rms_few_corners_m >= 0 && max_rms_few_corners_m <= 1)) bad("max_rms_few_corners_m", max_rms_few_corners_m, "expected [0, 1] m");
   if (!(min_edge_length >= 0)) bad("min_edge_length", min_edge_length, "expected >= 0");
@@ -390,6 +391,7 @@ void OverheadLocalizerOptions::Check() const {
   if (min_corners < 4) bad("min_corners", min_corners, "expected >= 4 (a pose has 6 degrees of freedom)");
   if (spread_points_per_wall < 0) bad("spread_points_per_wall", spread_points_per_wall, "expected >= 0 (0: every point)");
   if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
+  if (!(tilt_sigma_deg > 0 && tilt_sigma_deg <= 10)) bad("tilt_sigma_deg", tilt_sigma_deg, "expected (0, 10] deg");
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
 }
@@ -1672,19 +1674,32 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         corner_problem.clear();
         res.scores["single_corner_with_facades"] = 1;
       }
-      // One corner and wall tops in two directions with no facade in view (the camera over the roof: every wall faces
-      // away): nothing in the lines separates it from a clean corner inside the roof (a courtyard's inner ring, a
-      // step), and such look-alikes lie 8-17 m off (low scenes, 35-50 m over 15-25 m roofs; 3 m GPS sigma: the wrong
-      // poses 2.9-4.8 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides, within this many sigmas.
-      // A fix too coarse to tell such look-alikes apart (its admitted radius beyond the nearest of them, 8 m) never
-      // decides.
+      // No corner or one, and wall tops in two directions: the lines fix the pose locally (a corner just outside the
+      // frame, two buildings' walls), but nothing in them separates it from a clean corner inside a roof (a
+      // courtyard's inner ring, a step), and such look-alikes lie 8-17 m off (low scenes, 35-50 m over 15-25 m roofs;
+      // 3 m GPS sigma: the wrong poses 2.4-4.8 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides,
+      // within this many sigmas. A fix too coarse to tell such look-alikes apart (its admitted radius beyond the
+      // nearest of them, 8 m) never decides. The facades in view, when any, must be explained as for every pose on
+      // few corners (min_facade_share, below).
+      // The gimbal must agree too: a look-alike within the fix's reach fits its lines by tilting the camera (campus
+      // seeds 21 and 31: poses 3.6 and 0.8 m off at 1.8 and 0.8 deg from the gimbal's gravity; a low scene's 0.6 m off
+      // at 0.9 deg), the right ones of the benchmarks stayed within 0.41 deg (the synthetic gimbal is exact: a real
+      // one adds its own error, which tilt_sigma_deg states).
       constexpr double kRoofLookAlikeM = 8.0;
       const double gps_sigmas = prior.position_xy ? (pose.InverseTranslation().head<2>() - *prior.position_xy).norm() / prior.position_sigma_m : 1e9;
-      if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades && !facades_in_view &&
-          options_.single_corner_max_gps_sigmas > 0 && gps_sigmas <= options_.single_corner_max_gps_sigmas &&
-          options_.single_corner_max_gps_sigmas * prior.position_sigma_m <= kRoofLookAlikeM) {
-        corner_problem.clear();
-        res.scores["single_corner_by_gps"] = 1;
+      const auto tilt_it = res.scores.find("tilt_from_gimbal_deg");
+      const bool tilt_agrees = options_.gps_decides_max_tilt_sigmas <= 0 || tilt_it == res.scores.end() ||
+                               tilt_it->second <= options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg;
+      if (!corner_problem.empty() && corner_inliers <= 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades &&
+          options_.gps_decides_max_sigmas > 0 && gps_sigmas <= options_.gps_decides_max_sigmas &&
+          options_.gps_decides_max_sigmas * prior.position_sigma_m <= kRoofLookAlikeM) {
+        if (tilt_agrees) {
+          corner_problem.clear();
+          res.scores["decided_by_gps"] = 1;
+        } else {
+          corner_problem += "; within " + Fmt(gps_sigmas, 1) + " GPS sigmas, but " + Fmt(tilt_it->second) + " deg from the gimbal's gravity (at most " +
+                            Fmt(options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg) + ")";
+        }
       }
       if (!corner_problem.empty()) return Fail(res, corner_problem);
       if (share < options_.min_explained_share) {

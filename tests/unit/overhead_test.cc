@@ -315,7 +315,7 @@ TEST(OverheadLocalizer, WholeMapSearchAtLowAltitude) {
 
 // The camera 6 m above a roof near one of its corners: one corner and its two walls in view, every wall facing away
 // (no facade in view). Only the GPS fix separates that from a clean corner inside another roof: within
-// single_corner_max_gps_sigmas of the fix it localizes, farther (still inside the prior gate) it is refused.
+// gps_decides_max_sigmas of the fix it localizes, farther (still inside the prior gate) it is refused.
 TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   const Eigen::Matrix2d rot = Eigen::Rotation2Dd(0.1).toRotationMatrix();
   const Eigen::Vector2d xy = Eigen::Vector2d(-30, -20) + rot * Eigen::Vector2d(2.5, 2.0);
@@ -328,12 +328,12 @@ TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   const LocalizationResult r = loc.Localize(lines, s.camera, prior);
   ASSERT_TRUE(r.localized) << r.reason;
   EXPECT_EQ(r.scores.at("corner_inliers"), 1);
-  EXPECT_EQ(r.scores.at("single_corner_by_gps"), 1);
+  EXPECT_EQ(r.scores.at("decided_by_gps"), 1);
   EXPECT_LT(r.scores.at("facade_px_in_view"), 400);
   EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
   // The rule off: refused on its one corner.
   OverheadLocalizerOptions off;
-  off.single_corner_max_gps_sigmas = 0;
+  off.gps_decides_max_sigmas = 0;
   const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
   EXPECT_FALSE(r_off.localized);
   EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;
@@ -347,6 +347,58 @@ TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   const LocalizationResult r_far = loc.Localize(lines, s.camera, far);
   EXPECT_FALSE(r_far.localized);
   EXPECT_NE(r_far.reason.find("too few corner correspondences"), std::string::npos) << r_far.reason;
+}
+
+// The camera 16 m over the gap between two buildings turned 23 deg apart: a wall of each crosses the frame, every
+// corner at their tops is out of it (6 m and more) and their facades are in view. No corner agrees; the wall tops
+// in two directions (52 deg apart) fix the pose, the facades agree and the GPS fix decides (gps_decides_max_sigmas).
+TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
+  const Eigen::Vector3d centre(140, 15, 40);
+  Scene s = MakeScene(0, 1, centre);
+  AddBox(s, {100, 0}, 30, 30, 0, 1);
+  AddBox(s, {138, 0}, 30, 30, -0.9, 1);
+  std::mt19937 rng(4);
+  ImageLines lines = ProjectLines(s, rng, true);
+  std::vector<Segment2d> in_frame;  // what the photo shows: the walls inside its frame
+  for (Segment2d g : lines.segments) {
+    if (ClipSegment(lines.width, lines.height, &g.a, &g.b) && g.Length() > 5) in_frame.push_back(g);
+  }
+  lines.segments = in_frame;
+  const Eigen::Vector2d xy = centre.head<2>();
+  const OverheadPrior prior = MakePrior(s, 40.3, Eigen::Vector2d(xy + Eigen::Vector2d(2.5, -2)), 2);  // 3.2 m off: 1.07 sigmas
+  const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
+  const LocalizationResult r = loc.Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_EQ(r.scores.at("corner_inliers"), 0);
+  EXPECT_EQ(r.scores.at("decided_by_gps"), 1);
+  EXPECT_GE(r.scores.at("line_direction_spread"), 0.2);
+  EXPECT_GE(r.scores.at("facade_px_in_view"), 400);
+  EXPECT_GE(r.scores.at("explained_facade_share"), 0.15);
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+  EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.1);
+  // The rule off: refused on no corner.
+  OverheadLocalizerOptions off;
+  off.gps_decides_max_sigmas = 0;
+  const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r_off.localized);
+  EXPECT_NE(r_off.reason.find("too few corner correspondences: 0 corners"), std::string::npos) << r_off.reason;
+  // The gimbal 1 deg off gravity: the lines hold the pose (right here), 0.98 deg from the gimbal's gravity, and a
+  // decision by the fix needs all the sensors to agree: refused. Without the tilt check it localizes, as it does
+  // when the gimbal is stated as the 0.5 deg one it is.
+  OverheadPrior tilted = prior;
+  tilted.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1.0), Eigen::Vector3d::UnitX()).toRotationMatrix() * *prior.map_from_cam_attitude;
+  const LocalizationResult r_tilted = loc.Localize(lines, s.camera, tilted);
+  EXPECT_FALSE(r_tilted.localized);
+  OverheadLocalizerOptions no_tilt_check;
+  no_tilt_check.gps_decides_max_tilt_sigmas = 0;
+  const LocalizationResult r_unchecked = OverheadLocalizer(s.map, no_tilt_check).Localize(lines, s.camera, tilted);
+  ASSERT_TRUE(r_unchecked.localized) << r_unchecked.reason;
+  EXPECT_GT(r_unchecked.scores.at("tilt_from_gimbal_deg"), 0.6);
+  OverheadLocalizerOptions loose;
+  loose.tilt_sigma_deg = 0.5;
+  const LocalizationResult r_loose = OverheadLocalizer(s.map, loose).Localize(lines, s.camera, tilted);
+  ASSERT_TRUE(r_loose.localized) << r_loose.reason;
+  EXPECT_LT((r_loose.CameraCentre() - centre).norm(), 0.15);
 }
 
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
@@ -382,7 +434,8 @@ TEST(OverheadLocalizer, TwoCornersOfAShortWallBetweenLongOnes) {
   EXPECT_LT(q.scores.at("line_direction_spread"), 0.2);  // 0.10
   EXPECT_NE(q.reason.find("too few corner correspondences: 2 corners"), std::string::npos) << q.reason;
   // The segments stopping 25 px short of the two corners, as a line detector's often do at a roof corner of low
-  // contrast: still two corners with the default corner_end_px (30), refused with 20.
+  // contrast: still two corners with the default corner_end_px (30), refused with 20 (the GPS fix, 2.5 m off, would
+  // decide the pose on its walls: off here).
   ImageLines short_of = lines;
   for (const LevelCorner& c : s.map.corners) {
     if (c.segment_a < static_cast<int>(s.map.segments.size()) - 4) continue;  // the long building's corners only
@@ -400,6 +453,7 @@ TEST(OverheadLocalizer, TwoCornersOfAShortWallBetweenLongOnes) {
   EXPECT_EQ(r_short.scores.at("corner_inliers"), 2);
   OverheadLocalizerOptions strict_end;
   strict_end.corner_end_px = 20;
+  strict_end.gps_decides_max_sigmas = 0;
   EXPECT_FALSE(OverheadLocalizer(s.map, strict_end).Localize(short_of, s.camera, prior).localized);
 }
 
@@ -517,15 +571,21 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   EXPECT_GT(r.scores.at("explained_facade_share"), 0.8);
   EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
   // The explained facade length must reach min_facade_view_px itself: a larger minimum that the facades in view
-  // still reach but their explained part does not refuses the pose.
+  // still reach but their explained part does not refuses the pose, unless the GPS fix (0.5 sigmas off) decides it
+  // (gps_decides_max_sigmas; off for the rest of this test).
   const double facade_px = r.scores.at("facade_px_in_view"), share = r.scores.at("explained_facade_share");
   ASSERT_LT(share, 0.99);
   OverheadLocalizerOptions longer;
   longer.min_facade_view_px = 0.5 * (1 + share) * facade_px;
+  const LocalizationResult r_longer = OverheadLocalizer(s.map, longer).Localize(with, s.camera, prior);
+  ASSERT_TRUE(r_longer.localized) << r_longer.reason;
+  EXPECT_EQ(r_longer.scores.at("decided_by_gps"), 1);
+  longer.gps_decides_max_sigmas = 0;
   EXPECT_FALSE(OverheadLocalizer(s.map, longer).Localize(with, s.camera, prior).localized);
   // The rule off: the same photo is refused on its one corner.
   OverheadLocalizerOptions off;
   off.single_corner_facade_share = 0;
+  off.gps_decides_max_sigmas = 0;
   const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(with, s.camera, prior);
   EXPECT_FALSE(r_off.localized);
   EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;

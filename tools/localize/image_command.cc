@@ -61,7 +61,8 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"corner_end_px", o.corner_end_px}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"single_corner_facade_share", o.single_corner_facade_share},
-            {"single_corner_max_gps_sigmas", o.single_corner_max_gps_sigmas},
+            {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas},
+            {"tilt_sigma_deg", o.tilt_sigma_deg},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
             {"verify_hypotheses", o.verify_hypotheses}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
@@ -767,9 +768,13 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: with a GPS position, one corner and wall tops in two directions localize "
                 "a photo when at least this share of the facade lines in view (>= 400 px) is explained by its edges; 0: never (4 corners, or 2 and two directions)")
       ->capture_default_str();
-  c->add_option("--single-corner-max-gps-sigmas", v.single_corner_max_gps_sigmas, "overhead: with a GPS position, one corner and wall tops in two "
-                "directions with no facade in view (the camera over the roof) localize a photo when the pose is at most this many GPS sigmas from the "
-                "fix, and those sigmas are at most 8 m (look-alike corners inside roofs lie 8-17 m off); 0: never")->capture_default_str();
+  c->add_option("--tilt-sigma", v.tilt_sigma_deg, "overhead: 1-sigma error of the gimbal's tilt (pitch, roll), degrees: the weight of its gravity in the "
+                "6-DoF adjustment (a stabilized gimbal: 0.1-0.3)")->capture_default_str();
+  c->add_option("--gps-decides-max-sigmas", v.gps_decides_max_sigmas, "overhead: with a GPS position, no corner or one and wall tops in two "
+                "directions localize a photo when the pose is at most this many GPS sigmas from the fix, those sigmas are at most 8 m (look-alike "
+                "corners inside roofs lie 8-17 m off) and the facades in view, if any, are explained (--min-facade-share); 0: never")->capture_default_str();
+  c->add_option("--gps-decides-max-tilt-sigmas", v.gps_decides_max_tilt_sigmas, "overhead: ... and when gravity in the refined camera is at most this "
+                "many --tilt-sigma from the gimbal's (a look-alike near the fix fits its lines by tilting the camera); 0: no tilt check")->capture_default_str();
   c->add_option("--max-rms-few-corners-m", v.max_rms_few_corners_m, "overhead: the RMS gates of poses on few corners (1 px, or "
                 "--max-rms-facades-confirm) are never below this many metres of the map at the corners' depth (the wall tops' accuracy; 0: px only)")
       ->capture_default_str();
