@@ -1677,10 +1677,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // No corner or one, and wall tops in two directions: the lines fix the pose locally (a corner just outside the
       // frame, two buildings' walls), but nothing in them separates it from a clean corner inside a roof (a
       // courtyard's inner ring, a step), and such look-alikes lie 8-17 m off (low scenes, 35-50 m over 15-25 m roofs;
-      // 3 m GPS sigma: the wrong poses 2.4-4.8 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides,
+      // 3 m GPS sigma: the wrong poses 2.4-4.4 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides,
       // within this many sigmas. A fix too coarse to tell such look-alikes apart (its admitted radius beyond the
-      // nearest of them, 8 m) never decides. The facades in view, when any, must be explained as for every pose on
-      // few corners (min_facade_share, below).
+      // nearest of them, 8 m) never decides. Facades in view must confirm the pose as for one corner above (explained
+      // at least single_corner_facade_share, over min_facade_view_px): with 25 % of 3050 px explained a single-scale
+      // pose on no corner was 1.1 m off.
       // The gimbal must agree too: a look-alike within the fix's reach fits its lines by tilting the camera (campus
       // seeds 21 and 31: poses 3.6 and 0.8 m off at 1.8 and 0.8 deg from the gimbal's gravity; a low scene's 0.6 m off
       // at 0.9 deg), the right ones of the benchmarks stayed within 0.41 deg (the synthetic gimbal is exact: a real
@@ -1691,7 +1692,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const bool tilt_agrees = options_.gps_decides_max_tilt_sigmas <= 0 || tilt_it == res.scores.end() ||
                                tilt_it->second <= options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg;
       if (!corner_problem.empty() && corner_inliers <= 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades &&
-          options_.gps_decides_max_sigmas > 0 && gps_sigmas <= options_.gps_decides_max_sigmas &&
+          (!facades_in_view || (facades_confirm && facade_share * facade_px >= options_.min_facade_view_px)) && options_.gps_decides_max_sigmas > 0 && gps_sigmas <= options_.gps_decides_max_sigmas &&
           options_.gps_decides_max_sigmas * prior.position_sigma_m <= kRoofLookAlikeM) {
         if (tilt_agrees) {
           corner_problem.clear();

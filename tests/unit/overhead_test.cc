@@ -252,6 +252,22 @@ ImageLines ProjectLines(const Scene& s, std::mt19937& rng, bool facades = false)
   return lines;
 }
 
+// What a photo shows: the projected lines clipped to its frame.
+ImageLines InFrame(ImageLines lines) {
+  std::vector<Segment2d> in_frame;
+  for (Segment2d g : lines.segments) {
+    if (ClipSegment(lines.width, lines.height, &g.a, &g.b) && g.Length() > 5) in_frame.push_back(g);
+  }
+  lines.segments = in_frame;
+  return lines;
+}
+
+// A localized pose within 0.1 m and 0.1 deg of the scene's.
+void ExpectAtTruth(const LocalizationResult& r, const Scene& s, const Eigen::Vector3d& centre) {
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+  EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.1);
+}
+
 // A drone's sensor prior over a scene: the altitude (1 m sigma), a GPS fix (3 m sigma; none without `gps_xy`) and
 // the gimbal attitude with its yaw `yaw_off_deg` off the truth (5 deg sigma).
 OverheadPrior MakePrior(const Scene& s, double camera_z_m, const std::optional<Eigen::Vector2d>& gps_xy, double yaw_off_deg) {
@@ -358,12 +374,7 @@ TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
   AddBox(s, {100, 0}, 30, 30, 0, 1);
   AddBox(s, {138, 0}, 30, 30, -0.9, 1);
   std::mt19937 rng(4);
-  ImageLines lines = ProjectLines(s, rng, true);
-  std::vector<Segment2d> in_frame;  // what the photo shows: the walls inside its frame
-  for (Segment2d g : lines.segments) {
-    if (ClipSegment(lines.width, lines.height, &g.a, &g.b) && g.Length() > 5) in_frame.push_back(g);
-  }
-  lines.segments = in_frame;
+  const ImageLines lines = InFrame(ProjectLines(s, rng, true));
   const Eigen::Vector2d xy = centre.head<2>();
   const OverheadPrior prior = MakePrior(s, 40.3, Eigen::Vector2d(xy + Eigen::Vector2d(2.5, -2)), 2);  // 3.2 m off: 1.07 sigmas
   const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
@@ -374,8 +385,7 @@ TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
   EXPECT_GE(r.scores.at("line_direction_spread"), 0.2);
   EXPECT_GE(r.scores.at("facade_px_in_view"), 400);
   EXPECT_GE(r.scores.at("explained_facade_share"), 0.15);
-  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
-  EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.1);
+  ExpectAtTruth(r, s, centre);
   // The rule off: refused on no corner.
   OverheadLocalizerOptions off;
   off.gps_decides_max_sigmas = 0;
@@ -412,20 +422,13 @@ TEST(OverheadLocalizer, TwoCornersOfAShortWallBetweenLongOnes) {
   Scene s = MakeScene(30, 1, centre);
   AddBox(s, o, 3, 80, 0.1, 1);
   std::mt19937 rng(9);
-  ImageLines lines = ProjectLines(s, rng);
-  // What a photo shows: the walls inside its frame.
-  std::vector<Segment2d> in_frame;
-  for (Segment2d g : lines.segments) {
-    if (ClipSegment(lines.width, lines.height, &g.a, &g.b) && g.Length() > 5) in_frame.push_back(g);
-  }
-  lines.segments = in_frame;
+  const ImageLines lines = InFrame(ProjectLines(s, rng));
   const OverheadPrior prior = MakePrior(s, 44.3, Eigen::Vector2d(xy + Eigen::Vector2d(1.5, 2)), 2);
   const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
   ASSERT_TRUE(r.localized) << r.reason;
   EXPECT_EQ(r.scores.at("corner_inliers"), 2);
   EXPECT_GE(r.scores.at("line_direction_spread"), 0.2);
-  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
-  EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.1);
+  ExpectAtTruth(r, s, centre);
   // Every point counted: the spread falls below min_line_spread and the two corners are too few.
   OverheadLocalizerOptions by_points;
   by_points.spread_points_per_wall = 0;
@@ -571,18 +574,14 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   EXPECT_GT(r.scores.at("explained_facade_share"), 0.8);
   EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
   // The explained facade length must reach min_facade_view_px itself: a larger minimum that the facades in view
-  // still reach but their explained part does not refuses the pose, unless the GPS fix (0.5 sigmas off) decides it
-  // (gps_decides_max_sigmas; off for the rest of this test).
+  // still reach but their explained part does not refuses the pose (the GPS fix, 0.5 sigmas off, does not decide
+  // it either: its facades do not confirm it then).
   const double facade_px = r.scores.at("facade_px_in_view"), share = r.scores.at("explained_facade_share");
   ASSERT_LT(share, 0.99);
   OverheadLocalizerOptions longer;
   longer.min_facade_view_px = 0.5 * (1 + share) * facade_px;
-  const LocalizationResult r_longer = OverheadLocalizer(s.map, longer).Localize(with, s.camera, prior);
-  ASSERT_TRUE(r_longer.localized) << r_longer.reason;
-  EXPECT_EQ(r_longer.scores.at("decided_by_gps"), 1);
-  longer.gps_decides_max_sigmas = 0;
   EXPECT_FALSE(OverheadLocalizer(s.map, longer).Localize(with, s.camera, prior).localized);
-  // The rule off: the same photo is refused on its one corner.
+  // The rule off: the same photo is refused on its one corner (the GPS fix off too: its facades confirm it).
   OverheadLocalizerOptions off;
   off.single_corner_facade_share = 0;
   off.gps_decides_max_sigmas = 0;
