@@ -772,7 +772,7 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                 "6-DoF adjustment (a stabilized gimbal: 0.1-0.3)")->capture_default_str();
   c->add_option("--gps-decides-max-sigmas", v.gps_decides_max_sigmas, "overhead: with a GPS position, no corner or one and wall tops in two "
                 "directions localize a photo when the pose is at most this many GPS sigmas from the fix, those sigmas are at most 8 m (look-alike "
-                "corners inside roofs lie 8-17 m off) and the facades in view, if any, are explained (--min-facade-share); 0: never")->capture_default_str();
+                "corners inside roofs lie 8-17 m off) and the facades in view, if any, confirm it (--single-corner-facade-share); 0: never")->capture_default_str();
   c->add_option("--gps-decides-max-tilt-sigmas", v.gps_decides_max_tilt_sigmas, "overhead: ... and when gravity in the refined camera is at most this "
                 "many --tilt-sigma from the gimbal's (a look-alike near the fix fits its lines by tilting the camera); 0: no tilt check")->capture_default_str();
   c->add_option("--max-rms-few-corners-m", v.max_rms_few_corners_m, "overhead: the RMS gates of poses on few corners (1 px, or "
