@@ -1587,14 +1587,19 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         std::fprintf(stderr, "corner %zu X %.2f %.2f %.2f obs %.1f %.1f ours %.1f %.1f truth %.1f %.1f\n", i, in.corner_x[i].x(), in.corner_x[i].y(), in.corner_x[i].z(),
                      in.corner_xy[i].x(), in.corner_xy[i].y(), q ? q->x() : -1, q ? q->y() : -1, qt ? qt->x() : -1, qt ? qt->y() : -1);
       }
-      double sq = 0, sqt = 0;
+      double sq = 0, sqt = 0, sq_f = 0, sqt_f = 0;
+      size_t n_f = 0;
       for (size_t i = 0; i < in.line_e.size(); ++i) {
         const double e = line_error(fin, pose, i), et = line_error(camera, *truth, i);
         sq += e * e;
         sqt += et * et;
+        if (in_is_facade[i]) sq_f += e * e, sqt_f += et * et, ++n_f;
       }
       const size_t n_lines = std::max<size_t>(1, in.line_e.size());
       const Eigen::Vector3d c = pose.InverseTranslation(), ct = truth->InverseTranslation();
+      std::fprintf(stderr, "of them %zu facade lines: rms ours %.2f truth %.2f; wall tops: rms ours %.2f truth %.2f\n", n_f, std::sqrt(sq_f / std::max<size_t>(1, n_f)),
+                   std::sqrt(sqt_f / std::max<size_t>(1, n_f)), std::sqrt((sq - sq_f) / std::max<size_t>(1, in.line_e.size() - n_f)),
+                   std::sqrt((sqt - sqt_f) / std::max<size_t>(1, in.line_e.size() - n_f)));
       std::fprintf(stderr, "lines %zu rms ours %.2f truth %.2f; centre ours %.2f %.2f %.2f truth %.2f %.2f %.2f\n", in.line_e.size(), std::sqrt(sq / n_lines), std::sqrt(sqt / n_lines),
                    c.x(), c.y(), c.z(), ct.x(), ct.y(), ct.z());
     }
