@@ -104,6 +104,7 @@ bool SceneOptions::Check() const {
   if (!(street.view_step_m >= 0 && street.view_step_m < 50)) throw InputError("scene options", "view_step_m", FormatValue(street.view_step_m), "expected 0-50 m");
   if (!(drone.min_altitude_m > 0 && drone.min_altitude_m <= drone.max_altitude_m)) throw InputError("scene options", "drone altitude range", FormatValue(drone.min_altitude_m) + "-" + FormatValue(drone.max_altitude_m), "expected 0 < min <= max metres");
   if (!(drone.max_tilt_deg >= 0 && drone.max_tilt_deg <= 30)) throw InputError("scene options", "drone max_tilt_deg", FormatValue(drone.max_tilt_deg), "expected 0-30 deg");
+  if (!(drone.tilt_sigma_deg >= 0 && drone.tilt_sigma_deg <= 5)) throw InputError("scene options", "drone tilt_sigma_deg", FormatValue(drone.tilt_sigma_deg), "expected 0-5 deg");
   if (drone.width_px < 16 || drone.height_px < 16 || street.width_px < 16 || street.height_px < 16) throw InputError("scene options", "image size", "", "expected at least 16 x 16 pixels");
   if (!(drone.focal_length_mm > 0 && drone.sensor_width_mm > 0 && street.focal_px > 0)) throw InputError("scene options", "focal length", "", "expected > 0");
   if (!(street.min_distance_m > 1 && street.min_distance_m < street.max_distance_m)) throw InputError("scene options", "street distance range", "", "expected 1 < min < max metres");
@@ -296,6 +297,17 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       tags.gimbal_yaw_deg = WrapDeg180(geo.hpr.heading_deg + drone_rng.Normal(0, o.drone.yaw_sigma_deg));
       tags.gimbal_pitch_deg = geo.hpr.pitch_deg;
       tags.gimbal_roll_deg = geo.hpr.roll_deg;
+      if (o.drone.tilt_sigma_deg > 0) {
+        // The gimbal's gravity off by a small turn about a horizontal axis (both components ~ N(0, sigma)); drawn only
+        // then, so that scenes without it stay as they were. Its pitch and roll from the turned attitude (near nadir
+        // they are not independent of the heading: the reported yaw keeps its own error above).
+        const Eigen::Vector3d turn(DegToRad(drone_rng.Normal(0, o.drone.tilt_sigma_deg)), DegToRad(drone_rng.Normal(0, o.drone.tilt_sigma_deg)), 0);
+        const Eigen::Matrix3d reported = Eigen::AngleAxisd(turn.norm(), turn.norm() > 0 ? Eigen::Vector3d(turn.normalized()) : Eigen::Vector3d::UnitX()).toRotationMatrix() * world_from_cam;
+        const CameraGeoPose reported_geo = georef.GeoPoseFromCamFromMap(CamFromWorld(reported, centre));
+        tags.gimbal_yaw_deg = WrapDeg180(*tags.gimbal_yaw_deg + reported_geo.hpr.heading_deg - geo.hpr.heading_deg);
+        tags.gimbal_pitch_deg = reported_geo.hpr.pitch_deg;
+        tags.gimbal_roll_deg = reported_geo.hpr.roll_deg;
+      }
       tags.flight_yaw_deg = tags.gimbal_yaw_deg;
       tags.flight_pitch_deg = 0.0;
       tags.flight_roll_deg = 0.0;

@@ -27,6 +27,7 @@ struct DroneOptions {
   double gps_sigma_m = 3;        // 1-sigma horizontal error of the EXIF GPS position
   double altitude_sigma_m = 0.3; // 1-sigma error of the reported relative altitude
   double yaw_sigma_deg = 2;      // 1-sigma error of the reported gimbal yaw
+  double tilt_sigma_deg = 0;     // 1-sigma error of the reported gimbal tilt (pitch, roll), per horizontal axis; 0: exact
 };
 
 struct StreetOptions {

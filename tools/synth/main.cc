@@ -34,6 +34,8 @@ int main(int argc, char** argv) {
   app.add_option("--drone-images", o.drone.num_images, "Nadir drone images")->capture_default_str();
   app.add_option("--drone-altitude", drone_alt, "Drone altitude range above take-off, metres: min,max")->capture_default_str();
   app.add_option("--drone-tilt", o.drone.max_tilt_deg, "Maximum off-nadir tilt of the drone camera, degrees")->capture_default_str();
+  app.add_option("--drone-gimbal-tilt-sigma", o.drone.tilt_sigma_deg, "1-sigma error of the gimbal tilt written to the drone photos' XMP (pitch, "
+                 "roll), degrees per horizontal axis; 0: exact")->capture_default_str();
   app.add_option("--drone-width", o.drone.width_px, "Drone image width, pixels")->capture_default_str();
   app.add_option("--drone-height", o.drone.height_px, "Drone image height, pixels")->capture_default_str();
   app.add_option("--drone-k1", o.drone.k1, "Radial distortion k1 of the drone camera (0: SIMPLE_PINHOLE)")->capture_default_str();
