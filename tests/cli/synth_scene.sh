@@ -17,13 +17,14 @@ if command -v exiftool >/dev/null; then
   exiftool -s3 -n -RelativeAltitude "$dir/s/drone/drone_000.jpg" | grep -Eq '^\+?[0-9]+\.[0-9]+$' || { echo "no RelativeAltitude"; exit 1; }
   exiftool -s3 -n -GimbalPitchDegree "$dir/s/drone/drone_000.jpg" | grep -Eq '^-8[0-9]|^-90' || { echo "bad gimbal pitch"; exit 1; }
 fi
-# A gimbal with a tilt error (--drone-gimbal-tilt-sigma): the same first photo (its pose is drawn before the error),
-# its XMP pitch off the exact one (5 deg sigma, seed 4: 7.9 deg; near nadir roll and yaw trade off, pitch does not).
+# A gimbal with a tilt error (--drone-gimbal-tilt-sigma): the same photo (the error has a generator of its own), its
+# XMP pitch off the exact one (5 deg sigma, seed 4; near nadir roll and yaw trade off, pitch does not).
 if command -v exiftool >/dev/null; then
   "$synth" --log-level warning --out "$dir/g" --seed 4 --buildings 2 --stations 2 --scan-step 0.6 --drone-images 1 \
     --drone-width 320 --drone-height 240 --street-priors 0 --street-queries 0 --drone-gimbal-tilt-sigma 5 > /dev/null
   exact=$(exiftool -s3 -n -GimbalPitchDegree "$dir/s/drone/drone_000.jpg")
   noisy=$(exiftool -s3 -n -GimbalPitchDegree "$dir/g/drone/drone_000.jpg")
+  cmp -s "$dir/s/drone/drone_000.jpg" "$dir/g/drone/drone_000.jpg" && { echo "the XMP did not change"; exit 1; }
   awk -v a="$exact" -v b="$noisy" 'BEGIN { d = a - b; if (d < 0) d = -d
     if (d < 0.5 || d > 30) { print "gimbal pitch error " d " deg (exact " a ", with the error " b ")"; exit 1 } }' || exit 1
 fi

@@ -298,10 +298,12 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       tags.gimbal_pitch_deg = geo.hpr.pitch_deg;
       tags.gimbal_roll_deg = geo.hpr.roll_deg;
       if (o.drone.tilt_sigma_deg > 0) {
-        // The gimbal's gravity off by a small turn about a horizontal axis (both components ~ N(0, sigma)); drawn only
-        // then, so that scenes without it stay as they were. Its pitch and roll from the turned attitude (near nadir
-        // they are not independent of the heading: the reported yaw keeps its own error above).
-        const Eigen::Vector3d turn(DegToRad(drone_rng.Normal(0, o.drone.tilt_sigma_deg)), DegToRad(drone_rng.Normal(0, o.drone.tilt_sigma_deg)), 0);
+        // The gimbal's gravity off by a small turn about a horizontal axis (both components ~ N(0, sigma)), from a
+        // generator of its own: the photos, poses and other tags are those of the scene without the error. Its pitch
+        // and roll from the turned attitude (near nadir they are not independent of the heading: the reported yaw
+        // keeps its own error above).
+        Rng tilt_rng(o.seed, "gimbal-tilt-" + std::to_string(i));
+        const Eigen::Vector3d turn(DegToRad(tilt_rng.Normal(0, o.drone.tilt_sigma_deg)), DegToRad(tilt_rng.Normal(0, o.drone.tilt_sigma_deg)), 0);
         const Eigen::Matrix3d reported = Eigen::AngleAxisd(turn.norm(), turn.norm() > 0 ? Eigen::Vector3d(turn.normalized()) : Eigen::Vector3d::UnitX()).toRotationMatrix() * world_from_cam;
         const CameraGeoPose reported_geo = georef.GeoPoseFromCamFromMap(CamFromWorld(reported, centre));
         tags.gimbal_yaw_deg = WrapDeg180(*tags.gimbal_yaw_deg + reported_geo.hpr.heading_deg - geo.hpr.heading_deg);
