@@ -268,6 +268,21 @@ void ExpectAtTruth(const LocalizationResult& r, const Scene& s, const Eigen::Vec
   EXPECT_LT(RadToDeg(RotationAngleBetween(r.cam_from_map.rotation, s.cam_from_map.rotation)), 0.1);
 }
 
+// Localized on `corners` corners by the GPS fix (gps_decides_max_sigmas).
+bool DecidedByTheFix(const LocalizationResult& r, int corners) {
+  const auto score = [&](const char* key) { const auto it = r.scores.find(key); return it == r.scores.end() ? -1.0 : it->second; };
+  return r.localized && score("corner_inliers") == corners && score("decided_by_gps") == 1;
+}
+
+// Refused, for `reason`, with gps_decides_max_sigmas off.
+void ExpectRefusedWithoutTheFix(const Scene& s, const ImageLines& lines, const OverheadPrior& prior, const std::string& reason) {
+  OverheadLocalizerOptions off;
+  off.gps_decides_max_sigmas = 0;
+  const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r_off.localized);
+  EXPECT_NE(r_off.reason.find(reason), std::string::npos) << r_off.reason;
+}
+
 // A drone's sensor prior over a scene: the altitude (1 m sigma), a GPS fix (3 m sigma; none without `gps_xy`) and
 // the gimbal attitude with its yaw `yaw_off_deg` off the truth (5 deg sigma).
 OverheadPrior MakePrior(const Scene& s, double camera_z_m, const std::optional<Eigen::Vector2d>& gps_xy, double yaw_off_deg) {
@@ -342,17 +357,11 @@ TEST(OverheadLocalizer, OneCornerOverTheRoofByTheGpsFix) {
   const OverheadPrior prior = MakePrior(s, 30.2, Eigen::Vector2d(xy + Eigen::Vector2d(2, -1.5)), 1);  // the fix 2.5 m off: 0.83 sigma
   const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
   const LocalizationResult r = loc.Localize(lines, s.camera, prior);
-  ASSERT_TRUE(r.localized) << r.reason;
-  EXPECT_EQ(r.scores.at("corner_inliers"), 1);
-  EXPECT_EQ(r.scores.at("decided_by_gps"), 1);
+  ASSERT_TRUE(DecidedByTheFix(r, 1)) << r.reason;
   EXPECT_LT(r.scores.at("facade_px_in_view"), 400);
   EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
   // The rule off: refused on its one corner.
-  OverheadLocalizerOptions off;
-  off.gps_decides_max_sigmas = 0;
-  const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
-  EXPECT_FALSE(r_off.localized);
-  EXPECT_NE(r_off.reason.find("too few corner correspondences"), std::string::npos) << r_off.reason;
+  ExpectRefusedWithoutTheFix(s, lines, prior, "too few corner correspondences: 1 corners");
   // A fix of 10 m sigma (2 sigmas: 20 m, beyond the look-alikes inside roofs) never decides.
   OverheadPrior coarse = prior;
   coarse.position_sigma_m = 10;
@@ -379,19 +388,13 @@ TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
   const OverheadPrior prior = MakePrior(s, 40.3, Eigen::Vector2d(xy + Eigen::Vector2d(2.5, -2)), 2);  // 3.2 m off: 1.07 sigmas
   const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
   const LocalizationResult r = loc.Localize(lines, s.camera, prior);
-  ASSERT_TRUE(r.localized) << r.reason;
-  EXPECT_EQ(r.scores.at("corner_inliers"), 0);
-  EXPECT_EQ(r.scores.at("decided_by_gps"), 1);
+  ASSERT_TRUE(DecidedByTheFix(r, 0)) << r.reason;
   EXPECT_GE(r.scores.at("line_direction_spread"), 0.2);
   EXPECT_GE(r.scores.at("facade_px_in_view"), 400);
   EXPECT_GE(r.scores.at("explained_facade_share"), 0.15);
   ExpectAtTruth(r, s, centre);
   // The rule off: refused on no corner.
-  OverheadLocalizerOptions off;
-  off.gps_decides_max_sigmas = 0;
-  const LocalizationResult r_off = OverheadLocalizer(s.map, off).Localize(lines, s.camera, prior);
-  EXPECT_FALSE(r_off.localized);
-  EXPECT_NE(r_off.reason.find("too few corner correspondences: 0 corners"), std::string::npos) << r_off.reason;
+  ExpectRefusedWithoutTheFix(s, lines, prior, "too few corner correspondences: 0 corners");
   // The gimbal 1 deg off gravity: the lines hold the pose (right here), 0.98 deg from the gimbal's gravity, and a
   // decision by the fix needs all the sensors to agree: refused. Without the tilt check it localizes, as it does
   // when the gimbal is stated as the 0.5 deg one it is.
