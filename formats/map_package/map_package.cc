@@ -102,6 +102,28 @@ std::optional<Sim3d> MapFromScanFrame(const MapPackage& map) {
   return std::nullopt;
 }
 
+std::vector<const LevelCorner*> CornersSeenFromAbove(const MapPackage& map) {
+  std::set<int> segment_ids;
+  for (const LevelSegment& s : map.segments) segment_ids.insert(s.id);
+  std::vector<const LevelCorner*> tops;
+  for (const LevelCorner& c : map.corners) {
+    if (!segment_ids.count(c.segment_a) || !segment_ids.count(c.segment_b)) continue;
+    bool replaced = false, lower = false;
+    for (const LevelCorner*& top : tops) {
+      if ((top->point.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
+      if (c.point.z() > top->point.z()) {
+        top = &c;
+        replaced = true;
+      } else {
+        lower = true;
+      }
+      break;
+    }
+    if (!replaced && !lower) tops.push_back(&c);
+  }
+  return tops;
+}
+
 bool MapFrameIsUnscaled(const MapPackage& map) {
   bool unscaled = false;
   for (const LayerProvenance& p : map.provenance) {

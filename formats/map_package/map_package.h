@@ -135,6 +135,10 @@ std::optional<Sim3d> MapFromScanFrame(const MapPackage& map);
 // "frame": "colmap-arbitrary") and not scaled since (a later provenance record with "map_scaled_by").
 bool MapFrameIsUnscaled(const MapPackage& map);
 
+// The corners a nadir view sees: of the corners at one x, y (within 0.3 m; one per level its walls reach) the
+// highest, skipping corners whose segments the map lacks. Pointers into map.corners, in their order.
+std::vector<const LevelCorner*> CornersSeenFromAbove(const MapPackage& map);
+
 // Multiplies every coordinate of the map frame by `scale` (> 0): planes, outlines, levels, segments, corners, the
 // prior images' camera centres and the keypoints' 3D points. Orientations and descriptors do not change.
 void ScaleMapFrame(double scale, MapPackage* map);

@@ -1134,24 +1134,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     Eigen::Vector2d out_a = Eigen::Vector2d::Zero(), out_b = Eigen::Vector2d::Zero();
     double top_z = 0;  // the top of the vertical edge above a foot corner
   };
-  // A corner is seen from above at its highest level: of the corners at one x, y (one per level its walls reach),
-  // keep the highest.
-  std::vector<const LevelCorner*> tops;
-  for (const LevelCorner& c : map_.corners) {
-    if (!segment_by_id.count(c.segment_a) || !segment_by_id.count(c.segment_b)) continue;
-    bool replaced = false, lower = false;
-    for (const LevelCorner*& top : tops) {
-      if ((top->point.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
-      if (c.point.z() > top->point.z()) {
-        top = &c;
-        replaced = true;
-      } else {
-        lower = true;
-      }
-      break;
-    }
-    if (!replaced && !lower) tops.push_back(&c);
-  }
+  // A corner is seen from above at its highest level.
+  const std::vector<const LevelCorner*> tops = CornersSeenFromAbove(map_);
   std::vector<MapCorner> corners;
   // Vertical building edges above the foot corners (map lines of kind kVerticalEdge), collected with the corners.
   struct VerticalEdge {
@@ -1617,10 +1601,12 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
     res.scores["prior_chi2"] = prior_chi2;
     // How far gravity in the refined camera frame is from the gimbal's (the tilt prior's residual, degrees).
+    std::optional<double> tilt_from_gimbal_deg;
     if (attitude) {
       const Eigen::Vector3d down(0, 0, -1);
       const Eigen::Vector3d g = pose.rotation.toRotationMatrix() * down, g_gimbal = attitude->transpose() * down;
-      res.scores["tilt_from_gimbal_deg"] = std::acos(std::clamp(g.dot(g_gimbal), -1.0, 1.0)) * 180 / kPi;
+      tilt_from_gimbal_deg = std::acos(std::clamp(g.dot(g_gimbal), -1.0, 1.0)) * 180 / kPi;
+      res.scores["tilt_from_gimbal_deg"] = *tilt_from_gimbal_deg;
     }
     bool facades_confirm = false;  // the facades in view are explained as well as a single-corner pose needs
     // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
@@ -1690,12 +1676,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // The gimbal must agree too: a look-alike within the fix's reach fits its lines by tilting the camera (campus
       // seeds 21 and 31: poses 3.6 and 0.8 m off at 1.8 and 0.8 deg from the gimbal's gravity; a low scene's 0.6 m off
       // at 0.9 deg), the right ones of the benchmarks stayed within 0.41 deg (the synthetic gimbal is exact: a real
-      // one adds its own error, which tilt_sigma_deg states).
+      // one adds its own error, which tilt_sigma_deg states). Without a gimbal attitude there is no gravity to check.
       constexpr double kRoofLookAlikeM = 8.0;
       const double gps_sigmas = prior.position_xy ? (pose.InverseTranslation().head<2>() - *prior.position_xy).norm() / prior.position_sigma_m : 1e9;
-      const auto tilt_it = res.scores.find("tilt_from_gimbal_deg");
-      const bool tilt_agrees = options_.gps_decides_max_tilt_sigmas <= 0 || tilt_it == res.scores.end() ||
-                               tilt_it->second <= options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg;
+      const double max_tilt_from_gimbal_deg = options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg;
+      const bool tilt_agrees = options_.gps_decides_max_tilt_sigmas <= 0 || !tilt_from_gimbal_deg || *tilt_from_gimbal_deg <= max_tilt_from_gimbal_deg;
       if (!corner_problem.empty() && corner_inliers <= 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades &&
           (!facades_in_view || (facades_confirm && facade_share * facade_px >= options_.min_facade_view_px)) && options_.gps_decides_max_sigmas > 0 && gps_sigmas <= options_.gps_decides_max_sigmas &&
           options_.gps_decides_max_sigmas * prior.position_sigma_m <= kRoofLookAlikeM) {
@@ -1703,8 +1688,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
           corner_problem.clear();
           res.scores["decided_by_gps"] = 1;
         } else {
-          corner_problem += "; within " + Fmt(gps_sigmas, 1) + " GPS sigmas, but " + Fmt(tilt_it->second) + " deg from the gimbal's gravity (at most " +
-                            Fmt(options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg) + ")";
+          corner_problem += "; within " + Fmt(gps_sigmas, 1) + " GPS sigmas, but " + Fmt(*tilt_from_gimbal_deg) + " deg from the gimbal's gravity (at most " +
+                            Fmt(max_tilt_from_gimbal_deg) + ")";
         }
       }
       if (!corner_problem.empty()) return Fail(res, corner_problem);

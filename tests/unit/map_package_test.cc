@@ -336,5 +336,19 @@ TEST(MapPackageTest, ScaleMapFrameKeepsProjectionsAndTheUnscaledFlagFollowsProve
   }
   EXPECT_EQ(m.keypoints[0].descriptors, before.keypoints[0].descriptors);
 }
+
+// A corner at two levels is seen from above at the higher one (within 0.3 m in x, y); a corner whose segments the
+// map lacks is not seen; the others keep their order.
+TEST(MapPackageTest, CornersSeenFromAboveKeepTheHighestOfEachPlace) {
+  MapPackage m;
+  m.segments = {LevelSegment{0, 0, 0, {0, 0}, {10, 0}}, LevelSegment{1, 0, 1, {0, 0}, {0, 10}}};
+  m.corners = {LevelCorner{0, 0, Eigen::Vector3d(0, 0, 12), 0, 1}, LevelCorner{1, 1, Eigen::Vector3d(0.2, 0.1, 24), 0, 1},
+               LevelCorner{2, 0, Eigen::Vector3d(0.1, 0, 6), 0, 1}, LevelCorner{3, 0, Eigen::Vector3d(10, 0, 12), 0, 7},
+               LevelCorner{4, 0, Eigen::Vector3d(0, 10, 12), 1, 0}};
+  const std::vector<const LevelCorner*> tops = CornersSeenFromAbove(m);
+  ASSERT_EQ(tops.size(), 2u);
+  EXPECT_EQ(tops[0]->id, 1);
+  EXPECT_EQ(tops[1]->id, 4);
+}
 }  // namespace
 }  // namespace geoloc

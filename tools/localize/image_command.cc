@@ -483,7 +483,7 @@ int RunEval(const EvalOptions& o) {
   std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> walls;  // for the plan view
   std::vector<Eigen::Vector2d> priors;
   std::vector<Eigen::Vector3d> wall_top_samples;  // every 0.5 m along the level segments, at their level (overhead coverage)
-  std::vector<Eigen::Vector3d> top_corners;  // the map's corners seen from above: of those at one x, y, the highest
+  std::vector<Eigen::Vector3d> top_corners;  // the map's corners a nadir view sees (CornersSeenFromAbove)
   if (!o.map.empty()) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
     for (const VerticalPlane& p : m.planes) walls.emplace_back(p.a, p.b);
@@ -497,16 +497,7 @@ int RunEval(const EvalOptions& o) {
         wall_top_samples.emplace_back(xy.x(), xy.y(), level_z[sg.level_id]);
       }
     }
-    for (const LevelCorner& c : m.corners) {
-      bool merged = false;
-      for (Eigen::Vector3d& t : top_corners) {
-        if ((t.head<2>() - c.point.head<2>()).norm() > 0.3) continue;
-        t.z() = std::max(t.z(), c.point.z());
-        merged = true;
-        break;
-      }
-      if (!merged) top_corners.push_back(c.point);
-    }
+    for (const LevelCorner* c : CornersSeenFromAbove(m)) top_corners.push_back(c->point);
     for (const PriorImage& im : m.images) priors.push_back(im.cam_from_map.InverseTranslation().head<2>());
     if (m.georeference_quality.method == "input-crs") {
       map_from_gt = m.georeference.crs_from_map().Inverse();
