@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Overhead (drone) localization on synthetic scenes with exact ground truth (issue 8's targets), one table per run:
 #   A. procedural campus, altitudes 30-150 m, tilt up to 5 deg, GPS sigma 3 m: with GPS, and without (whole map);
+#      A1. the same photos with GPS sigma 5 m (fixes up to 10 m off and beyond; their errors are printed);
 #      A2. the same on two more campuses (seeds 21 and 31), not the scenes the defaults were first set on;
 #   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m; B2. two more such scenes (seeds 22, 32);
 #   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over (seed 13; and seed 23);
@@ -41,6 +42,23 @@ EOF
 scene campus --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
 run campus gps
 run campus nogps --no-gps
+scene campus_gps5 --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5 --drone-gps-sigma 5
+gps_errors() {  # scene: the horizontal errors of its photos' EXIF GPS fixes against their true positions
+  python3 - "$work/$1/scene.json" <<'PY'
+import json, math, sys
+errors = []
+for im in json.load(open(sys.argv[1]))["images"]:
+    if im["kind"] != "drone": continue
+    g, e = im["geodetic"], im["exif"]
+    dn = math.radians(e["gps_lat_deg"] - g["lat_deg"]) * 6378137.0
+    de = math.radians(e["gps_lon_deg"] - g["lon_deg"]) * 6378137.0 * math.cos(math.radians(g["lat_deg"]))
+    errors.append(math.hypot(dn, de))
+errors.sort()
+print("GPS fix horizontal error m: median %.1f, max %.1f; %d of %d photos >= 10 m off" % (errors[len(errors) // 2], errors[-1], sum(x >= 10 for x in errors), len(errors)))
+PY
+}
+gps_errors campus_gps5
+run campus_gps5 gps
 for seed in 21 31; do
   scene campus$seed --seed $seed --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
   run campus$seed gps

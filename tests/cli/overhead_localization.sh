@@ -35,6 +35,14 @@ awk '/^localized [0-9]+\// { split($2, a, "/"); loc = a[1] + 0 }
        for (i = 1; i <= n; i++) { split(bins[i], kv, ": "); split(kv[2], lt, "/"); l += lt[1]; t += lt[2] + 0 } seen = 1 }
      END { if (!seen || t != 3 || l != loc) { print "corner bins: seen " seen+0 ", photos " t+0 ", localized " l+0 " of " loc+0; exit 1 } }' \
   "$dir/eval.txt" || fail "corners-in-view line of eval"
+# Each photo's line ends with its own count, and the counts fall into the bins of the summary.
+awk '/^drone_/ { if (match($0, /\[[0-9]+ map corners in view\]$/)) { c = substr($0, RSTART + 1) + 0; rows++
+         b = c >= 4 ? ">= 4" : c >= 2 ? "2-3" : c ""; per[b]++ } }
+     /by map corners in view at the true pose:/ { line = $0; sub(/.*pose: /, "", line); sub(/ localized$/, "", line); n = split(line, bins, "; ")
+       for (i = 1; i <= n; i++) { split(bins[i], kv, ": "); split(kv[2], lt, "/"); want[kv[1]] = lt[2] + 0 } }
+     END { if (rows != 3) { print "per-photo corner counts: " rows+0 " of 3 lines"; exit 1 }
+           for (b in want) if (want[b] != per[b] + 0) { print "bin " b ": " per[b]+0 " lines, summary " want[b]; exit 1 } }' \
+  "$dir/eval.txt" || fail "per-photo corners in view of eval"
 f=$(ls "$dir"/res/*.json | head -1)
 for key in status reason map_revision scores altitude_source chamfer_mean_px corner_inliers seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
 grep -q '"method": "overhead-multi-level"' "$f" || fail "method in $f"

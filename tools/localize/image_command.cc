@@ -597,6 +597,7 @@ int RunEval(const EvalOptions& o) {
                                   it->second.translation - it->second.rotation * map_from_gt.rotation.conjugate() * map_from_gt.translation);
     plan.push_back({gt_cam_from_map.InverseTranslation().head<2>(), std::nullopt});
     coverage_unknown += e.camera_unreadable && !wall_top_samples.empty();
+    std::string corners_note;  // overhead photos: the map corners in the true view, at the end of the image's line
     if (e.overhead_camera && !wall_top_samples.empty()) {
       int in_view = 0;
       for (const Eigen::Vector3d& x : wall_top_samples) {
@@ -611,6 +612,7 @@ int RunEval(const EvalOptions& o) {
         const auto q = e.overhead_camera->Project(gt_cam_from_map * x);
         corners_in_view += q && q->x() >= 0 && q->y() >= 0 && q->x() < e.overhead_camera->width && q->y() < e.overhead_camera->height;
       }
+      corners_note = "   [" + std::to_string(corners_in_view) + " map corners in view]";
       const int bin = corners_in_view >= 4 ? 3 : corners_in_view >= 2 ? 2 : corners_in_view;
       ++corner_bin_total[bin];
       corner_bin_localized[bin] += e.status == "localized";
@@ -625,7 +627,7 @@ int RunEval(const EvalOptions& o) {
         rejected_errors.push_back(rpe);
         std::cout << "   (rejected pose " << std::fixed << std::setprecision(2) << rpe << " m off)";
       }
-      std::cout << "\n";
+      std::cout << corners_note << "\n";
       continue;
     }
     ++localized;
@@ -643,7 +645,7 @@ int RunEval(const EvalOptions& o) {
     vert.push_back(std::abs(dc.z()));
     yaw_err.push_back(ye);
     std::cout << std::left << std::setw(19) << e.stem << std::setw(17) << e.status << std::right << std::fixed << std::setprecision(4)
-              << std::setw(10) << pe << std::setw(20) << re << std::setw(15) << horiz.back() << std::setw(11) << vert.back() << std::setw(10) << ye << "\n";
+              << std::setw(10) << pe << std::setw(20) << re << std::setw(15) << horiz.back() << std::setw(11) << vert.back() << std::setw(10) << ye << corners_note << "\n";
   }
   const auto stat = [](std::vector<double> v, double q) {
     if (v.empty()) return std::nan("");
