@@ -7,15 +7,19 @@
 #   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over (seed 13; and seed 23);
 #   D. speed: 4000 x 2250 photos, 3 levels, no GPS, a 200 x 200 m search window, one core;
 #   E. FDCM vs brute-force chamfer matching on the same search (Google Benchmark kernel).
-# Usage: benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 15 minutes on 2 cores)
+# The drone gimbals of every scene report their tilt (pitch, roll) with a 0.1 deg error per axis, as a real
+# gimbal's attitude does (GIMBAL_TILT_SIGMA=0: exact, as before session 16; scenes are cached by name in WORK_DIR,
+# so give another WORK_DIR for another value). The localizer's --tilt-sigma stays at its default, 0.2 deg.
+# Usage: [GIMBAL_TILT_SIGMA=0.1] benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 15 minutes on 2 cores)
 set -euo pipefail
 build=${1:-build}; work=${2:-$(mktemp -d)}
+gimbal_tilt_sigma=${GIMBAL_TILT_SIGMA:-0.1}  # degrees
 tools="$build/tools"; data="$(cd "$(dirname "$0")/.." && pwd)/../shared/data"
 mkdir -p "$work"
 scene() {  # name, synth options...
   local name=$1; shift
   if [ ! -f "$work/$name.gpkg" ]; then
-    "$tools/geoloc-synth" --log-level warning --out "$work/$name" --street-priors 0 --street-queries 0 "$@" >/dev/null
+    "$tools/geoloc-synth" --log-level warning --out "$work/$name" --street-priors 0 --street-queries 0 --drone-gimbal-tilt-sigma "$gimbal_tilt_sigma" "$@" >/dev/null
     "$tools/geoloc-map" --log-level warning build --scans "$work/$name"/scans/*.las --out "$work/$name.gpkg" >/dev/null
     "$tools/geoloc-map" --log-level warning georef --map "$work/$name.gpkg" --gcp "$work/$name/control_points.csv" >/dev/null
     "$tools/geoloc-dataset" --log-level warning synthetic --scene "$work/$name" --out "$work/$name.in" >/dev/null

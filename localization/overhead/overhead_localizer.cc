@@ -394,6 +394,9 @@ void OverheadLocalizerOptions::Check() const {
   if (!(tilt_sigma_deg > 0 && tilt_sigma_deg <= 10)) bad("tilt_sigma_deg", tilt_sigma_deg, "expected (0, 10] deg");
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
+  if (!(few_corner_prior_gate_probability >= 0 && few_corner_prior_gate_probability < 1)) {
+    bad("few_corner_prior_gate_probability", few_corner_prior_gate_probability, "expected [0, 1)");
+  }
 }
 
 double EstimateGroundZ(const MapPackage& map) {
@@ -1578,6 +1581,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         sq += e * e;
         sqt += et * et;
         if (in_is_facade[i]) sq_f += e * e, sqt_f += et * et, ++n_f;
+        // GEOLOC_DEBUG_LINES=1: every line observation, its map line and its residuals at both poses.
+        if (std::getenv("GEOLOC_DEBUG_LINES")) std::fprintf(stderr, "line %zu %s a %.2f %.2f %.2f b %.2f %.2f %.2f obs %.1f %.1f res ours %.2f truth %.2f\n", i, in_is_facade[i] ? "facade" : "top",
+                     in.line_a[i].x(), in.line_a[i].y(), in.line_a[i].z(), in.line_b[i].x(), in.line_b[i].y(), in.line_b[i].z(), in.line_e[i].x(), in.line_e[i].y(), e, et);
       }
       const size_t n_lines = std::max<size_t>(1, in.line_e.size());
       const Eigen::Vector3d c = pose.InverseTranslation(), ct = truth->InverseTranslation();
@@ -1711,7 +1717,13 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square).
     if (options_.prior_gate_probability > 0) {
       const Eigen::Vector3d c = pose.InverseTranslation();
-      const double gate = ChiSquareQuantile(prior_dof, options_.prior_gate_probability);
+      // A pose on no corner or one (decided by its facades or by the GPS fix) rests on the priors more than any
+      // other: it must lie inside their few_corner_prior_gate_probability quantile (a single-scale pose on one corner
+      // and its facades, 3.4 m off, 3.1 m of it height, had chi-square 11.5 of 3 dof: inside 0.999, outside 0.95).
+      const double gate_probability = corner_inliers < 2 && options_.few_corner_prior_gate_probability > 0
+                                          ? std::min(options_.prior_gate_probability, options_.few_corner_prior_gate_probability)
+                                          : options_.prior_gate_probability;
+      const double gate = ChiSquareQuantile(prior_dof, gate_probability);
       if (prior_chi2 > gate) {
         return Fail(res, "inconsistent with the sensor priors: the refined camera is " + (prior.position_xy ? Fmt((c.head<2>() - *prior.position_xy).norm(), 1) + " m from the GPS fix and " : std::string()) +
                              Fmt(c.z() - height_prior.z_m) + " m from the altitude (chi-square " + Fmt(prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(prior_dof) +

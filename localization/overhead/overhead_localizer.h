@@ -116,6 +116,7 @@ struct OverheadLocalizerOptions {
   double max_rms_facades_confirm_px = 2.0;  // ... unless the facades in view confirm the pose (explained >= single_corner_facade_share): then this
   double max_refine_shift_m = 5.0;       // refined centre farther than this from the chamfer pose: diverged
   double prior_gate_probability = 0.999;  // refined centre outside this chi-square quantile of the GPS and altitude priors: not localized (0: off)
+  double few_corner_prior_gate_probability = 0.95;  // the same gate for poses on 0-1 corners (facades or the GPS fix decide); 0: as the others
   double max_tilt_deg = 20;              // gimbal further from nadir: oblique, not localized
   double min_clearance_m = 3.0;          // camera must be this far above the highest level
   int min_image_segments = 4;            // fewer: "no edges"

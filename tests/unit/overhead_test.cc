@@ -412,6 +412,21 @@ TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
   const LocalizationResult r_loose = OverheadLocalizer(s.map, loose).Localize(lines, s.camera, tilted);
   ASSERT_TRUE(r_loose.localized) << r_loose.reason;
   EXPECT_LT((r_loose.CameraCentre() - centre).norm(), 0.15);
+  // The fix 1.8 sigmas off and the altitude 2.3 (the lines keep the camera near its true height): the priors'
+  // chi-square, about 8.5 of 3 dof, is inside the 0.999 gate of poses on corners (16.3) but outside the 0.95 one
+  // (7.8) of a pose that the fix decides.
+  OverheadPrior high = prior;
+  high.position_xy = xy + Eigen::Vector2d(4.2, -3.4);
+  high.camera_z_m = 42.3;
+  const LocalizationResult r_high = loc.Localize(lines, s.camera, high);
+  EXPECT_FALSE(r_high.localized);
+  EXPECT_NE(r_high.reason.find("inconsistent with the sensor priors"), std::string::npos) << r_high.reason;
+  OverheadLocalizerOptions one_gate;
+  one_gate.few_corner_prior_gate_probability = 0;
+  const LocalizationResult r_one_gate = OverheadLocalizer(s.map, one_gate).Localize(lines, s.camera, high);
+  ASSERT_TRUE(r_one_gate.localized) << r_one_gate.reason;
+  EXPECT_GT(r_one_gate.scores.at("prior_chi2"), ChiSquareQuantile(3, 0.95));
+  EXPECT_LT((r_one_gate.CameraCentre() - centre).norm(), 0.3);
 }
 
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
