@@ -9,11 +9,14 @@
 #   E. FDCM vs brute-force chamfer matching on the same search (Google Benchmark kernel).
 # The drone gimbals of every scene report their tilt (pitch, roll) with a 0.1 deg error per axis, as a real
 # gimbal's attitude does (GIMBAL_TILT_SIGMA=0: exact, as before session 16; scenes are cached by name in WORK_DIR,
-# so give another WORK_DIR for another value). The localizer's --tilt-sigma stays at its default, 0.2 deg.
-# Usage: [GIMBAL_TILT_SIGMA=0.1] benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 15 minutes on 2 cores)
+# so give another WORK_DIR for another value). The localizer's --tilt-sigma stays at its default, 0.2 deg. Every run
+# states the altitude's accuracy as the scenes' XMP RelativeAltitude has it, 0.3 m (ALTITUDE_SIGMA; the localizer's
+# default, for a drone whose barometer and take-off height nobody stated, is 1 m).
+# Usage: [GIMBAL_TILT_SIGMA=0.1] [ALTITUDE_SIGMA=0.3] benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 15 minutes on 2 cores)
 set -euo pipefail
 build=${1:-build}; work=${2:-$(mktemp -d)}
 gimbal_tilt_sigma=${GIMBAL_TILT_SIGMA:-0.1}  # degrees
+altitude_sigma=${ALTITUDE_SIGMA:-0.3}  # metres
 tools="$build/tools"; data="$(cd "$(dirname "$0")/.." && pwd)/../shared/data"
 mkdir -p "$work"
 scene() {  # name, synth options...
@@ -30,7 +33,7 @@ run() {  # scene, label, localize options...
   rm -f "$work/$name.$label.sqlite"
   local t0=$(date +%s.%N)
   "$tools/geoloc-localize" --log-level error batch --mode overhead --map "$work/$name.gpkg" --camera "$work/$name.in/drone_cameras.txt" \
-    --images "$work/$name/drone" --out "$work/$name.$label.sqlite" --workers 1 "$@" >/dev/null || true
+    --images "$work/$name/drone" --out "$work/$name.$label.sqlite" --workers 1 --altitude-sigma "$altitude_sigma" "$@" >/dev/null || true
   local t1=$(date +%s.%N)
   echo "### $name, $label ($(ls "$work/$name/drone" | wc -l) images, $(awk -v a="$t0" -v b="$t1" 'BEGIN{printf "%.1f", b-a}') s on one core)"
   "$tools/geoloc-localize" eval --results "$work/$name.$label.sqlite" --ground-truth "$work/$name.in/drone_poses.txt" --map "$work/$name.gpkg" | sed -n '/^localized/,$p'
