@@ -1665,9 +1665,14 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // Only inside a GPS window: over a whole campus look-alikes abound (without GPS, 20 minima per yaw verified
       // two single-corner poses of one campus photo 142 m apart).
       // The explained facade length must itself reach min_facade_view_px: at 123 m (campus seed 21) 60 % of 625 px
-      // explained confirmed a pose 3.6 m off on one corner.
+      // explained confirmed a pose 3.6 m off on one corner. The gimbal must agree, as for the GPS-decided poses below
+      // (a low pose 0.68 m off on one corner and 67 % of its facades was 1.03 deg from the gimbal's gravity).
+      constexpr double kRoofLookAlikeM = 8.0;
+      const double gps_sigmas = prior.position_xy ? (pose.InverseTranslation().head<2>() - *prior.position_xy).norm() / prior.position_sigma_m : 1e9;
+      const double max_tilt_from_gimbal_deg = options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg;
+      const bool tilt_agrees = options_.gps_decides_max_tilt_sigmas <= 0 || !tilt_from_gimbal_deg || *tilt_from_gimbal_deg <= max_tilt_from_gimbal_deg;
       if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.single_corner_facade_share > 0 &&
-          facades_in_view && facade_share >= options_.single_corner_facade_share && facade_share * facade_px >= options_.min_facade_view_px) {
+          facades_in_view && facade_share >= options_.single_corner_facade_share && facade_share * facade_px >= options_.min_facade_view_px && tilt_agrees) {
         corner_problem.clear();
         res.scores["single_corner_with_facades"] = 1;
       }
@@ -1683,10 +1688,6 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // seeds 21 and 31: poses 3.6 and 0.8 m off at 1.8 and 0.8 deg from the gimbal's gravity; a low scene's 0.6 m off
       // at 0.9 deg), the right ones of the benchmarks stayed within 0.41 deg (the synthetic gimbal is exact: a real
       // one adds its own error, which tilt_sigma_deg states). Without a gimbal attitude there is no gravity to check.
-      constexpr double kRoofLookAlikeM = 8.0;
-      const double gps_sigmas = prior.position_xy ? (pose.InverseTranslation().head<2>() - *prior.position_xy).norm() / prior.position_sigma_m : 1e9;
-      const double max_tilt_from_gimbal_deg = options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg;
-      const bool tilt_agrees = options_.gps_decides_max_tilt_sigmas <= 0 || !tilt_from_gimbal_deg || *tilt_from_gimbal_deg <= max_tilt_from_gimbal_deg;
       if (!corner_problem.empty() && corner_inliers <= 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades &&
           (!facades_in_view || (facades_confirm && facade_share * facade_px >= options_.min_facade_view_px)) && options_.gps_decides_max_sigmas > 0 && gps_sigmas <= options_.gps_decides_max_sigmas &&
           options_.gps_decides_max_sigmas * prior.position_sigma_m <= kRoofLookAlikeM) {

@@ -619,6 +619,19 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   // With the metric floor the same strict px gates let it through: 0.04 m of the map at its depth is more.
   strict_few.max_rms_few_corners_m = 0.04;
   EXPECT_TRUE(OverheadLocalizer(s.map, strict_few).Localize(with, s.camera, prior).localized);
+  // The gimbal 1 deg off gravity: the pose rests on one corner, and its facades confirm it only when the gimbal
+  // agrees (the lines hold the pose 1 deg from the gimbal's gravity): refused, and localized without the check.
+  OverheadPrior tilted = prior;
+  tilted.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1.0), Eigen::Vector3d::UnitX()).toRotationMatrix() * *prior.map_from_cam_attitude;
+  const LocalizationResult r_tilted = loc.Localize(with, s.camera, tilted);
+  EXPECT_FALSE(r_tilted.localized) << "gimbal 1 deg off";
+  EXPECT_NE(r_tilted.reason.find("from the gimbal's gravity"), std::string::npos) << r_tilted.reason;
+  OverheadLocalizerOptions no_tilt_check;
+  no_tilt_check.gps_decides_max_tilt_sigmas = 0;
+  const LocalizationResult r_unchecked = OverheadLocalizer(s.map, no_tilt_check).Localize(with, s.camera, tilted);
+  ASSERT_TRUE(r_unchecked.localized) << r_unchecked.reason;
+  EXPECT_EQ(r_unchecked.scores.at("single_corner_with_facades"), 1);
+  EXPECT_GT(r_unchecked.scores.at("tilt_from_gimbal_deg"), 0.6);
   // Without a GPS fix the search spans the whole map, where look-alike corners abound: one corner is not enough.
   OverheadPrior no_gps = prior;
   no_gps.position_xy.reset();
