@@ -1710,6 +1710,15 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         return Fail(res, "unverified: image edges explain " + Fmt(100 * facade_share, 0) + " % of the " + Fmt(facade_px, 0) +
                            " px of facade lines in view at the refined pose (at least " + Fmt(100 * options_.min_facade_share, 0) + " %)");
       }
+      // Without a GPS fix the search spans the whole map, and 2-3 corners of one roof with nothing else in view fit
+      // any roof of that height and shape at that orientation: facades in view (explained as above) are the evidence
+      // a look-alike lacks. Photos of one low scene against another scene's map: a pose on 2 corners, every wall top
+      // in view explained, 0.07 px RMS, 75 px of facade in view, localized on a map that does not hold its building.
+      if (options_.no_gps_few_corners_need_facades && !prior.position_xy && corner_inliers < options_.min_corners && options_.facades && !facades_in_view) {
+        return Fail(res, "unconfirmed without GPS: " + std::to_string(corner_inliers) + " corners and " + Fmt(facade_px, 0) +
+                             " px of facades in view (at least " + Fmt(options_.min_facade_view_px, 0) +
+                             "): a look-alike roof elsewhere in the map cannot be ruled out");
+      }
     }
     const double shift = (pose.InverseTranslation() - centre0).norm();
     res.scores["refinement_shift_m"] = shift;

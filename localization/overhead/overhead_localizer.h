@@ -107,6 +107,7 @@ struct OverheadLocalizerOptions {
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
   double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
+  bool no_gps_few_corners_need_facades = true;  // without a GPS fix, a pose on < min_corners corners needs min_facade_view_px of facades in view
   double single_corner_facade_share = 0.45;  // with a GPS prior, one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double gps_decides_max_sigmas = 2.0;   // with a GPS prior, 0-1 corners and wall tops in two directions suffice when the pose is at most this many GPS sigmas from the fix (0: never) ...
   double gps_decides_max_tilt_sigmas = 3.0;  // ... and its gravity at most this many tilt_sigma_deg from the gimbal's, as for one corner

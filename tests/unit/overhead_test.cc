@@ -429,6 +429,32 @@ TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
   EXPECT_LT((r_one_gate.CameraCentre() - centre).norm(), 0.3);
 }
 
+// Without a GPS fix the whole map is searched: a camera over a roof near its end wall sees the wall's two corners, the
+// walls running away from them, and no facade (it is inside the outline). Any roof of that height and width at that
+// orientation would show the same (photos of one low scene localized on another scene's map, on 2 corners): refused,
+// and localized with the rule off (this map holds no look-alike).
+TEST(OverheadLocalizer, TwoCornersWithoutGpsNeedFacades) {
+  const Eigen::Vector2d o(200, 0);
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.2).toRotationMatrix();
+  const Eigen::Vector2d xy = o + r * Eigen::Vector2d(8, 6);
+  const Eigen::Vector3d centre(xy.x(), xy.y(), 40);
+  Scene s = MakeScene(10, 1, centre);
+  AddBox(s, o, 16, 40, 0.2, 1);
+  std::mt19937 rng(5);
+  const ImageLines lines = InFrame(ProjectLines(s, rng, true));
+  const OverheadPrior prior = MakePrior(s, 40.3, std::nullopt, 2);
+  const LocalizationResult r_default = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r_default.localized);
+  EXPECT_NE(r_default.reason.find("unconfirmed without GPS: 2 corners"), std::string::npos) << r_default.reason;
+  OverheadLocalizerOptions any_roof;
+  any_roof.no_gps_few_corners_need_facades = false;
+  const LocalizationResult r_any = OverheadLocalizer(s.map, any_roof).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r_any.localized) << r_any.reason;
+  EXPECT_EQ(r_any.scores.at("corner_inliers"), 2);
+  EXPECT_LT(r_any.scores.at("facade_px_in_view"), 400);
+  ExpectAtTruth(r_any, s, centre);
+}
+
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
 // walls running out of the frame. By points the wall-top directions hardly spread (0.10: the long walls have ten times
 // the points of the end wall) and two corners would be refused; counted per wall (spread_points_per_wall; 0.5), the

@@ -60,7 +60,8 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_end_px", o.corner_end_px}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
-            {"prior_gate_probability", o.prior_gate_probability}, {"few_corner_prior_gate_probability", o.few_corner_prior_gate_probability}, {"single_corner_facade_share", o.single_corner_facade_share},
+            {"prior_gate_probability", o.prior_gate_probability}, {"few_corner_prior_gate_probability", o.few_corner_prior_gate_probability},
+            {"no_gps_few_corners_need_facades", o.no_gps_few_corners_need_facades}, {"single_corner_facade_share", o.single_corner_facade_share},
             {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas},
             {"tilt_sigma_deg", o.tilt_sigma_deg},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
@@ -758,6 +759,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                                                "building edges and their foot corners where a facade faces the camera, as low views show them)");
   c->add_option("--prior-gate", v.prior_gate_probability, "overhead: a refined camera outside this chi-square quantile of the GPS and altitude "
                                                         "priors (their sigmas) is not localized; 0 turns the gate off")->capture_default_str();
+  c->add_flag("--no-gps-few-corners-without-facades{false}", v.no_gps_few_corners_need_facades, "overhead, without GPS: localize on 2-3 corners with "
+              "no facades in view too (default: at least 400 px of facades in view, explained >= --min-facade-share, or 4 corners: look-alike roofs)");
   c->add_option("--few-corner-prior-gate", v.few_corner_prior_gate_probability, "overhead: the same for a pose on no corner or one (decided by its facades "
                 "or the GPS fix, resting on the priors most): a tighter quantile; 0: --prior-gate")->capture_default_str();
   c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: with a GPS position, one corner and wall tops in two directions localize "
