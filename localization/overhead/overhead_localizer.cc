@@ -2,6 +2,7 @@
 #include "localization/ground/pose_covariance.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -343,9 +344,36 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   }
   if (n <= 6) return true;
   const double sigma2 = sq / std::max(1, n - 6 - (refine_focal ? 1 : 0));
+  // The points sampled along one map line share its errors (the map's wall position and height, the edge the line
+  // detector found): they are not independent observations. In the covariance each map line weighs as two points
+  // (its ends) at most; the estimate above weighs every point alike. (Without it the reported sigmas were 3x too
+  // small in the median on the benchmark scenes, error / largest sigma.)
+  std::map<std::array<double, 6>, int> points_per_line;
+  const auto line_key = [&](size_t i) {
+    return std::array<double, 6>{obs.line_a[i].x(), obs.line_a[i].y(), obs.line_a[i].z(), obs.line_b[i].x(), obs.line_b[i].y(), obs.line_b[i].z()};
+  };
+  for (size_t i = 0; i < obs.line_e.size(); ++i) ++points_per_line[line_key(i)];
+  ceres::Problem cov_problem;
+  for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
+    cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CornerCost, 2, 3, 3, 1>(new CornerCost(camera, r0, obs.corner_xy[i], obs.corner_x[i])),
+                                 new ceres::CauchyLoss(loss_px), w, c, f);
+  }
+  for (size_t i = 0; i < obs.line_e.size(); ++i) {
+    const double weight = std::min(1.0, 2.0 / points_per_line[line_key(i)]);
+    cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LineCost, 1, 3, 3, 1>(new LineCost(camera, r0, obs.line_e[i], obs.line_a[i], obs.line_b[i])),
+                                 new ceres::ScaledLoss(new ceres::CauchyLoss(loss_px), weight, ceres::TAKE_OWNERSHIP), w, c, f);
+  }
+  if (attitude_prior) {
+    cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCost, 3, 3>(
+                                     new AttitudePriorCost(r0, *attitude_prior, tilt_sigma_rad, yaw_sigma_rad, prior_has_yaw)),
+                                 nullptr, w);
+  }
+  cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)),
+                               nullptr, c);
+  if (!refine_focal) cov_problem.SetParameterBlockConstant(f);
   ceres::Covariance::Options copt;
   copt.algorithm_type = ceres::DENSE_SVD;
-  if (!internal::ComputePoseCovariance(&problem, w, c, sigma2, copt, covariance)) return true;
+  if (!internal::ComputePoseCovariance(&cov_problem, w, c, sigma2, copt, covariance)) return true;
   *has_covariance = true;
   return true;
 }

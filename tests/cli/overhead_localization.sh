@@ -43,6 +43,11 @@ awk '/^drone_/ { if (match($0, /\[[0-9]+ map corners in view\]$/)) { c = substr(
      END { if (rows != 3) { print "per-photo corner counts: " rows+0 " of 3 lines"; exit 1 }
            for (b in want) if (want[b] != per[b] + 0) { print "bin " b ": " per[b]+0 " lines, summary " want[b]; exit 1 } }' \
   "$dir/eval.txt" || fail "per-photo corners in view of eval"
+# ... and how honest the reported covariance was (error in units of the reported sigma), when a photo was localized.
+if grep -Eq "^localized [1-9]" "$dir/eval.txt"; then
+  grep -Eq "^position error / reported sigma \(worst axis\): median [0-9.]+, 90 % [0-9.]+; beyond 3 sigmas [0-9]+ of [1-9]" "$dir/eval.txt" ||
+    fail "covariance line of eval"
+fi
 f=$(ls "$dir"/res/*.json | head -1)
 for key in status reason map_revision scores altitude_source chamfer_mean_px corner_inliers seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
 grep -q '"method": "overhead-multi-level"' "$f" || fail "method in $f"

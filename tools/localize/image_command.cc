@@ -515,6 +515,7 @@ int RunEval(const EvalOptions& o) {
     std::optional<Camera> overhead_camera;  // overhead results: their camera, for the map coverage at the true pose
     bool camera_unreadable = false;         // an overhead result whose camera field could not be read
     bool rejected_pose_unreadable = false;  // a not-localized result whose rejected_pose could not be read
+    std::optional<double> sigma_position_max_m;  // a localized result's reported position sigma along its worst axis
   };
   std::vector<Entry> entries;
   std::set<std::string> only;
@@ -561,6 +562,9 @@ int RunEval(const EvalOptions& o) {
       };
       if (e.status == "localized") {
         e.cam_from_map = pose_of("pose");
+        if (j["pose"].contains("sigma_position_max_m") && j["pose"]["sigma_position_max_m"].is_number()) {
+          e.sigma_position_max_m = j["pose"]["sigma_position_max_m"].get<double>();
+        }
       } else if (j.contains("rejected_pose")) {
         try {
           e.rejected_cam_from_map = pose_of("rejected_pose");
@@ -578,6 +582,7 @@ int RunEval(const EvalOptions& o) {
   std::vector<double> horiz, vert, yaw_err;
   std::vector<PlanViewCamera> plan;
   std::vector<double> rejected_errors;  // position errors of the rejected poses of not-localized results, metres
+  std::vector<double> error_in_sigmas;  // position error / reported sigma (worst axis) of the localized results
   int rejected_unreadable = 0;
   // Overhead photos over ground the map does not cover cannot be localized and must not be: how much wall top the
   // true pose sees (>= 10 m in the image: "over mapped walls").
@@ -638,6 +643,7 @@ int RunEval(const EvalOptions& o) {
     const double re = RotationAngleBetween(est.rotation, gt_cam_from_map.rotation) * 180 / 3.14159265358979323846;
     pos.push_back(pe);
     rot.push_back(re);
+    if (e.sigma_position_max_m && *e.sigma_position_max_m > 0) error_in_sigmas.push_back(pe / *e.sigma_position_max_m);
     const Eigen::Vector3d dc = est.InverseTranslation() - gt_cam_from_map.InverseTranslation();
     // Yaw: the turn about the map's vertical of map_from_cam(estimate) * map_from_cam(truth)^-1.
     const Eigen::Matrix3d d = (est.rotation.conjugate() * gt_cam_from_map.rotation).toRotationMatrix();
@@ -696,6 +702,13 @@ int RunEval(const EvalOptions& o) {
             << "; height error m: median " << stat(vert, 0.5) << "; yaw error deg: median " << stat(yaw_err, 0.5) << ", 90 % " << stat(yaw_err, 0.9)
             << "\n" << std::setprecision(1) << "recall (0.25 m, 2 deg) " << recall(0.25, 2)
             << " %, (0.5 m, 5 deg) " << recall(0.5, 5) << " %, (5 m, 10 deg) " << recall(5, 10) << " %\n";
+  if (!error_in_sigmas.empty()) {
+    // How honest the reported covariance is: the position error in units of the reported sigma along its worst axis
+    // (a calibrated 3D Gaussian: median about 1.5 or less, beyond 3 rarely).
+    const auto beyond = std::count_if(error_in_sigmas.begin(), error_in_sigmas.end(), [](double x) { return x > 3; });
+    std::cout << "position error / reported sigma (worst axis): median " << stat(error_in_sigmas, 0.5) << ", 90 % " << stat(error_in_sigmas, 0.9)
+              << "; beyond 3 sigmas " << beyond << " of " << error_in_sigmas.size() << "\n";
+  }
   if (!o.plots.empty()) {
     const std::string label = fs::path(o.results).filename().string();
     WriteErrorCdfPlot((fs::path(o.plots) / "error_cdf").string(), {{label, pos, total}}, {{label, rot, total}});
