@@ -292,25 +292,31 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   const Eigen::Vector3d c0 = cam_from_map->InverseTranslation();
   double c[3] = {c0.x(), c0.y(), c0.z()};
   double f[1] = {*focal_factor};
-  ceres::Problem problem;
-  for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CornerCost, 2, 3, 3, 1>(new CornerCost(camera, r0, obs.corner_xy[i], obs.corner_x[i])),
-                             new ceres::CauchyLoss(loss_px), w, c, f);
-  }
-  for (size_t i = 0; i < obs.line_e.size(); ++i) {
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LineCost, 1, 3, 3, 1>(new LineCost(camera, r0, obs.line_e[i], obs.line_a[i], obs.line_b[i])),
-                             new ceres::CauchyLoss(loss_px), w, c, f);
-  }
-  if (attitude_prior) {
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCost, 3, 3>(
-                                 new AttitudePriorCost(r0, *attitude_prior, tilt_sigma_rad, yaw_sigma_rad, prior_has_yaw)),
-                             nullptr, w);
-  }
-  // The altitude (XMP, GPS or --altitude) with its sigma: it holds the height where the image alone cannot (a single
+  // The residuals: corners, line points (each weighted by line_weight(i), 1 = as a point), the gimbal attitude and
+  // the altitude (XMP, GPS or --altitude) with its sigma: it holds the height where the image alone cannot (a single
   // corner and the two walls through it fix the directions, not the scale).
-  problem.AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)),
-                           nullptr, c);
-  if (!refine_focal) problem.SetParameterBlockConstant(f);
+  const auto add_residuals = [&](ceres::Problem* p, const std::function<double(size_t)>& line_weight) {
+    for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
+      p->AddResidualBlock(new ceres::AutoDiffCostFunction<CornerCost, 2, 3, 3, 1>(new CornerCost(camera, r0, obs.corner_xy[i], obs.corner_x[i])),
+                          new ceres::CauchyLoss(loss_px), w, c, f);
+    }
+    for (size_t i = 0; i < obs.line_e.size(); ++i) {
+      const double weight = line_weight(i);
+      ceres::LossFunction* loss = new ceres::CauchyLoss(loss_px);
+      if (weight != 1.0) loss = new ceres::ScaledLoss(loss, weight, ceres::TAKE_OWNERSHIP);
+      p->AddResidualBlock(new ceres::AutoDiffCostFunction<LineCost, 1, 3, 3, 1>(new LineCost(camera, r0, obs.line_e[i], obs.line_a[i], obs.line_b[i])), loss,
+                          w, c, f);
+    }
+    if (attitude_prior) {
+      p->AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCost, 3, 3>(
+                              new AttitudePriorCost(r0, *attitude_prior, tilt_sigma_rad, yaw_sigma_rad, prior_has_yaw)),
+                          nullptr, w);
+    }
+    p->AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)), nullptr, c);
+    if (!refine_focal) p->SetParameterBlockConstant(f);
+  };
+  ceres::Problem problem;
+  add_residuals(&problem, [](size_t) { return 1.0; });
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
   options.max_num_iterations = 50;
@@ -354,23 +360,7 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   };
   for (size_t i = 0; i < obs.line_e.size(); ++i) ++points_per_line[line_key(i)];
   ceres::Problem cov_problem;
-  for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
-    cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CornerCost, 2, 3, 3, 1>(new CornerCost(camera, r0, obs.corner_xy[i], obs.corner_x[i])),
-                                 new ceres::CauchyLoss(loss_px), w, c, f);
-  }
-  for (size_t i = 0; i < obs.line_e.size(); ++i) {
-    const double weight = std::min(1.0, 2.0 / points_per_line[line_key(i)]);
-    cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LineCost, 1, 3, 3, 1>(new LineCost(camera, r0, obs.line_e[i], obs.line_a[i], obs.line_b[i])),
-                                 new ceres::ScaledLoss(new ceres::CauchyLoss(loss_px), weight, ceres::TAKE_OWNERSHIP), w, c, f);
-  }
-  if (attitude_prior) {
-    cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCost, 3, 3>(
-                                     new AttitudePriorCost(r0, *attitude_prior, tilt_sigma_rad, yaw_sigma_rad, prior_has_yaw)),
-                                 nullptr, w);
-  }
-  cov_problem.AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)),
-                               nullptr, c);
-  if (!refine_focal) cov_problem.SetParameterBlockConstant(f);
+  add_residuals(&cov_problem, [&](size_t i) { return std::min(1.0, 2.0 / points_per_line[line_key(i)]); });
   ceres::Covariance::Options copt;
   copt.algorithm_type = ceres::DENSE_SVD;
   if (!internal::ComputePoseCovariance(&cov_problem, w, c, sigma2, copt, covariance)) return true;
