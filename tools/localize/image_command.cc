@@ -515,7 +515,7 @@ int RunEval(const EvalOptions& o) {
     std::optional<Camera> overhead_camera;  // overhead results: their camera, for the map coverage at the true pose
     bool camera_unreadable = false;         // an overhead result whose camera field could not be read
     bool rejected_pose_unreadable = false;  // a not-localized result whose rejected_pose could not be read
-    std::optional<double> sigma_position_max_m;  // a localized result's reported position sigma along its worst axis
+    std::optional<double> sigma_position_max_m = std::nullopt;  // a localized result's reported position sigma along its worst axis
   };
   std::vector<Entry> entries;
   std::set<std::string> only;
