@@ -1594,13 +1594,13 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       }
       double sq = 0, sqt = 0, sq_f = 0, sqt_f = 0;
       size_t n_f = 0;
+      const bool debug_lines = std::getenv("GEOLOC_DEBUG_LINES") != nullptr;  // every line observation, its map line and its residuals at both poses
       for (size_t i = 0; i < in.line_e.size(); ++i) {
         const double e = line_error(fin, pose, i), et = line_error(camera, *truth, i);
         sq += e * e;
         sqt += et * et;
         if (in_is_facade[i]) sq_f += e * e, sqt_f += et * et, ++n_f;
-        // GEOLOC_DEBUG_LINES=1: every line observation, its map line and its residuals at both poses.
-        if (std::getenv("GEOLOC_DEBUG_LINES")) std::fprintf(stderr, "line %zu %s a %.2f %.2f %.2f b %.2f %.2f %.2f obs %.1f %.1f res ours %.2f truth %.2f\n", i, in_is_facade[i] ? "facade" : "top",
+        if (debug_lines) std::fprintf(stderr, "line %zu %s a %.2f %.2f %.2f b %.2f %.2f %.2f obs %.1f %.1f res ours %.2f truth %.2f\n", i, in_is_facade[i] ? "facade" : "top",
                      in.line_a[i].x(), in.line_a[i].y(), in.line_a[i].z(), in.line_b[i].x(), in.line_b[i].y(), in.line_b[i].z(), in.line_e[i].x(), in.line_e[i].y(), e, et);
       }
       const size_t n_lines = std::max<size_t>(1, in.line_e.size());
