@@ -411,6 +411,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
   if (!(tilt_sigma_deg > 0 && tilt_sigma_deg <= 10)) bad("tilt_sigma_deg", tilt_sigma_deg, "expected (0, 10] deg");
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
+  if (!(extend_segments_px >= 0 && extend_segments_px <= 1000)) bad("extend_segments_px", extend_segments_px, "expected [0, 1000]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
   if (!(few_corner_prior_gate_probability >= 0 && few_corner_prior_gate_probability < 1)) {
     bad("few_corner_prior_gate_probability", few_corner_prior_gate_probability, "expected [0, 1)");
@@ -488,6 +489,85 @@ OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map,
   return p;
 }
 
+namespace {
+// Grows line segments of `image` along their lines while the image gradient keeps their edge. The line detector
+// breaks an edge where its chain of edge pixels does: roofs' edges on textured ground ended 50 px short of a
+// clean corner (low scene seed 22), and the corner needs both walls' segments to end there. A step of the extension
+// is supported where the gradient across the line (at the line or 1 px beside it) has the segment's polarity, is
+// within 22.5 deg of the line's normal and reaches 30 % of the segment's own mean gradient across it (that corner's
+// edge kept 30-95 of the segment's 102) and 1.5 times the image's median gradient (textured ground: 8 % of its
+// pixels pass then); the growth stops after 3 unsupported steps in a row (at a corner the other wall's gradient
+// runs along the line).
+// Returns the grown copies of the segments that grew by 1 px or more.
+std::vector<cv::Vec4f> GrowSegments(const cv::Mat& image, double max_px, const std::vector<cv::Vec4f>& segments) {
+  std::vector<cv::Vec4f> grown;
+  if (max_px <= 0 || segments.empty()) return grown;
+  cv::Mat gx, gy;
+  cv::Sobel(image, gx, CV_32F, 1, 0, 3);
+  cv::Sobel(image, gy, CV_32F, 0, 1, 3);
+  const int w = image.cols, h = image.rows;
+  // The image's median gradient magnitude (every 4th pixel of every 4th row).
+  std::vector<float> magnitudes;
+  for (int y = 1; y < h - 1; y += 4) {
+    for (int x = 1; x < w - 1; x += 4) magnitudes.push_back(std::hypot(gx.at<float>(y, x), gy.at<float>(y, x)));
+  }
+  if (magnitudes.empty()) return grown;
+  std::nth_element(magnitudes.begin(), magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2), magnitudes.end());
+  const double noise_floor = 1.5 * magnitudes[magnitudes.size() / 2];
+  // The gradient across unit normal n at (x, y), nearest pixel; NaN outside; 0 where its direction is off the normal.
+  const double cos_max = std::cos(22.5 * kPi / 180);
+  const auto across = [&](const Eigen::Vector2d& p, const Eigen::Vector2d& n) {
+    const int x = static_cast<int>(std::lround(p.x())), y = static_cast<int>(std::lround(p.y()));
+    if (x < 1 || y < 1 || x >= w - 1 || y >= h - 1) return std::nan("");
+    const Eigen::Vector2d g(gx.at<float>(y, x), gy.at<float>(y, x));
+    const double v = g.dot(n), mag = g.norm();
+    return mag > 0 && std::abs(v) >= cos_max * mag ? v : 0.0;
+  };
+  for (const cv::Vec4f& l : segments) {
+    const Eigen::Vector2d a(l[0], l[1]), b(l[2], l[3]);
+    const double len = (b - a).norm();
+    if (len < 2) continue;
+    const Eigen::Vector2d d = (b - a) / len, n(-d.y(), d.x());
+    // The segment's polarity and strength: the mean signed gradient across it.
+    double sum = 0;
+    int count = 0;
+    const int samples = std::min(64, static_cast<int>(len));
+    for (int i = 0; i < samples; ++i) {
+      const double v = across(a + (b - a) * ((i + 0.5) / samples), n);
+      if (std::isfinite(v)) sum += v, ++count;
+    }
+    if (count == 0) continue;
+    const double mean = sum / count, sign = mean >= 0 ? 1.0 : -1.0, threshold = std::max(0.3 * std::abs(mean), noise_floor);
+    if (threshold <= 0) continue;
+    const auto grow = [&](const Eigen::Vector2d& from, const Eigen::Vector2d& dir) {
+      double last = 0;
+      int misses = 0;
+      for (int t = 1; t <= static_cast<int>(max_px) && misses < 3; ++t) {
+        const Eigen::Vector2d p = from + t * dir;
+        double best = -1;
+        bool inside = false;
+        for (int o = -1; o <= 1; ++o) {
+          const double v = across(p + o * n, n);
+          if (std::isfinite(v)) inside = true, best = std::max(best, sign * v);
+        }
+        if (!inside) break;
+        if (best >= threshold) {
+          last = t;
+          misses = 0;
+        } else {
+          ++misses;
+        }
+      }
+      return from + last * dir;
+    };
+    const Eigen::Vector2d nb = grow(b, d), na = grow(a, -d);
+    if ((nb - b).norm() + (na - a).norm() < 1) continue;
+    grown.emplace_back(static_cast<float>(na.x()), static_cast<float>(na.y()), static_cast<float>(nb.x()), static_cast<float>(nb.y()));
+  }
+  return grown;
+}
+}  // namespace
+
 ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOptions& options) {
   options.Check();
   // Decode at (about) the detail size directly when the file is large: a JPEG scales by DCT while decoding.
@@ -507,6 +587,7 @@ ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOpti
   const auto fld = cv::ximgproc::createFastLineDetector(static_cast<int>(options.min_segment_px), 1.41421356f, 50, 50, 3, true);
   std::vector<cv::Vec4f> found;
   fld->detect(detail, found);
+  std::vector<cv::Vec4f> grown = GrowSegments(detail, options.extend_segments_px, found);
   const size_t from_luminance = found.size();
   if (options.colour_edges) {
     // A red roof on green grass can have the luminance of its surroundings: the chroma channels (CIE Lab a, b)
@@ -545,21 +626,24 @@ ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOpti
         channels[static_cast<size_t>(c)].convertTo(stretched, CV_8U, options.chroma_gain, 128.0 * (1.0 - options.chroma_gain));
         std::vector<cv::Vec4f> chroma;
         fld->detect(stretched, chroma);
+        std::vector<cv::Vec4f> kept;
         for (const cv::Vec4f& l : chroma) {
-          if (!covered(l)) found.push_back(l);
+          if (!covered(l)) kept.push_back(l);
         }
+        for (const cv::Vec4f& l : GrowSegments(stretched, options.extend_segments_px, kept)) grown.push_back(l);
+        found.insert(found.end(), kept.begin(), kept.end());
       }
     }
   }
+  // FLD gives pixel-centre coordinates of the detail image; back to original pixels (COLMAP convention: pixel
+  // centres at +0.5).
+  const auto to_original = [&](const cv::Vec4f& l) {
+    return Segment2d{(Eigen::Vector2d(l[0], l[1]) + Eigen::Vector2d::Constant(0.5)) / lines.detail_scale,
+                     (Eigen::Vector2d(l[2], l[3]) + Eigen::Vector2d::Constant(0.5)) / lines.detail_scale};
+  };
   lines.segments.reserve(found.size());
-  for (const cv::Vec4f& l : found) {
-    Segment2d s;
-    // FLD gives pixel-centre coordinates of the detail image; back to original pixels (COLMAP convention:
-    // pixel centres at +0.5).
-    s.a = (Eigen::Vector2d(l[0], l[1]) + Eigen::Vector2d::Constant(0.5)) / lines.detail_scale;
-    s.b = (Eigen::Vector2d(l[2], l[3]) + Eigen::Vector2d::Constant(0.5)) / lines.detail_scale;
-    lines.segments.push_back(s);
-  }
+  for (const cv::Vec4f& l : found) lines.segments.push_back(to_original(l));
+  for (const cv::Vec4f& l : grown) lines.grown_segments.push_back(to_original(l));
   return lines;
 }
 
@@ -1217,6 +1301,12 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   };
   std::vector<ImageSeg> segs;
   for (const Segment2d& s : image_segments) segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
+  // Image corners are sought on the detected segments and on their grown copies (a copy can run on past a corner
+  // where the edge does, a shadow's or a collinear wall's: the detected one may end at the corner).
+  std::vector<ImageSeg> corner_segs = segs;
+  for (const Segment2d& s : lines.grown_segments) {
+    if (s.a.allFinite() && s.b.allFinite() && s.Length() * lines.detail_scale >= options_.min_segment_px) corner_segs.push_back({s.a, s.b, (s.b - s.a).normalized(), s.Length()});
+  }
   const double cos_tol = std::cos(options_.corner_angle_deg * kPi / 180);
   const double end_px = options_.corner_end_px * k;
   // Map lines for the line residuals, 3D end points: the wall tops (at their level or own top), and with
@@ -1315,8 +1405,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
           if (!qa || !qb) continue;
           const Eigen::Vector2d da = (*qa - *q).normalized(), db = (*qb - *q).normalized();
           std::vector<int> along_a, along_b;
-          for (int i = 0; i < static_cast<int>(segs.size()); ++i) {
-            const ImageSeg& g = segs[static_cast<size_t>(i)];
+          for (int i = 0; i < static_cast<int>(corner_segs.size()); ++i) {
+            const ImageSeg& g = corner_segs[static_cast<size_t>(i)];
             const double near = std::min((g.a - *q).norm(), (g.b - *q).norm());
             if (near > radius + end_px) continue;
             if (std::abs(g.dir.dot(da)) >= cos_tol) along_a.push_back(i);
@@ -1325,8 +1415,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
           for (int i : along_a) {
             for (int j : along_b) {
               if (i == j) continue;
-              const ImageSeg& g = segs[static_cast<size_t>(i)];
-              const ImageSeg& u = segs[static_cast<size_t>(j)];
+              const ImageSeg& g = corner_segs[static_cast<size_t>(i)];
+              const ImageSeg& u = corner_segs[static_cast<size_t>(j)];
               const double den = g.dir.x() * u.dir.y() - g.dir.y() * u.dir.x();
               if (std::abs(den) < 0.2) continue;  // near-parallel
               const Eigen::Vector2d wv = u.a - g.a;
@@ -1718,6 +1808,13 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         }
       }
       if (!corner_problem.empty()) return Fail(res, corner_problem);
+      // Any pose on fewer than min_corners corners must agree with the gimbal's gravity too: lines of a facade
+      // associated with a parallel edge tilt the camera (low seed 22: a pose on 2 corners 0.69 m off at 1.05 deg;
+      // the right poses on 2-3 corners of the benchmarks stayed within 0.55 deg).
+      if (corner_inliers < options_.min_corners && !tilt_agrees) {
+        return Fail(res, "disagrees with the gimbal: gravity in the refined camera is " + Fmt(*tilt_from_gimbal_deg) + " deg from the gimbal's (at most " +
+                             Fmt(max_tilt_from_gimbal_deg) + " for a pose on " + std::to_string(corner_inliers) + " corners)");
+      }
       if (share < options_.min_explained_share) {
         return Fail(res, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
                            Fmt(100 * options_.min_explained_share, 0) + " %)");
@@ -1797,13 +1894,25 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
   }
   r.scores["verified_hypotheses"] = static_cast<double>(verified.size());
-  int chosen = -1;
+  int chosen = -1, same_pose = 0;
   for (int i = 0; i < static_cast<int>(verified.size()); ++i) {
     if (!verified[static_cast<size_t>(i)].localized) continue;
     if (chosen >= 0) {
       const LocalizationResult& a = verified[static_cast<size_t>(chosen)];
       const LocalizationResult& b = verified[static_cast<size_t>(i)];
       const double d = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).head<2>().norm();
+      // Two chamfer minima (more than ambiguity_distance_m apart) can refine to one pose: within 4 sigmas of their
+      // position covariances (chi-square 3 dof, 0.999) and 1 deg, they are that pose, not an ambiguity (a campus
+      // photo without GPS: two minima refined 0.1 m apart on the same 5 corners were "ambiguous"). The one on more
+      // corners stands, else the better chamfer minimum.
+      const double d3 = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).norm();
+      const double sigma = std::hypot(a.MaxPositionSigmaM(), b.MaxPositionSigmaM());
+      const double angle_deg = a.cam_from_map.rotation.angularDistance(b.cam_from_map.rotation) * 180 / kPi;
+      if (std::isfinite(sigma) && d3 <= 4 * sigma && angle_deg <= 1.0) {
+        ++same_pose;
+        if (b.scores.at("corner_inliers") > a.scores.at("corner_inliers")) chosen = i;
+        continue;
+      }
       LocalizationResult out = a;
       out.scores["second_minimum_cost_px"] = b.scores.at("chamfer_mean_px");
       out.scores["second_minimum_distance_m"] = d;
@@ -1817,6 +1926,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   }
   LocalizationResult& out = verified[static_cast<size_t>(chosen >= 0 ? chosen : 0)];
   out.scores["verified_hypotheses"] = static_cast<double>(verified.size());
+  if (same_pose > 0) out.scores["same_pose_hypotheses"] = same_pose;
   return out;
 }
 

@@ -74,6 +74,7 @@ struct OverheadLocalizerOptions {
   double min_segment_px = 15;            // shortest image segment kept, at the detail size
   bool colour_edges = true;              // also detect segments on the chroma channels (Lab a, b) of colour photos
   double chroma_gain = 2.0;              // ... after stretching their contrast about 128 by this factor (a and b span a fraction of the 8 bits)
+  double extend_segments_px = 80;        // each detected segment grows along its line, up to this far at either end (detail px; 0: off), while the image gradient keeps its edge
   bool facades = true;                   // low views: wall feet, vertical building edges and foot corners of the facades in view join the 6-DoF refinement
   bool wall_top_heights = true;          // the 6-DoF refinement puts wall tops and corners at their own tops (outlines), not at the levels
   FdcmOptions fdcm;
@@ -110,7 +111,7 @@ struct OverheadLocalizerOptions {
   bool no_gps_few_corners_need_facades = true;  // without a GPS fix, a pose on < min_corners corners needs min_facade_view_px of facades in view
   double single_corner_facade_share = 0.45;  // with a GPS prior, one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double gps_decides_max_sigmas = 2.0;   // with a GPS prior, 0-1 corners and wall tops in two directions suffice when the pose is at most this many GPS sigmas from the fix (0: never) ...
-  double gps_decides_max_tilt_sigmas = 3.0;  // ... and its gravity at most this many tilt_sigma_deg from the gimbal's, as for one corner
+  double gps_decides_max_tilt_sigmas = 3.0;  // ... and its gravity at most this many tilt_sigma_deg from the gimbal's, as for one corner and every pose on < min_corners corners
                                              // confirmed by its facades (0: no tilt check)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
   double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree ...
@@ -133,6 +134,9 @@ struct ImageLines {
   int width = 0, height = 0;  // of the original image, px
   double detail_scale = 1;    // detail px per original px
   std::vector<Segment2d> segments;
+  // Copies of segments grown along their lines where the image gradient keeps their edge (extend_segments_px):
+  // image corners are sought on both; the chamfer search and the line residuals use `segments`.
+  std::vector<Segment2d> grown_segments;
 };
 ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOptions& options);
 

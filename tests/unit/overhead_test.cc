@@ -323,6 +323,33 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   }
 }
 
+// Chamfer minima counted distinct 1 cm apart (ambiguity_distance_m): several of them refine to the one true pose,
+// which is that pose (same_pose_hypotheses), not an ambiguity between two.
+TEST(OverheadLocalizer, MinimaThatRefineToOnePoseAreThatPose) {
+  const Scene s = MakeScene(35, 0);
+  std::mt19937 rng(11);
+  const ImageLines lines = ProjectLines(s, rng);
+  OverheadPrior prior;
+  prior.camera_z_m = 80.4;
+  prior.camera_z_sigma_m = 1.0;
+  prior.position_xy = Eigen::Vector2d(4, -1);
+  prior.position_sigma_m = 5;
+  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(4), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  OverheadLocalizerOptions o;
+  o.ambiguity_distance_m = 0.01;
+  o.verify_hypotheses = 10;
+  o.verify_cost_margin = 10;
+  o.verify_cost_margin_px = 10;
+  const LocalizationResult r = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_GE(r.scores.at("verified_hypotheses"), 2);
+  ASSERT_TRUE(r.scores.count("same_pose_hypotheses"));
+  EXPECT_GE(r.scores.at("same_pose_hypotheses"), 1);
+  EXPECT_LT((r.CameraCentre() - Eigen::Vector3d(-2, 3, 80)).norm(), 0.1);
+}
+
 // No GPS over a map 500 m wide, the camera 17 m above the highest roof: the coarse grid's cell cap puts its step
 // (0.92 m, 33 working px) beyond the chamfer's basin, so it runs on a pyramid level of the target; the rotation
 // hypotheses come from tiles of the map too.
@@ -502,6 +529,19 @@ TEST(OverheadLocalizer, TwoCornersOfAShortWallBetweenLongOnes) {
   strict_end.corner_end_px = 20;
   strict_end.gps_decides_max_sigmas = 0;
   EXPECT_FALSE(OverheadLocalizer(s.map, strict_end).Localize(short_of, s.camera, prior).localized);
+  // The gimbal 1 deg off gravity: the lines hold the camera where they fit, 1 deg from the gimbal's gravity, and a
+  // pose on 2 corners must agree with the gimbal (3 x tilt_sigma_deg): refused, localized without the check.
+  OverheadPrior tilted = prior;
+  tilted.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1.0), Eigen::Vector3d::UnitX()).toRotationMatrix() * *prior.map_from_cam_attitude;
+  const LocalizationResult r_tilted = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, tilted);
+  EXPECT_FALSE(r_tilted.localized);
+  EXPECT_NE(r_tilted.reason.find("disagrees with the gimbal"), std::string::npos) << r_tilted.reason;
+  OverheadLocalizerOptions no_tilt_check;
+  no_tilt_check.gps_decides_max_tilt_sigmas = 0;
+  const LocalizationResult r_unchecked = OverheadLocalizer(s.map, no_tilt_check).Localize(lines, s.camera, tilted);
+  ASSERT_TRUE(r_unchecked.localized) << r_unchecked.reason;
+  EXPECT_EQ(r_unchecked.scores.at("corner_inliers"), 2);
+  EXPECT_GT(r_unchecked.scores.at("tilt_from_gimbal_deg"), 0.6);
 }
 
 // The gimbal's tilt is gravity in the camera frame: its compass's yaw error turns the whole camera about the
@@ -732,6 +772,74 @@ TEST(DetectImageLines, ChromaEdgesOfARoofAsBrightAsTheGround) {
       found = found || (std::abs(u0 - at) < 2.5 && std::abs(u1 - at) < 2.5);
     }
     EXPECT_TRUE(found) << (vertical ? "x = " : "y = ") << at;
+  }
+  std::filesystem::remove(path);
+}
+
+// A roof on textured ground whose top edge fades towards its right corner (the ground there darkens towards the
+// roof's grey): the line detector stops short of that corner; the segments grown along their lines while the image
+// gradient keeps their edge (grown_segments) reach all four corners, and none runs on past a corner into the ground's
+// texture.
+TEST(DetectImageLines, SegmentsGrowToTheCornersTheirEdgesReach) {
+  cv::Mat ground(600, 800, CV_32F);
+  cv::RNG rng(7);
+  rng.fill(ground, cv::RNG::NORMAL, 0, 30);
+  cv::GaussianBlur(ground, ground, cv::Size(0, 0), 1.2);
+  const std::vector<cv::Point2f> roof = {{250, 200}, {560, 170}, {585, 430}, {275, 460}};  // corners, clockwise
+  cv::Mat img(600, 800, CV_8U);
+  cv::Mat mask = cv::Mat::zeros(600, 800, CV_8U);
+  std::vector<cv::Point> poly;
+  for (const cv::Point2f& p : roof) poly.emplace_back(static_cast<int>(p.x), static_cast<int>(p.y));
+  cv::fillConvexPoly(mask, poly, 255, cv::LINE_8);
+  for (int y = 0; y < 600; ++y) {
+    for (int x = 0; x < 800; ++x) {
+      // The ground is 150 grey, darkening to 105 within 90 px of the top right corner; the roof is 90.
+      const double d = std::hypot(x - 560.0, y - 170.0);
+      const double base = mask.at<std::uint8_t>(y, x) ? 90.0 : (d < 90 ? 105.0 + 45.0 * d / 90 : 150.0);
+      img.at<std::uint8_t>(y, x) = cv::saturate_cast<std::uint8_t>(base + ground.at<float>(y, x) * (mask.at<std::uint8_t>(y, x) ? 0.3 : 1.0));
+    }
+  }
+  const std::string path = (std::filesystem::temp_directory_path() / ("geoloc_overhead_extend_" + std::to_string(::getpid()) + ".png")).string();
+  ASSERT_TRUE(cv::imwrite(path, img));
+  // Per side of the roof: how far short of each corner its longest segment along it stops (negative: past it), px.
+  const auto gaps = [&](const ImageLines& lines) {
+    std::vector<std::pair<double, double>> out;
+    for (size_t i = 0; i < 4; ++i) {
+      const Eigen::Vector2d a(roof[i].x, roof[i].y), b(roof[(i + 1) % 4].x, roof[(i + 1) % 4].y);
+      const Eigen::Vector2d d = (b - a).normalized(), n(-d.y(), d.x());
+      const double len = (b - a).norm();
+      std::pair<double, double> best{len, len};
+      double best_length = 0;
+      std::vector<Segment2d> all = lines.segments;
+      all.insert(all.end(), lines.grown_segments.begin(), lines.grown_segments.end());
+      for (const Segment2d& s : all) {
+        if (std::abs(n.dot(s.a - a)) > 3 || std::abs(n.dot(s.b - a)) > 3 || s.Length() <= best_length) continue;
+        const double t0 = std::min(d.dot(s.a - a), d.dot(s.b - a)), t1 = std::max(d.dot(s.a - a), d.dot(s.b - a));
+        best = {t0, len - t1};
+        best_length = s.Length();
+      }
+      out.push_back(best);
+    }
+    return out;
+  };
+  OverheadLocalizerOptions o;
+  o.extend_segments_px = 0;
+  const ImageLines detected_lines = DetectImageLines(path, o);
+  EXPECT_TRUE(detected_lines.grown_segments.empty());
+  const auto detected = gaps(detected_lines);
+  o.extend_segments_px = 80;
+  const ImageLines grown_lines = DetectImageLines(path, o);
+  EXPECT_EQ(grown_lines.segments.size(), detected_lines.segments.size());  // the detected ones stay as they are
+  const auto grown = gaps(grown_lines);
+  // The faded edge: the detector alone stops more than 10 px short of the top right corner (side 0's end).
+  EXPECT_GT(detected[0].second, 10);
+  // Grown: every side within 4 px of both its corners, and past none by more than 1.5 px beyond where the detector
+  // itself ends past it (the rasterized corners: up to 4.4 px).
+  for (size_t i = 0; i < 4; ++i) {
+    for (const auto& [gap, detected_gap] : {std::pair{grown[i].first, detected[i].first}, std::pair{grown[i].second, detected[i].second}}) {
+      EXPECT_LT(gap, 4) << "side " << i;
+      EXPECT_GT(gap, std::min(detected_gap, 0.0) - 1.5) << "side " << i;
+    }
   }
   std::filesystem::remove(path);
 }

@@ -55,7 +55,7 @@ struct ImageCliOptions {
 nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
   if (c.mode == "overhead") {
     const OverheadLocalizerOptions& o = c.overhead;
-    return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px},
+    return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px},
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_end_px", o.corner_end_px}, {"spread_points_per_wall", o.spread_points_per_wall},
@@ -764,6 +764,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--detail-size", v.detail_size_px, "overhead: long side at which line segments are detected, px")->capture_default_str();
   c->add_flag("--no-colour-edges{false}", v.colour_edges, "overhead: detect line segments on the luminance only (default: also on the "
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
+  c->add_option("--extend-segments", v.extend_segments_px, "overhead: grow each detected line segment along its line, up to this far at either end, while the image gradient keeps its edge (px at the detail size; 0 = off)")
+      ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
   c->add_option("--chroma-gain", v.chroma_gain, "overhead: contrast stretch of the Lab chroma channels about 128 before their line detection (1 = none)")
       ->capture_default_str();
   c->add_flag("--no-wall-top-heights{false}", v.wall_top_heights, "overhead: refine with wall tops and corners at their levels' heights (default: "
@@ -786,7 +789,7 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                 "corners inside roofs lie 8-17 m off) and the facades in view, if any, confirm it (--single-corner-facade-share); 0: never")->capture_default_str();
   c->add_option("--gps-decides-max-tilt-sigmas", v.gps_decides_max_tilt_sigmas, "overhead: ... and when gravity in the refined camera is at most this "
                 "many --tilt-sigma from the gimbal's (a look-alike near the fix fits its lines by tilting the camera); the same for one corner "
-                "confirmed by its facades (--single-corner-facade-share); 0: no tilt check")->capture_default_str();
+                "confirmed by its facades (--single-corner-facade-share) and for every pose on fewer than --min-corners corners; 0: no tilt check")->capture_default_str();
   c->add_option("--max-rms-few-corners-m", v.max_rms_few_corners_m, "overhead: the RMS gates of poses on few corners (1 px, or "
                 "--max-rms-facades-confirm) are never below this many metres of the map at the corners' depth (the wall tops' accuracy; 0: px only)")
       ->capture_default_str();
