@@ -285,7 +285,7 @@ struct BaObservations {
 bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const std::optional<Eigen::Matrix3d>& attitude_prior,
                         bool prior_has_yaw, double tilt_sigma_rad, double yaw_sigma_rad, const HeightPrior& height_prior, double loss_px,
                         bool refine_focal, Rigid3d* cam_from_map, double* focal_factor, Eigen::Matrix<double, 6, 6>* covariance,
-                        bool* has_covariance) {
+                        bool* has_covariance, double map_sigma_m = 0) {
   if (has_covariance) *has_covariance = false;
   const Eigen::Matrix3d r0 = cam_from_map->rotation.toRotationMatrix();
   double w[3] = {0, 0, 0};
@@ -295,10 +295,13 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   // The residuals: corners, line points (each weighted by line_weight(i), 1 = as a point), the gimbal attitude and
   // the altitude (XMP, GPS or --altitude) with its sigma: it holds the height where the image alone cannot (a single
   // corner and the two walls through it fix the directions, not the scale).
-  const auto add_residuals = [&](ceres::Problem* p, const std::function<double(size_t)>& line_weight) {
+  const auto add_residuals = [&](ceres::Problem* p, const std::function<double(size_t)>& corner_weight, const std::function<double(size_t)>& line_weight) {
     for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
+      const double weight = corner_weight(i);
+      ceres::LossFunction* loss = new ceres::CauchyLoss(loss_px);
+      if (weight != 1.0) loss = new ceres::ScaledLoss(loss, weight, ceres::TAKE_OWNERSHIP);
       p->AddResidualBlock(new ceres::AutoDiffCostFunction<CornerCost, 2, 3, 3, 1>(new CornerCost(camera, r0, obs.corner_xy[i], obs.corner_x[i])),
-                          new ceres::CauchyLoss(loss_px), w, c, f);
+                          loss, w, c, f);
     }
     for (size_t i = 0; i < obs.line_e.size(); ++i) {
       const double weight = line_weight(i);
@@ -316,7 +319,7 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
     if (!refine_focal) p->SetParameterBlockConstant(f);
   };
   ceres::Problem problem;
-  add_residuals(&problem, [](size_t) { return 1.0; });
+  add_residuals(&problem, [](size_t) { return 1.0; }, [](size_t) { return 1.0; });
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
   options.max_num_iterations = 50;
@@ -332,7 +335,7 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   *cam_from_map = Rigid3d(r, -(r * centre));
   *focal_factor = f[0];
   if (covariance == nullptr || has_covariance == nullptr) return true;  // an intermediate round: no covariance wanted
-  // Covariance at the solution, scaled by the variance of the image residuals (inliers of the loss).
+  // Covariance at the solution: the variance of the image residuals (inliers of the loss).
   double sq = 0;
   int n = 0;
   {
@@ -349,7 +352,7 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
     }
   }
   if (n <= 6) return true;
-  const double sigma2 = sq / std::max(1, n - 6 - (refine_focal ? 1 : 0));
+  const double sigma2 = std::max(1e-4, sq / std::max(1, n - 6 - (refine_focal ? 1 : 0)));  // px^2 (at least 0.01 px)
   // The points sampled along one map line share its errors (the map's wall position and height, the edge the line
   // detector found): they are not independent observations. In the covariance each map line weighs as two points
   // (its ends) at most; the estimate above weighs every point alike. (Without it the reported sigmas were 3x too
@@ -359,11 +362,22 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
     return std::array<double, 6>{obs.line_a[i].x(), obs.line_a[i].y(), obs.line_a[i].z(), obs.line_b[i].x(), obs.line_b[i].y(), obs.line_b[i].z()};
   };
   for (size_t i = 0; i < obs.line_e.size(); ++i) ++points_per_line[line_key(i)];
+  // Each image residual has the variance of the image residuals (sigma2, px^2) plus the map's own: map_sigma_m at
+  // the observation's depth. The priors keep their own sigmas: scaling the whole covariance by sigma2 (as before)
+  // scaled them too, and an altitude stated at 0.3 m held the height to 0.3 m x the residual RMS in px (0.1 m at
+  // 0.3 px RMS: the low views' heights were reported 3-10x too precise).
+  const double focal_px = camera.MeanFocalLength() * f[0];
+  const auto variance_at = [&](const Eigen::Vector3d& x_map) {
+    const double depth = (*cam_from_map * x_map).z();
+    const double map_px = depth > 0 ? map_sigma_m * focal_px / depth : 0.0;
+    return sigma2 + map_px * map_px;
+  };
   ceres::Problem cov_problem;
-  add_residuals(&cov_problem, [&](size_t i) { return std::min(1.0, 2.0 / points_per_line[line_key(i)]); });
+  add_residuals(&cov_problem, [&](size_t i) { return 1.0 / variance_at(obs.corner_x[i]); },
+                [&](size_t i) { return std::min(1.0, 2.0 / points_per_line[line_key(i)]) / variance_at(0.5 * (obs.line_a[i] + obs.line_b[i])); });
   ceres::Covariance::Options copt;
   copt.algorithm_type = ceres::DENSE_SVD;
-  if (!internal::ComputePoseCovariance(&cov_problem, w, c, sigma2, copt, covariance)) return true;
+  if (!internal::ComputePoseCovariance(&cov_problem, w, c, 1.0, copt, covariance)) return true;
   *has_covariance = true;
   return true;
 }
@@ -411,6 +425,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(max_tilt_deg > 0 && max_tilt_deg < 80)) bad("max_tilt_deg", max_tilt_deg, "expected (0, 80)");
   if (!(tilt_sigma_deg > 0 && tilt_sigma_deg <= 10)) bad("tilt_sigma_deg", tilt_sigma_deg, "expected (0, 10] deg");
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
+  if (!(map_sigma_m >= 0 && map_sigma_m <= 10)) bad("map_sigma_m", map_sigma_m, "expected [0, 10] m");
   if (!(extend_segments_px >= 0 && extend_segments_px <= 1000)) bad("extend_segments_px", extend_segments_px, "expected [0, 1000]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
   if (!(few_corner_prior_gate_probability >= 0 && few_corner_prior_gate_probability < 1)) {
@@ -1642,7 +1657,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // say how far it got.)
     if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(res, corner_problem.empty() ? "too few correspondences" : corner_problem);
     if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, height_prior, inlier_px, options_.refine_focal, &pose, &focal_factor,
-                            &res.covariance, &has_cov)) {
+                            &res.covariance, &has_cov, options_.map_sigma_m)) {
       return Fail(res, "refinement diverged (Ceres)");
     }
     res.has_covariance = has_cov;
@@ -1886,10 +1901,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       const auto score = [&](const char* key) { const auto it = v.scores.find(key); return it == v.scores.end() ? std::nan("") : it->second; };
       const auto truth = DebugTruthPose();
       const Eigen::Vector3d c = v.cam_from_map.InverseTranslation();
-      std::fprintf(stderr, "hypothesis %zu: chamfer %.3f at %.2f %.2f; refined %.2f %.2f %.2f%s; corners %.0f lines %.0f facade %.0f spread %.2f share %.2f facade share %.2f of %.0f px chi2 %.1f rms %.2f; %s\n", i,
+      std::fprintf(stderr, "hypothesis %zu: chamfer %.3f at %.2f %.2f; refined %.2f %.2f %.2f%s; corners %.0f lines %.0f facade %.0f spread %.2f share %.2f facade share %.2f of %.0f px chi2 %.1f gps %.2f sigmas tilt %.2f deg rms %.2f; %s\n", i,
                    candidates[i]->cost, candidates[i]->xy.x(), candidates[i]->xy.y(), c.x(), c.y(), c.z(),
                    truth ? (" (" + Fmt((c - truth->InverseTranslation()).norm()) + " m from the known pose)").c_str() : "", score("corner_inliers"),
-                   score("line_point_inliers"), score("facade_line_point_inliers"), score("line_direction_spread"), score("explained_wall_share"), score("explained_facade_share"), score("facade_px_in_view"), score("prior_chi2"),
+                   score("line_point_inliers"), score("facade_line_point_inliers"), score("line_direction_spread"), score("explained_wall_share"), score("explained_facade_share"), score("facade_px_in_view"), score("prior_chi2"), score("gps_offset_sigmas"), score("tilt_from_gimbal_deg"),
                    v.reprojection_rms_px, v.reason.c_str());
     }
   }

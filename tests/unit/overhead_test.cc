@@ -323,6 +323,49 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   }
 }
 
+// The altitude prior keeps its own sigma in the reported covariance: the height's precision with it is the image's
+// alone plus 1 / sigma^2 (exact for a prior on the height only), whatever the image residuals' RMS in px. (The whole
+// covariance scaled by the residual variance scaled the prior too: 0.3 m held the height as 0.3 m x RMS px.)
+TEST(OverheadLocalizer, CovarianceKeepsThePriorsSigmas) {
+  const Scene s = MakeScene(35, 0);
+  std::mt19937 rng(11);
+  const ImageLines lines = ProjectLines(s, rng);
+  const auto height_variance = [&](double altitude_sigma_m) {
+    OverheadPrior prior;
+    prior.camera_z_m = 80.0;
+    prior.camera_z_sigma_m = altitude_sigma_m;
+    prior.position_xy = Eigen::Vector2d(4, -1);
+    prior.position_sigma_m = 5;
+    prior.map_from_cam_attitude = s.cam_from_map.rotation.toRotationMatrix().transpose();
+    prior.has_yaw = true;
+    prior.yaw_sigma_deg = 5;
+    const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+    EXPECT_TRUE(r.localized) << r.reason;
+    EXPECT_TRUE(r.has_covariance);
+    return r.covariance(5, 5);  // camera z, m^2
+  };
+  // Here the image alone holds the height to 4 mm: a prior about as precise (the true altitude, 1 cm, the floor of a
+  // stated altitude sigma) shows its weight.
+  const double image_only = height_variance(1000.0), with_prior = height_variance(0.01);
+  ASSERT_GT(image_only, 0);
+  const double expected = 1.0 / image_only + 1.0 / (0.01 * 0.01);
+  EXPECT_NEAR(1.0 / with_prior, expected, 0.1 * expected) << "image-only sigma " << std::sqrt(image_only) << " m";
+  // A stated map accuracy (map_sigma_m) adds to every image residual: the image's own height variance grows.
+  OverheadLocalizerOptions with_map;
+  with_map.map_sigma_m = 0.05;
+  OverheadPrior prior;
+  prior.camera_z_m = 80.1;
+  prior.camera_z_sigma_m = 1000.0;
+  prior.position_xy = Eigen::Vector2d(4, -1);
+  prior.position_sigma_m = 5;
+  prior.map_from_cam_attitude = s.cam_from_map.rotation.toRotationMatrix().transpose();
+  prior.has_yaw = true;
+  prior.yaw_sigma_deg = 5;
+  const LocalizationResult r_map = OverheadLocalizer(s.map, with_map).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r_map.localized) << r_map.reason;
+  EXPECT_GT(r_map.covariance(5, 5), 2 * image_only);
+}
+
 // Chamfer minima counted distinct 1 cm apart (ambiguity_distance_m): several of them refine to the one true pose,
 // which is that pose (same_pose_hypotheses), not an ambiguity between two.
 TEST(OverheadLocalizer, MinimaThatRefineToOnePoseAreThatPose) {

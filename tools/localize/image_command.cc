@@ -55,7 +55,7 @@ struct ImageCliOptions {
 nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
   if (c.mode == "overhead") {
     const OverheadLocalizerOptions& o = c.overhead;
-    return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px},
+    return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px}, {"map_sigma_m", o.map_sigma_m},
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_end_px", o.corner_end_px}, {"spread_points_per_wall", o.spread_points_per_wall},
@@ -764,6 +764,10 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--detail-size", v.detail_size_px, "overhead: long side at which line segments are detected, px")->capture_default_str();
   c->add_flag("--no-colour-edges{false}", v.colour_edges, "overhead: detect line segments on the luminance only (default: also on the "
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
+  c->add_option("--map-sigma", v.map_sigma_m, "overhead: the map's own accuracy (wall tops, corners), metres: the reported covariance adds it to "
+                "every image residual at its depth (0 = image residuals only)")
+      ->check(CLI::Range(0.0, 10.0))
+      ->capture_default_str();
   c->add_option("--extend-segments", v.extend_segments_px, "overhead: grow each detected line segment along its line, up to this far at either end, while the image gradient keeps its edge (px at the detail size; 0 = off)")
       ->check(CLI::Range(0.0, 1000.0))
       ->capture_default_str();
