@@ -105,7 +105,7 @@ struct OverheadLocalizerOptions {
   double tilt_sigma_deg = 0.2;           // 1-sigma of the gimbal tilt prior in the adjustment (stabilized gimbal: ~0.1-0.3 deg)
   bool refine_focal = false;             // also adjust the focal length (a factor on the camera's)
   double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
-  double map_sigma_m = 0.0;              // the map's own accuracy (wall tops, corners), metres: each image residual's variance in the covariance adds it at its depth
+  double map_sigma_m = 0.03;             // the map's own accuracy (wall tops, corners), metres: each image residual's variance in the covariance adds it at its depth
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
   double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)

@@ -330,7 +330,7 @@ TEST(OverheadLocalizer, CovarianceKeepsThePriorsSigmas) {
   const Scene s = MakeScene(35, 0);
   std::mt19937 rng(11);
   const ImageLines lines = ProjectLines(s, rng);
-  const auto height_variance = [&](double altitude_sigma_m) {
+  const auto height_variance = [&](double altitude_sigma_m, double map_sigma_m) {
     OverheadPrior prior;
     prior.camera_z_m = 80.0;
     prior.camera_z_sigma_m = altitude_sigma_m;
@@ -339,31 +339,25 @@ TEST(OverheadLocalizer, CovarianceKeepsThePriorsSigmas) {
     prior.map_from_cam_attitude = s.cam_from_map.rotation.toRotationMatrix().transpose();
     prior.has_yaw = true;
     prior.yaw_sigma_deg = 5;
-    const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+    OverheadLocalizerOptions o;
+    o.map_sigma_m = map_sigma_m;
+    const LocalizationResult r = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
     EXPECT_TRUE(r.localized) << r.reason;
     EXPECT_TRUE(r.has_covariance);
     return r.covariance(5, 5);  // camera z, m^2
   };
-  // Here the image alone holds the height to 4 mm: a prior about as precise (the true altitude, 1 cm, the floor of a
-  // stated altitude sigma) shows its weight.
-  const double image_only = height_variance(1000.0), with_prior = height_variance(0.01);
+  // Image residuals only: the image holds the height to 4 mm, and a prior about as precise (the true altitude, 1 cm,
+  // the floor of a stated altitude sigma) shows its weight.
+  const double image_only = height_variance(1000.0, 0), with_prior = height_variance(0.01, 0);
   ASSERT_GT(image_only, 0);
   const double expected = 1.0 / image_only + 1.0 / (0.01 * 0.01);
   EXPECT_NEAR(1.0 / with_prior, expected, 0.1 * expected) << "image-only sigma " << std::sqrt(image_only) << " m";
-  // A stated map accuracy (map_sigma_m) adds to every image residual: the image's own height variance grows.
-  OverheadLocalizerOptions with_map;
-  with_map.map_sigma_m = 0.05;
-  OverheadPrior prior;
-  prior.camera_z_m = 80.1;
-  prior.camera_z_sigma_m = 1000.0;
-  prior.position_xy = Eigen::Vector2d(4, -1);
-  prior.position_sigma_m = 5;
-  prior.map_from_cam_attitude = s.cam_from_map.rotation.toRotationMatrix().transpose();
-  prior.has_yaw = true;
-  prior.yaw_sigma_deg = 5;
-  const LocalizationResult r_map = OverheadLocalizer(s.map, with_map).Localize(lines, s.camera, prior);
-  ASSERT_TRUE(r_map.localized) << r_map.reason;
-  EXPECT_GT(r_map.covariance(5, 5), 2 * image_only);
+  // The map's accuracy (map_sigma_m, 3 cm by default) adds to every image residual: the image's own height variance
+  // grows, and the prior's weight stays its own.
+  const double with_map = height_variance(1000.0, 0.03), with_map_and_prior = height_variance(0.01, 0.03);
+  EXPECT_GT(with_map, 2 * image_only);
+  const double expected_map = 1.0 / with_map + 1.0 / (0.01 * 0.01);
+  EXPECT_NEAR(1.0 / with_map_and_prior, expected_map, 0.1 * expected_map);
 }
 
 // Chamfer minima counted distinct 1 cm apart (ambiguity_distance_m): several of them refine to the one true pose,
