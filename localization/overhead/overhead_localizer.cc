@@ -517,14 +517,22 @@ namespace {
 std::vector<cv::Vec4f> GrowSegments(const cv::Mat& image, double max_px, const std::vector<cv::Vec4f>& segments) {
   std::vector<cv::Vec4f> grown;
   if (max_px <= 0 || segments.empty()) return grown;
-  cv::Mat gx, gy;
-  cv::Sobel(image, gx, CV_32F, 1, 0, 3);
-  cv::Sobel(image, gy, CV_32F, 0, 1, 3);
+  CV_Assert(image.type() == CV_8U);
   const int w = image.cols, h = image.rows;
+  // The 3x3 Sobel gradient at (x, y), 1 <= x < w - 1, 1 <= y < h - 1, computed where asked (the segments' ends and
+  // a sparse grid: a full-image gradient of the three channels cost 140 ms per photo).
+  const auto gradient = [&](int x, int y) {
+    const std::uint8_t* r0 = image.ptr<std::uint8_t>(y - 1);
+    const std::uint8_t* r1 = image.ptr<std::uint8_t>(y);
+    const std::uint8_t* r2 = image.ptr<std::uint8_t>(y + 1);
+    const int gx = (r0[x + 1] + 2 * r1[x + 1] + r2[x + 1]) - (r0[x - 1] + 2 * r1[x - 1] + r2[x - 1]);
+    const int gy = (r2[x - 1] + 2 * r2[x] + r2[x + 1]) - (r0[x - 1] + 2 * r0[x] + r0[x + 1]);
+    return Eigen::Vector2d(gx, gy);
+  };
   // The image's median gradient magnitude (every 4th pixel of every 4th row).
   std::vector<float> magnitudes;
   for (int y = 1; y < h - 1; y += 4) {
-    for (int x = 1; x < w - 1; x += 4) magnitudes.push_back(std::hypot(gx.at<float>(y, x), gy.at<float>(y, x)));
+    for (int x = 1; x < w - 1; x += 4) magnitudes.push_back(static_cast<float>(gradient(x, y).norm()));
   }
   if (magnitudes.empty()) return grown;
   std::nth_element(magnitudes.begin(), magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2), magnitudes.end());
@@ -534,7 +542,7 @@ std::vector<cv::Vec4f> GrowSegments(const cv::Mat& image, double max_px, const s
   const auto across = [&](const Eigen::Vector2d& p, const Eigen::Vector2d& n) {
     const int x = static_cast<int>(std::lround(p.x())), y = static_cast<int>(std::lround(p.y()));
     if (x < 1 || y < 1 || x >= w - 1 || y >= h - 1) return std::nan("");
-    const Eigen::Vector2d g(gx.at<float>(y, x), gy.at<float>(y, x));
+    const Eigen::Vector2d g = gradient(x, y);
     const double v = g.dot(n), mag = g.norm();
     return mag > 0 && std::abs(v) >= cos_max * mag ? v : 0.0;
   };
