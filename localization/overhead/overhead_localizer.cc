@@ -1831,13 +1831,6 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         }
       }
       if (!corner_problem.empty()) return Fail(res, corner_problem);
-      // Any pose on fewer than min_corners corners must agree with the gimbal's gravity too: lines of a facade
-      // associated with a parallel edge tilt the camera (low seed 22: a pose on 2 corners 0.69 m off at 1.05 deg;
-      // the right poses on 2-3 corners of the benchmarks stayed within 0.55 deg).
-      if (corner_inliers < options_.min_corners && !tilt_agrees) {
-        return Fail(res, "disagrees with the gimbal: gravity in the refined camera is " + Fmt(*tilt_from_gimbal_deg) + " deg from the gimbal's (at most " +
-                             Fmt(max_tilt_from_gimbal_deg) + " for a pose on " + std::to_string(corner_inliers) + " corners)");
-      }
       if (share < options_.min_explained_share) {
         return Fail(res, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
                            Fmt(100 * options_.min_explained_share, 0) + " %)");

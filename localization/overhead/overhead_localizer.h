@@ -112,7 +112,7 @@ struct OverheadLocalizerOptions {
   bool no_gps_few_corners_need_facades = true;  // without a GPS fix, a pose on < min_corners corners needs min_facade_view_px of facades in view
   double single_corner_facade_share = 0.45;  // with a GPS prior, one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double gps_decides_max_sigmas = 2.0;   // with a GPS prior, 0-1 corners and wall tops in two directions suffice when the pose is at most this many GPS sigmas from the fix (0: never) ...
-  double gps_decides_max_tilt_sigmas = 3.0;  // ... and its gravity at most this many tilt_sigma_deg from the gimbal's, as for one corner and every pose on < min_corners corners
+  double gps_decides_max_tilt_sigmas = 3.0;  // ... and its gravity at most this many tilt_sigma_deg from the gimbal's, as for one corner
                                              // confirmed by its facades (0: no tilt check)
   double max_rms_px = 3.0;               // final RMS of corners and line points above this (detail px): not localized
   double max_rms_few_corners_px = 1.0;   // ... and above this when fewer than min_corners corners agree ...

@@ -566,19 +566,6 @@ TEST(OverheadLocalizer, TwoCornersOfAShortWallBetweenLongOnes) {
   strict_end.corner_end_px = 20;
   strict_end.gps_decides_max_sigmas = 0;
   EXPECT_FALSE(OverheadLocalizer(s.map, strict_end).Localize(short_of, s.camera, prior).localized);
-  // The gimbal 1 deg off gravity: the lines hold the camera where they fit, 1 deg from the gimbal's gravity, and a
-  // pose on 2 corners must agree with the gimbal (3 x tilt_sigma_deg): refused, localized without the check.
-  OverheadPrior tilted = prior;
-  tilted.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(1.0), Eigen::Vector3d::UnitX()).toRotationMatrix() * *prior.map_from_cam_attitude;
-  const LocalizationResult r_tilted = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, tilted);
-  EXPECT_FALSE(r_tilted.localized);
-  EXPECT_NE(r_tilted.reason.find("disagrees with the gimbal"), std::string::npos) << r_tilted.reason;
-  OverheadLocalizerOptions no_tilt_check;
-  no_tilt_check.gps_decides_max_tilt_sigmas = 0;
-  const LocalizationResult r_unchecked = OverheadLocalizer(s.map, no_tilt_check).Localize(lines, s.camera, tilted);
-  ASSERT_TRUE(r_unchecked.localized) << r_unchecked.reason;
-  EXPECT_EQ(r_unchecked.scores.at("corner_inliers"), 2);
-  EXPECT_GT(r_unchecked.scores.at("tilt_from_gimbal_deg"), 0.6);
 }
 
 // The gimbal's tilt is gravity in the camera frame: its compass's yaw error turns the whole camera about the

@@ -793,7 +793,7 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                 "corners inside roofs lie 8-17 m off) and the facades in view, if any, confirm it (--single-corner-facade-share); 0: never")->capture_default_str();
   c->add_option("--gps-decides-max-tilt-sigmas", v.gps_decides_max_tilt_sigmas, "overhead: ... and when gravity in the refined camera is at most this "
                 "many --tilt-sigma from the gimbal's (a look-alike near the fix fits its lines by tilting the camera); the same for one corner "
-                "confirmed by its facades (--single-corner-facade-share) and for every pose on fewer than --min-corners corners; 0: no tilt check")->capture_default_str();
+                "confirmed by its facades (--single-corner-facade-share); 0: no tilt check")->capture_default_str();
   c->add_option("--max-rms-few-corners-m", v.max_rms_few_corners_m, "overhead: the RMS gates of poses on few corners (1 px, or "
                 "--max-rms-facades-confirm) are never below this many metres of the map at the corners' depth (the wall tops' accuracy; 0: px only)")
       ->capture_default_str();
