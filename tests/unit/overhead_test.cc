@@ -331,14 +331,8 @@ TEST(OverheadLocalizer, CovarianceKeepsThePriorsSigmas) {
   std::mt19937 rng(11);
   const ImageLines lines = ProjectLines(s, rng);
   const auto height_variance = [&](double altitude_sigma_m, double map_sigma_m) {
-    OverheadPrior prior;
-    prior.camera_z_m = 80.0;
+    OverheadPrior prior = MakePrior(s, 80.0, Eigen::Vector2d(4, -1), 0);
     prior.camera_z_sigma_m = altitude_sigma_m;
-    prior.position_xy = Eigen::Vector2d(4, -1);
-    prior.position_sigma_m = 5;
-    prior.map_from_cam_attitude = s.cam_from_map.rotation.toRotationMatrix().transpose();
-    prior.has_yaw = true;
-    prior.yaw_sigma_deg = 5;
     OverheadLocalizerOptions o;
     o.map_sigma_m = map_sigma_m;
     const LocalizationResult r = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
@@ -366,14 +360,7 @@ TEST(OverheadLocalizer, MinimaThatRefineToOnePoseAreThatPose) {
   const Scene s = MakeScene(35, 0);
   std::mt19937 rng(11);
   const ImageLines lines = ProjectLines(s, rng);
-  OverheadPrior prior;
-  prior.camera_z_m = 80.4;
-  prior.camera_z_sigma_m = 1.0;
-  prior.position_xy = Eigen::Vector2d(4, -1);
-  prior.position_sigma_m = 5;
-  prior.map_from_cam_attitude = Eigen::AngleAxisd(DegToRad(4), Eigen::Vector3d::UnitZ()).toRotationMatrix() * s.cam_from_map.rotation.toRotationMatrix().transpose();
-  prior.has_yaw = true;
-  prior.yaw_sigma_deg = 5;
+  const OverheadPrior prior = MakePrior(s, 80.4, Eigen::Vector2d(4, -1), 4);
   OverheadLocalizerOptions o;
   o.ambiguity_distance_m = 0.01;
   o.verify_hypotheses = 10;
