@@ -807,6 +807,10 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
       ->capture_default_str();
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % or 1.5 working px of the best cost) refined in 6-DoF and "
                                                            "verified; the verified one is kept, two verified: ambiguous")->capture_default_str();
+  c->add_option("--hypothesis-distance", v.ambiguity_distance_m, "overhead: chamfer minima closer than this are one hypothesis, metres (the "
+                "candidates verified are this far apart at least)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   c->add_option("--verify-hypotheses-no-gps", v.verify_hypotheses_no_gps, "overhead: the same without a GPS position (a search over the whole map or "
                 "--search-radius)")->capture_default_str();
   c->add_option("--refine-candidates", v.refine_candidates, "overhead: coarse chamfer minima per yaw hypothesis refined by local descent")->capture_default_str();
