@@ -65,7 +65,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas},
             {"tilt_sigma_deg", o.tilt_sigma_deg},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
-            {"verify_hypotheses", o.verify_hypotheses}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
+            {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
