@@ -814,6 +814,8 @@ TEST(DetectImageLines, SegmentsGrowToTheCornersTheirEdgesReach) {
   ASSERT_TRUE(cv::imwrite(path, img));
   // Per side of the roof: how far short of each corner its longest segment along it stops (negative: past it), px.
   const auto gaps = [&](const ImageLines& lines) {
+    std::vector<Segment2d> all = lines.segments;
+    all.insert(all.end(), lines.grown_segments.begin(), lines.grown_segments.end());
     std::vector<std::pair<double, double>> out;
     for (size_t i = 0; i < 4; ++i) {
       const Eigen::Vector2d a(roof[i].x, roof[i].y), b(roof[(i + 1) % 4].x, roof[(i + 1) % 4].y);
@@ -821,8 +823,6 @@ TEST(DetectImageLines, SegmentsGrowToTheCornersTheirEdgesReach) {
       const double len = (b - a).norm();
       std::pair<double, double> best{len, len};
       double best_length = 0;
-      std::vector<Segment2d> all = lines.segments;
-      all.insert(all.end(), lines.grown_segments.begin(), lines.grown_segments.end());
       for (const Segment2d& s : all) {
         if (std::abs(n.dot(s.a - a)) > 3 || std::abs(n.dot(s.b - a)) > 3 || s.Length() <= best_length) continue;
         const double t0 = std::min(d.dot(s.a - a), d.dot(s.b - a)), t1 = std::max(d.dot(s.a - a), d.dot(s.b - a));
