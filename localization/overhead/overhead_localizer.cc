@@ -426,6 +426,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(tilt_sigma_deg > 0 && tilt_sigma_deg <= 10)) bad("tilt_sigma_deg", tilt_sigma_deg, "expected (0, 10] deg");
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
   if (!(ambiguity_distance_m > 0)) bad("ambiguity_distance_m", ambiguity_distance_m, "expected > 0 m");
+  if (!(outrank_corner_ratio == 0 || outrank_corner_ratio >= 1)) bad("outrank_corner_ratio", outrank_corner_ratio, "expected 0 (off) or >= 1");
   if (!(map_sigma_m >= 0 && map_sigma_m <= 10)) bad("map_sigma_m", map_sigma_m, "expected [0, 10] m");
   if (!(extend_segments_px >= 0 && extend_segments_px <= 1000)) bad("extend_segments_px", extend_segments_px, "expected [0, 1000]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
@@ -1843,12 +1844,16 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
                            " px of facade lines in view at the refined pose (at least " + Fmt(100 * options_.min_facade_share, 0) + " %)");
       }
       // Without a GPS fix the search spans the whole map, and 2-3 corners of one roof with nothing else in view fit
-      // any roof of that height and shape at that orientation: facades in view (explained as above) are the evidence
-      // a look-alike lacks. Photos of one low scene against another scene's map: a pose on 2 corners, every wall top
-      // in view explained, 0.07 px RMS, 75 px of facade in view, localized on a map that does not hold its building.
-      if (options_.no_gps_few_corners_need_facades && !prior.position_xy && corner_inliers < options_.min_corners && options_.facades && !facades_in_view) {
-        return Fail(res, "unconfirmed without GPS: " + std::to_string(corner_inliers) + " corners and " + Fmt(facade_px, 0) +
-                             " px of facades in view (at least " + Fmt(options_.min_facade_view_px, 0) +
+      // any roof of that height and shape at that orientation: facades in view, explained by the photo's edges over
+      // min_facade_view_px themselves, are the evidence a look-alike lacks. Photos of one low scene against another
+      // scene's map: a pose on 2 corners, every wall top in view explained, 0.07 px RMS, 75 px of facade in view,
+      // localized on a map that does not hold its building; campus photo 27 (altitude sigma 1 m): a roof 170 m off on
+      // 2 corners with 18 % of its 950 px of facades explained (the right no-GPS poses on 2-3 corners: 400-2825 px).
+      const double facade_explained_px = facade_share * facade_px;
+      if (options_.no_gps_few_corners_need_facades && !prior.position_xy && corner_inliers < options_.min_corners && options_.facades &&
+          (!facades_in_view || facade_explained_px < options_.min_facade_view_px)) {
+        return Fail(res, "unconfirmed without GPS: " + std::to_string(corner_inliers) + " corners and " + Fmt(facade_px, 0) + " px of facades in view, " +
+                             Fmt(facade_explained_px, 0) + " px of them explained (at least " + Fmt(options_.min_facade_view_px, 0) +
                              "): a look-alike roof elsewhere in the map cannot be ruled out");
       }
     }
@@ -1911,7 +1916,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
   }
   r.scores["verified_hypotheses"] = static_cast<double>(verified.size());
-  int chosen = -1, same_pose = 0;
+  int chosen = -1, same_pose = 0, outranked = 0;
   for (int i = 0; i < static_cast<int>(verified.size()); ++i) {
     if (!verified[static_cast<size_t>(i)].localized) continue;
     if (chosen >= 0) {
@@ -1930,6 +1935,19 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         if (b.scores.at("corner_inliers") > a.scores.at("corner_inliers")) chosen = i;
         continue;
       }
+      // A pose on min_corners corners or more stands on its own; one on fewer was admitted by the weaker rules (wall
+      // tops in two directions, the facades in view, the GPS fix). Against one on at least outrank_corner_ratio
+      // times its corners it is the look-alike: campus seed 21 photo 13 without GPS, the truth on 4 corners and a
+      // roof 83 m off on 2 (42 % of its facades explained). Equal evidence (repetitive buildings) stays ambiguous.
+      const double ca = a.scores.at("corner_inliers"), cb = b.scores.at("corner_inliers");
+      const auto outranks = [&](double strong, double weak) {
+        return options_.outrank_corner_ratio > 0 && strong >= options_.min_corners && weak < options_.min_corners && strong >= options_.outrank_corner_ratio * weak;
+      };
+      if (outranks(ca, cb) || outranks(cb, ca)) {
+        ++outranked;
+        if (outranks(cb, ca)) chosen = i;
+        continue;
+      }
       LocalizationResult out = a;
       out.scores["second_minimum_cost_px"] = b.scores.at("chamfer_mean_px");
       out.scores["second_minimum_distance_m"] = d;
@@ -1944,6 +1962,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   LocalizationResult& out = verified[static_cast<size_t>(chosen >= 0 ? chosen : 0)];
   out.scores["verified_hypotheses"] = static_cast<double>(verified.size());
   if (same_pose > 0) out.scores["same_pose_hypotheses"] = same_pose;
+  if (outranked > 0) out.scores["outranked_hypotheses"] = outranked;
   return out;
 }
 

@@ -88,6 +88,8 @@ struct OverheadLocalizerOptions {
   double max_chamfer_px = 8.0;           // best mean directional distance above this: no match (working px)
   double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
+  double outrank_corner_ratio = 2.0;     // of two verified poses far apart, one on >= min_corners corners and this many times the other's, which has
+                                         // < min_corners, stands: no ambiguity (0: any two are ambiguous)
   int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
   int verify_hypotheses_no_gps = 10;     // ... without a GPS fix (look-alikes abound over a whole map: the truth verified too makes a wrong pose "ambiguous")
   double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best ...
@@ -109,7 +111,7 @@ struct OverheadLocalizerOptions {
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
   double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
-  bool no_gps_few_corners_need_facades = true;  // without a GPS fix, a pose on < min_corners corners needs min_facade_view_px of facades in view
+  bool no_gps_few_corners_need_facades = true;  // without a GPS fix, a pose on < min_corners corners needs min_facade_view_px of facades in view explained
   double single_corner_facade_share = 0.45;  // with a GPS prior, one corner and wall tops in two directions suffice when the facades in view are explained this well (0: never)
   double gps_decides_max_sigmas = 2.0;   // with a GPS prior, 0-1 corners and wall tops in two directions suffice when the pose is at most this many GPS sigmas from the fix (0: never) ...
   double gps_decides_max_tilt_sigmas = 3.0;  // ... and its gravity at most this many tilt_sigma_deg from the gimbal's, as for one corner

@@ -36,13 +36,19 @@ awk '/^localized [0-9]+\// { split($2, a, "/"); loc = a[1] + 0 }
      END { if (!seen || t != 3 || l != loc) { print "corner bins: seen " seen+0 ", photos " t+0 ", localized " l+0 " of " loc+0; exit 1 } }' \
   "$dir/eval.txt" || fail "corners-in-view line of eval"
 # Each photo's line ends with its own count, and the counts fall into the bins of the summary.
-awk '/^drone_/ { if (match($0, /\[[0-9]+ map corners in view\]$/)) { c = substr($0, RSTART + 1) + 0; rows++
+awk '/^drone_/ { if (match($0, /\[[0-9]+ map corners in view(, walls in one direction)?\]$/)) { c = substr($0, RSTART + 1) + 0; rows++
          b = c >= 4 ? ">= 4" : c >= 2 ? "2-3" : c ""; per[b]++ } }
      /by map corners in view at the true pose:/ { line = $0; sub(/.*pose: /, "", line); sub(/ localized$/, "", line); n = split(line, bins, "; ")
        for (i = 1; i <= n; i++) { split(bins[i], kv, ": "); split(kv[2], lt, "/"); want[kv[1]] = lt[2] + 0 } }
      END { if (rows != 3) { print "per-photo corner counts: " rows+0 " of 3 lines"; exit 1 }
            for (b in want) if (want[b] != per[b] + 0) { print "bin " b ": " per[b]+0 " lines, summary " want[b]; exit 1 } }' \
   "$dir/eval.txt" || fail "per-photo corners in view of eval"
+# ... and by what the true view fixes (a corner or two wall directions; one direction only): the 3 photos again.
+awk '/^localized [0-9]+\// { split($2, a, "/"); loc = a[1] + 0 }
+     /by what the true view fixes:/ { if (match($0, /directions [0-9]+\/[0-9]+/)) { split(substr($0, RSTART + 11, RLENGTH - 11), x, "/"); l += x[1]; t += x[2] }
+       if (match($0, /priors\) [0-9]+\/[0-9]+/)) { split(substr($0, RSTART + 8, RLENGTH - 8), y, "/"); l += y[1]; t += y[2] } seen = 1 }
+     END { if (!seen || t != 3 || l != loc) { print "view line: seen " seen+0 ", photos " t+0 ", localized " l+0 " of " loc+0; exit 1 } }' \
+  "$dir/eval.txt" || fail "what-the-view-fixes line of eval"
 # ... and how honest the reported covariance was (error in units of the reported sigma), when a photo was localized.
 if grep -Eq "^localized [1-9]" "$dir/eval.txt"; then
   grep -Eq "^position error / reported sigma \(worst axis\): median [0-9.]+, 90 % [0-9.]+; beyond 3 sigmas [0-9]+ of [1-9]" "$dir/eval.txt" ||

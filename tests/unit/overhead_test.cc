@@ -506,6 +506,75 @@ TEST(OverheadLocalizer, TwoCornersWithoutGpsNeedFacades) {
   ExpectAtTruth(r_any, s, centre);
 }
 
+// The camera 16 m over a 16 x 10 m roof, its four corners in view; 60 m away a 16 x 40 m roof of the same
+// orientation and height, whose end wall's two corners fit two of them (its long walls run on where the photo shows
+// nothing). With a coarse GPS fix both verify; the pose on four corners outranks the one on two
+// (outrank_corner_ratio), with the rule off the photo is ambiguous.
+TEST(OverheadLocalizer, APoseOnFourCornersOutranksALookAlikeOnTwo) {
+  const Eigen::Vector2d o(200, 0), far(200, 60);
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.2).toRotationMatrix();
+  const Eigen::Vector2d xy = o + r * Eigen::Vector2d(8, 5);
+  const Eigen::Vector3d centre(xy.x(), xy.y(), 40);
+  Scene s = MakeScene(10, 1, centre);
+  AddBox(s, o, 16, 10, 0.2, 1);
+  AddBox(s, far, 16, 40, 0.2, 1);
+  std::mt19937 rng(5);
+  const ImageLines lines = InFrame(ProjectLines(s, rng));
+  OverheadPrior prior = MakePrior(s, 40.3, Eigen::Vector2d(200, 30), 2);
+  prior.position_sigma_m = 20;
+  OverheadLocalizerOptions o_off;
+  o_off.outrank_corner_ratio = 0;
+  o_off.verify_cost_margin = 10;
+  o_off.verify_cost_margin_px = 10;
+  o_off.verify_hypotheses = 10;
+  const LocalizationResult r_off = OverheadLocalizer(s.map, o_off).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r_off.localized);
+  EXPECT_NE(r_off.reason.find("ambiguous"), std::string::npos) << r_off.reason;
+  OverheadLocalizerOptions o_on = o_off;
+  o_on.outrank_corner_ratio = OverheadLocalizerOptions().outrank_corner_ratio;
+  const LocalizationResult r_on = OverheadLocalizer(s.map, o_on).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r_on.localized) << r_on.reason;
+  EXPECT_EQ(r_on.scores.at("corner_inliers"), 4);
+  EXPECT_GE(r_on.scores.at("outranked_hypotheses"), 1);
+  ExpectAtTruth(r_on, s, centre);
+}
+
+// As above with a 14 x 40 m building and the camera 4 m outside its end wall: the wall's facade is in view (1350 px),
+// but the photo shows only a piece of its foot, past min_facade_share and less than 400 px (a facade the edges do
+// not explain is no evidence: a look-alike roof predicts one as well). With the whole facade in the photo it
+// localizes.
+TEST(OverheadLocalizer, TwoCornersWithoutGpsNeedTheirFacadesExplained) {
+  const Eigen::Vector2d o(200, 0);
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.2).toRotationMatrix();
+  const Eigen::Vector2d xy = o + r * Eigen::Vector2d(7, -4);
+  const Eigen::Vector3d centre(xy.x(), xy.y(), 40);
+  Scene s = MakeScene(10, 1, centre);
+  AddBox(s, o, 14, 40, 0.2, 1);
+  const OverheadPrior prior = MakePrior(s, 40.3, std::nullopt, 2);
+  std::mt19937 rng(5), rng2(5);
+  const ImageLines tops = ProjectLines(s, rng, false), all = ProjectLines(s, rng2, true);
+  // The wall tops and the middle half of the facade's foot line only (its vertical edges and the rest of its foot
+  // unseen, as against a ground of the facade's colour).
+  ImageLines part_foot = tops;
+  const auto foot_a = s.camera.Project(s.cam_from_map * Eigen::Vector3d(o.x(), o.y(), 0));
+  const Eigen::Vector2d end = o + r * Eigen::Vector2d(14, 0);
+  const auto foot_b = s.camera.Project(s.cam_from_map * Eigen::Vector3d(end.x(), end.y(), 0));
+  ASSERT_TRUE(foot_a && foot_b);
+  part_foot.segments.push_back({*foot_a + 0.25 * (*foot_b - *foot_a), *foot_a + 0.75 * (*foot_b - *foot_a)});
+  const LocalizationResult r_edges = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(InFrame(part_foot), s.camera, prior);
+  EXPECT_FALSE(r_edges.localized);
+  EXPECT_NE(r_edges.reason.find("unconfirmed without GPS: 2 corners"), std::string::npos) << r_edges.reason;
+  ASSERT_TRUE(r_edges.scores.count("facade_px_in_view") && r_edges.scores.count("explained_facade_share"));
+  const double in_view = r_edges.scores.at("facade_px_in_view"), explained = in_view * r_edges.scores.at("explained_facade_share");
+  EXPECT_GE(in_view, 400);
+  EXPECT_GE(explained, 0.15 * in_view);  // past min_facade_share: only the explained length refuses it
+  EXPECT_LT(explained, 400);
+  const LocalizationResult r_facade = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(InFrame(all), s.camera, prior);
+  ASSERT_TRUE(r_facade.localized) << r_facade.reason;
+  EXPECT_EQ(r_facade.scores.at("corner_inliers"), 2);
+  ExpectAtTruth(r_facade, s, centre);
+}
+
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
 // walls running out of the frame. By points the wall-top directions hardly spread (0.10: the long walls have ten times
 // the points of the end wall) and two corners would be refused; counted per wall (spread_points_per_wall; 0.5), the

@@ -65,7 +65,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas},
             {"tilt_sigma_deg", o.tilt_sigma_deg},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
-            {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
+            {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"outrank_corner_ratio", o.outrank_corner_ratio}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
@@ -484,6 +484,7 @@ int RunEval(const EvalOptions& o) {
   std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> walls;  // for the plan view
   std::vector<Eigen::Vector2d> priors;
   std::vector<Eigen::Vector3d> wall_top_samples;  // every 0.5 m along the level segments, at their level (overhead coverage)
+  std::vector<double> wall_top_direction;         // per sample: its segment's direction in [0, pi), radians
   std::vector<Eigen::Vector3d> top_corners;  // the map's corners a nadir view sees (CornersSeenFromAbove)
   if (!o.map.empty()) {
     const MapPackage m = ReadMapPackage(o.map, MapReadOptions{false, true});
@@ -496,6 +497,7 @@ int RunEval(const EvalOptions& o) {
       for (int i = 0; i < n; ++i) {
         const Eigen::Vector2d xy = sg.a + (sg.b - sg.a) * ((i + 0.5) / n);
         wall_top_samples.emplace_back(xy.x(), xy.y(), level_z[sg.level_id]);
+        wall_top_direction.push_back(std::fmod(std::atan2(sg.b.y() - sg.a.y(), sg.b.x() - sg.a.x()) + 2 * M_PI, M_PI));
       }
     }
     for (const LevelCorner* c : CornersSeenFromAbove(m)) top_corners.push_back(c->point);
@@ -590,6 +592,10 @@ int RunEval(const EvalOptions& o) {
   // What a pose can rest on: the map corners in the true view (0, 1, 2-3, >= 4: a 6-DoF pose needs 2 with wall tops
   // in two directions, or 4), photos and localized photos per bin.
   std::array<int, 4> corner_bin_total{}, corner_bin_localized{};
+  // A nadir view of wall tops in one direction only and no corner (a long wall, parallel walls) does not fix the
+  // translation along them: only a prior can. "Constrained": a corner in view, or >= 5 m of wall top in each of two
+  // directions >= 20 deg apart.
+  int constrained = 0, constrained_localized = 0, one_direction = 0, one_direction_localized = 0;
   std::cout << "image              status           position error m   rotation error deg   horizontal m   height m   yaw deg\n";
   for (const Entry& e : entries) {
     if (!only.empty() && !only.count(e.stem)) continue;
@@ -606,9 +612,12 @@ int RunEval(const EvalOptions& o) {
     std::string corners_note;  // overhead photos: the map corners in the true view, at the end of the image's line
     if (e.overhead_camera && !wall_top_samples.empty()) {
       int in_view = 0;
-      for (const Eigen::Vector3d& x : wall_top_samples) {
-        const auto q = e.overhead_camera->Project(gt_cam_from_map * x);
-        in_view += q && q->x() >= 0 && q->y() >= 0 && q->x() < e.overhead_camera->width && q->y() < e.overhead_camera->height;
+      std::vector<double> directions_in_view;
+      for (size_t k = 0; k < wall_top_samples.size(); ++k) {
+        const auto q = e.overhead_camera->Project(gt_cam_from_map * wall_top_samples[k]);
+        const bool seen = q && q->x() >= 0 && q->y() >= 0 && q->x() < e.overhead_camera->width && q->y() < e.overhead_camera->height;
+        in_view += seen;
+        if (seen) directions_in_view.push_back(wall_top_direction[k]);
       }
       const bool mapped = in_view * 0.5 >= 10.0;
       (mapped ? over_mapped : unmapped) += 1;
@@ -618,7 +627,30 @@ int RunEval(const EvalOptions& o) {
         const auto q = e.overhead_camera->Project(gt_cam_from_map * x);
         corners_in_view += q && q->x() >= 0 && q->y() >= 0 && q->x() < e.overhead_camera->width && q->y() < e.overhead_camera->height;
       }
-      corners_note = "   [" + std::to_string(corners_in_view) + " map corners in view]";
+      // Samples per degree of direction; the dominant direction has the most within 10 deg, and the samples >= 20 deg
+      // from it are the second direction.
+      std::array<int, 180> per_degree{};
+      for (const double a : directions_in_view) ++per_degree[std::min(179, static_cast<int>(a * 180 / M_PI))];
+      const auto within = [&](int centre, int lo, int hi) {  // samples lo..hi degrees (inclusive) from centre, both sides
+        int n = 0;
+        for (int d = 0; d < 180; ++d) {
+          const int off = std::min(std::abs(d - centre), 180 - std::abs(d - centre));
+          n += off >= lo && off <= hi ? per_degree[d] : 0;
+        }
+        return n;
+      };
+      int best = 0, dominant = 0;
+      for (int d = 0; d < 180; ++d) {
+        const int n = within(d, 0, 10);
+        if (n > best) best = n, dominant = d;
+      }
+      const bool two_directions = best >= 10 && within(dominant, 20, 90) >= 10;
+      if (mapped) {
+        const bool c = corners_in_view > 0 || two_directions;
+        (c ? constrained : one_direction) += 1;
+        (c ? constrained_localized : one_direction_localized) += e.status == "localized";
+      }
+      corners_note = "   [" + std::to_string(corners_in_view) + " map corners in view" + (corners_in_view == 0 && !two_directions && mapped ? ", walls in one direction" : "") + "]";
       const int bin = corners_in_view >= 4 ? 3 : corners_in_view >= 2 ? 2 : corners_in_view;
       ++corner_bin_total[bin];
       corner_bin_localized[bin] += e.status == "localized";
@@ -681,6 +713,9 @@ int RunEval(const EvalOptions& o) {
         std::cout << (b ? ";" : "") << " " << kBins[b] << ": " << corner_bin_localized[b] << "/" << corner_bin_total[b];
       }
       std::cout << " localized\n";
+      std::cout << "  by what the true view fixes: a corner or wall tops in two directions " << constrained_localized << "/" << constrained << " localized ("
+                << (constrained ? 100.0 * constrained_localized / constrained : 0.0) << " %); wall tops in one direction, no corner (the translation along "
+                << "them rests on the priors) " << one_direction_localized << "/" << one_direction << "\n";
     }
   }
   for (const auto& [reason, n] : reasons) std::cout << "  not localized: " << n << " x " << reason << "\n";
@@ -780,7 +815,7 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--prior-gate", v.prior_gate_probability, "overhead: a refined camera outside this chi-square quantile of the GPS and altitude "
                                                         "priors (their sigmas) is not localized; 0 turns the gate off")->capture_default_str();
   c->add_flag("--no-gps-few-corners-without-facades{false}", v.no_gps_few_corners_need_facades, "overhead, without GPS: localize on 2-3 corners with "
-              "no facades in view too (default: at least 400 px of facades in view, explained >= --min-facade-share, or 4 corners: look-alike roofs)");
+              "no facades in view too (default: at least 400 px of facades in view explained by the photo's edges, or 4 corners: look-alike roofs)");
   c->add_option("--few-corner-prior-gate", v.few_corner_prior_gate_probability, "overhead: the same for a pose on no corner or one (decided by its facades "
                 "or the GPS fix, resting on the priors most): a tighter quantile; 0: --prior-gate")->capture_default_str();
   c->add_option("--single-corner-facade-share", v.single_corner_facade_share, "overhead: with a GPS position, one corner and wall tops in two directions localize "
@@ -810,6 +845,10 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--hypothesis-distance", v.ambiguity_distance_m, "overhead: chamfer minima closer than this are one hypothesis, metres (the "
                 "candidates verified are this far apart at least)")
       ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  c->add_option("--outrank-corner-ratio", v.outrank_corner_ratio, "overhead: of two verified poses far apart, one on --min-corners corners or more and "
+                "this many times the other's (which has fewer) stands instead of an ambiguity (0: any two are ambiguous)")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   c->add_option("--verify-hypotheses-no-gps", v.verify_hypotheses_no_gps, "overhead: the same without a GPS position (a search over the whole map or "
                 "--search-radius)")->capture_default_str();
