@@ -829,6 +829,134 @@ double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const 
   return cost.PaddedMean(tau, l_min);
 }
 
+namespace {
+
+std::string TooFewCornersProblem(int corner_inliers, double spread, size_t line_points, const OverheadLocalizerOptions& o) {
+  // A single corner and the lines of its two walls were tried (benchmarks: 2 of 70 such photos localized 12-13 m
+  // off, one roof corner matched to another): 2 corners at least.
+  if (corner_inliers < o.min_corners && !(corner_inliers >= 2 && spread >= o.min_line_spread)) {
+    return "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " + std::to_string(o.min_corners) +
+           ", or 2 with wall tops in two directions), with " + std::to_string(line_points) + " line points";
+  }
+  return "";
+}
+
+}  // namespace
+
+OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const OverheadLocalizerOptions& o) {
+  OverheadPoseDecision d;
+  const auto refuse = [&d](const std::string& reason) {
+    d.reason = reason;
+    return d;
+  };
+  const double spread = e.line_direction_spread, share = e.explained_wall_share;
+  const double facade_px = e.facade_px_in_view, facade_share = e.explained_facade_share;
+  std::string corner_problem = TooFewCornersProblem(e.corner_inliers, spread, e.line_points, o);
+  const bool facades_in_view = o.facades && facade_px >= o.min_facade_view_px;
+  const bool facades_confirm = facades_in_view && o.single_corner_facade_share > 0 && facade_share >= o.single_corner_facade_share;
+  d.facades_confirm = facades_confirm;
+  // One corner and wall tops in two directions fix the pose where a wrong match would show: the facades in view
+  // confirm it (a corner matched to another roof's corner of the same orientation stays refused without them).
+  // Only inside a GPS window: over a whole campus look-alikes abound (without GPS, 20 minima per yaw verified
+  // two single-corner poses of one campus photo 142 m apart).
+  // The explained facade length must itself reach min_facade_view_px: at 123 m (campus seed 21) 60 % of 625 px
+  // explained confirmed a pose 3.6 m off on one corner. The gimbal must agree, as for the GPS-decided poses below
+  // (a low pose 0.68 m off on one corner and 67 % of its facades was 1.03 deg from the gimbal's gravity).
+  constexpr double kRoofLookAlikeM = 8.0;
+  const double gps_sigmas = e.gps_offset_m ? *e.gps_offset_m / e.gps_sigma_m : 1e9;
+  const double max_tilt_from_gimbal_deg = o.gps_decides_max_tilt_sigmas * o.tilt_sigma_deg;
+  const bool tilt_agrees = o.gps_decides_max_tilt_sigmas <= 0 || !e.tilt_from_gimbal_deg || *e.tilt_from_gimbal_deg <= max_tilt_from_gimbal_deg;
+  if (!corner_problem.empty() && e.corner_inliers == 1 && e.gps_offset_m && spread >= o.min_line_spread && o.single_corner_facade_share > 0 &&
+      facades_in_view && facade_share >= o.single_corner_facade_share && facade_share * facade_px >= o.min_facade_view_px && tilt_agrees) {
+    corner_problem.clear();
+    d.single_corner_with_facades = true;
+  }
+  // No corner or one, and wall tops in two directions: the lines fix the pose locally (a corner just outside the
+  // frame, two buildings' walls), but nothing in them separates it from a clean corner inside a roof (a
+  // courtyard's inner ring, a step), and such look-alikes lie 8-17 m off (low scenes, 35-50 m over 15-25 m roofs;
+  // 3 m GPS sigma: the wrong poses 2.4-4.4 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides,
+  // within this many sigmas. A fix too coarse to tell such look-alikes apart (its admitted radius beyond the
+  // nearest of them, 8 m) never decides. Facades in view must confirm the pose as for one corner above (explained
+  // at least single_corner_facade_share, over min_facade_view_px): with 25 % of 3050 px explained a single-scale
+  // pose on no corner was 1.1 m off.
+  // The gimbal must agree too: a look-alike within the fix's reach fits its lines by tilting the camera (campus
+  // seeds 21 and 31: poses 3.6 and 0.8 m off at 1.8 and 0.8 deg from the gimbal's gravity; a low scene's 0.6 m off
+  // at 0.9 deg), the right ones of the benchmarks stayed within 0.41 deg (the synthetic gimbal is exact: a real
+  // one adds its own error, which tilt_sigma_deg states). Without a gimbal attitude there is no gravity to check.
+  if (!corner_problem.empty() && e.corner_inliers <= 1 && e.gps_offset_m && spread >= o.min_line_spread && o.facades &&
+      (!facades_in_view || (facades_confirm && facade_share * facade_px >= o.min_facade_view_px)) && o.gps_decides_max_sigmas > 0 && gps_sigmas <= o.gps_decides_max_sigmas &&
+      o.gps_decides_max_sigmas * e.gps_sigma_m <= kRoofLookAlikeM) {
+    if (tilt_agrees) {
+      corner_problem.clear();
+      d.decided_by_gps = true;
+    } else {
+      corner_problem += "; within " + Fmt(gps_sigmas, 1) + " GPS sigmas, but " + Fmt(*e.tilt_from_gimbal_deg) + " deg from the gimbal's gravity (at most " +
+                        Fmt(max_tilt_from_gimbal_deg) + ")";
+    }
+  }
+  if (!corner_problem.empty()) return refuse(corner_problem);
+  if (share < o.min_explained_share) {
+    return refuse("unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
+                       Fmt(100 * o.min_explained_share, 0) + " %)");
+  }
+  // (Only for poses on fewer than min_corners corners: with more, the corners decide, and the facades of real
+  // buildings are often poorly seen: Rotterdam photos with 11-15 corners explain 11-33 % of theirs.)
+  if (e.corner_inliers < o.min_corners && facades_in_view && facade_share < o.min_facade_share) {
+    return refuse("unverified: image edges explain " + Fmt(100 * facade_share, 0) + " % of the " + Fmt(facade_px, 0) +
+                       " px of facade lines in view at the refined pose (at least " + Fmt(100 * o.min_facade_share, 0) + " %)");
+  }
+  // Without a GPS fix the search spans the whole map, and 2-3 corners of one roof with nothing else in view fit
+  // any roof of that height and shape at that orientation: facades in view, explained by the photo's edges over
+  // min_facade_view_px themselves, are the evidence a look-alike lacks. Photos of one low scene against another
+  // scene's map: a pose on 2 corners, every wall top in view explained, 0.07 px RMS, 75 px of facade in view,
+  // localized on a map that does not hold its building; campus photo 27 (altitude sigma 1 m): a roof 170 m off on
+  // 2 corners with 18 % of its 950 px of facades explained (the right no-GPS poses on 2-3 corners: 400-2825 px).
+  const double facade_explained_px = facade_share * facade_px;
+  if (o.no_gps_few_corners_need_facades && !e.gps_offset_m && e.corner_inliers < o.min_corners && o.facades &&
+      (!facades_in_view || facade_explained_px < o.min_facade_view_px)) {
+    return refuse("unconfirmed without GPS: " + std::to_string(e.corner_inliers) + " corners and " + Fmt(facade_px, 0) + " px of facades in view, " +
+                         Fmt(facade_explained_px, 0) + " px of them explained (at least " + Fmt(o.min_facade_view_px, 0) +
+                         "): a look-alike roof elsewhere in the map cannot be ruled out");
+  }
+  const double shift = e.refinement_shift_m;
+  if (shift > o.max_refine_shift_m) return refuse("refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
+  // The sensors gate the pose: a corner of another building that fits the image lands the camera metres off the GPS
+  // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square).
+  if (o.prior_gate_probability > 0) {
+    // A pose on no corner or one (decided by its facades or by the GPS fix) rests on the priors more than any
+    // other: it must lie inside their few_corner_prior_gate_probability quantile (a single-scale pose on one corner
+    // and its facades, 3.4 m off, 3.1 m of it height, had chi-square 11.5 of 3 dof: inside 0.999, outside 0.95).
+    const double gate_probability = e.corner_inliers < 2 && o.few_corner_prior_gate_probability > 0
+                                        ? std::min(o.prior_gate_probability, o.few_corner_prior_gate_probability)
+                                        : o.prior_gate_probability;
+    const double gate = ChiSquareQuantile(e.prior_dof, gate_probability);
+    if (e.prior_chi2 > gate) {
+      return refuse("inconsistent with the sensor priors: the refined camera is " + (e.gps_offset_m ? Fmt(*e.gps_offset_m, 1) + " m from the GPS fix and " : std::string()) +
+                           Fmt(e.altitude_offset_m) + " m from the altitude (chi-square " + Fmt(e.prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(e.prior_dof) +
+                           " degrees of freedom)");
+    }
+  }
+  if (e.reprojection_rms_px > o.max_rms_px * e.detail_px) return refuse("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high");
+  // Accepted on 1-3 corners and lines: the weaker the geometry, the better the fit must be, unless the facades in
+  // view confirm the pose (LoD2 wall tops are their outline's median top: right Rotterdam poses on one corner
+  // with 43-79 % of their facades explained ended at 1.2-1.8 px).
+  // The gate is never tighter than the map's wall tops allow at the corners' depth (max_rms_few_corners_m): at
+  // 24 m depth 1 px is 1.7 cm, and LoD2 wall tops, their outline's median top, fit a right Rotterdam pose on
+  // 2 corners at 1.24 px (1.56 px at the true pose).
+  const double corner_depth = e.corner_depth_m;
+  const double few_corners_rms = std::max(facades_confirm ? o.max_rms_facades_confirm_px * e.detail_px : o.max_rms_few_corners_px * e.detail_px,
+                                          corner_depth > 0 ? o.max_rms_few_corners_m * e.focal_px / corner_depth : 0.0);
+  if (e.corner_inliers < o.min_corners && e.reprojection_rms_px > few_corners_rms) {
+    return refuse("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(e.corner_inliers) + " corners");
+  }
+  if (!e.has_covariance) return refuse("degenerate: the pose covariance is rank-deficient");
+  if (e.position_sigma_m > o.max_position_sigma_m) {
+    return refuse("poorly constrained: position sigma " + Fmt(e.position_sigma_m) + " m (at most " + Fmt(o.max_position_sigma_m) + ")");
+  }
+  d.accepted = true;
+  return d;
+}
+
 LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Camera& camera, const OverheadPrior& prior) const {
   const auto t0 = Clock::now();
   LocalizationResult r;
@@ -1655,14 +1783,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // Foot corners do not count: on a map of another campus two foot corners and a few lines fitted a photo (the
     // height of a foot is not known well enough to pin the point along its edge, so they are weaker than top corners).
     const int corner_inliers = static_cast<int>(in.corner_xy.size());
-    std::string corner_problem;
-    // A single corner and the lines of its two walls were tried (benchmarks: 2 of 70 such photos localized 12-13 m
-    // off, one roof corner matched to another): 2 corners at least.
-    if (corner_inliers < options_.min_corners && !(corner_inliers >= 2 && spread >= options_.min_line_spread)) {
-      corner_problem = "too few corner correspondences: " + std::to_string(corner_inliers) + " corners agree (at least " +
-                       std::to_string(options_.min_corners) + ", or 2 with wall tops in two directions), with " + std::to_string(in.line_e.size()) +
-                       " line points";
-    }
+    const std::string corner_problem = TooFewCornersProblem(corner_inliers, spread, in.line_e.size(), options_);
     // (The pose is still adjusted and verified when the corners are too few, so that the rejected pose and its scores
     // say how far it got.)
     if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(res, corner_problem.empty() ? "too few correspondences" : corner_problem);
@@ -1747,7 +1868,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       tilt_from_gimbal_deg = std::acos(std::clamp(g.dot(g_gimbal), -1.0, 1.0)) * 180 / kPi;
       res.scores["tilt_from_gimbal_deg"] = *tilt_from_gimbal_deg;
     }
-    bool facades_confirm = false;  // the facades in view are explained as well as a single-corner pose needs
+    // The evidence the acceptance rules weigh (DecideOverheadPose).
+    OverheadPoseEvidence ev;
+    ev.corner_inliers = corner_inliers;
+    ev.line_points = in.line_e.size();
+    ev.line_direction_spread = spread;
     // Verification: the share of the wall tops in view (by length) that image edges explain at the final pose. A
     // match to the wrong building can fit its corners and lines and still leave the other walls in view unexplained.
     {
@@ -1787,114 +1912,33 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // beside it where the photo shows flat roof.
       const double facade_px = facade_total * sample_px / k;  // detail px
       const double facade_share = facade_total > 0 ? static_cast<double>(facade_explained) / facade_total : 0.0;
-      const bool facades_in_view = options_.facades && facade_px >= options_.min_facade_view_px;
-      facades_confirm = facades_in_view && options_.single_corner_facade_share > 0 && facade_share >= options_.single_corner_facade_share;
+      ev.explained_wall_share = share;
+      ev.facade_px_in_view = facade_px;
+      ev.explained_facade_share = facade_share;
       if (options_.facades) {
         res.scores["facade_px_in_view"] = facade_px;
         if (facade_total > 0) res.scores["explained_facade_share"] = facade_share;
       }
-      // One corner and wall tops in two directions fix the pose where a wrong match would show: the facades in view
-      // confirm it (a corner matched to another roof's corner of the same orientation stays refused without them).
-      // Only inside a GPS window: over a whole campus look-alikes abound (without GPS, 20 minima per yaw verified
-      // two single-corner poses of one campus photo 142 m apart).
-      // The explained facade length must itself reach min_facade_view_px: at 123 m (campus seed 21) 60 % of 625 px
-      // explained confirmed a pose 3.6 m off on one corner. The gimbal must agree, as for the GPS-decided poses below
-      // (a low pose 0.68 m off on one corner and 67 % of its facades was 1.03 deg from the gimbal's gravity).
-      constexpr double kRoofLookAlikeM = 8.0;
-      const double gps_sigmas = prior.position_xy ? (pose.InverseTranslation().head<2>() - *prior.position_xy).norm() / prior.position_sigma_m : 1e9;
-      const double max_tilt_from_gimbal_deg = options_.gps_decides_max_tilt_sigmas * options_.tilt_sigma_deg;
-      const bool tilt_agrees = options_.gps_decides_max_tilt_sigmas <= 0 || !tilt_from_gimbal_deg || *tilt_from_gimbal_deg <= max_tilt_from_gimbal_deg;
-      if (!corner_problem.empty() && corner_inliers == 1 && prior.position_xy && spread >= options_.min_line_spread && options_.single_corner_facade_share > 0 &&
-          facades_in_view && facade_share >= options_.single_corner_facade_share && facade_share * facade_px >= options_.min_facade_view_px && tilt_agrees) {
-        corner_problem.clear();
-        res.scores["single_corner_with_facades"] = 1;
-      }
-      // No corner or one, and wall tops in two directions: the lines fix the pose locally (a corner just outside the
-      // frame, two buildings' walls), but nothing in them separates it from a clean corner inside a roof (a
-      // courtyard's inner ring, a step), and such look-alikes lie 8-17 m off (low scenes, 35-50 m over 15-25 m roofs;
-      // 3 m GPS sigma: the wrong poses 2.4-4.4 sigmas from the fix, the right ones 0.2-2.5): the GPS fix decides,
-      // within this many sigmas. A fix too coarse to tell such look-alikes apart (its admitted radius beyond the
-      // nearest of them, 8 m) never decides. Facades in view must confirm the pose as for one corner above (explained
-      // at least single_corner_facade_share, over min_facade_view_px): with 25 % of 3050 px explained a single-scale
-      // pose on no corner was 1.1 m off.
-      // The gimbal must agree too: a look-alike within the fix's reach fits its lines by tilting the camera (campus
-      // seeds 21 and 31: poses 3.6 and 0.8 m off at 1.8 and 0.8 deg from the gimbal's gravity; a low scene's 0.6 m off
-      // at 0.9 deg), the right ones of the benchmarks stayed within 0.41 deg (the synthetic gimbal is exact: a real
-      // one adds its own error, which tilt_sigma_deg states). Without a gimbal attitude there is no gravity to check.
-      if (!corner_problem.empty() && corner_inliers <= 1 && prior.position_xy && spread >= options_.min_line_spread && options_.facades &&
-          (!facades_in_view || (facades_confirm && facade_share * facade_px >= options_.min_facade_view_px)) && options_.gps_decides_max_sigmas > 0 && gps_sigmas <= options_.gps_decides_max_sigmas &&
-          options_.gps_decides_max_sigmas * prior.position_sigma_m <= kRoofLookAlikeM) {
-        if (tilt_agrees) {
-          corner_problem.clear();
-          res.scores["decided_by_gps"] = 1;
-        } else {
-          corner_problem += "; within " + Fmt(gps_sigmas, 1) + " GPS sigmas, but " + Fmt(*tilt_from_gimbal_deg) + " deg from the gimbal's gravity (at most " +
-                            Fmt(max_tilt_from_gimbal_deg) + ")";
-        }
-      }
-      if (!corner_problem.empty()) return Fail(res, corner_problem);
-      if (share < options_.min_explained_share) {
-        return Fail(res, "unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
-                           Fmt(100 * options_.min_explained_share, 0) + " %)");
-      }
-      // (Only for poses on fewer than min_corners corners: with more, the corners decide, and the facades of real
-      // buildings are often poorly seen: Rotterdam photos with 11-15 corners explain 11-33 % of theirs.)
-      if (corner_inliers < options_.min_corners && facades_in_view && facade_share < options_.min_facade_share) {
-        return Fail(res, "unverified: image edges explain " + Fmt(100 * facade_share, 0) + " % of the " + Fmt(facade_px, 0) +
-                           " px of facade lines in view at the refined pose (at least " + Fmt(100 * options_.min_facade_share, 0) + " %)");
-      }
-      // Without a GPS fix the search spans the whole map, and 2-3 corners of one roof with nothing else in view fit
-      // any roof of that height and shape at that orientation: facades in view, explained by the photo's edges over
-      // min_facade_view_px themselves, are the evidence a look-alike lacks. Photos of one low scene against another
-      // scene's map: a pose on 2 corners, every wall top in view explained, 0.07 px RMS, 75 px of facade in view,
-      // localized on a map that does not hold its building; campus photo 27 (altitude sigma 1 m): a roof 170 m off on
-      // 2 corners with 18 % of its 950 px of facades explained (the right no-GPS poses on 2-3 corners: 400-2825 px).
-      const double facade_explained_px = facade_share * facade_px;
-      if (options_.no_gps_few_corners_need_facades && !prior.position_xy && corner_inliers < options_.min_corners && options_.facades &&
-          (!facades_in_view || facade_explained_px < options_.min_facade_view_px)) {
-        return Fail(res, "unconfirmed without GPS: " + std::to_string(corner_inliers) + " corners and " + Fmt(facade_px, 0) + " px of facades in view, " +
-                             Fmt(facade_explained_px, 0) + " px of them explained (at least " + Fmt(options_.min_facade_view_px, 0) +
-                             "): a look-alike roof elsewhere in the map cannot be ruled out");
-      }
     }
-    const double shift = (pose.InverseTranslation() - centre0).norm();
-    res.scores["refinement_shift_m"] = shift;
-    if (shift > options_.max_refine_shift_m) return Fail(res, "refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
-    // The sensors gate the pose: a corner of another building that fits the image lands the camera metres off the GPS
-    // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square).
-    if (options_.prior_gate_probability > 0) {
-      const Eigen::Vector3d c = pose.InverseTranslation();
-      // A pose on no corner or one (decided by its facades or by the GPS fix) rests on the priors more than any
-      // other: it must lie inside their few_corner_prior_gate_probability quantile (a single-scale pose on one corner
-      // and its facades, 3.4 m off, 3.1 m of it height, had chi-square 11.5 of 3 dof: inside 0.999, outside 0.95).
-      const double gate_probability = corner_inliers < 2 && options_.few_corner_prior_gate_probability > 0
-                                          ? std::min(options_.prior_gate_probability, options_.few_corner_prior_gate_probability)
-                                          : options_.prior_gate_probability;
-      const double gate = ChiSquareQuantile(prior_dof, gate_probability);
-      if (prior_chi2 > gate) {
-        return Fail(res, "inconsistent with the sensor priors: the refined camera is " + (prior.position_xy ? Fmt((c.head<2>() - *prior.position_xy).norm(), 1) + " m from the GPS fix and " : std::string()) +
-                             Fmt(c.z() - height_prior.z_m) + " m from the altitude (chi-square " + Fmt(prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(prior_dof) +
-                             " degrees of freedom)");
-      }
+    if (prior.position_xy) {
+      ev.gps_offset_m = (pose.InverseTranslation().head<2>() - *prior.position_xy).norm();
+      ev.gps_sigma_m = prior.position_sigma_m;
     }
-    if (res.reprojection_rms_px > options_.max_rms_px * k) return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high");
-    // Accepted on 1-3 corners and lines: the weaker the geometry, the better the fit must be, unless the facades in
-    // view confirm the pose (LoD2 wall tops are their outline's median top: right Rotterdam poses on one corner
-    // with 43-79 % of their facades explained ended at 1.2-1.8 px).
-    // The gate is never tighter than the map's wall tops allow at the corners' depth (max_rms_few_corners_m): at
-    // 24 m depth 1 px is 1.7 cm, and LoD2 wall tops, their outline's median top, fit a right Rotterdam pose on
-    // 2 corners at 1.24 px (1.56 px at the true pose).
-    double corner_depth = 0;
-    for (const Eigen::Vector3d& x : in.corner_x) corner_depth += (pose * x).z() / static_cast<double>(in.corner_x.size());
-    const double few_corners_rms = std::max(facades_confirm ? options_.max_rms_facades_confirm_px * k : options_.max_rms_few_corners_px * k,
-                                            corner_depth > 0 ? options_.max_rms_few_corners_m * WithFocalFactor(camera, focal_factor).MeanFocalLength() / corner_depth : 0.0);
-    if (corner_inliers < options_.min_corners && res.reprojection_rms_px > few_corners_rms) {
-      return Fail(res, "reprojection RMS " + Fmt(res.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(corner_inliers) + " corners");
-    }
-    if (!has_cov) return Fail(res, "degenerate: the pose covariance is rank-deficient");
-    if (res.PositionSigmaM() > options_.max_position_sigma_m) {
-      return Fail(res, "poorly constrained: position sigma " + Fmt(res.PositionSigmaM()) + " m (at most " + Fmt(options_.max_position_sigma_m) + ")");
-    }
+    ev.tilt_from_gimbal_deg = tilt_from_gimbal_deg;
+    ev.prior_chi2 = prior_chi2;
+    ev.prior_dof = prior_dof;
+    ev.altitude_offset_m = pose.InverseTranslation().z() - height_prior.z_m;
+    ev.refinement_shift_m = (pose.InverseTranslation() - centre0).norm();
+    ev.reprojection_rms_px = res.reprojection_rms_px;
+    ev.detail_px = k;
+    ev.focal_px = WithFocalFactor(camera, focal_factor).MeanFocalLength();
+    for (const Eigen::Vector3d& x : in.corner_x) ev.corner_depth_m += (pose * x).z() / static_cast<double>(in.corner_x.size());
+    ev.has_covariance = has_cov;
+    ev.position_sigma_m = res.PositionSigmaM();
+    const OverheadPoseDecision decision = DecideOverheadPose(ev, options_);
+    if (decision.single_corner_with_facades) res.scores["single_corner_with_facades"] = 1;
+    if (decision.decided_by_gps) res.scores["decided_by_gps"] = 1;
+    if (!decision.accepted) return Fail(res, decision.reason);
     res.localized = true;
     res.status = "localized";
     res.reason = "ok";

@@ -153,6 +153,43 @@ struct TemplateSegment {
   double foot_z_m = std::numeric_limits<double>::quiet_NaN();  // the wall's foot: its plane's lowest scanned point (NaN: unknown)
 };
 
+// What the verification measured of a refined pose: the evidence its acceptance rules weigh. Pixels are original
+// image px unless said.
+struct OverheadPoseEvidence {
+  int corner_inliers = 0;               // top corners that agree after the adjustment
+  size_t line_points = 0;               // line observations (wall tops and facades)
+  double line_direction_spread = 0;     // wall-top directions: smaller / larger eigenvalue of their tensor (0: one direction)
+  double explained_wall_share = 0;      // of the wall tops in view, the share the image edges explain
+  double facade_px_in_view = 0;         // facade lines (feet, vertical edges) in view, detail px
+  double explained_facade_share = 0;    // ... the share the image edges explain
+  std::optional<double> gps_offset_m;   // the camera's horizontal distance to the GPS fix, metres (none: no GPS)
+  double gps_sigma_m = 0;               // the fix's sigma, metres
+  std::optional<double> tilt_from_gimbal_deg;  // gravity in the camera frame against the gimbal's, degrees (none: no gimbal attitude)
+  double prior_chi2 = 0;                // Mahalanobis distance of the camera centre to the GPS fix and the altitude
+  int prior_dof = 1;                    // ... its degrees of freedom (1 altitude, + 2 with GPS)
+  double altitude_offset_m = 0;         // camera z minus the altitude prior, metres
+  double refinement_shift_m = 0;        // the camera's move from its chamfer pose, metres
+  double reprojection_rms_px = 0;       // corners and wall tops
+  double detail_px = 1;                 // original px per detail px (the px options are detail px)
+  double focal_px = 0;                  // the refined focal length
+  double corner_depth_m = 0;            // mean depth of the agreeing corners (0: none)
+  bool has_covariance = false;
+  double position_sigma_m = 0;          // RMS position sigma per axis (LocalizationResult::PositionSigmaM), metres
+};
+
+struct OverheadPoseDecision {
+  bool accepted = false;
+  std::string reason;                       // why not (empty when accepted)
+  bool facades_confirm = false;             // the facades in view are explained as well as a single-corner pose needs
+  bool single_corner_with_facades = false;  // one corner admitted by its facades (inside a GPS window)
+  bool decided_by_gps = false;              // no corner or one, admitted by the GPS fix
+};
+
+// The acceptance rules of a refined overhead pose, in order (the first that fails is the reason): enough corners
+// (or fewer, confirmed by the facades or decided by the GPS fix), the wall tops and facades in view explained, the
+// no-GPS few-corner rule, the refinement's shift, the prior gate, the RMS gates and the covariance.
+OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& evidence, const OverheadLocalizerOptions& options);
+
 class OverheadLocalizer {
  public:
   // Throws InputError when the map has no line segments or no height levels.

@@ -299,6 +299,107 @@ OverheadPrior MakePrior(const Scene& s, double camera_z_m, const std::optional<E
   return prior;
 }
 
+// The acceptance rules alone, on the evidence of a refined pose: a pose on 4 corners with everything explained, and
+// each rule's own case (values on either side of its limit, the defaults of OverheadLocalizerOptions).
+TEST(DecideOverheadPose, EachRuleOnItsOwnEvidence) {
+  const OverheadLocalizerOptions o;
+  OverheadPoseEvidence good;
+  good.corner_inliers = 4;
+  good.line_points = 120;
+  good.line_direction_spread = 0.8;
+  good.explained_wall_share = 0.9;
+  good.gps_offset_m = 2.0;
+  good.gps_sigma_m = 3.0;
+  good.tilt_from_gimbal_deg = 0.1;
+  good.prior_chi2 = 1.0;
+  good.prior_dof = 3;
+  good.refinement_shift_m = 0.3;
+  good.reprojection_rms_px = 0.5;
+  good.focal_px = 1400;
+  good.corner_depth_m = 20;
+  good.has_covariance = true;
+  good.position_sigma_m = 0.05;
+  EXPECT_TRUE(DecideOverheadPose(good, o).accepted);
+  const auto reason = [&](const OverheadPoseEvidence& e) { return DecideOverheadPose(e, o).reason; };
+  const auto starts = [](const std::string& text, const std::string& head) { return text.rfind(head, 0) == 0; };
+
+  // One corner 2.3 GPS sigmas from the fix (beyond the fix's say): refused, unless its facades in view are
+  // explained (45 % and 400 px), the gimbal agreeing.
+  OverheadPoseEvidence one = good;
+  one.corner_inliers = 1;
+  one.gps_offset_m = 7.0;
+  EXPECT_TRUE(starts(reason(one), "too few corner correspondences: 1 corners agree")) << reason(one);
+  one.facade_px_in_view = 1000;
+  one.explained_facade_share = 0.5;
+  const OverheadPoseDecision by_facades = DecideOverheadPose(one, o);
+  EXPECT_TRUE(by_facades.accepted) << by_facades.reason;
+  EXPECT_TRUE(by_facades.single_corner_with_facades);
+  one.tilt_from_gimbal_deg = 0.7;  // beyond 3 x 0.2 deg
+  EXPECT_FALSE(DecideOverheadPose(one, o).accepted);
+  one.tilt_from_gimbal_deg = 0.1;
+  one.gps_offset_m.reset();
+  one.prior_dof = 1;
+  EXPECT_FALSE(DecideOverheadPose(one, o).accepted);  // no GPS: never on one corner
+
+  // No corner, wall tops in two directions, no facade in view: the GPS fix decides within 2 sigmas.
+  OverheadPoseEvidence none = good;
+  none.corner_inliers = 0;
+  none.gps_offset_m = 5.0;  // 1.7 sigmas
+  none.prior_chi2 = 3.0;
+  const OverheadPoseDecision by_gps = DecideOverheadPose(none, o);
+  EXPECT_TRUE(by_gps.accepted) << by_gps.reason;
+  EXPECT_TRUE(by_gps.decided_by_gps);
+  none.gps_offset_m = 7.0;  // 2.3 sigmas
+  EXPECT_TRUE(starts(reason(none), "too few corner correspondences: 0 corners agree")) << reason(none);
+  none.gps_offset_m = 5.0;
+  none.gps_sigma_m = 5.0;  // 2 sigmas reach 10 m, beyond a roof look-alike's 8 m: a fix that coarse never decides
+  EXPECT_FALSE(DecideOverheadPose(none, o).accepted);
+
+  // Without GPS, 2 corners need 400 px of facades explained.
+  OverheadPoseEvidence two = good;
+  two.corner_inliers = 2;
+  two.gps_offset_m.reset();
+  two.prior_dof = 1;
+  two.facade_px_in_view = 1350;
+  two.explained_facade_share = 0.2;
+  EXPECT_TRUE(starts(reason(two), "unconfirmed without GPS: 2 corners and 1350 px of facades in view, 270 px of them explained")) << reason(two);
+  two.explained_facade_share = 0.4;
+  EXPECT_TRUE(DecideOverheadPose(two, o).accepted) << reason(two);
+  two.explained_facade_share = 0.1;  // below min_facade_share: unverified first
+  EXPECT_TRUE(starts(reason(two), "unverified: image edges explain 10 % of the 1350 px of facade lines")) << reason(two);
+
+  // The wall tops in view explained, the shift, the priors, the RMS, the covariance.
+  OverheadPoseEvidence e = good;
+  e.explained_wall_share = 0.5;
+  EXPECT_TRUE(starts(reason(e), "unverified: image edges explain 50 % of the wall tops")) << reason(e);
+  e = good;
+  e.refinement_shift_m = 6;
+  EXPECT_TRUE(starts(reason(e), "refinement diverged")) << reason(e);
+  e = good;
+  e.prior_chi2 = 17;  // 3 dof, 0.999: 16.3
+  EXPECT_TRUE(starts(reason(e), "inconsistent with the sensor priors: the refined camera is 2.0 m from the GPS fix")) << reason(e);
+  e.corner_inliers = 1;  // on one corner the gate is the 95 % quantile (7.8) and comes after the corner rules
+  e.facade_px_in_view = 1000;
+  e.explained_facade_share = 0.5;
+  e.prior_chi2 = 9;
+  EXPECT_TRUE(starts(reason(e), "inconsistent with the sensor priors")) << reason(e);
+  e = good;
+  e.reprojection_rms_px = 3.5;
+  EXPECT_TRUE(starts(reason(e), "reprojection RMS 3.50 px is too high")) << reason(e);
+  e = good;
+  e.corner_inliers = 2;
+  e.reprojection_rms_px = 1.5;  // above 1 px, below 4 cm at 20 m depth (2.8 px): the map's accuracy allows it
+  EXPECT_TRUE(DecideOverheadPose(e, o).accepted) << reason(e);
+  e.corner_depth_m = 80;  // 4 cm at 80 m: 0.7 px, so the 1 px limit holds
+  EXPECT_TRUE(starts(reason(e), "reprojection RMS 1.50 px is too high for a pose on 2 corners")) << reason(e);
+  e = good;
+  e.has_covariance = false;
+  EXPECT_TRUE(starts(reason(e), "degenerate")) << reason(e);
+  e = good;
+  e.position_sigma_m = 0.6;
+  EXPECT_TRUE(starts(reason(e), "poorly constrained")) << reason(e);
+}
+
 TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   for (const auto& [yaw, tilt] : std::vector<std::pair<double, double>>{{35, 0}, {200, 3}, {290, 5}}) {
     const Scene s = MakeScene(yaw, tilt);
