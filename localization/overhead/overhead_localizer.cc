@@ -9,6 +9,8 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <stdexcept>
+#include <utility>
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 #include <opencv2/core.hpp>
@@ -1960,6 +1962,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
   }
   r.scores["verified_hypotheses"] = static_cast<double>(verified.size());
+  return ChooseVerifiedPose(std::move(verified), options_);
+}
+
+LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& o) {
+  if (verified.empty()) throw std::invalid_argument("ChooseVerifiedPose: no hypothesis");
   int chosen = -1, same_pose = 0, outranked = 0;
   for (int i = 0; i < static_cast<int>(verified.size()); ++i) {
     if (!verified[static_cast<size_t>(i)].localized) continue;
@@ -1985,7 +1992,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // roof 83 m off on 2 (42 % of its facades explained). Equal evidence (repetitive buildings) stays ambiguous.
       const double ca = a.scores.at("corner_inliers"), cb = b.scores.at("corner_inliers");
       const auto outranks = [&](double strong, double weak) {
-        return options_.outrank_corner_ratio > 0 && strong >= options_.min_corners && weak < options_.min_corners && strong >= options_.outrank_corner_ratio * weak;
+        return o.outrank_corner_ratio > 0 && strong >= o.min_corners && weak < o.min_corners && strong >= o.outrank_corner_ratio * weak;
       };
       if (outranks(ca, cb) || outranks(cb, ca)) {
         ++outranked;

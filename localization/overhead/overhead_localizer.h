@@ -190,6 +190,13 @@ struct OverheadPoseDecision {
 // no-GPS few-corner rule, the refinement's shift, the prior gate, the RMS gates and the covariance.
 OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& evidence, const OverheadLocalizerOptions& options);
 
+// Of the verified hypotheses of one photo (each a LocalizationResult with scores corner_inliers and
+// chamfer_mean_px), the one kept: the only localized one; of two far apart that refine to one pose (4 sigmas,
+// 1 deg), the one on more corners (score same_pose_hypotheses); of one on >= min_corners corners and one on fewer and
+// at most 1 / outrank_corner_ratio of them, the first (outranked_hypotheses); any other two: "ambiguous". None
+// localized: the first (the best chamfer minimum's result). Throws std::invalid_argument when `verified` is empty.
+LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& options);
+
 class OverheadLocalizer {
  public:
   // Throws InputError when the map has no line segments or no height levels.

@@ -400,6 +400,61 @@ TEST(DecideOverheadPose, EachRuleOnItsOwnEvidence) {
   EXPECT_TRUE(starts(reason(e), "poorly constrained")) << reason(e);
 }
 
+// The choice among a photo's verified hypotheses: nadir poses at given camera centres, on given corners, with a
+// 5 cm position sigma.
+TEST(ChooseVerifiedPose, OnePoseOutranksOrAmbiguity) {
+  const auto hypothesis = [](const Eigen::Vector3d& centre, int corners, bool localized) {
+    LocalizationResult h;
+    const Eigen::Matrix3d map_from_cam = NadirMapFromCam(0.3);
+    h.cam_from_map = Rigid3d(map_from_cam.transpose(), -(map_from_cam.transpose() * centre));
+    h.has_pose = true;
+    h.localized = localized;
+    h.status = localized ? "localized" : "not_localized";
+    h.reason = localized ? "ok" : "too few corner correspondences";
+    h.has_covariance = true;
+    h.covariance.block<3, 3>(3, 3) = Eigen::Matrix3d::Identity() * 0.05 * 0.05;
+    h.scores["corner_inliers"] = corners;
+    h.scores["chamfer_mean_px"] = 1.0;
+    return h;
+  };
+  const OverheadLocalizerOptions o;
+  const Eigen::Vector3d here(10, 20, 60), there(93, 20, 60);
+  // Only the second verifies: it is kept.
+  LocalizationResult r = ChooseVerifiedPose({hypothesis(here, 1, false), hypothesis(there, 5, true)}, o);
+  EXPECT_TRUE(r.localized);
+  EXPECT_LT((r.CameraCentre() - there).norm(), 1e-9);
+  EXPECT_EQ(r.scores.at("verified_hypotheses"), 2);
+  // Two far apart on 2 and 3 corners: ambiguous, the first one's pose reported.
+  r = ChooseVerifiedPose({hypothesis(here, 2, true), hypothesis(there, 3, true)}, o);
+  EXPECT_FALSE(r.localized);
+  EXPECT_EQ(r.reason.rfind("ambiguous: two chamfer minima 83.0 m apart both verify (2 and 3 corners", 0), 0u) << r.reason;
+  EXPECT_DOUBLE_EQ(r.scores.at("second_minimum_distance_m"), 83.0);
+  // 4 corners against 2: the 4 stand, in either order; 4 against 3 (less than twice): ambiguous; 5 against 4: both
+  // stand on their own, ambiguous.
+  for (const bool strong_first : {true, false}) {
+    const LocalizationResult strong = hypothesis(there, 4, true), weak = hypothesis(here, 2, true);
+    r = ChooseVerifiedPose(strong_first ? std::vector<LocalizationResult>{strong, weak} : std::vector<LocalizationResult>{weak, strong}, o);
+    EXPECT_TRUE(r.localized) << r.reason;
+    EXPECT_LT((r.CameraCentre() - there).norm(), 1e-9);
+    EXPECT_EQ(r.scores.at("outranked_hypotheses"), 1);
+  }
+  EXPECT_FALSE(ChooseVerifiedPose({hypothesis(here, 3, true), hypothesis(there, 4, true)}, o).localized);
+  EXPECT_FALSE(ChooseVerifiedPose({hypothesis(here, 4, true), hypothesis(there, 5, true)}, o).localized);
+  OverheadLocalizerOptions off;
+  off.outrank_corner_ratio = 0;
+  EXPECT_FALSE(ChooseVerifiedPose({hypothesis(there, 4, true), hypothesis(here, 2, true)}, off).localized);
+  // Two minima that refined 0.1 m apart (within 4 x hypot(5 cm, 5 cm)): one pose, the one on more corners.
+  r = ChooseVerifiedPose({hypothesis(here, 3, true), hypothesis(here + Eigen::Vector3d(0.1, 0, 0), 5, true)}, o);
+  EXPECT_TRUE(r.localized);
+  EXPECT_EQ(r.scores.at("corner_inliers"), 5);
+  EXPECT_EQ(r.scores.at("same_pose_hypotheses"), 1);
+  // None verifies: the first is reported.
+  r = ChooseVerifiedPose({hypothesis(here, 1, false), hypothesis(there, 0, false)}, o);
+  EXPECT_FALSE(r.localized);
+  EXPECT_LT((r.CameraCentre() - here).norm(), 1e-9);
+  EXPECT_THROW(ChooseVerifiedPose({}, o), std::invalid_argument);
+}
+
 TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   for (const auto& [yaw, tilt] : std::vector<std::pair<double, double>>{{35, 0}, {200, 3}, {290, 5}}) {
     const Scene s = MakeScene(yaw, tilt);
