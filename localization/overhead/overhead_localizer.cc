@@ -429,6 +429,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(chroma_gain >= 1 && chroma_gain <= 8)) bad("chroma_gain", chroma_gain, "expected [1, 8]");
   if (!(ambiguity_distance_m > 0)) bad("ambiguity_distance_m", ambiguity_distance_m, "expected > 0 m");
   if (!(outrank_corner_ratio == 0 || outrank_corner_ratio >= 1)) bad("outrank_corner_ratio", outrank_corner_ratio, "expected 0 (off) or >= 1");
+  if (!(outrank_prior_chi2 >= 0)) bad("outrank_prior_chi2", outrank_prior_chi2, "expected >= 0 (0: off)");
   if (!(map_sigma_m >= 0 && map_sigma_m <= 10)) bad("map_sigma_m", map_sigma_m, "expected [0, 10] m");
   if (!(extend_segments_px >= 0 && extend_segments_px <= 1000)) bad("extend_segments_px", extend_segments_px, "expected [0, 1000]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
@@ -1967,7 +1968,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
 
 LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& o) {
   if (verified.empty()) throw std::invalid_argument("ChooseVerifiedPose: no hypothesis");
-  int chosen = -1, same_pose = 0, outranked = 0;
+  int chosen = -1, same_pose = 0, outranked = 0, outranked_by_priors = 0;
   for (int i = 0; i < static_cast<int>(verified.size()); ++i) {
     if (!verified[static_cast<size_t>(i)].localized) continue;
     if (chosen >= 0) {
@@ -1999,6 +2000,22 @@ LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, 
         if (outranks(cb, ca)) chosen = i;
         continue;
       }
+      // Two poses the photo cannot tell apart, which the sensors can: the chi-square of the GPS fix, the altitude
+      // and the gimbal's gravity (tilt_sigma_deg), lower by outrank_prior_chi2 for one of them (odds of 100 to 1 at
+      // 9.21). Campus photo 25 with a 5 m GPS sigma: the truth on 2 corners at chi-square 0.6 + 1.0 (tilt), a look-alike
+      // 12.6 m off on 1 corner and its facades at 6.0 + 7.6. Without GPS two roofs far apart at one height differ
+      // little: they stay ambiguous.
+      const auto sensor_chi2 = [&](const LocalizationResult& x) {
+        const auto chi2 = x.scores.find("prior_chi2"), tilt = x.scores.find("tilt_from_gimbal_deg");
+        if (chi2 == x.scores.end()) return std::numeric_limits<double>::quiet_NaN();
+        return chi2->second + (tilt == x.scores.end() || !(o.tilt_sigma_deg > 0) ? 0.0 : std::pow(tilt->second / o.tilt_sigma_deg, 2));
+      };
+      const double sa = sensor_chi2(a), sb = sensor_chi2(b);
+      if (o.outrank_prior_chi2 > 0 && std::isfinite(sa) && std::isfinite(sb) && std::abs(sa - sb) >= o.outrank_prior_chi2) {
+        ++outranked_by_priors;
+        if (sb < sa) chosen = i;
+        continue;
+      }
       LocalizationResult out = a;
       out.scores["second_minimum_cost_px"] = b.scores.at("chamfer_mean_px");
       out.scores["second_minimum_distance_m"] = d;
@@ -2014,6 +2031,7 @@ LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, 
   out.scores["verified_hypotheses"] = static_cast<double>(verified.size());
   if (same_pose > 0) out.scores["same_pose_hypotheses"] = same_pose;
   if (outranked > 0) out.scores["outranked_hypotheses"] = outranked;
+  if (outranked_by_priors > 0) out.scores["outranked_by_priors_hypotheses"] = outranked_by_priors;
   return out;
 }
 

@@ -90,6 +90,8 @@ struct OverheadLocalizerOptions {
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
   double outrank_corner_ratio = 2.0;     // of two verified poses far apart, one on >= min_corners corners and this many times the other's, which has
                                          // < min_corners, stands: no ambiguity (0: any two are ambiguous)
+  double outrank_prior_chi2 = 9.21;      // ... and of two the sensors tell apart (GPS, altitude and gimbal tilt chi-square lower by this, 2 ln 100:
+                                         // odds of 100 to 1), the one they favour (0: never)
   int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
   int verify_hypotheses_no_gps = 10;     // ... without a GPS fix (look-alikes abound over a whole map: the truth verified too makes a wrong pose "ambiguous")
   double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best ...
@@ -193,7 +195,9 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& evidence, co
 // Of the verified hypotheses of one photo (each a LocalizationResult with scores corner_inliers and
 // chamfer_mean_px), the one kept: the only localized one; of two far apart that refine to one pose (4 sigmas,
 // 1 deg), the one on more corners (score same_pose_hypotheses); of one on >= min_corners corners and one on fewer and
-// at most 1 / outrank_corner_ratio of them, the first (outranked_hypotheses); any other two: "ambiguous". None
+// at most 1 / outrank_corner_ratio of them, the first (outranked_hypotheses); of two whose sensor chi-square (scores
+// prior_chi2 and tilt_from_gimbal_deg) differ by outrank_prior_chi2, the lower (outranked_by_priors_hypotheses); any
+// other two: "ambiguous". None
 // localized: the first (the best chamfer minimum's result). Throws std::invalid_argument when `verified` is empty.
 LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& options);
 

@@ -443,6 +443,22 @@ TEST(ChooseVerifiedPose, OnePoseOutranksOrAmbiguity) {
   OverheadLocalizerOptions off;
   off.outrank_corner_ratio = 0;
   EXPECT_FALSE(ChooseVerifiedPose({hypothesis(there, 4, true), hypothesis(here, 2, true)}, off).localized);
+  // Two on 1 and 2 corners that the sensors tell apart: chi-square 6.0 + (0.55 / 0.2)^2 = 13.6 against 0.6 + 1.0, the
+  // second stands; a difference under 9.21 stays ambiguous, and so does one without the sensors' scores.
+  const auto with_sensors = [&](LocalizationResult h, double prior_chi2, double tilt_deg) {
+    h.scores["prior_chi2"] = prior_chi2;
+    h.scores["tilt_from_gimbal_deg"] = tilt_deg;
+    return h;
+  };
+  r = ChooseVerifiedPose({with_sensors(hypothesis(here, 1, true), 6.0, 0.55), with_sensors(hypothesis(there, 2, true), 0.6, 0.2)}, o);
+  EXPECT_TRUE(r.localized) << r.reason;
+  EXPECT_LT((r.CameraCentre() - there).norm(), 1e-9);
+  EXPECT_EQ(r.scores.at("outranked_by_priors_hypotheses"), 1);
+  EXPECT_FALSE(ChooseVerifiedPose({with_sensors(hypothesis(here, 1, true), 6.0, 0.3), with_sensors(hypothesis(there, 2, true), 0.6, 0.2)}, o).localized);
+  EXPECT_FALSE(ChooseVerifiedPose({hypothesis(here, 1, true), with_sensors(hypothesis(there, 2, true), 0.6, 0.2)}, o).localized);
+  OverheadLocalizerOptions no_odds;
+  no_odds.outrank_prior_chi2 = 0;
+  EXPECT_FALSE(ChooseVerifiedPose({with_sensors(hypothesis(here, 1, true), 6.0, 0.55), with_sensors(hypothesis(there, 2, true), 0.6, 0.2)}, no_odds).localized);
   // Two minima that refined 0.1 m apart (within 4 x hypot(5 cm, 5 cm)): one pose, the one on more corners.
   r = ChooseVerifiedPose({hypothesis(here, 3, true), hypothesis(here + Eigen::Vector3d(0.1, 0, 0), 5, true)}, o);
   EXPECT_TRUE(r.localized);
@@ -636,17 +652,33 @@ TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
   EXPECT_LT((r_one_gate.CameraCentre() - centre).norm(), 0.3);
 }
 
+// MakeScene's buildings and a w x h m box from corner `o`, turned by 0.2 rad, at the high level (24 m); the camera
+// 40 m high (1 deg tilted, yaw 10 deg) over `in_box` (box frame, metres): `centre`.
+struct BoxView {
+  Eigen::Vector2d o;
+  Eigen::Matrix2d r;  // box frame to map
+  Eigen::Vector3d centre;
+  Scene s;
+};
+BoxView ViewOfABox(const Eigen::Vector2d& o, double w, double h, const Eigen::Vector2d& in_box) {
+  BoxView v;
+  v.o = o;
+  v.r = Eigen::Rotation2Dd(0.2).toRotationMatrix();
+  const Eigen::Vector2d xy = o + v.r * in_box;
+  v.centre = Eigen::Vector3d(xy.x(), xy.y(), 40);
+  v.s = MakeScene(10, 1, v.centre);
+  AddBox(v.s, o, w, h, 0.2, 1);
+  return v;
+}
+
 // Without a GPS fix the whole map is searched: a camera over a roof near its end wall sees the wall's two corners, the
 // walls running away from them, and no facade (it is inside the outline). Any roof of that height and width at that
 // orientation would show the same (photos of one low scene localized on another scene's map, on 2 corners): refused,
 // and localized with the rule off (this map holds no look-alike).
 TEST(OverheadLocalizer, TwoCornersWithoutGpsNeedFacades) {
-  const Eigen::Vector2d o(200, 0);
-  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.2).toRotationMatrix();
-  const Eigen::Vector2d xy = o + r * Eigen::Vector2d(8, 6);
-  const Eigen::Vector3d centre(xy.x(), xy.y(), 40);
-  Scene s = MakeScene(10, 1, centre);
-  AddBox(s, o, 16, 40, 0.2, 1);
+  const BoxView v = ViewOfABox({200, 0}, 16, 40, {8, 6});
+  const Scene& s = v.s;
+  const Eigen::Vector3d& centre = v.centre;
   std::mt19937 rng(5);
   const ImageLines lines = InFrame(ProjectLines(s, rng, true));
   const OverheadPrior prior = MakePrior(s, 40.3, std::nullopt, 2);
@@ -667,13 +699,10 @@ TEST(OverheadLocalizer, TwoCornersWithoutGpsNeedFacades) {
 // nothing). With a coarse GPS fix both verify; the pose on four corners outranks the one on two
 // (outrank_corner_ratio), with the rule off the photo is ambiguous.
 TEST(OverheadLocalizer, APoseOnFourCornersOutranksALookAlikeOnTwo) {
-  const Eigen::Vector2d o(200, 0), far(200, 60);
-  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.2).toRotationMatrix();
-  const Eigen::Vector2d xy = o + r * Eigen::Vector2d(8, 5);
-  const Eigen::Vector3d centre(xy.x(), xy.y(), 40);
-  Scene s = MakeScene(10, 1, centre);
-  AddBox(s, o, 16, 10, 0.2, 1);
-  AddBox(s, far, 16, 40, 0.2, 1);
+  BoxView v = ViewOfABox({200, 0}, 16, 10, {8, 5});
+  AddBox(v.s, {200, 60}, 16, 40, 0.2, 1);
+  const Scene& s = v.s;
+  const Eigen::Vector3d& centre = v.centre;
   std::mt19937 rng(5);
   const ImageLines lines = InFrame(ProjectLines(s, rng));
   OverheadPrior prior = MakePrior(s, 40.3, Eigen::Vector2d(200, 30), 2);
@@ -695,17 +724,16 @@ TEST(OverheadLocalizer, APoseOnFourCornersOutranksALookAlikeOnTwo) {
   ExpectAtTruth(r_on, s, centre);
 }
 
-// As above with a 14 x 40 m building and the camera 4 m outside its end wall: the wall's facade is in view (1350 px),
-// but the photo shows only a piece of its foot, past min_facade_share and less than 400 px (a facade the edges do
-// not explain is no evidence: a look-alike roof predicts one as well). With the whole facade in the photo it
-// localizes.
+// As TwoCornersWithoutGpsNeedFacades with a 14 x 40 m building and the camera 4 m outside its end wall: the wall's
+// facade is in view (1350 px), but the photo shows only a piece of its foot, past min_facade_share and less than
+// 400 px (a facade the edges do not explain is no evidence: a look-alike roof predicts one as well). With the whole
+// facade in the photo it localizes.
 TEST(OverheadLocalizer, TwoCornersWithoutGpsNeedTheirFacadesExplained) {
-  const Eigen::Vector2d o(200, 0);
-  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.2).toRotationMatrix();
-  const Eigen::Vector2d xy = o + r * Eigen::Vector2d(7, -4);
-  const Eigen::Vector3d centre(xy.x(), xy.y(), 40);
-  Scene s = MakeScene(10, 1, centre);
-  AddBox(s, o, 14, 40, 0.2, 1);
+  const BoxView v = ViewOfABox({200, 0}, 14, 40, {7, -4});
+  const Scene& s = v.s;
+  const Eigen::Vector3d& centre = v.centre;
+  const Eigen::Vector2d& o = v.o;
+  const Eigen::Matrix2d& r = v.r;
   const OverheadPrior prior = MakePrior(s, 40.3, std::nullopt, 2);
   std::mt19937 rng(5), rng2(5);
   const ImageLines tops = ProjectLines(s, rng, false), all = ProjectLines(s, rng2, true);

@@ -65,7 +65,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas},
             {"tilt_sigma_deg", o.tilt_sigma_deg},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
-            {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"outrank_corner_ratio", o.outrank_corner_ratio}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
+            {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"outrank_corner_ratio", o.outrank_corner_ratio}, {"outrank_prior_chi2", o.outrank_prior_chi2}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
   }
@@ -848,6 +848,10 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
       ->capture_default_str();
   c->add_option("--outrank-corner-ratio", v.outrank_corner_ratio, "overhead: of two verified poses far apart, one on --min-corners corners or more and "
                 "this many times the other's (which has fewer) stands instead of an ambiguity (0: any two are ambiguous)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  c->add_option("--outrank-prior-chi2", v.outrank_prior_chi2, "overhead: ... and of two verified poses far apart that the sensors tell apart (the "
+                "chi-square of GPS, altitude and gimbal tilt lower by this: 9.21 = odds of 100 to 1), the one they favour (0: ambiguous)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   c->add_option("--verify-hypotheses-no-gps", v.verify_hypotheses_no_gps, "overhead: the same without a GPS position (a search over the whole map or "
