@@ -1507,7 +1507,6 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     res.scores["chamfer_camera_z_m"] = h.z;
     res.scores["chamfer_rank"] = index;
     // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.
-    t = Clock::now();
     Rigid3d pose = res.cam_from_map;
     double focal_factor = 1.0;
     BaObservations obs;
@@ -1779,8 +1778,6 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       for (const Eigen::Vector2d& x : in.corner_xy) cv::circle(img, P(x), 3, cv::Scalar(0, 160, 0), -1, cv::LINE_AA);
       cv::imwrite(options_.debug_dir + (index == 0 ? std::string("/refined.png") : "/refined-" + std::to_string(index) + ".png"), img);
     }
-    res.seconds["refinement"] = Since(t);
-    res.seconds["total_localizer"] = Since(t0);
     // Lines alone can be matched to a parallel edge one step off (a facade's window rows, a lower roof next to the
     // wall top) and still fit well: a localized pose needs corners, which lines cannot fake.
     // Foot corners do not count: on a map of another campus two foot corners and a few lines fitted a photo (the
@@ -1894,7 +1891,15 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         if (len < sample_px) continue;
         const Eigen::Vector2d dir = d / len;
         const int pieces = static_cast<int>(len / sample_px);
-        for (int i = 0; i <= pieces; ++i) {
+        // Only the samples inside the photo count: those between the ends of the line clipped to it (to a box 1 px
+        // wider each side, and one sample of margin). A line passing near the camera projects millions of px long:
+        // sampling all of it took 3 s for one hypothesis of a low photo.
+        Eigen::Vector2d ca = *pa + Eigen::Vector2d::Ones(), cb = *pb + Eigen::Vector2d::Ones();
+        if (!ClipSegment(lines.width + 2.0, lines.height + 2.0, &ca, &cb)) continue;
+        const double t_in = dir.dot(ca - Eigen::Vector2d::Ones() - *pa) / len, t_out = dir.dot(cb - Eigen::Vector2d::Ones() - *pa) / len;
+        const int i_first = std::max(0, static_cast<int>(std::floor(std::min(t_in, t_out) * pieces)) - 1);
+        const int i_last = std::min(pieces, static_cast<int>(std::ceil(std::max(t_in, t_out) * pieces)) + 1);
+        for (int i = i_first; i <= i_last; ++i) {
           const Eigen::Vector2d q = *pa + d * (static_cast<double>(i) / pieces);
           if (q.x() < 0 || q.y() < 0 || q.x() >= lines.width || q.y() >= lines.height) continue;
           ++n_total;
@@ -1948,8 +1953,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     return res;
   };
   std::vector<LocalizationResult> verified;
+  t = Clock::now();
   for (size_t i = 0; i < candidates.size(); ++i) {
+    const auto t_hypothesis = Clock::now();
     verified.push_back(verify(*candidates[i], r, static_cast<int>(i)));
+    verified.back().seconds["refinement"] = Since(t_hypothesis);  // this hypothesis: corners, lines, adjustment, verification
     if (!options_.debug_dir.empty()) {  // each hypothesis on stderr, for diagnosis (the distance to a known pose with GEOLOC_DEBUG_POSE)
       const LocalizationResult& v = verified.back();
       const auto score = [&](const char* key) { const auto it = v.scores.find(key); return it == v.scores.end() ? std::nan("") : it->second; };
@@ -1963,7 +1971,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     }
   }
   r.scores["verified_hypotheses"] = static_cast<double>(verified.size());
-  return ChooseVerifiedPose(std::move(verified), options_);
+  const double seconds_hypotheses = Since(t);
+  LocalizationResult out = ChooseVerifiedPose(std::move(verified), options_);
+  out.seconds["hypotheses"] = seconds_hypotheses;  // all of them
+  out.seconds["total_localizer"] = Since(t0);
+  return out;
 }
 
 LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& o) {
