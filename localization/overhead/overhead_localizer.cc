@@ -854,6 +854,7 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   };
   const double spread = e.line_direction_spread, share = e.explained_wall_share;
   const double facade_px = e.facade_px_in_view, facade_share = e.explained_facade_share;
+  const double facade_explained_px = facade_share * facade_px;  // detail px
   std::string corner_problem = TooFewCornersProblem(e.corner_inliers, spread, e.line_points, o);
   const bool facades_in_view = o.facades && facade_px >= o.min_facade_view_px;
   const bool facades_confirm = facades_in_view && o.single_corner_facade_share > 0 && facade_share >= o.single_corner_facade_share;
@@ -870,7 +871,7 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   const double max_tilt_from_gimbal_deg = o.gps_decides_max_tilt_sigmas * o.tilt_sigma_deg;
   const bool tilt_agrees = o.gps_decides_max_tilt_sigmas <= 0 || !e.tilt_from_gimbal_deg || *e.tilt_from_gimbal_deg <= max_tilt_from_gimbal_deg;
   if (!corner_problem.empty() && e.corner_inliers == 1 && e.gps_offset_m && spread >= o.min_line_spread && o.single_corner_facade_share > 0 &&
-      facades_in_view && facade_share >= o.single_corner_facade_share && facade_share * facade_px >= o.min_facade_view_px && tilt_agrees) {
+      facades_in_view && facade_share >= o.single_corner_facade_share && facade_explained_px >= o.min_facade_view_px && tilt_agrees) {
     corner_problem.clear();
     d.single_corner_with_facades = true;
   }
@@ -887,7 +888,7 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   // at 0.9 deg), the right ones of the benchmarks stayed within 0.41 deg (the synthetic gimbal is exact: a real
   // one adds its own error, which tilt_sigma_deg states). Without a gimbal attitude there is no gravity to check.
   if (!corner_problem.empty() && e.corner_inliers <= 1 && e.gps_offset_m && spread >= o.min_line_spread && o.facades &&
-      (!facades_in_view || (facades_confirm && facade_share * facade_px >= o.min_facade_view_px)) && o.gps_decides_max_sigmas > 0 && gps_sigmas <= o.gps_decides_max_sigmas &&
+      (!facades_in_view || (facades_confirm && facade_explained_px >= o.min_facade_view_px)) && o.gps_decides_max_sigmas > 0 && gps_sigmas <= o.gps_decides_max_sigmas &&
       o.gps_decides_max_sigmas * e.gps_sigma_m <= kRoofLookAlikeM) {
     if (tilt_agrees) {
       corner_problem.clear();
@@ -900,13 +901,13 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   if (!corner_problem.empty()) return refuse(corner_problem);
   if (share < o.min_explained_share) {
     return refuse("unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
-                       Fmt(100 * o.min_explained_share, 0) + " %)");
+                  Fmt(100 * o.min_explained_share, 0) + " %)");
   }
   // (Only for poses on fewer than min_corners corners: with more, the corners decide, and the facades of real
   // buildings are often poorly seen: Rotterdam photos with 11-15 corners explain 11-33 % of theirs.)
   if (e.corner_inliers < o.min_corners && facades_in_view && facade_share < o.min_facade_share) {
     return refuse("unverified: image edges explain " + Fmt(100 * facade_share, 0) + " % of the " + Fmt(facade_px, 0) +
-                       " px of facade lines in view at the refined pose (at least " + Fmt(100 * o.min_facade_share, 0) + " %)");
+                  " px of facade lines in view at the refined pose (at least " + Fmt(100 * o.min_facade_share, 0) + " %)");
   }
   // Without a GPS fix the search spans the whole map, and 2-3 corners of one roof with nothing else in view fit
   // any roof of that height and shape at that orientation: facades in view, explained by the photo's edges over
@@ -914,12 +915,11 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   // scene's map: a pose on 2 corners, every wall top in view explained, 0.07 px RMS, 75 px of facade in view,
   // localized on a map that does not hold its building; campus photo 27 (altitude sigma 1 m): a roof 170 m off on
   // 2 corners with 18 % of its 950 px of facades explained (the right no-GPS poses on 2-3 corners: 400-2825 px).
-  const double facade_explained_px = facade_share * facade_px;
   if (o.no_gps_few_corners_need_facades && !e.gps_offset_m && e.corner_inliers < o.min_corners && o.facades &&
       (!facades_in_view || facade_explained_px < o.min_facade_view_px)) {
     return refuse("unconfirmed without GPS: " + std::to_string(e.corner_inliers) + " corners and " + Fmt(facade_px, 0) + " px of facades in view, " +
-                         Fmt(facade_explained_px, 0) + " px of them explained (at least " + Fmt(o.min_facade_view_px, 0) +
-                         "): a look-alike roof elsewhere in the map cannot be ruled out");
+                  Fmt(facade_explained_px, 0) + " px of them explained (at least " + Fmt(o.min_facade_view_px, 0) +
+                  "): a look-alike roof elsewhere in the map cannot be ruled out");
   }
   const double shift = e.refinement_shift_m;
   if (shift > o.max_refine_shift_m) return refuse("refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
@@ -935,8 +935,8 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
     const double gate = ChiSquareQuantile(e.prior_dof, gate_probability);
     if (e.prior_chi2 > gate) {
       return refuse("inconsistent with the sensor priors: the refined camera is " + (e.gps_offset_m ? Fmt(*e.gps_offset_m, 1) + " m from the GPS fix and " : std::string()) +
-                           Fmt(e.altitude_offset_m) + " m from the altitude (chi-square " + Fmt(e.prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(e.prior_dof) +
-                           " degrees of freedom)");
+                    Fmt(e.altitude_offset_m) + " m from the altitude (chi-square " + Fmt(e.prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(e.prior_dof) +
+                    " degrees of freedom)");
     }
   }
   if (e.reprojection_rms_px > o.max_rms_px * e.detail_px) return refuse("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high");
@@ -1847,10 +1847,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       std::fprintf(stderr, "lines %zu rms ours %.2f truth %.2f; centre ours %.2f %.2f %.2f truth %.2f %.2f %.2f\n", in.line_e.size(), std::sqrt(sq / n_lines), std::sqrt(sqt / n_lines),
                    c.x(), c.y(), c.z(), ct.x(), ct.y(), ct.z());
     }
+    std::optional<double> gps_offset_m;  // the refined camera's horizontal distance to the GPS fix
     if (prior.position_xy) {
-      const double off = (pose.InverseTranslation().head<2>() - *prior.position_xy).norm();
-      res.scores["gps_offset_m"] = off;
-      res.scores["gps_offset_sigmas"] = off / prior.position_sigma_m;
+      gps_offset_m = (pose.InverseTranslation().head<2>() - *prior.position_xy).norm();
+      res.scores["gps_offset_m"] = *gps_offset_m;
+      res.scores["gps_offset_sigmas"] = *gps_offset_m / prior.position_sigma_m;
     }
     // The Mahalanobis distance of the refined centre to the GPS fix and the altitude (the prior gate below).
     int prior_dof = 1;
@@ -1928,15 +1929,13 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         if (facade_total > 0) res.scores["explained_facade_share"] = facade_share;
       }
     }
-    if (prior.position_xy) {
-      ev.gps_offset_m = (pose.InverseTranslation().head<2>() - *prior.position_xy).norm();
-      ev.gps_sigma_m = prior.position_sigma_m;
-    }
+    ev.gps_offset_m = gps_offset_m;
+    ev.gps_sigma_m = prior.position_sigma_m;
     ev.tilt_from_gimbal_deg = tilt_from_gimbal_deg;
     ev.prior_chi2 = prior_chi2;
     ev.prior_dof = prior_dof;
     ev.altitude_offset_m = pose.InverseTranslation().z() - height_prior.z_m;
-    ev.refinement_shift_m = (pose.InverseTranslation() - centre0).norm();
+    ev.refinement_shift_m = res.scores.at("refinement_shift_m");
     ev.reprojection_rms_px = res.reprojection_rms_px;
     ev.detail_px = k;
     ev.focal_px = WithFocalFactor(camera, focal_factor).MeanFocalLength();
