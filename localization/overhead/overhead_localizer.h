@@ -197,8 +197,8 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& evidence, co
 // 1 deg), the one on more corners (score same_pose_hypotheses); of one on >= min_corners corners and one on fewer and
 // at most 1 / outrank_corner_ratio of them, the first (outranked_hypotheses); of two whose sensor chi-square (scores
 // prior_chi2 and tilt_from_gimbal_deg) differ by outrank_prior_chi2, the lower (outranked_by_priors_hypotheses); any
-// other two: "ambiguous". None
-// localized: the first (the best chamfer minimum's result). Throws std::invalid_argument when `verified` is empty.
+// other two: "ambiguous". None localized: the first (the best chamfer minimum's result). Throws
+// std::invalid_argument when `verified` is empty.
 LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& options);
 
 class OverheadLocalizer {
