@@ -1515,6 +1515,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
                             2 * options_.corner_inlier_px * k};
     const double line_cos = std::cos(options_.line_angle_deg * kPi / 180);
     const double sample_px = options_.line_sample_px * k;
+    const double inlier_px_detail = options_.corner_inlier_px * k;  // an image segment on a fitted wall line: both ends this close to it
     std::vector<bool> line_is_facade;  // parallel to obs.line_e
     std::vector<int> line_map_index;   // parallel to obs.line_e: the map line (-1: a foot junction)
     // Foot corners: the ground's height at a wall's foot is known to a few decimetres only (terrain, the lowest
@@ -1525,8 +1526,16 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       Eigen::Vector3d foot, top;
     };
     std::vector<FootJunction> foot_junctions;
+    // Top corners no pair of image segments meets at, with their projections (for the fitted-line search).
+    struct UnmatchedCorner {
+      const MapCorner* corner;
+      Eigen::Vector2d q;
+    };
+    std::vector<UnmatchedCorner> unmatched;
+    std::vector<std::vector<int>> taken_segs;  // per map line: the image segments its line residuals came from
     const auto associate = [&](double radius) {
       obs = BaObservations();
+      unmatched.clear();
       line_is_facade.clear();
       line_map_index.clear();
       foot_junctions.clear();
@@ -1604,6 +1613,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         } else if (best_x) {
           obs.corner_xy.push_back(*best_x);
           obs.corner_x.push_back(c.p);
+        } else if (!c.foot) {
+          unmatched.push_back({&c, *q});
         }
       }
       // Lines: every image segment near and parallel to a projected wall top gives points every sample_px.
@@ -1624,6 +1635,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         double offset, t0, t1;  // |distance| to the projected line (px); extent along it (fraction of its length)
       };
       std::vector<std::vector<LineCandidate>> per_line(map_lines.size());
+      taken_segs.assign(map_lines.size(), {});
       for (int gi = 0; gi < static_cast<int>(segs.size()); ++gi) {
         const ImageSeg& g = segs[static_cast<size_t>(gi)];
         int best_m = -1;
@@ -1666,6 +1678,78 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
             obs.line_b.push_back(map_lines[m].b);
             line_is_facade.push_back(map_lines[m].kind != LineKind::kWallTop);
             line_map_index.push_back(static_cast<int>(m));
+          }
+          taken_segs[m].push_back(lc.seg);
+        }
+      }
+      // A corner where the lines fitted to its two walls' image segments meet: the one segment that ends at a corner
+      // can be a few degrees off its wall (a short piece at a contrast change), and its pair's intersection then
+      // misses the corner by more than the radius, while the wall's other segments fix the line.
+      const auto CornerOfFittedLines = [&](const MapCorner& c, const Eigen::Vector2d& q, double search_px) -> std::optional<Eigen::Vector2d> {
+        struct Fit {
+          Eigen::Vector2d point, dir;
+        };
+        const auto fit = [&](const Eigen::Vector3d& wall_dir) -> std::optional<Fit> {
+          double w_sum = 0;
+          Eigen::Vector2d m1 = Eigen::Vector2d::Zero();
+          Eigen::Matrix2d m2 = Eigen::Matrix2d::Zero();
+          for (size_t m = 0; m < map_lines.size(); ++m) {
+            const MapLine& ml = map_lines[m];
+            if (ml.kind != LineKind::kWallTop || !visible[m] || taken_segs[m].empty()) continue;
+            if (std::abs(ml.a.z() - c.p.z()) > 0.5) continue;
+            const Eigen::Vector2d a = ml.a.head<2>(), b = ml.b.head<2>(), xy = c.p.head<2>();
+            const Eigen::Vector2d d = (b - a).normalized();
+            if (std::abs(d.dot(wall_dir.head<2>())) < std::cos(2.0 * kPi / 180)) continue;
+            if (std::abs(Eigen::Vector2d(-d.y(), d.x()).dot(xy - a)) > 0.5) continue;  // not on the wall's line (a collinear wall top at its height is)
+            for (int gi : taken_segs[m]) {
+              const ImageSeg& g = segs[static_cast<size_t>(gi)];
+              constexpr int kSamples = 8;
+              for (int i = 0; i < kSamples; ++i) {
+                const Eigen::Vector2d p = g.a + (g.b - g.a) * ((i + 0.5) / kSamples);
+                const double w = g.length / kSamples;
+                w_sum += w;
+                m1 += w * p;
+                m2 += w * p * p.transpose();
+              }
+            }
+          }
+          if (w_sum < 2 * end_px) return std::nullopt;  // too little of the wall seen to fit its line
+          const Eigen::Vector2d mean = m1 / w_sum;
+          const Eigen::Matrix2d cov = m2 / w_sum - mean * mean.transpose();
+          const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
+          return Fit{mean, es.eigenvectors().col(1)};
+        };
+        const auto fa = fit(c.dir_a), fb = fit(c.dir_b);
+        if (!fa || !fb) return std::nullopt;
+        const double den = fa->dir.x() * fb->dir.y() - fa->dir.y() * fb->dir.x();
+        if (std::abs(den) < 0.2) return std::nullopt;  // near-parallel
+        const Eigen::Vector2d wv = fb->point - fa->point;
+        const Eigen::Vector2d x = fa->point + ((wv.x() * fb->dir.y() - wv.y() * fb->dir.x()) / den) * fa->dir;
+        if ((x - q).norm() >= search_px) return std::nullopt;
+        // Both walls' edges end at it: a segment on each fitted line with an end near it, running away along its wall.
+        const auto ends_at = [&](const Fit& f, const Eigen::Vector3d& wall_dir, bool through) {
+          const auto qw = camera.Project(pose * (c.p + 2.0 * wall_dir));
+          if (!qw) return false;
+          const Eigen::Vector2d away = (*qw - q).normalized();
+          const Eigen::Vector2d nrm(-f.dir.y(), f.dir.x());
+          for (const ImageSeg& e : corner_segs) {
+            if (std::abs(e.dir.dot(f.dir)) < cos_tol) continue;
+            const bool a_near = (e.a - x).norm() <= (e.b - x).norm();
+            const Eigen::Vector2d nearest = a_near ? e.a : e.b, far = a_near ? e.b : e.a;
+            // On the fitted line: its end at the corner, and its middle (a short piece may lie a few degrees off).
+            if (std::abs(nrm.dot(nearest - f.point)) > 2 * inlier_px_detail || std::abs(nrm.dot(0.5 * (e.a + e.b) - f.point)) > 2 * inlier_px_detail) continue;
+            if ((nearest - x).norm() <= end_px && (through || (far - x).dot(away) > 0)) return true;
+          }
+          return false;
+        };
+        if (!ends_at(*fa, c.dir_a, c.through_a) || !ends_at(*fb, c.dir_b, c.through_b)) return std::nullopt;
+        return x;
+      };
+      if (options_.fitted_line_corners) {
+        for (const UnmatchedCorner& u : unmatched) {
+          if (const auto x = CornerOfFittedLines(*u.corner, u.q, radius)) {
+            obs.corner_xy.push_back(*x);
+            obs.corner_x.push_back(u.corner->p);
           }
         }
       }

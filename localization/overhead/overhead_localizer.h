@@ -99,6 +99,7 @@ struct OverheadLocalizerOptions {
   double corner_radius_px = 30;          // first corner association radius, px at the detail size
   double corner_angle_deg = 12;          // image segment vs projected map segment direction
   double corner_end_px = 30;             // an image corner must lie this close to an end of both segments (detail px; line detectors stop 12-28 px short of corners)
+  bool fitted_line_corners = true;       // a map corner no pair of segments meets at is sought where the lines fitted to its two walls' segments meet
   double corner_inlier_px = 3.0;         // reprojection error of an inlier corner, px at the detail size ...
   double corner_inlier_m = 0.10;         // ... or this much of the map (its corners' accuracy) at the corner's depth, when more
   int min_corners = 4;                   // inlier corners for a localized status ...

@@ -759,6 +759,47 @@ TEST(OverheadLocalizer, TwoCornersWithoutGpsNeedTheirFacadesExplained) {
   ExpectAtTruth(r_facade, s, centre);
 }
 
+// The camera 16 m over a 16 x 10 m roof, its four corners in view; the photo's segments of each wall top: its middle
+// half, and at each corner a short piece (15 % of the wall) whose end at the corner lies 5 px off the wall's line,
+// as a line detector draws an edge where the contrast along it changes. No two pieces meet within 6 px of a corner:
+// by pairs of segments no corner agrees; the lines fitted to each wall's segments meet at the corners, where a piece
+// of each ends, and all four agree.
+TEST(OverheadLocalizer, CornersWhereTheFittedWallLinesMeet) {
+  const BoxView v = ViewOfABox({200, 0}, 16, 10, {8, 5});
+  const Scene& s = v.s;
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0, 0.3);
+  ImageLines lines;
+  lines.width = s.camera.width;
+  lines.height = s.camera.height;
+  for (const LevelSegment& seg : s.map.segments) {
+    const double z = s.map.levels[static_cast<size_t>(seg.level_id)].z_m;
+    const auto pa = s.camera.Project(s.cam_from_map * Eigen::Vector3d(seg.a.x(), seg.a.y(), z));
+    const auto pb = s.camera.Project(s.cam_from_map * Eigen::Vector3d(seg.b.x(), seg.b.y(), z));
+    if (!pa || !pb) continue;
+    const Eigen::Vector2d d = *pb - *pa;
+    Eigen::Vector2d n(-d.y(), d.x());
+    n.normalize();
+    const auto jitter = [&]() { return Eigen::Vector2d(noise(rng), noise(rng)); };
+    lines.segments.push_back({*pa + 0.25 * d + jitter(), *pa + 0.75 * d + jitter()});
+    lines.segments.push_back({*pa + 5 * n, *pa + 0.15 * d});
+    lines.segments.push_back({*pb + 5 * n, *pb - 0.15 * d});
+  }
+  for (const Segment2d& c : Clutter(150, lines.width, lines.height, rng)) lines.segments.push_back(c);
+  lines = InFrame(lines);
+  const Eigen::Vector2d gps = v.centre.head<2>() + Eigen::Vector2d(1.0, -1.5);
+  const OverheadPrior prior = MakePrior(s, 40.3, gps, 2);
+  OverheadLocalizerOptions pairs;
+  pairs.fitted_line_corners = false;
+  const LocalizationResult r_pairs = OverheadLocalizer(s.map, pairs).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r_pairs.scores.count("corner_inliers")) << r_pairs.reason;
+  EXPECT_EQ(r_pairs.scores.at("corner_inliers"), 0) << r_pairs.reason;
+  const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_EQ(r.scores.at("corner_inliers"), 4);
+  ExpectAtTruth(r, s, v.centre);
+}
+
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
 // walls running out of the frame. By points the wall-top directions hardly spread (0.10: the long walls have ten times
 // the points of the end wall) and two corners would be refused; counted per wall (spread_points_per_wall; 0.5), the
