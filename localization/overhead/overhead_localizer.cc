@@ -814,6 +814,11 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
   }
 }
 
+double OverheadLocalizer::SearchZ(const TemplateSegment& t) const {
+  if (options_.strategy == "single-scale") return single_scale_z_;
+  return options_.search_wall_top_heights ? t.top_z_m : t.z_m;
+}
+
 double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const Camera& camera, double scale,
                                         const Eigen::Vector3d& centre, double yaw_rad, bool brute_force) const {
   const double f = camera.MeanFocalLength() * scale;
@@ -821,7 +826,7 @@ double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const 
   const Eigen::Matrix2d a = NadirA(yaw_rad);
   ChamferCost cost;
   for (const TemplateSegment& t : template_) {
-    const double z = options_.strategy == "single-scale" ? single_scale_z_ : t.z_m;
+    const double z = SearchZ(t);
     const double s = f / (centre.z() - z);
     const Eigen::Vector2d pa = c + s * (a * (t.a - centre.head<2>())), pb = c + s * (a * (t.b - centre.head<2>()));
     const int ch = dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x()));
@@ -1040,7 +1045,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     for (const TemplateSegment& s : template_) {
       const Eigen::Vector2d mid = 0.5 * (s.a + s.b);
       if ((mid - centre).cwiseAbs().maxCoeff() > reach) continue;
-      const double z = options_.strategy == "single-scale" ? single_scale_z_ : s.z_m;
+      const double z = SearchZ(s);
       const double sc = fv / (z0 - z);
       template_px.push_back({sc * (a * (s.a - centre)), sc * (a * (s.b - centre))});
     }
@@ -1133,7 +1138,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // 4. Translation: FDCM on a coarse grid per yaw hypothesis, then local descent of the best minima.
   t = Clock::now();
   double max_template_z = -1e300;
-  for (const TemplateSegment& s : template_) max_template_z = std::max(max_template_z, options_.strategy == "single-scale" ? single_scale_z_ : s.z_m);
+  for (const TemplateSegment& s : template_) max_template_z = std::max(max_template_z, SearchZ(s));
   const double s_max = fv / (z0 - max_template_z);
   const double fine_step = options_.coarse_step_px / s_max;  // m: coarse_step_px at the highest level's scale
   double step = fine_step;
@@ -1159,7 +1164,6 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   const auto cost_at = [&](const Hypothesis& h) { return ChamferCostAt(dcm, camera, scale, Eigen::Vector3d(h.xy.x(), h.xy.y(), h.z), h.yaw); };
   std::vector<Hypothesis> minima;
   long evaluations = 0;
-  const bool single = options_.strategy == "single-scale";
   const double tau = options_.fdcm.truncation_px, l_min = options_.min_template_px * std::max(grid_dcm.width(), grid_dcm.height());
   const int gw = grid_dcm.width(), gh = grid_dcm.height();
   for (double yaw : yaws) {
@@ -1175,7 +1179,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     std::vector<DirectionalChamferMap::Piece> pieces;
     const Eigen::Matrix2d a_yaw = NadirA(yaw);
     for (const TemplateSegment& ts : template_) {
-      const double sl = grid_scale * fv / (z0 - (single ? single_scale_z_ : ts.z_m));
+      const double sl = grid_scale * fv / (z0 - SearchZ(ts));
       const Eigen::Vector2d pa = grid_scale * cv + sl * (a_yaw * ts.a), pb = grid_scale * cv + sl * (a_yaw * ts.b);
       const size_t first = pieces.size();
       grid_dcm.AppendPieces(pa, pb, grid_dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &pieces);
@@ -1337,7 +1341,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     const auto draw_template = [&](const Hypothesis& h, const auto& colour, int thickness) {
       const Eigen::Matrix2d a = NadirA(h.yaw);
       for (const TemplateSegment& ts : template_) {
-        const double z = options_.strategy == "single-scale" ? single_scale_z_ : ts.z_m;
+        const double z = SearchZ(ts);
         const double sc = fv / (h.z - z);
         const Eigen::Vector2d pa = cv + sc * (a * (ts.a - h.xy)), pb = cv + sc * (a * (ts.b - h.xy));
         cv::line(img, cv::Point2d(pa.x(), pa.y()), cv::Point2d(pb.x(), pb.y()), colour(z), thickness, cv::LINE_AA);

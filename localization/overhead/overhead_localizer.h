@@ -77,6 +77,7 @@ struct OverheadLocalizerOptions {
   double extend_segments_px = 80;        // each detected segment grows along its line, up to this far at either end (detail px; 0: off), while the image gradient keeps its edge
   bool facades = true;                   // low views: wall feet, vertical building edges and foot corners of the facades in view join the 6-DoF refinement
   bool wall_top_heights = true;          // the 6-DoF refinement puts wall tops and corners at their own tops (outlines), not at the levels
+  bool search_wall_top_heights = true;   // ... and so does the chamfer search (each wall top at its own top's scale; false: its level's, as seed 000 has it)
   FdcmOptions fdcm;
   HoughSpectrumOptions hough;
   int max_rotation_peaks = 4;            // Hough peaks kept (each gives two yaw hypotheses)
@@ -149,7 +150,7 @@ ImageLines DetectImageLines(const std::string& path, const OverheadLocalizerOpti
 // The template: one 2D segment per wall top, with its height.
 struct TemplateSegment {
   Eigen::Vector2d a, b;  // map x, y, metres
-  double z_m = 0;        // height of its level (the chamfer search's scale)
+  double z_m = 0;        // height of its level (the chamfer search's scale without search_wall_top_heights)
   int level_id = -1;
   double top_z_m = 0;    // the 6-DoF refinement's height: the wall's own top from its outline (median along it) when > 0.15 m from z_m, else z_m
   Eigen::Vector2d outward = Eigen::Vector2d::Zero();  // unit normal to the wall's outer side (zero: unknown)
@@ -230,6 +231,8 @@ class OverheadLocalizer {
   }
   double max_level_z_ = 0, single_scale_z_ = 0;
   Eigen::Vector2d map_min_, map_max_;
+  // The height a template segment is placed at in the chamfer search (its scale f / (camera z - it)).
+  double SearchZ(const TemplateSegment& t) const;
 };
 
 // The p-quantile of the chi-square distribution with `dof` = 1-3 degrees of freedom (closed-form CDFs, bisection);

@@ -800,6 +800,33 @@ TEST(OverheadLocalizer, CornersWhereTheFittedWallLinesMeet) {
   ExpectAtTruth(r, s, v.centre);
 }
 
+// The camera 16 m over a 16 x 10 m roof whose walls rise to 24.8 m, their level's 24 m (the outlines say so): at the
+// level's scale the roof's outline is 5 % too small (35 px at the photo's edges), at the walls' own tops it fits
+// (chamfer 5.8 against 0.6 px; at the levels' minimum no corner agrees and the photo is refused).
+TEST(OverheadLocalizer, TheChamferSearchPlacesWallTopsAtTheirOwnHeights) {
+  BoxView v = ViewOfABox({200, 0}, 16, 10, {8, 5});
+  Scene& s = v.s;
+  const size_t n = s.map.segments.size();
+  for (size_t i = n - 4; i < n; ++i) {
+    const LevelSegment& w = s.map.segments[i];
+    s.map.outlines.push_back(PlaneOutline{w.plane_id, 1.0, {{w.a.x(), w.a.y(), 0}, {w.b.x(), w.b.y(), 0}, {w.b.x(), w.b.y(), 24.8}, {w.a.x(), w.a.y(), 24.8}}});
+  }
+  std::mt19937 rng(4);
+  s.map.levels[1].z_m = 24.8;  // the photo: the walls at their tops
+  const ImageLines lines = InFrame(ProjectLines(s, rng));
+  s.map.levels[1].z_m = 24.0;
+  const OverheadPrior prior = MakePrior(s, 40.3, v.centre.head<2>() + Eigen::Vector2d(1.0, -1.5), 2);
+  OverheadLocalizerOptions at_levels;
+  at_levels.search_wall_top_heights = false;
+  const LocalizationResult r_levels = OverheadLocalizer(s.map, at_levels).Localize(lines, s.camera, prior);
+  const LocalizationResult r_tops = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r_levels.scores.count("chamfer_mean_px") && r_tops.scores.count("chamfer_mean_px"));
+  EXPECT_LT(r_tops.scores.at("chamfer_mean_px"), 0.5 * r_levels.scores.at("chamfer_mean_px"));
+  ASSERT_TRUE(r_tops.localized) << r_tops.reason;
+  EXPECT_EQ(r_tops.scores.at("corner_inliers"), 4);
+  ExpectAtTruth(r_tops, s, v.centre);
+}
+
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
 // walls running out of the frame. By points the wall-top directions hardly spread (0.10: the long walls have ten times
 // the points of the end wall) and two corners would be refused; counted per wall (spread_points_per_wall; 0.5), the

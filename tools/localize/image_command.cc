@@ -59,7 +59,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"spread_points_per_wall", o.spread_points_per_wall},
-            {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights},
+            {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"few_corner_prior_gate_probability", o.few_corner_prior_gate_probability},
             {"no_gps_few_corners_need_facades", o.no_gps_few_corners_need_facades}, {"single_corner_facade_share", o.single_corner_facade_share},
             {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas},
@@ -810,6 +810,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
       ->capture_default_str();
   c->add_flag("--no-wall-top-heights{false}", v.wall_top_heights, "overhead: refine with wall tops and corners at their levels' heights (default: "
                                                                  "at each wall's own top from its outline when that is more than 0.15 m from its level)");
+  c->add_flag("--no-search-wall-top-heights{false}", v.search_wall_top_heights, "overhead: place the chamfer search's templates at their levels' "
+              "heights, one scale per level as seed 000 has it (default: each wall top at its own top's scale, as the refinement)");
   c->add_flag("--no-facades{false}", v.facades, "overhead: refine with the wall tops only (default: also the feet of the walls, the vertical "
                                                "building edges and their foot corners where a facade faces the camera, as low views show them)");
   c->add_option("--prior-gate", v.prior_gate_probability, "overhead: a refined camera outside this chi-square quantile of the GPS and altitude "
