@@ -36,6 +36,8 @@ constexpr double kMinWallTopM = 0.5;  // shorter pieces of wall top (what the le
 constexpr double kOwnTopM = 0.15;  // a wall top whose outline is farther than this from its level keeps its own height, metres
 constexpr double kMaxTopRiseM = 1.0;  // a wall whose outline rises more than this above a level has no top there, metres
 constexpr double kTopSampleM = 0.25;  // spacing of the outline-top test along a wall, metres
+constexpr double kFacadeShiftMinPx = 400.0;  // facade_shift_retry: facades in view (detail px) ...
+constexpr double kFacadeShiftMaxM = 3.0;     // ... and the largest move it tries, metres
 constexpr double kCornerThroughM = 2.0;  // a map corner farther than this from both ends of one of its walls is a T-junction, metres
 constexpr double kFaceMarginM = 0.5;  // a facade is seen when the camera is this far out of its plane on its outer side, metres
 constexpr double kFacadeMinPx = 25.0;  // ... and its top and bottom project this far apart (detail px): no sliver seen edge-on
@@ -2039,11 +2041,57 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     res.reason = "ok";
     return res;
   };
+  // A low view of a facade seen obliquely shows two parallel edges a few px apart, the wall's top and its foot: a
+  // refinement that put the top on the foot's edge leaves the facade unexplained (its foot predicted on the ground
+  // beyond). From there, the pose that puts each seen foot where its top is now: the camera moved out along each
+  // seen facade's outward normal n by (top - foot) / (camera z - top) x its distance to the wall, over all seen facades
+  // by least squares (weights: their lengths in the photo; along a wall no move).
+  const auto facade_shifted = [&](const Hypothesis& h, const LocalizationResult& v) -> std::optional<Hypothesis> {
+    if (!options_.facade_shift_retry || !v.has_pose || v.localized) return std::nullopt;
+    const auto in_view = v.scores.find("facade_px_in_view"), share = v.scores.find("explained_facade_share");
+    if (in_view == v.scores.end() || in_view->second < kFacadeShiftMinPx) return std::nullopt;
+    if (share != v.scores.end() && share->second >= options_.min_facade_share) return std::nullopt;
+    const Rigid3d& pose = v.cam_from_map;
+    const Eigen::Vector3d c = pose.InverseTranslation();
+    Eigen::Matrix2d normal = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d rhs = Eigen::Vector2d::Zero();
+    for (const MapLine& m : map_lines) {
+      if (m.kind != LineKind::kWallFoot || !facade_seen(m, c, pose, camera)) continue;
+      const auto pa = camera.Project(pose * m.a), pb = camera.Project(pose * m.b);
+      if (!pa || !pb) continue;
+      Eigen::Vector2d ca = *pa, cb = *pb;
+      if (!ClipSegment(lines.width, lines.height, &ca, &cb)) continue;
+      const double w = (cb - ca).norm();
+      const double ratio = (m.top_z - m.a.z()) / (c.z() - m.top_z);
+      if (w < options_.line_sample_px * k || !(ratio > 0)) continue;
+      const Eigen::Vector2d& out = m.out_a;
+      const double move = -ratio * out.dot(m.a.head<2>() - c.head<2>());
+      normal += w * out * out.transpose();
+      rhs += w * move * out;
+    }
+    if (normal.trace() <= 0) return std::nullopt;
+    const Eigen::Vector2d d = (normal + 1e-6 * normal.trace() * Eigen::Matrix2d::Identity()).ldlt().solve(rhs);
+    if (!d.allFinite() || d.norm() < 0.05 || d.norm() > kFacadeShiftMaxM) return std::nullopt;
+    Hypothesis shifted = h;
+    shifted.xy = c.head<2>() + d;
+    shifted.z = c.z();
+    return shifted;
+  };
   std::vector<LocalizationResult> verified;
   t = Clock::now();
   for (size_t i = 0; i < candidates.size(); ++i) {
     const auto t_hypothesis = Clock::now();
     verified.push_back(verify(*candidates[i], r, static_cast<int>(i)));
+    if (const auto shifted = facade_shifted(*candidates[i], verified.back())) {
+      LocalizationResult again = verify(*shifted, r, static_cast<int>(i));
+      if (!options_.debug_dir.empty()) {
+        std::fprintf(stderr, "hypothesis %zu shifted %.2f m to its facades' feet: %s\n", i, (shifted->xy - verified.back().CameraCentre().head<2>()).norm(), again.reason.c_str());
+      }
+      if (again.localized) {
+        again.scores["facade_shift_m"] = (shifted->xy - verified.back().CameraCentre().head<2>()).norm();
+        verified.back() = std::move(again);
+      }
+    }
     verified.back().seconds["refinement"] = Since(t_hypothesis);  // this hypothesis: corners, lines, adjustment, verification
     if (!options_.debug_dir.empty()) {  // each hypothesis on stderr, for diagnosis (the distance to a known pose with GEOLOC_DEBUG_POSE)
       const LocalizationResult& v = verified.back();

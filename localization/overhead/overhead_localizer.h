@@ -113,6 +113,7 @@ struct OverheadLocalizerOptions {
   double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
   double map_sigma_m = 0.03;             // the map's own accuracy (wall tops, corners), metres: each image residual's variance in the covariance adds it at its depth
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
+  bool facade_shift_retry = true;        // a refused pose whose facades in view (>= 400 px) the photo leaves unexplained is refined again from where each seen foot goes to its top's edge
   double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)
   bool no_gps_few_corners_need_facades = true;  // without a GPS fix, a pose on < min_corners corners needs min_facade_view_px of facades in view explained

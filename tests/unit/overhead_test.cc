@@ -827,6 +827,45 @@ TEST(OverheadLocalizer, TheChamferSearchPlacesWallTopsAtTheirOwnHeights) {
   ExpectAtTruth(r_tops, s, v.centre);
 }
 
+// A 14 x 40 m building seen at its end, the camera 16 m over its 24 m roof and 1.5 m outside the end wall, whose
+// facade is in view: the photo shows the long walls' tops, the end wall's foot and vertical edges, and of its top only
+// the middle 30 % (a roof edge the colour of its facade). The chamfer puts the end wall's top on its foot's edge, the
+// refinement stays there (0.9 m off, every facade line unexplained: refused); refined again from where the feet go to
+// their tops' edge, the pose is the truth, its facades explained (localized by the GPS fix: no corner in the photo).
+TEST(OverheadLocalizer, ATopOnItsFacadesFootIsRefinedAgain) {
+  const BoxView v = ViewOfABox({200, 0}, 14, 40, {7, -1.5});
+  const Scene& s = v.s;
+  const auto project = [&](const Eigen::Vector2d& xy, double z) { return *s.camera.Project(s.cam_from_map * Eigen::Vector3d(xy.x(), xy.y(), z)); };
+  ImageLines lines;
+  lines.width = s.camera.width;
+  lines.height = s.camera.height;
+  const Eigen::Vector2d c0 = v.o, c1 = v.o + v.r * Eigen::Vector2d(14, 0), c2 = v.o + v.r * Eigen::Vector2d(14, 40), c3 = v.o + v.r * Eigen::Vector2d(0, 40);
+  lines.segments.push_back({project(c1, 24), project(c2, 24)});
+  lines.segments.push_back({project(c0, 24), project(c3, 24)});
+  lines.segments.push_back({project(c0 + 0.02 * (c1 - c0), 0), project(c0 + 0.98 * (c1 - c0), 0)});
+  lines.segments.push_back({project(c0 + 0.35 * (c1 - c0), 24), project(c0 + 0.65 * (c1 - c0), 24)});
+  lines.segments.push_back({project(c0, 0.5), project(c0, 23.5)});
+  lines.segments.push_back({project(c1, 0.5), project(c1, 23.5)});
+  std::mt19937 rng(2);
+  for (const Segment2d& g : Clutter(150, lines.width, lines.height, rng)) lines.segments.push_back(g);
+  lines = InFrame(lines);
+  const OverheadPrior prior = MakePrior(s, 40.3, v.centre.head<2>() + Eigen::Vector2d(1, -1), 2);
+  OverheadLocalizerOptions once;
+  once.facade_shift_retry = false;
+  const LocalizationResult r_once = OverheadLocalizer(s.map, once).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r_once.localized);
+  EXPECT_NE(r_once.reason.find("too few corner correspondences"), std::string::npos) << r_once.reason;
+  ASSERT_TRUE(r_once.has_pose);
+  EXPECT_GT((r_once.CameraCentre() - v.centre).norm(), 0.5);
+  ASSERT_TRUE(r_once.scores.count("explained_facade_share"));
+  EXPECT_LT(r_once.scores.at("explained_facade_share"), 0.15);
+  const LocalizationResult r = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_GT(r.scores.at("facade_shift_m"), 0.5);
+  EXPECT_GT(r.scores.at("explained_facade_share"), 0.8);
+  ExpectAtTruth(r, s, v.centre);
+}
+
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
 // walls running out of the frame. By points the wall-top directions hardly spread (0.10: the long walls have ten times
 // the points of the end wall) and two corners would be refused; counted per wall (spread_points_per_wall; 0.5), the

@@ -58,7 +58,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px}, {"map_sigma_m", o.map_sigma_m},
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
-            {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"spread_points_per_wall", o.spread_points_per_wall},
+            {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"facade_shift_retry", o.facade_shift_retry}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"few_corner_prior_gate_probability", o.few_corner_prior_gate_probability},
             {"no_gps_few_corners_need_facades", o.no_gps_few_corners_need_facades}, {"single_corner_facade_share", o.single_corner_facade_share},
@@ -842,6 +842,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                 "at its depth, whichever is more (the map corners' accuracy; 0: 3 px only)")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
+  c->add_flag("--no-facade-shift-retry{false}", v.facade_shift_retry, "overhead: refine each chamfer minimum once (default: a refused pose whose "
+              "facades in view, >= 400 px at the detail size, the photo leaves unexplained is refined again from where each seen wall's foot goes to "
+              "its top's edge: a low view's wall top can settle on its own facade's foot, a parallel edge a few px away)");
   c->add_flag("--no-fitted-line-corners{false}", v.fitted_line_corners, "overhead: seek an image corner only where two of its walls' image segments "
               "meet (default: also where the lines fitted to all of each wall's segments meet, a segment of each ending there)");
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % or 1.5 working px of the best cost) refined in 6-DoF and "
