@@ -1521,7 +1521,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
                             2 * options_.corner_inlier_px * k};
     const double line_cos = std::cos(options_.line_angle_deg * kPi / 180);
     const double sample_px = options_.line_sample_px * k;
-    const double inlier_px_detail = options_.corner_inlier_px * k;  // an image segment on a fitted wall line: both ends this close to it
+    const double inlier_px_detail = options_.corner_inlier_px * k;  // an image segment on a fitted wall line: its end at the corner and its middle within twice this of it
     std::vector<bool> line_is_facade;  // parallel to obs.line_e
     std::vector<int> line_map_index;   // parallel to obs.line_e: the map line (-1: a foot junction)
     // Foot corners: the ground's height at a wall's foot is known to a few decimetres only (terrain, the lowest
@@ -1691,7 +1691,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // A corner where the lines fitted to its two walls' image segments meet: the one segment that ends at a corner
       // can be a few degrees off its wall (a short piece at a contrast change), and its pair's intersection then
       // misses the corner by more than the radius, while the wall's other segments fix the line.
-      const auto CornerOfFittedLines = [&](const MapCorner& c, const Eigen::Vector2d& q, double search_px) -> std::optional<Eigen::Vector2d> {
+      const auto corner_of_fitted_lines = [&](const MapCorner& c, const Eigen::Vector2d& q, double search_px) -> std::optional<Eigen::Vector2d> {
         struct Fit {
           Eigen::Vector2d point, dir;
         };
@@ -1753,7 +1753,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       };
       if (options_.fitted_line_corners) {
         for (const UnmatchedCorner& u : unmatched) {
-          if (const auto x = CornerOfFittedLines(*u.corner, u.q, radius)) {
+          if (const auto x = corner_of_fitted_lines(*u.corner, u.q, radius)) {
             obs.corner_xy.push_back(*x);
             obs.corner_x.push_back(u.corner->p);
           }
