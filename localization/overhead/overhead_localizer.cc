@@ -421,6 +421,8 @@ void OverheadLocalizerOptions::Check() const {
   if (!(search_radius_m >= 0)) bad("search_radius_m", search_radius_m, "expected >= 0");
   if (!(coarse_step_px > 0 && coarse_step_px <= 20)) bad("coarse_step_px", coarse_step_px, "expected (0, 20]");
   if (refine_candidates < 1) bad("refine_candidates", refine_candidates, "expected >= 1");
+  if (!(min_template_px >= 0 && min_template_px <= 4)) bad("min_template_px", min_template_px, "expected [0, 4]");
+  if (!(min_template_alt_px >= 0 && min_template_alt_px <= 4)) bad("min_template_alt_px", min_template_alt_px, "expected [0, 4]");
   if (!(max_chamfer_px > 0)) bad("max_chamfer_px", max_chamfer_px, "expected > 0");
   if (!(corner_radius_px > 0) || !(corner_inlier_px > 0) || !(corner_end_px > 0)) bad("corner_radius_px", corner_radius_px, "corner radii must be > 0");
   if (!(corner_inlier_m >= 0 && corner_inlier_m <= 1)) bad("corner_inlier_m", corner_inlier_m, "expected [0, 1] m");
@@ -822,7 +824,7 @@ double OverheadLocalizer::SearchZ(const TemplateSegment& t) const {
 }
 
 double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const Camera& camera, double scale,
-                                        const Eigen::Vector3d& centre, double yaw_rad, bool brute_force) const {
+                                        const Eigen::Vector3d& centre, double yaw_rad, bool brute_force, double min_template) const {
   const double f = camera.MeanFocalLength() * scale;
   const Eigen::Vector2d c = camera.PrincipalPoint() * scale;
   const Eigen::Matrix2d a = NadirA(yaw_rad);
@@ -835,7 +837,7 @@ double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const 
     if (brute_force) dcm.AddSegmentCostBruteForce(pa, pb, ch, &cost); else dcm.AddSegmentCost(pa, pb, ch, &cost);
   }
   const double tau = options_.fdcm.truncation_px;
-  const double l_min = options_.min_template_px * std::max(dcm.width(), dcm.height());
+  const double l_min = (min_template < 0 ? options_.min_template_px : min_template) * std::max(dcm.width(), dcm.height());
   return cost.PaddedMean(tau, l_min);
 }
 
@@ -1164,9 +1166,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   const DirectionalChamferMap& grid_dcm = coarse_dcm ? *coarse_dcm : dcm;
   const double grid_scale = coarse_dcm ? 1 / pyramid : 1.0;  // grid px per working px
   const auto cost_at = [&](const Hypothesis& h) { return ChamferCostAt(dcm, camera, scale, Eigen::Vector3d(h.xy.x(), h.xy.y(), h.z), h.yaw); };
-  std::vector<Hypothesis> minima;
+  std::vector<Hypothesis> minima, minima_alt;  // by the padding of min_template_px; of min_template_alt_px
+  const bool alt_padding = options_.min_template_alt_px > 0 && options_.min_template_alt_px != options_.min_template_px;
   long evaluations = 0;
   const double tau = options_.fdcm.truncation_px, l_min = options_.min_template_px * std::max(grid_dcm.width(), grid_dcm.height());
+  const double l_min_alt = options_.min_template_alt_px * std::max(grid_dcm.width(), grid_dcm.height());
   const int gw = grid_dcm.width(), gh = grid_dcm.height();
   for (double yaw : yaws) {
     // At a fixed yaw and height the template moves rigidly per level: its image positions are c + s_l A (p - C),
@@ -1187,7 +1191,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       grid_dcm.AppendPieces(pa, pb, grid_dcm.Channel(std::atan2(pb.y() - pa.y(), pb.x() - pa.x())), &pieces);
       placed.push_back({first, pieces.size() - first, sl, pa.cwiseMin(pb), pa.cwiseMax(pb)});
     }
-    std::vector<double> grid(static_cast<size_t>(n) * static_cast<size_t>(n));
+    std::vector<double> grid(static_cast<size_t>(n) * static_cast<size_t>(n)), grid_alt(alt_padding ? grid.size() : 0);
     // Cells in blocks of 16 x 16: a segment outside the image at every cell of a block (its offset moves by at most
     // s times the block's half diagonal) is culled once per block. A whole-map search at a low altitude sees a few
     // of the map's segments at each cell: the per-cell loop then runs over those only. The costs are unchanged.
@@ -1217,33 +1221,42 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
               grid_dcm.AddPiecesCost(pieces.data() + p->first, p->count, o, &c);
             }
             grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] = c.PaddedMean(tau, l_min);
+            if (alt_padding) grid_alt[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)] = c.PaddedMean(tau, l_min_alt);
           }
         }
       }
     }
     evaluations += static_cast<long>(n) * n;
-    std::vector<Hypothesis> local;
-    for (int iy = 0; iy < n; ++iy) {
-      for (int ix = 0; ix < n; ++ix) {
-        const double v = grid[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)];
-        bool is_min = true;
-        for (int dy = -1; dy <= 1 && is_min; ++dy) {
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int jx = ix + dx, jy = iy + dy;
-            if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= n || jy >= n) continue;
-            const double u = grid[static_cast<size_t>(jy) * static_cast<size_t>(n) + static_cast<size_t>(jx)];
-            if (u < v || (u == v && (dy < 0 || (dy == 0 && dx < 0)))) {
-              is_min = false;
-              break;
+    const auto grid_minima = [&](const std::vector<double>& costs) {
+      std::vector<Hypothesis> local;
+      for (int iy = 0; iy < n; ++iy) {
+        for (int ix = 0; ix < n; ++ix) {
+          const double v = costs[static_cast<size_t>(iy) * static_cast<size_t>(n) + static_cast<size_t>(ix)];
+          bool is_min = true;
+          for (int dy = -1; dy <= 1 && is_min; ++dy) {
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int jx = ix + dx, jy = iy + dy;
+              if ((dx == 0 && dy == 0) || jx < 0 || jy < 0 || jx >= n || jy >= n) continue;
+              const double u = costs[static_cast<size_t>(jy) * static_cast<size_t>(n) + static_cast<size_t>(jx)];
+              if (u < v || (u == v && (dy < 0 || (dy == 0 && dx < 0)))) {
+                is_min = false;
+                break;
+              }
             }
           }
+          if (is_min) local.push_back({centre + Eigen::Vector2d(-half + ix * step, -half + iy * step), yaw, z0, v});
         }
-        if (is_min) local.push_back({centre + Eigen::Vector2d(-half + ix * step, -half + iy * step), yaw, z0, v});
       }
-    }
-    std::sort(local.begin(), local.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
-    if (static_cast<int>(local.size()) > options_.refine_candidates) local.resize(static_cast<size_t>(options_.refine_candidates));
+      std::sort(local.begin(), local.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
+      if (static_cast<int>(local.size()) > options_.refine_candidates) local.resize(static_cast<size_t>(options_.refine_candidates));
+      return local;
+    };
+    const std::vector<Hypothesis> local = grid_minima(grid);
     minima.insert(minima.end(), local.begin(), local.end());
+    if (alt_padding) {
+      const std::vector<Hypothesis> local_alt = grid_minima(grid_alt);
+      minima_alt.insert(minima_alt.end(), local_alt.begin(), local_alt.end());
+    }
   }
   r.seconds["chamfer_coarse"] = Since(t);
   t = Clock::now();
@@ -1280,31 +1293,36 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       }
     }
   };
-  for (Hypothesis& h : minima) {
-    if (coarse_dcm) {
-      // A pyramid minimum descends on the pyramid level first (its wide basins take the camera height and yaw from
-      // the prior's to near the truth: campus photo 13, 0.75 m of height error, stayed at 0.75 px 0.35 m off when
-      // it descended on the full-size map at once), then on the full-size map from the fine step.
-      descend(h, [&](const Hypothesis& c) { return ChamferCostAt(*coarse_dcm, camera, scale / pyramid, Eigen::Vector3d(c.xy.x(), c.xy.y(), c.z), c.yaw); }, step);
-      // Its position is known to a pyramid cell or so: the best fine cell around it, then the descent.
-      const int m = static_cast<int>(std::ceil(pyramid));
-      Hypothesis centre_cell = h;
-      h.cost = std::numeric_limits<double>::infinity();
-      for (int iy = -m; iy <= m; ++iy) {
-        for (int ix = -m; ix <= m; ++ix) {
-          Hypothesis c = centre_cell;
-          c.xy += fine_step * Eigen::Vector2d(ix, iy);
-          c.cost = cost_at(c);
-          if (c.cost < h.cost) h = c;
+  const auto descend_minima = [&](std::vector<Hypothesis>& hs, double min_template) {
+    const auto padded_cost_at = [&](const Hypothesis& h) { return ChamferCostAt(dcm, camera, scale, Eigen::Vector3d(h.xy.x(), h.xy.y(), h.z), h.yaw, false, min_template); };
+    for (Hypothesis& h : hs) {
+      if (coarse_dcm) {
+        // A pyramid minimum descends on the pyramid level first (its wide basins take the camera height and yaw from
+        // the prior's to near the truth: campus photo 13, 0.75 m of height error, stayed at 0.75 px 0.35 m off when
+        // it descended on the full-size map at once), then on the full-size map from the fine step.
+        descend(h, [&](const Hypothesis& c) { return ChamferCostAt(*coarse_dcm, camera, scale / pyramid, Eigen::Vector3d(c.xy.x(), c.xy.y(), c.z), c.yaw, false, min_template); }, step);
+        // Its position is known to a pyramid cell or so: the best fine cell around it, then the descent.
+        const int m = static_cast<int>(std::ceil(pyramid));
+        Hypothesis centre_cell = h;
+        h.cost = std::numeric_limits<double>::infinity();
+        for (int iy = -m; iy <= m; ++iy) {
+          for (int ix = -m; ix <= m; ++ix) {
+            Hypothesis c = centre_cell;
+            c.xy += fine_step * Eigen::Vector2d(ix, iy);
+            c.cost = padded_cost_at(c);
+            if (c.cost < h.cost) h = c;
+          }
         }
+        evaluations += static_cast<long>(2 * m + 1) * (2 * m + 1);
+        descend(h, padded_cost_at, fine_step);
+      } else {
+        descend(h, padded_cost_at, step);
       }
-      evaluations += static_cast<long>(2 * m + 1) * (2 * m + 1);
-      descend(h, cost_at, fine_step);
-    } else {
-      descend(h, cost_at, step);
     }
-  }
-  std::sort(minima.begin(), minima.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
+    std::sort(hs.begin(), hs.end(), [](const Hypothesis& a, const Hypothesis& b) { return a.cost < b.cost; });
+  };
+  descend_minima(minima, options_.min_template_px);
+  if (alt_padding) descend_minima(minima_alt, options_.min_template_alt_px);
   const Hypothesis best = minima.front();
   // With --debug-dir and GEOLOC_DEBUG_POSE: the known pose as a nadir hypothesis (centre, yaw of its camera x axis).
   std::optional<Hypothesis> known;
@@ -1381,13 +1399,28 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
   // instead of 6 found two more truths on seed 21 and lost one on each of the others, at more time: not taken.)
   const int max_candidates = prior.position_xy ? options_.verify_hypotheses : options_.verify_hypotheses_no_gps;
   std::vector<const Hypothesis*> candidates;
-  for (const Hypothesis& h : minima) {
-    if (h.cost > options_.max_chamfer_px || h.cost > std::max(best.cost * (1 + options_.verify_cost_margin), best.cost + options_.verify_cost_margin_px)) break;
-    bool distinct = true;
-    for (const Hypothesis* c : candidates) distinct = distinct && (c->xy - h.xy).norm() > options_.ambiguity_distance_m;
-    if (distinct) candidates.push_back(&h);
-    if (static_cast<int>(candidates.size()) >= max_candidates) break;
-  }
+  // The distinct minima of `hs` (sorted) within the verify margin of its best, up to max_candidates more.
+  const auto add_candidates = [&](const std::vector<Hypothesis>& hs) {
+    if (hs.empty()) return;
+    const Hypothesis& first = hs.front();
+    int added = 0;
+    for (const Hypothesis& h : hs) {
+      if (h.cost > options_.max_chamfer_px || h.cost > std::max(first.cost * (1 + options_.verify_cost_margin), first.cost + options_.verify_cost_margin_px)) break;
+      bool distinct = true;
+      for (const Hypothesis* c : candidates) distinct = distinct && (c->xy - h.xy).norm() > options_.ambiguity_distance_m;
+      if (distinct) {
+        candidates.push_back(&h);
+        ++added;
+      }
+      if (added >= max_candidates) break;
+    }
+  };
+  add_candidates(minima);
+  // A placement that sees one wall top can outscore the roof by its mean; with the longer padding the roof can come
+  // first (its minima verified too; those within ambiguity_distance_m of one verified already are that one).
+  const size_t primary_candidates = candidates.size();
+  add_candidates(minima_alt);
+  r.scores["padded_template_hypotheses"] = static_cast<double>(candidates.size() - primary_candidates);
   // What the hypotheses share: the map corners seen from above and the wall tops (map frame), the image segments.
   std::map<int, const LevelSegment*> segment_by_id;
   for (const LevelSegment& s : map_.segments) segment_by_id[s.id] = &s;

@@ -86,6 +86,7 @@ struct OverheadLocalizerOptions {
   double coarse_step_px = 6.0;           // coarse grid step, working px at the highest level's scale (well inside the truncation)
   int refine_candidates = 6;             // coarse minima refined by local descent
   double min_template_px = 0.4;          // template length in view below this x the working long side is padded with the truncation cost
+  double min_template_alt_px = 0.7;      // ... and the minima under this longer padding are verified too (0: off): a pose seeing one wall top can outscore the roof by its mean
   double max_chamfer_px = 8.0;           // best mean directional distance above this: no match (working px)
   double ambiguity_margin = 0.05;        // a distinct minimum within this relative cost of the best: ambiguous
   double ambiguity_distance_m = 3.0;     // ... when its camera centre is this far from the best's
@@ -217,8 +218,9 @@ class OverheadLocalizer {
 
   // The chamfer cost of a nadir camera (centre x, y, height z, yaw) against a chamfer map of the rectified
   // target at `scale` (working px per original px), by FDCM or brute force; exposed for tests and benchmarks.
+  // `min_template`: the padded template length (a fraction of the map's long side; < 0: options().min_template_px).
   double ChamferCostAt(const DirectionalChamferMap& dcm, const Camera& camera, double scale, const Eigen::Vector3d& centre,
-                       double yaw_rad, bool brute_force = false) const;
+                       double yaw_rad, bool brute_force = false, double min_template = -1) const;
 
  private:
   const MapPackage& map_;

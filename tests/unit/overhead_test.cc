@@ -866,6 +866,31 @@ TEST(OverheadLocalizer, ATopOnItsFacadesFootIsRefinedAgain) {
   ExpectAtTruth(r, s, v.centre);
 }
 
+// OneCornerIsEnoughWhenItsFacadesAreSeen's photo (a low camera beside a building: one corner and its walls in view,
+// the rest ground) searched with the longer padding alone (min_template_px 0.7): a placement 2.9 m off that sees more
+// of the building wins and absorbs the truth's minimum; refused. With the minima of the shorter padding (0.4)
+// verified too, the truth is among the hypotheses and localized (the default: 0.4, with those of 0.7 verified too).
+TEST(OverheadLocalizer, TheMinimaOfBothPaddingsAreVerified) {
+  const Eigen::Vector3d centre(1, -31, 30);
+  const Scene s = MakeScene(25, 2, centre);
+  const OverheadPrior prior = MakePrior(s, 30.2, Eigen::Vector2d(2, -30), 1);
+  std::mt19937 rng(7);
+  const ImageLines lines = ProjectLines(s, rng, true);
+  OverheadLocalizerOptions long_only;
+  long_only.min_template_px = 0.7;
+  long_only.min_template_alt_px = 0;
+  const LocalizationResult r_long = OverheadLocalizer(s.map, long_only).Localize(lines, s.camera, prior);
+  EXPECT_FALSE(r_long.localized);
+  ASSERT_TRUE(r_long.has_pose);
+  EXPECT_GT((r_long.CameraCentre() - centre).norm(), 1.0);
+  OverheadLocalizerOptions both = long_only;
+  both.min_template_alt_px = 0.4;
+  const LocalizationResult r = OverheadLocalizer(s.map, both).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_GE(r.scores.at("padded_template_hypotheses"), 1);
+  EXPECT_LT((r.CameraCentre() - centre).norm(), 0.1);
+}
+
 // A long narrow building seen at its end, 20 m over the roof: the two corners of the 3 m end wall and the two long
 // walls running out of the frame. By points the wall-top directions hardly spread (0.10: the long walls have ten times
 // the points of the end wall) and two corners would be refused; counted per wall (spread_points_per_wall; 0.5), the

@@ -57,7 +57,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
     const OverheadLocalizerOptions& o = c.overhead;
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px}, {"map_sigma_m", o.map_sigma_m},
             {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
-            {"search_sigmas", o.search_sigmas}, {"min_template_px", o.min_template_px}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
+            {"search_sigmas", o.search_sigmas}, {"min_template_px", o.min_template_px}, {"min_template_alt_px", o.min_template_alt_px}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"facade_shift_retry", o.facade_shift_retry}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"few_corner_prior_gate_probability", o.few_corner_prior_gate_probability},
@@ -798,6 +798,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--working-size", v.working_size_px, "overhead: long side of the chamfer-matching image, px")->capture_default_str();
   c->add_option("--min-template", v.min_template_px, "overhead: a chamfer placement with less map line in view than this times the working long "
                 "side is padded with the truncation cost for the rest (a pose seeing one wall top cannot outscore one seeing the roof)")->capture_default_str();
+  c->add_option("--min-template-alt", v.min_template_alt_px, "overhead: the chamfer minima under this longer padding (same units) are verified "
+                "too, those farther than --hypothesis-distance from the others (0 = off)")->capture_default_str();
   c->add_option("--detail-size", v.detail_size_px, "overhead: long side at which line segments are detected, px")->capture_default_str();
   c->add_flag("--no-colour-edges{false}", v.colour_edges, "overhead: detect line segments on the luminance only (default: also on the "
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
