@@ -2116,12 +2116,11 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     const auto t_hypothesis = Clock::now();
     verified.push_back(verify(*candidates[i], r, static_cast<int>(i)));
     if (const auto shifted = facade_shifted(*candidates[i], verified.back())) {
+      const double shift_m = (shifted->xy - verified.back().CameraCentre().head<2>()).norm();
       LocalizationResult again = verify(*shifted, r, static_cast<int>(i));
-      if (!options_.debug_dir.empty()) {
-        std::fprintf(stderr, "hypothesis %zu shifted %.2f m to its facades' feet: %s\n", i, (shifted->xy - verified.back().CameraCentre().head<2>()).norm(), again.reason.c_str());
-      }
+      if (!options_.debug_dir.empty()) std::fprintf(stderr, "hypothesis %zu shifted %.2f m to its facades' feet: %s\n", i, shift_m, again.reason.c_str());
       if (again.localized) {
-        again.scores["facade_shift_m"] = (shifted->xy - verified.back().CameraCentre().head<2>()).norm();
+        again.scores["facade_shift_m"] = shift_m;
         verified.back() = std::move(again);
       }
     }
