@@ -47,6 +47,13 @@ geoloc_add_library(NAME image_meta
   PUBLIC_DEPS geoloc::core
   PRIVATE_DEPS exiv2lib)
 
+# Drone flight logs (AirData CSV, geoloc CSV): a photo's position, height and gimbal at its capture time.
+geoloc_add_library(NAME flight_log
+  SRCS flight_log/flight_log.cc
+  HDRS flight_log/flight_log.h
+  PUBLIC_DEPS geoloc::core geoloc::image_meta
+  PRIVATE_DEPS geoloc::text)
+
 # The map package: GeoPackage written through GDAL/OGR, read through SQLite.
 geoloc_add_library(NAME map_package
   SRCS map_package/map_package.cc map_package/map_package_io.cc

@@ -16,5 +16,5 @@ geoloc_add_library(NAME ground_localizer
 geoloc_add_library(NAME overhead_localizer
   SRCS overhead/fdcm.cc overhead/hough_rotation.cc overhead/overhead_localizer.cc
   HDRS overhead/fdcm.h overhead/hough_rotation.h overhead/overhead_localizer.h
-  PUBLIC_DEPS geoloc::ground_localizer geoloc::map_package geoloc::camera geoloc::image_meta
+  PUBLIC_DEPS geoloc::ground_localizer geoloc::map_package geoloc::camera geoloc::image_meta geoloc::flight_log
   PRIVATE_DEPS geoloc::features Ceres::ceres opencv_ximgproc opencv_imgcodecs opencv_imgproc opencv_core)

@@ -22,7 +22,7 @@ geoloc_add_executable(NAME geoloc-map
 
 geoloc_add_executable(NAME geoloc-localize
   SRCS localize/main.cc localize/geopose_command.cc localize/image_command.cc localize/export_command.cc localize/align_command.cc localize/merge_command.cc localize/plots.cc
-  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::overhead_localizer geoloc::features geoloc::image_meta geoloc::map_package geoloc::results geoloc::gdal_export nlohmann_json::nlohmann_json GDAL::GDAL PkgConfig::Cairo
+  DEPS geoloc::cli geoloc::geodesy geoloc::ground_localizer geoloc::overhead_localizer geoloc::flight_log geoloc::features geoloc::image_meta geoloc::map_package geoloc::results geoloc::gdal_export nlohmann_json::nlohmann_json GDAL::GDAL PkgConfig::Cairo
        opencv_calib3d opencv_features2d opencv_core)
 
 # The synthetic scene generator: a library (used by the tests of mapping and localization) and its tool.
@@ -30,7 +30,7 @@ geoloc_add_library(NAME synth
   SRCS synth/scene.cc synth/campus.cc synth/cityjson.cc synth/scanner.cc synth/render.cc synth/generate.cc
   HDRS synth/rng.h synth/scene.h synth/campus.h synth/cityjson.h synth/scanner.h synth/render.h synth/generate.h
   PUBLIC_DEPS geoloc::raycast geoloc::camera geoloc::geometry geoloc::geodesy opencv_core nlohmann_json::nlohmann_json
-  PRIVATE_DEPS geoloc::pointcloud geoloc::image_meta geoloc::text opencv_imgproc opencv_imgcodecs
+  PRIVATE_DEPS geoloc::pointcloud geoloc::image_meta geoloc::flight_log geoloc::text opencv_imgproc opencv_imgcodecs
                nlohmann_json::nlohmann_json)
 geoloc_add_executable(NAME geoloc-synth
   SRCS synth/main.cc

@@ -107,6 +107,17 @@ ImageGeoTags ReadImageGeoTags(const std::string& path) {
     if (make != exif.end()) t.make = make->toString();
     const auto model = exif.findKey(Exiv2::ExifKey("Exif.Image.Model"));
     if (model != exif.end()) t.model = model->toString();
+    const auto text = [&exif](const char* key) -> std::optional<std::string> {
+      const auto it = exif.findKey(Exiv2::ExifKey(key));
+      if (it == exif.end() || it->count() == 0) return std::nullopt;
+      std::string v = it->toString();
+      while (!v.empty() && (v.back() == ' ' || v.back() == '\0')) v.pop_back();
+      if (v.empty()) return std::nullopt;
+      return v;
+    };
+    t.datetime_original = text("Exif.Photo.DateTimeOriginal");
+    t.subsec_time_original = text("Exif.Photo.SubSecTimeOriginal");
+    t.offset_time_original = text("Exif.Photo.OffsetTimeOriginal");
     t.relative_altitude_m = XmpNumber(xmp, "Xmp.drone-dji.RelativeAltitude");
     t.absolute_altitude_m = XmpNumber(xmp, "Xmp.drone-dji.AbsoluteAltitude");
     t.gimbal_yaw_deg = XmpNumber(xmp, "Xmp.drone-dji.GimbalYawDegree");
@@ -147,6 +158,9 @@ void WriteImageGeoTags(const std::string& path, const ImageGeoTags& t) {
     if (t.focal_length_35mm) exif["Exif.Photo.FocalLengthIn35mmFilm"] = static_cast<std::uint16_t>(std::lround(*t.focal_length_35mm));
     if (t.width_px) exif["Exif.Photo.PixelXDimension"] = static_cast<std::uint32_t>(*t.width_px);
     if (t.height_px) exif["Exif.Photo.PixelYDimension"] = static_cast<std::uint32_t>(*t.height_px);
+    if (t.datetime_original) exif["Exif.Photo.DateTimeOriginal"] = *t.datetime_original;
+    if (t.subsec_time_original) exif["Exif.Photo.SubSecTimeOriginal"] = *t.subsec_time_original;
+    if (t.offset_time_original) exif["Exif.Photo.OffsetTimeOriginal"] = *t.offset_time_original;
     auto put_xmp = [&](const char* key, const std::optional<double>& v, int decimals) {
       if (v) xmp[key] = SignedText(*v, decimals);
     };

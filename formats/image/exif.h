@@ -19,6 +19,9 @@ struct ImageGeoTags {
   std::optional<double> flight_yaw_deg, flight_pitch_deg, flight_roll_deg;  // drone-dji:Flight*Degree
   std::string make, model;
   std::optional<int> width_px, height_px;  // EXIF PixelXDimension / PixelYDimension
+  // Capture time: EXIF DateTimeOriginal "YYYY:MM:DD HH:MM:SS" (the camera's clock, local time), SubSecTimeOriginal
+  // (digits of the fraction of that second) and OffsetTimeOriginal ("+HH:MM", the clock minus UTC; rarely written).
+  std::optional<std::string> datetime_original, subsec_time_original, offset_time_original;
 };
 
 // Reads the tags of an image file. Throws InputError if the file cannot be opened or is not an image Exiv2

@@ -460,8 +460,12 @@ double EstimateGroundZ(const MapPackage& map) {
   return z.back().first;
 }
 
-OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map, const OverheadPriorOptions& o) {
+OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map, const OverheadPriorOptions& o, const FlightLogMatch* flight_log) {
   OverheadPrior p;
+  const auto from_log = [flight_log](const char* field) {
+    return flight_log && std::find(flight_log->filled.begin(), flight_log->filled.end(), field) != flight_log->filled.end();
+  };
+  const std::string log_at = flight_log ? " at " + FormatUtcTime(flight_log->capture.time_utc_s) + " (time sigma " + Fmt(flight_log->time_sigma_s) + " s)" : std::string();
   p.camera_z_sigma_m = o.altitude_sigma_m;
   p.yaw_sigma_deg = o.yaw_sigma_deg;
   const bool geo = map.georeference.IsGeoreferenced();
@@ -487,7 +491,12 @@ OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map,
       }
     }
     p.camera_z_m = takeoff + *tags.relative_altitude_m;
-    p.altitude_source = "XMP RelativeAltitude " + Fmt(*tags.relative_altitude_m) + " m + take-off z " + Fmt(takeoff) + " m";
+    if (from_log("RelativeAltitude")) {
+      p.camera_z_sigma_m = std::hypot(p.camera_z_sigma_m, flight_log->height_sigma_m);
+      p.altitude_source = "flight log height above take-off " + Fmt(*tags.relative_altitude_m) + " m" + log_at + " + take-off z " + Fmt(takeoff) + " m";
+    } else {
+      p.altitude_source = "XMP RelativeAltitude " + Fmt(*tags.relative_altitude_m) + " m + take-off z " + Fmt(takeoff) + " m";
+    }
   } else if (gps_in_map && tags.gps_altitude_m) {
     p.camera_z_m = gps_in_map->z();
     p.camera_z_sigma_m = std::max(o.altitude_sigma_m, 10.0);
@@ -497,6 +506,11 @@ OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map,
   if (o.use_gps && gps_in_map) {
     p.position_xy = gps_in_map->head<2>();
     p.position_sigma_m = std::max(o.min_gps_sigma_m, tags.gps_horizontal_error_m.value_or(5.0));
+    if (from_log("GPS position")) {
+      p.position_sigma_m = std::hypot(p.position_sigma_m, flight_log->position_sigma_m);
+      p.warnings.push_back("GPS position from the flight log" + log_at + ", sigma " + Fmt(p.position_sigma_m, 1) + " m (the aircraft flew at " +
+                           Fmt(flight_log->state.horizontal_speed_mps, 1) + " m/s)");
+    }
   }
   if (o.use_attitude && tags.gimbal_pitch_deg) {
     const bool yaw = geo && tags.gimbal_yaw_deg.has_value();
@@ -509,6 +523,7 @@ OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map,
     }
     p.map_from_cam_attitude = map_from_enu * enu_from_cam;
     p.has_yaw = yaw;
+    if (from_log("gimbal attitude")) p.yaw_sigma_deg = std::hypot(p.yaw_sigma_deg, flight_log->heading_sigma_deg);
   }
   return p;
 }

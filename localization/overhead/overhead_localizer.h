@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "formats/camera/camera_models.h"
+#include "formats/flight_log/flight_log.h"
 #include "formats/geometry/rigid3.h"
 #include "formats/image/exif.h"
 #include "formats/map_package/map_package.h"
@@ -62,7 +63,10 @@ struct OverheadPriorOptions {
 // Altitude: `camera_z_m`; else XMP RelativeAltitude + the take-off z (given, or the map's ground estimated from
 // the bottoms of its walls, with a warning); else EXIF GPSAltitude through the georeference (with a warning:
 // GPS heights are poor). None: camera_z_m stays empty.
-OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map, const OverheadPriorOptions& options);
+// `flight_log`: the tags came through TagsFromFlightLog; the fields it filled are named as the log's in the
+// sources, and their sigmas grow by what the capture time's uncertainty moves them (speed x time sigma).
+OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map, const OverheadPriorOptions& options,
+                                const FlightLogMatch* flight_log = nullptr);
 
 // The map z of the ground: the point-weighted median of the walls' lowest points. NaN without planes.
 double EstimateGroundZ(const MapPackage& map);

@@ -27,6 +27,7 @@
 #include "formats/features/features.h"
 #include "formats/image/exif.h"
 #include "formats/map_package/map_package_io.h"
+#include "formats/flight_log/flight_log.h"
 #include "formats/results/results_store.h"
 #include "localization/ground/ground_localizer.h"
 #include "localization/overhead/overhead_localizer.h"
@@ -50,6 +51,9 @@ struct ImageCliOptions {
   OverheadLocalizerOptions overhead;
   OverheadPriorOptions prior;
   double altitude_m = std::nan(""), takeoff_z_m = std::nan("");
+  std::string flight_log;          // overhead: a flight-log CSV giving photos without position tags their prior
+  double photo_utc_offset_h = std::nan("");  // camera clock minus UTC, hours (NaN: the photos' OffsetTimeOriginal)
+  FlightLogMatchOptions log_match;
 };
 
 nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
@@ -67,7 +71,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
             {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"outrank_corner_ratio", o.outrank_corner_ratio}, {"outrank_prior_chi2", o.outrank_prior_chi2}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
-            {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}};
+            {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}, {"flight_log", c.flight_log}};
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
@@ -138,6 +142,7 @@ struct LocalizeContext {
   std::string camera_file;
   double gps_radius_m = 0;
   ImageCliOptions cli;
+  std::shared_ptr<const FlightLog> flight_log;  // overhead, --flight-log
 };
 
 // The EXIF/XMP tags of an image; formats Exiv2 does not know (e.g. PGM) carry none: empty tags.
@@ -182,13 +187,18 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   const auto t0 = Clock::now();
   const ImageLines lines = DetectImageLines(path, ctx.cli.overhead);
   const double seconds_lines = std::chrono::duration<double>(Clock::now() - t0).count();
-  const ImageGeoTags tags = TagsOrNone(path);
+  ImageGeoTags tags = TagsOrNone(path);
+  std::optional<FlightLogMatch> log_match;
+  if (ctx.flight_log) {
+    log_match.emplace();
+    tags = TagsFromFlightLog(*ctx.flight_log, tags, path, ctx.cli.log_match, &*log_match);
+  }
   std::string camera_source;
   const Camera camera = CameraOfImage(path, lines.width, lines.height, tags, ctx, &camera_source, 8);
   OverheadPriorOptions po = ctx.cli.prior;
   if (std::isfinite(ctx.cli.altitude_m)) po.camera_z_m = ctx.cli.altitude_m;
   if (std::isfinite(ctx.cli.takeoff_z_m)) po.takeoff_z_m = ctx.cli.takeoff_z_m;
-  const OverheadPrior prior = MakeOverheadPrior(tags, *ctx.map, po);
+  const OverheadPrior prior = MakeOverheadPrior(tags, *ctx.map, po, log_match ? &*log_match : nullptr);
   if (!prior.camera_z_m) {
     throw InputError(path, "altitude", "none", "no XMP RelativeAltitude and no GPS altitude with a georeferenced map: give --altitude (camera z in the map frame, metres)");
   }
@@ -205,6 +215,13 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   j["gps_prior_used"] = prior.position_xy.has_value();
   j["attitude_prior_used"] = prior.map_from_cam_attitude.has_value();
   j["yaw_prior_used"] = prior.map_from_cam_attitude.has_value() && prior.has_yaw;
+  if (log_match) {
+    const FlightLogState& st = log_match->state;
+    j["flight_log"] = {{"file", ctx.cli.flight_log}, {"capture_time_utc", FormatUtcTime(log_match->capture.time_utc_s)},
+                       {"utc_offset_source", log_match->capture.offset_source}, {"time_sigma_s", log_match->time_sigma_s},
+                       {"horizontal_speed_mps", st.horizontal_speed_mps}, {"vertical_speed_mps", st.vertical_speed_mps},
+                       {"filled", log_match->filled}};
+  }
   return j;
 }
 
@@ -302,6 +319,16 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
   lm->ctx.overhead = lm->overhead.get();
   lm->ctx.camera_file = o.camera;
   lm->ctx.gps_radius_m = o.gps_radius_m;
+  if (!o.flight_log.empty()) {
+    if (o.mode != "overhead") throw InputError("--flight-log", "mode", o.mode, "a flight log is read in --mode overhead only (drone photos)");
+    if (std::isfinite(o.photo_utc_offset_h)) o.log_match.utc_offset_h = o.photo_utc_offset_h;
+    o.log_match.Check();
+    auto log = std::make_shared<FlightLog>(ReadFlightLog(o.flight_log));
+    GEOLOC_LOG(kInfo) << o.flight_log << ": " << log->layout << " flight log, " << log->samples.size() << " samples from "
+                      << FormatUtcTime(log->samples.front().time_utc_s) << " to " << FormatUtcTime(log->samples.back().time_utc_s) << ", "
+                      << log->photo_events << " photo events";
+    lm->ctx.flight_log = std::move(log);
+  }
   lm->ctx.cli = o;
   return lm;
 }
@@ -790,6 +817,15 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--altitude", o.altitude_m, "overhead: camera height in the map frame, metres (overrides XMP RelativeAltitude and GPS)");
   c->add_option("--takeoff-z", o.takeoff_z_m, "overhead: map z of the take-off point that XMP RelativeAltitude refers to, metres "
                                              "(default: the map's ground, from the wall bottoms, with a warning)");
+  c->add_option("--flight-log", o.flight_log, "overhead: drone flight log (AirData CSV in feet or metres, or geoloc's CSV; docs/formats/flight-log.md): "
+                "photos lacking EXIF GPS, XMP RelativeAltitude or gimbal tags get them from the log at their EXIF capture time (their own tags win)")
+      ->check(CLI::ExistingFile);
+  c->add_option("--photo-utc-offset", o.photo_utc_offset_h, "overhead, --flight-log: the camera clock minus UTC, hours (e.g. 2 for CEST; "
+                "default: each photo's EXIF OffsetTimeOriginal, an error when it has none)");
+  c->add_option("--flight-log-clock-sigma", o.log_match.clock_sigma_s, "overhead, --flight-log: 1-sigma error of the camera clock against the log's, "
+                "seconds (with the capture time's resolution it widens the position, height and yaw priors by speed x time)")->capture_default_str();
+  c->add_option("--flight-log-gps-sigma", o.log_match.gps_sigma_m, "overhead, --flight-log: 1-sigma horizontal error of the log's GPS fixes, metres")->capture_default_str();
+  c->add_option("--flight-log-max-gap", o.log_match.max_gap_s, "overhead, --flight-log: longest gap between log samples to interpolate across, seconds")->capture_default_str();
   c->add_option("--altitude-sigma", o.prior.altitude_sigma_m, "overhead: 1-sigma error of the altitude, metres (the search spans 3 sigma)")->capture_default_str();
   c->add_option("--yaw-sigma", o.prior.yaw_sigma_deg, "overhead: 1-sigma error of the gimbal yaw, degrees")->capture_default_str();
   c->add_flag("!--no-gps", o.prior.use_gps, "overhead: ignore the EXIF GPS position (search the whole map, or --search-radius)");

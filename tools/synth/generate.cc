@@ -1,6 +1,8 @@
 #include "tools/synth/generate.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -14,6 +16,7 @@
 #include "formats/core/log.h"
 #include "formats/core/progress.h"
 #include "formats/core/version.h"
+#include "formats/flight_log/flight_log.h"
 #include "formats/geodesy/georeference.h"
 #include "formats/geometry/angles.h"
 #include "formats/image/exif.h"
@@ -87,6 +90,52 @@ ImageGeoTags GpsTags(const Geodetic& truth, double sigma_h, double sigma_v, cons
   return tags;
 }
 
+// The drone's take-off, 2026-06-01 10:00:00 UTC (seconds since 1970).
+constexpr double kFlightStartUtcS = 1780308000.0;
+
+// A flight log in AirData's CSV layout (metres), sampled at 10 Hz from the take-off to 5 s after the last way point:
+// straight legs between the way points, along which the reported GPS fix, barometric height and gimbal angles
+// go linearly from one way point's to the next's (at a photo's instant the log says what its tags say).
+// datetime(utc) is whole seconds (truncated), time(millisecond) counts from the take-off; isPhoto marks the
+// sample at or just after each photo's instant.
+template <typename WayPoint>
+void WriteAirDataFlightLog(const std::string& path, const std::vector<WayPoint>& flight, const std::vector<double>& photo_times) {
+  std::ostringstream out;
+  WriteCsvRow(out, {"time(millisecond)", "datetime(utc)", "latitude", "longitude", "height_above_takeoff(meters)", "speed(m/s)", "isPhoto",
+                    "gimbal_heading(degrees)", "gimbal_pitch(degrees)", "gimbal_roll(degrees)"});
+  const double t0 = flight.front().time_utc_s, t_end = flight.back().time_utc_s + 5.0;
+  size_t leg = 1;
+  const auto num = [](double v, int precision) {
+    char buf[64];
+    std::snprintf(buf, sizeof(buf), "%.*f", precision, v);
+    return std::string(buf);
+  };
+  for (long long k = 0; t0 + 0.1 * static_cast<double>(k) <= t_end + 1e-9; ++k) {
+    const double t = t0 + 0.1 * static_cast<double>(k);
+    while (leg + 1 < flight.size() && flight[leg].time_utc_s < t) ++leg;
+    const WayPoint& a = flight[leg - 1];
+    const WayPoint& b = flight[std::min(leg, flight.size() - 1)];
+    const double span = b.time_utc_s - a.time_utc_s;
+    const double u = span > 0 ? std::clamp((t - a.time_utc_s) / span, 0.0, 1.0) : 1.0;
+    const auto lerp = [u](double x, double y) { return x + u * (y - x); };
+    double turn = std::fmod(b.gimbal_heading_deg - a.gimbal_heading_deg, 360.0);
+    if (turn > 180) turn -= 360;
+    if (turn <= -180) turn += 360;
+    double heading = std::fmod(a.gimbal_heading_deg + u * turn, 360.0);
+    if (heading < 0) heading += 360;
+    const bool moving = span > 0 && t < b.time_utc_s;
+    const double speed = moving ? (b.centre - a.centre).norm() / span : 0.0;
+    // isPhoto: the first sample at or after a photo's instant.
+    const bool photo = std::any_of(photo_times.begin(), photo_times.end(), [t](double p) { return t >= p && t - 0.1 < p; });
+    const std::string utc = FormatUtcTime(std::floor(t + 1e-9));
+    WriteCsvRow(out, {std::to_string(std::llround(100.0 * static_cast<double>(k)) ), utc.substr(0, 10) + " " + utc.substr(11, 8),
+                      num(lerp(a.reported.lat_deg, b.reported.lat_deg), 9), num(lerp(a.reported.lon_deg, b.reported.lon_deg), 9),
+                      num(lerp(a.reported_height_m, b.reported_height_m), 3), num(speed, 2), photo ? "1" : "0", num(heading, 3),
+                      num(lerp(a.gimbal_pitch_deg, b.gimbal_pitch_deg), 3), num(lerp(a.gimbal_roll_deg, b.gimbal_roll_deg), 3)});
+  }
+  WriteFileAtomically(path, out.str());
+}
+
 Rigid3d CamFromWorld(const Eigen::Matrix3d& world_from_cam_r, const Eigen::Vector3d& centre) {
   const Eigen::Matrix3d r = world_from_cam_r.transpose();
   return Rigid3d(r, -(r * centre));
@@ -104,6 +153,9 @@ bool SceneOptions::Check() const {
   if (!(street.view_step_m >= 0 && street.view_step_m < 50)) throw InputError("scene options", "view_step_m", FormatValue(street.view_step_m), "expected 0-50 m");
   if (!(drone.min_altitude_m > 0 && drone.min_altitude_m <= drone.max_altitude_m)) throw InputError("scene options", "drone altitude range", FormatValue(drone.min_altitude_m) + "-" + FormatValue(drone.max_altitude_m), "expected 0 < min <= max metres");
   if (!(drone.max_tilt_deg >= 0 && drone.max_tilt_deg <= 30)) throw InputError("scene options", "drone max_tilt_deg", FormatValue(drone.max_tilt_deg), "expected 0-30 deg");
+  if (!(drone.hover_s >= 0 && drone.hover_s <= 60)) throw InputError("scene options", "drone hover_s", FormatValue(drone.hover_s), "expected 0-60 s");
+  if (!(drone.speed_mps > 0 && drone.speed_mps <= 30)) throw InputError("scene options", "drone speed_mps", FormatValue(drone.speed_mps), "expected 0-30 m/s");
+  if (!(std::abs(drone.utc_offset_h) <= 14)) throw InputError("scene options", "drone utc_offset_h", FormatValue(drone.utc_offset_h), "expected -14 to 14 hours");
   if (!(drone.tilt_sigma_deg >= 0 && drone.tilt_sigma_deg <= 5)) throw InputError("scene options", "drone tilt_sigma_deg", FormatValue(drone.tilt_sigma_deg), "expected 0-5 deg");
   if (drone.width_px < 16 || drone.height_px < 16 || street.width_px < 16 || street.height_px < 16) throw InputError("scene options", "image size", "", "expected at least 16 x 16 pixels");
   if (!(drone.focal_length_mm > 0 && drone.sensor_width_mm > 0 && street.focal_px > 0)) throw InputError("scene options", "focal length", "", "expected > 0");
@@ -270,6 +322,25 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   }
   nlohmann::ordered_json images = nlohmann::ordered_json::array();
   Rng drone_rng(o.seed, "drone");
+  // The flight through the photo positions: its way points (take-off, then each photo) with what the sensors
+  // report there; the flight log interpolates between them.
+  struct WayPoint {
+    double time_utc_s = 0;
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // true, map frame
+    Geodetic reported;                                 // GPS fix (lat, lon) as reported
+    double reported_height_m = 0;                      // barometric height above take-off as reported
+    double gimbal_heading_deg = 0, gimbal_pitch_deg = -90, gimbal_roll_deg = 0;
+    bool photo = false;  // a photo's own instant (not its hover's ends)
+  };
+  std::vector<WayPoint> flight;
+  std::vector<double> photo_times;  // UTC seconds
+  {
+    WayPoint takeoff;
+    takeoff.time_utc_s = kFlightStartUtcS;
+    takeoff.centre = Eigen::Vector3d(0, 0, ground0);
+    takeoff.reported = georef.GeodeticFromMap(takeoff.centre);
+    flight.push_back(takeoff);
+  }
   {
     ProgressReporter progress("drone images", static_cast<std::uint64_t>(o.drone.num_images), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", ""});
     for (int i = 0; i < o.drone.num_images; ++i) {
@@ -315,6 +386,57 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       tags.flight_roll_deg = 0.0;
       tags.focal_length_mm = o.drone.focal_length_mm;
       tags.focal_length_35mm = o.drone.focal_length_mm * 36.0 / o.drone.sensor_width_mm;
+      WayPoint w;
+      w.centre = centre;
+      // Arrives, hovers hover_s and shoots in the middle of it (hover 0: flies through the photo position).
+      w.time_utc_s = flight.back().time_utc_s + (centre - flight.back().centre).norm() / o.drone.speed_mps;
+      const double arrive_s = w.time_utc_s;
+      w.time_utc_s += 0.5 * o.drone.hover_s;
+      w.reported = Geodetic{*tags.gps_lat_deg, *tags.gps_lon_deg, *tags.gps_altitude_m};
+      w.reported_height_m = *tags.relative_altitude_m;
+      w.gimbal_heading_deg = *tags.gimbal_yaw_deg < 0 ? *tags.gimbal_yaw_deg + 360 : *tags.gimbal_yaw_deg;
+      w.gimbal_pitch_deg = *tags.gimbal_pitch_deg;
+      w.gimbal_roll_deg = *tags.gimbal_roll_deg;
+      w.photo = true;
+      if (flight.size() == 1) {  // the take-off's gimbal as the first photo's
+        flight[0].gimbal_heading_deg = w.gimbal_heading_deg;
+        flight[0].gimbal_pitch_deg = w.gimbal_pitch_deg;
+        flight[0].gimbal_roll_deg = w.gimbal_roll_deg;
+      }
+      if (o.drone.hover_s > 0) {
+        WayPoint arrive = w;
+        arrive.time_utc_s = arrive_s;
+        arrive.photo = false;
+        WayPoint leave = arrive;
+        leave.time_utc_s = arrive_s + o.drone.hover_s;
+        flight.push_back(arrive);
+        flight.push_back(leave);
+      } else {
+        flight.push_back(w);
+      }
+      photo_times.push_back(w.time_utc_s);
+      // The capture time in the camera's local clock, truncated to 10 ms (SubSecTimeOriginal, 2 digits).
+      const double local_s = w.time_utc_s + o.drone.utc_offset_h * 3600.0;
+      const std::string local = FormatUtcTime(std::floor(local_s));  // "YYYY-MM-DDTHH:MM:SS.000Z"
+      tags.datetime_original = local.substr(0, 4) + ":" + local.substr(5, 2) + ":" + local.substr(8, 2) + " " + local.substr(11, 8);
+      char subsec[16];
+      std::snprintf(subsec, sizeof(subsec), "%02d", std::min(99, static_cast<int>(std::floor((local_s - std::floor(local_s)) * 100.0))));
+      tags.subsec_time_original = subsec;
+      const ImageGeoTags reported = tags;
+      if (!o.drone.position_tags) {
+        tags.gps_lat_deg.reset();
+        tags.gps_lon_deg.reset();
+        tags.gps_altitude_m.reset();
+        tags.gps_horizontal_error_m.reset();
+        tags.relative_altitude_m.reset();
+        tags.absolute_altitude_m.reset();
+        tags.gimbal_yaw_deg.reset();
+        tags.gimbal_pitch_deg.reset();
+        tags.gimbal_roll_deg.reset();
+        tags.flight_yaw_deg.reset();
+        tags.flight_pitch_deg.reset();
+        tags.flight_roll_deg.reset();
+      }
       char name[64];
       std::snprintf(name, sizeof(name), "drone/drone_%03d.jpg", i);
       WriteTaggedJpeg((fs::path(out_dir) / name).string(), img, tags);
@@ -322,11 +444,17 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
                         {"altitude_above_takeoff_m", alt}, {"tilt_deg", tilt},
                         {"geodetic", {{"lat_deg", geo.position.lat_deg}, {"lon_deg", geo.position.lon_deg}, {"h_m", geo.position.h_m}}},
                         {"heading_pitch_roll_deg", {geo.hpr.heading_deg, geo.hpr.pitch_deg, geo.hpr.roll_deg}},
-                        {"exif", {{"gps_lat_deg", *tags.gps_lat_deg}, {"gps_lon_deg", *tags.gps_lon_deg}, {"gps_h_m", *tags.gps_altitude_m},
-                                  {"relative_altitude_m", *tags.relative_altitude_m}, {"gimbal_yaw_deg", *tags.gimbal_yaw_deg}}}});
+                        {"capture_time_utc", FormatUtcTime(w.time_utc_s)},
+                        {"exif", {{"gps_lat_deg", *reported.gps_lat_deg}, {"gps_lon_deg", *reported.gps_lon_deg}, {"gps_h_m", *reported.gps_altitude_m},
+                                  {"relative_altitude_m", *reported.relative_altitude_m}, {"gimbal_yaw_deg", *reported.gimbal_yaw_deg},
+                                  {"datetime_original", *tags.datetime_original}, {"subsec_time_original", *tags.subsec_time_original},
+                                  {"position_tags_written", o.drone.position_tags}}}});
       ++sum.num_drone_images;
       progress.Add();
     }
+  }
+  if (o.drone.flight_log && o.drone.num_images > 0) {
+    WriteAirDataFlightLog((fs::path(out_dir) / "flight_log.csv").string(), flight, photo_times);
   }
   sum.seconds_drone = Since(t);
 

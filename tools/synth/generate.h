@@ -28,6 +28,13 @@ struct DroneOptions {
   double altitude_sigma_m = 0.3; // 1-sigma error of the reported relative altitude
   double yaw_sigma_deg = 2;      // 1-sigma error of the reported gimbal yaw
   double tilt_sigma_deg = 0;     // 1-sigma error of the reported gimbal tilt (pitch, roll), per horizontal axis; 0: exact
+  // Every photo has an EXIF capture time: the drone takes off from the map origin at 10:00:00 UTC (2026-06-01)
+  // and flies straight from one photo position to the next in their order at `speed_mps`.
+  double speed_mps = 8;
+  double hover_s = 2;            // ... hovering this long at each photo position, the photo in its middle (0: flying through)
+  double utc_offset_h = 1;       // the camera clock minus UTC (DateTimeOriginal is local time; no OffsetTimeOriginal is written)
+  bool flight_log = false;       // also write flight_log.csv: AirData's CSV layout (metres), 10 Hz, the sensors' errors as in the tags
+  bool position_tags = true;     // false: the photos carry no GPS, XMP RelativeAltitude or gimbal tags (the flight log has them)
 };
 
 struct StreetOptions {

@@ -40,6 +40,12 @@ int main(int argc, char** argv) {
   app.add_option("--drone-height", o.drone.height_px, "Drone image height, pixels")->capture_default_str();
   app.add_option("--drone-k1", o.drone.k1, "Radial distortion k1 of the drone camera (0: SIMPLE_PINHOLE)")->capture_default_str();
   app.add_option("--drone-gps-sigma", o.drone.gps_sigma_m, "1-sigma horizontal error of the drone's EXIF GPS, metres")->capture_default_str();
+  app.add_option("--drone-speed", o.drone.speed_mps, "Flight speed through the photo positions (in their order), m/s: the EXIF capture times")->capture_default_str();
+  app.add_option("--drone-hover", o.drone.hover_s, "Hover at each photo position this long, seconds, the photo in the middle (0: fly through)")->capture_default_str();
+  app.add_option("--drone-utc-offset", o.drone.utc_offset_h, "The drone camera's clock minus UTC, hours (EXIF DateTimeOriginal is local)")->capture_default_str();
+  app.add_option("--drone-flight-log", o.drone.flight_log, "Also write flight_log.csv (AirData CSV layout, metres, 10 Hz)")->capture_default_str();
+  app.add_option("--drone-position-tags", o.drone.position_tags, "Write EXIF GPS, XMP RelativeAltitude and gimbal tags into the drone photos "
+                 "(false: only the flight log has them)")->capture_default_str();
   app.add_option("--street-priors", o.street.num_priors, "Street-level prior images (known poses)")->capture_default_str();
   app.add_option("--street-views-per-spot", o.street.views_per_spot, "Priors come in sideways runs of this many overlapping views")->capture_default_str();
   app.add_option("--street-view-step", o.street.view_step_m, "Distance between the views of a run, metres")->capture_default_str();
