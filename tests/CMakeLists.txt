@@ -42,6 +42,7 @@ geoloc_add_test(NAME overhead_test SRCS unit/overhead_test.cc DEPS geoloc::overh
 geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME text_cloud_test SRCS unit/text_cloud_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)
+geoloc_add_test(NAME flight_log_test SRCS unit/flight_log_test.cc DEPS geoloc::flight_log)
 geoloc_add_test(NAME raycast_test SRCS unit/raycast_test.cc DEPS geoloc::raycast)
 geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc
   DEPS geoloc::synth geoloc::pointcloud geoloc::image_meta opencv_imgproc opencv_features2d nlohmann_json::nlohmann_json)

@@ -103,4 +103,23 @@ expect 2 "no edges" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --came
 exiftool -q -all= -o "$dir/no_exif.jpg" "$img"
 exiftool -q -s -s -s -GPSLatitude -RelativeAltitude "$dir/no_exif.jpg" | grep -q . && fail "exiftool left metadata in no_exif.jpg"
 expect 2 "altitude.*give --altitude" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/no_exif.jpg"
+
+# A camera without a link to the flight controller: photos with a capture time and no position tags, and the
+# drone's flight log (AirData CSV) beside them. The same photos (same seed) localize as well from the log.
+"$synth" --log-level warning --out "$dir/flog" --seed 2026 --buildings 4 --stations 20 --drone-images 3 --drone-width 1600 \
+  --drone-height 1200 --street-priors 0 --street-queries 0 --control-points 8 --drone-flight-log true --drone-position-tags false >/dev/null
+cmp -s <(exiftool -q -s -s -s -GPSLatitude -RelativeAltitude "$dir/flog/drone/drone_000.jpg") /dev/null || fail "position tags in the flight-log photos"
+expect 2 "altitude.*--flight-log" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir/flog/drone/drone_000.jpg"
+expect 2 "OffsetTimeOriginal.*--photo-utc-offset" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --image "$dir/flog/drone/drone_000.jpg" --flight-log "$dir/flog/flight_log.csv"
+expect 2 "outside the log" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --image "$dir/flog/drone/drone_000.jpg" --flight-log "$dir/flog/flight_log.csv" --photo-utc-offset 3
+"$loc" --log-level warning image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir"/flog/drone/*.jpg \
+  --flight-log "$dir/flog/flight_log.csv" --photo-utc-offset 1 --out-dir "$dir/res_log" >/dev/null || true
+check_eval "$dir/res_log" "$(awk '$2 == "localized" && $3 < 0.15 { n++ } END { print n+0 }' "$dir/eval_res.txt")"
+grep -q '"altitude_source": "flight log height above take-off' "$dir/res_log/drone_000.json" || fail "altitude source of a flight-log photo"
+grep -q '"filled": \[' "$dir/res_log/drone_000.json" || fail "flight_log block of a flight-log photo"
+printf 'time_utc,lat_deg\n' > "$dir/bad_log.csv"
+expect 1 "bad_log.csv.*lon_deg" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --image "$dir/flog/drone/drone_000.jpg" --flight-log "$dir/bad_log.csv" --photo-utc-offset 1
 echo "overhead localization: ok"

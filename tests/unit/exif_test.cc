@@ -36,6 +36,9 @@ TEST(ExifTest, GpsAndDjiTagsRoundTrip) {
   t.model = "FC3170";
   t.width_px = 64;
   t.height_px = 48;
+  t.datetime_original = "2025:10:05 14:03:27";
+  t.subsec_time_original = "25";
+  t.offset_time_original = "-05:00";
   WriteImageGeoTags(path, t);
   const ImageGeoTags r = ReadImageGeoTags(path);
   ASSERT_TRUE(r.gps_lat_deg && r.gps_lon_deg);
@@ -54,6 +57,9 @@ TEST(ExifTest, GpsAndDjiTagsRoundTrip) {
   EXPECT_EQ(r.make, "DJI");
   EXPECT_EQ(r.model, "FC3170");
   EXPECT_EQ(*r.width_px, 64);
+  EXPECT_EQ(r.datetime_original.value_or(""), "2025:10:05 14:03:27");
+  EXPECT_EQ(r.subsec_time_original.value_or(""), "25");
+  EXPECT_EQ(r.offset_time_original.value_or(""), "-05:00");
   std::remove(path.c_str());
 }
 
@@ -62,6 +68,7 @@ TEST(ExifTest, MissingTagsStayEmptyAndBadFilesAreInputErrors) {
   const ImageGeoTags r = ReadImageGeoTags(path);
   EXPECT_FALSE(r.gps_lat_deg.has_value());
   EXPECT_FALSE(r.relative_altitude_m.has_value());
+  EXPECT_FALSE(r.datetime_original.has_value());
   EXPECT_TRUE(r.make.empty());
   std::remove(path.c_str());
   EXPECT_THROW(ReadImageGeoTags("/nonexistent/photo.jpg"), InputError);

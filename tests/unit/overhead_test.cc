@@ -1110,6 +1110,67 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
 
 // The refined camera 4.5 sigmas from the GPS fix (the truth, found in the search window) is refused by the prior
 // gate; without the gate it is localized.
+// The sensor prior from the photo's tags, and from a flight log where the photo has none: the log's fields are
+// named as its, and the capture time's uncertainty widens them by speed x time sigma.
+TEST(OverheadPrior, FlightLogFieldsAreNamedAndWidenedByTheTiming) {
+  MapPackage map;
+  map.georeference = Georeference(Crs::Enu({52.0, 4.37, 0.0}), Sim3d());  // map frame = ENU at the origin
+  FlightLog log;
+  log.source = "log.csv";
+  for (int k = 0; k < 2; ++k) {  // east at 10 m/s, climbing at 2 m/s, turning 10 deg/s
+    FlightLogSample s;
+    s.time_utc_s = 1780308000.0 + k;
+    const Geodetic g = map.georeference.GeodeticFromMap(Eigen::Vector3d(10.0 * k, 0, 0));
+    s.lat_deg = g.lat_deg;
+    s.lon_deg = g.lon_deg;
+    s.height_above_takeoff_m = 40 + 2 * k;
+    s.gimbal_heading_deg = 90 + 10 * k;
+    s.gimbal_pitch_deg = -90;
+    s.gimbal_roll_deg = 0;
+    log.samples.push_back(s);
+  }
+  ImageGeoTags photo;
+  photo.datetime_original = "2026:06:01 10:00:00";  // UTC; SubSec "5": [0.5, 0.6) s, the middle 0.55 s
+  photo.subsec_time_original = "5";
+  FlightLogMatchOptions lo;
+  lo.utc_offset_h = 0.0;
+  lo.clock_sigma_s = 0.1;
+  lo.gps_sigma_m = 3.0;
+  FlightLogMatch match;
+  const ImageGeoTags tags = TagsFromFlightLog(log, photo, "p.jpg", lo, &match);
+  OverheadPriorOptions po;
+  po.takeoff_z_m = 1.0;
+  po.altitude_sigma_m = 0.3;
+  po.yaw_sigma_deg = 2.0;
+  const OverheadPrior p = MakeOverheadPrior(tags, map, po, &match);
+  const double time_sigma = std::hypot(0.1 / std::sqrt(12.0), 0.1);
+  EXPECT_NEAR(match.time_sigma_s, time_sigma, 1e-9);
+  ASSERT_TRUE(p.camera_z_m && p.position_xy && p.map_from_cam_attitude);
+  EXPECT_NEAR(*p.camera_z_m, 1.0 + 41.1, 1e-6);
+  EXPECT_NEAR(p.camera_z_sigma_m, std::hypot(0.3, 2.0 * time_sigma), 1e-3);
+  EXPECT_NEAR(p.position_xy->x(), 5.5, 0.01);
+  EXPECT_NEAR(p.position_xy->y(), 0.0, 0.01);
+  EXPECT_NEAR(p.position_sigma_m, std::hypot(3.0, 10.0 * time_sigma), 0.01);
+  EXPECT_NEAR(p.yaw_sigma_deg, std::hypot(2.0, 10.0 * time_sigma), 1e-3);
+  EXPECT_TRUE(p.has_yaw);
+  EXPECT_NE(p.altitude_source.find("flight log"), std::string::npos) << p.altitude_source;
+  // The camera looks down, the top of its image (camera -y) along the heading, 95.5 deg clockwise from north.
+  const Eigen::Vector3d up_in_image = *p.map_from_cam_attitude * -Eigen::Vector3d::UnitY();
+  EXPECT_NEAR(std::atan2(up_in_image.x(), up_in_image.y()) * 180 / kPi, 95.5, 0.05);
+  // The same values as the photo's own tags: XMP named, the sigmas as given.
+  const OverheadPrior own = MakeOverheadPrior(tags, map, po);
+  EXPECT_NE(own.altitude_source.find("XMP RelativeAltitude"), std::string::npos);
+  EXPECT_NEAR(own.camera_z_sigma_m, 0.3, 1e-12);
+  EXPECT_NEAR(own.position_sigma_m, 3.0, 1e-12);
+  // A photo with its own altitude keeps it; only the rest comes from the log.
+  photo.relative_altitude_m = 60.0;
+  const ImageGeoTags mixed = TagsFromFlightLog(log, photo, "p.jpg", lo, &match);
+  const OverheadPrior pm = MakeOverheadPrior(mixed, map, po, &match);
+  EXPECT_NEAR(*pm.camera_z_m, 61.0, 1e-9);
+  EXPECT_NEAR(pm.camera_z_sigma_m, 0.3, 1e-12);
+  EXPECT_NE(pm.altitude_source.find("XMP"), std::string::npos);
+}
+
 TEST(OverheadLocalizer, PriorGate) {
   EXPECT_NEAR(ChiSquareQuantile(1, 0.999), 10.828, 1e-3);
   EXPECT_NEAR(ChiSquareQuantile(2, 0.999), 13.816, 1e-3);

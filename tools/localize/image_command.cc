@@ -200,7 +200,7 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   if (std::isfinite(ctx.cli.takeoff_z_m)) po.takeoff_z_m = ctx.cli.takeoff_z_m;
   const OverheadPrior prior = MakeOverheadPrior(tags, *ctx.map, po, log_match ? &*log_match : nullptr);
   if (!prior.camera_z_m) {
-    throw InputError(path, "altitude", "none", "no XMP RelativeAltitude and no GPS altitude with a georeferenced map: give --altitude (camera z in the map frame, metres)");
+    throw InputError(path, "altitude", "none", "no XMP RelativeAltitude and no GPS altitude with a georeferenced map: give --altitude (camera z in the map frame, metres) or the drone's --flight-log");
   }
   if (tags.gimbal_pitch_deg && !prior.map_from_cam_attitude) {
     GEOLOC_LOG(kDebug) << path << ": gimbal attitude ignored (--no-attitude)";
