@@ -284,7 +284,7 @@ TEST(GenerateTest, FilesAgreeWithTheGroundTruth) {
   const SceneSummary sum = GenerateScene(SmallScene(), dir.string());
   const nlohmann::json gt = nlohmann::json::parse(ReadAll(dir / "scene.json"));
   EXPECT_EQ(gt["format"], "geoloc-synthetic-scene");
-  EXPECT_EQ(gt["version"], "1.0");
+  EXPECT_EQ(gt["version"], "1.1");
   EXPECT_EQ(gt["walls"].size(), static_cast<size_t>(sum.num_walls));
   EXPECT_EQ(gt["georeference"]["crs"], "UTM:31N");
   std::uint64_t points = 0;

@@ -218,7 +218,7 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
 
   nlohmann::ordered_json gt;
   gt["format"] = "geoloc-synthetic-scene";
-  gt["version"] = "1.0";
+  gt["version"] = "1.1";
   gt["generator"] = std::string("geoloc-synth ") + kVersionString;
   gt["seed"] = o.seed;
   gt["source"] = scene.source;
