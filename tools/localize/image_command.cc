@@ -71,7 +71,9 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
             {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"outrank_corner_ratio", o.outrank_corner_ratio}, {"outrank_prior_chi2", o.outrank_prior_chi2}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
-            {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}, {"flight_log", c.flight_log}};
+            {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}, {"flight_log", c.flight_log},
+            {"photo_utc_offset_h", std::isfinite(c.photo_utc_offset_h) ? nlohmann::ordered_json(c.photo_utc_offset_h) : nlohmann::ordered_json()},
+            {"flight_log_gps_sigma_m", c.log_match.gps_sigma_m}, {"flight_log_clock_sigma_s", c.log_match.clock_sigma_s}};
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
