@@ -320,6 +320,10 @@ void FlightLogMatchOptions::Check() const {
   if (!std::isfinite(max_gap_s) || max_gap_s <= 0) throw InputError("flight log options", "max_gap_s", Num(max_gap_s), "must be > 0 seconds");
 }
 
+bool HasOwnPositionTags(const ImageGeoTags& photo) {
+  return photo.gps_lat_deg && photo.gps_lon_deg && photo.relative_altitude_m && photo.gimbal_pitch_deg;
+}
+
 ImageGeoTags TagsFromFlightLog(const FlightLog& log, const ImageGeoTags& photo, const std::string& path, const FlightLogMatchOptions& options,
                                FlightLogMatch* match) {
   options.Check();

@@ -90,5 +90,8 @@ struct FlightLogMatch {
 };
 ImageGeoTags TagsFromFlightLog(const FlightLog& log, const ImageGeoTags& photo, const std::string& path,
                                const FlightLogMatchOptions& options, FlightLogMatch* match);
+// True when the photo has its own GPS position, RelativeAltitude and gimbal pitch: a log has nothing to add (such
+// a photo is not matched to it, and needs no capture time).
+bool HasOwnPositionTags(const ImageGeoTags& photo);
 
 }  // namespace geoloc

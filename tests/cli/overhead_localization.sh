@@ -119,6 +119,9 @@ expect 2 "outside the log" -- "$loc" image --mode overhead --map "$dir/map.gpkg"
 check_eval "$dir/res_log" "$(awk '$2 == "localized" && $3 < 0.15 { n++ } END { print n+0 }' "$dir/eval_res.txt")"
 grep -q '"altitude_source": "flight log height above take-off' "$dir/res_log/drone_000.json" || fail "altitude source of a flight-log photo"
 grep -q '"filled": \[' "$dir/res_log/drone_000.json" || fail "flight_log block of a flight-log photo"
+# A photo with its own tags is not matched to the log (no capture-time offset needed): an archive may mix both.
+expect 0 "drone_000.jpg  localized" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --image "$img" --flight-log "$dir/flog/flight_log.csv"
 printf 'time_utc,lat_deg\n' > "$dir/bad_log.csv"
 expect 1 "bad_log.csv.*lon_deg" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
   --image "$dir/flog/drone/drone_000.jpg" --flight-log "$dir/bad_log.csv" --photo-utc-offset 1

@@ -196,6 +196,8 @@ TEST(FlightLogTest, APhotoKeepsItsOwnTagsAndTakesTheRestWithTheTimingsSigma) {
   EXPECT_NEAR(m.height_sigma_m, 0.5 * m.time_sigma_s, 1e-9);
   EXPECT_NEAR(m.heading_sigma_deg, 2.0 * m.time_sigma_s, 1e-9);
   EXPECT_NEAR(m.position_sigma_m, m.state.horizontal_speed_mps * m.time_sigma_s, 1e-12);
+  EXPECT_FALSE(HasOwnPositionTags(photo));
+  EXPECT_TRUE(HasOwnPositionTags(t));
   o.gps_sigma_m = 0;
   EXPECT_NE(ErrorOf([&] { TagsFromFlightLog(log, photo, "p.jpg", o, &m); }).find("gps_sigma_m"), std::string::npos);
 }

@@ -191,7 +191,7 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   const double seconds_lines = std::chrono::duration<double>(Clock::now() - t0).count();
   ImageGeoTags tags = TagsOrNone(path);
   std::optional<FlightLogMatch> log_match;
-  if (ctx.flight_log) {
+  if (ctx.flight_log && !HasOwnPositionTags(tags)) {
     log_match.emplace();
     tags = TagsFromFlightLog(*ctx.flight_log, tags, path, ctx.cli.log_match, &*log_match);
   }
