@@ -411,6 +411,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(single_corner_facade_share >= 0 && single_corner_facade_share <= 1)) bad("single_corner_facade_share", single_corner_facade_share, "expected [0, 1]");
   if (!(gps_decides_max_sigmas >= 0 && gps_decides_max_sigmas <= 5)) bad("gps_decides_max_sigmas", gps_decides_max_sigmas, "expected [0, 5]");
   if (!(gps_decides_max_tilt_sigmas >= 0)) bad("gps_decides_max_tilt_sigmas", gps_decides_max_tilt_sigmas, "expected >= 0");
+  if (!(few_corners_max_tilt_sigmas >= 0)) bad("few_corners_max_tilt_sigmas", few_corners_max_tilt_sigmas, "expected >= 0");
   if (!(max_rms_facades_confirm_px > 0)) bad("max_rms_facades_confirm_px", max_rms_facades_confirm_px, "expected > 0 px");
   if (!(max_rms_few_corners_m >= 0 && max_rms_few_corners_m <= 1)) bad("max_rms_few_corners_m", max_rms_few_corners_m, "expected [0, 1] m");
   if (!(min_edge_length >= 0)) bad("min_edge_length", min_edge_length, "expected >= 0");
@@ -923,6 +924,15 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
     }
   }
   if (!corner_problem.empty()) return refuse(corner_problem);
+  // On 2-3 corners too the gimbal must agree: a stabilized gimbal knows gravity to a few tenths of a degree, and a
+  // pose the lines tilt further is fitting them by the tilt (low seed 22 photo 16: 2 corners, 1.05 deg from the
+  // gimbal, localized 0.69 m off with a 6 cm sigma; the right poses on 2-3 corners of the benchmarks stayed
+  // within 0.58 deg).
+  if (e.corner_inliers < o.min_corners && o.few_corners_max_tilt_sigmas > 0 && e.tilt_from_gimbal_deg &&
+      *e.tilt_from_gimbal_deg > o.few_corners_max_tilt_sigmas * o.tilt_sigma_deg) {
+    return refuse("inconsistent with the gimbal: the pose on " + std::to_string(e.corner_inliers) + " corners has gravity " + Fmt(*e.tilt_from_gimbal_deg) +
+                  " deg from the gimbal's (at most " + Fmt(o.few_corners_max_tilt_sigmas * o.tilt_sigma_deg) + ")");
+  }
   if (share < o.min_explained_share) {
     return refuse("unverified: image edges explain " + Fmt(100 * share, 0) + " % of the wall tops in view at the refined pose (at least " +
                   Fmt(100 * o.min_explained_share, 0) + " %)");

@@ -368,6 +368,22 @@ TEST(DecideOverheadPose, EachRuleOnItsOwnEvidence) {
   two.explained_facade_share = 0.1;  // below min_facade_share: unverified first
   EXPECT_TRUE(starts(reason(two), "unverified: image edges explain 10 % of the 1350 px of facade lines")) << reason(two);
 
+  // On 2-3 corners the gimbal must agree too (3 x 0.2 deg); on 4 the corners decide.
+  OverheadPoseEvidence tilted = good;
+  tilted.corner_inliers = 2;
+  tilted.tilt_from_gimbal_deg = 1.05;
+  EXPECT_TRUE(starts(reason(tilted), "inconsistent with the gimbal: the pose on 2 corners has gravity 1.05 deg from the gimbal's (at most 0.60)"))
+      << reason(tilted);
+  tilted.tilt_from_gimbal_deg = 0.55;
+  EXPECT_TRUE(DecideOverheadPose(tilted, o).accepted) << reason(tilted);
+  tilted.tilt_from_gimbal_deg = 1.05;
+  tilted.corner_inliers = 4;
+  EXPECT_TRUE(DecideOverheadPose(tilted, o).accepted) << reason(tilted);
+  OverheadLocalizerOptions no_tilt_check = o;
+  no_tilt_check.few_corners_max_tilt_sigmas = 0;
+  tilted.corner_inliers = 2;
+  EXPECT_TRUE(DecideOverheadPose(tilted, no_tilt_check).accepted);
+
   // The wall tops in view explained, the shift, the priors, the RMS, the covariance.
   OverheadPoseEvidence e = good;
   e.explained_wall_share = 0.5;

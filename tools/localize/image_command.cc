@@ -66,7 +66,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"few_corner_prior_gate_probability", o.few_corner_prior_gate_probability},
             {"no_gps_few_corners_need_facades", o.no_gps_few_corners_need_facades}, {"single_corner_facade_share", o.single_corner_facade_share},
-            {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas},
+            {"gps_decides_max_sigmas", o.gps_decides_max_sigmas}, {"gps_decides_max_tilt_sigmas", o.gps_decides_max_tilt_sigmas}, {"few_corners_max_tilt_sigmas", o.few_corners_max_tilt_sigmas},
             {"tilt_sigma_deg", o.tilt_sigma_deg},
             {"min_facade_share", o.min_facade_share}, {"verify_cost_margin_px", o.verify_cost_margin_px},
             {"verify_hypotheses", o.verify_hypotheses}, {"hypothesis_distance_m", o.ambiguity_distance_m}, {"outrank_corner_ratio", o.outrank_corner_ratio}, {"outrank_prior_chi2", o.outrank_prior_chi2}, {"verify_hypotheses_no_gps", o.verify_hypotheses_no_gps},
@@ -873,6 +873,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--gps-decides-max-tilt-sigmas", v.gps_decides_max_tilt_sigmas, "overhead: ... and when gravity in the refined camera is at most this "
                 "many --tilt-sigma from the gimbal's (a look-alike near the fix fits its lines by tilting the camera); the same for one corner "
                 "confirmed by its facades (--single-corner-facade-share); 0: no tilt check")->capture_default_str();
+  c->add_option("--few-corners-max-tilt-sigmas", v.few_corners_max_tilt_sigmas, "overhead: any pose on fewer than --min-corners corners is refused "
+                "when gravity in the refined camera is more than this many --tilt-sigma from the gimbal's (the lines tilt it: \"inconsistent with "
+                "the gimbal\"); 0: no check")->capture_default_str();
   c->add_option("--max-rms-few-corners-m", v.max_rms_few_corners_m, "overhead: the RMS gates of poses on few corners (1 px, or "
                 "--max-rms-facades-confirm) are never below this many metres of the map at the corners' depth (the wall tops' accuracy; 0: px only)")
       ->capture_default_str();
