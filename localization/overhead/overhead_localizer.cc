@@ -926,8 +926,10 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   if (!corner_problem.empty()) return refuse(corner_problem);
   // On 2-3 corners too the gimbal must agree: a stabilized gimbal knows gravity to a few tenths of a degree, and a
   // pose the lines tilt further is fitting them by the tilt (low seed 22 photo 16: 2 corners, 1.05 deg from the
-  // gimbal, localized 0.69 m off with a 6 cm sigma; the right poses on 2-3 corners of the benchmarks stayed
-  // within 0.58 deg).
+  // gimbal, localized 0.69 m off with a 6 cm sigma). The unseen low scene (seed 42) loses 3 poses to it, 0.14-0.25 m
+  // off but 0.5-1.0 deg off in attitude against a reported 0.13-0.14 deg: the same overconfidence. (The
+  // tilt prior is in the adjustment, so its residual's sigma is sqrt(prior^2 - posterior^2), below tilt_sigma_deg:
+  // 3 x tilt_sigma_deg is the looser side of Baarda's test.)
   if (e.corner_inliers < o.min_corners && o.few_corners_max_tilt_sigmas > 0 && e.tilt_from_gimbal_deg &&
       *e.tilt_from_gimbal_deg > o.few_corners_max_tilt_sigmas * o.tilt_sigma_deg) {
     return refuse("inconsistent with the gimbal: the pose on " + std::to_string(e.corner_inliers) + " corners has gravity " + Fmt(*e.tilt_from_gimbal_deg) +
