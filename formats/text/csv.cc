@@ -97,6 +97,7 @@ CsvTable ReadCsv(std::istream& in, const std::string& source, const CsvOptions& 
   while (std::getline(in, line)) {
     ++line_no;
     const int record_line = line_no;
+    if (line_no == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // a UTF-8 byte order mark (spreadsheet exports)
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (Trim(line).empty() || Trim(line)[0] == '#') continue;
     if (!have_header) {

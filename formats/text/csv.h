@@ -1,7 +1,7 @@
 #pragma once
 // Delimited text tables (CSV): a header row, then one record per line. Fields may be quoted with '"' (RFC 4180,
 // "" inside quotes is a quote); lines starting with '#' and blank lines are skipped; the delimiter is ',', ';' or
-// tab, detected from the header unless given.
+// tab, detected from the header unless given. A UTF-8 byte order mark before the header is skipped.
 #include <istream>
 #include <ostream>
 #include <string>

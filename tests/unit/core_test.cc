@@ -122,6 +122,13 @@ TEST(CsvTest, ReadsQuotedFieldsCommentsAndDetectsDelimiter) {
   EXPECT_DOUBLE_EQ(t.GetDouble(1, 2), 4.4);
 }
 
+TEST(CsvTest, AByteOrderMarkBeforeTheHeaderIsSkipped) {
+  std::istringstream in("\xEF\xBB\xBFtime(millisecond),latitude\r\n0,52.0\r\n");
+  const CsvTable t = ReadCsv(in, "airdata.csv");
+  EXPECT_EQ(t.FindColumn("time(millisecond)"), 0);
+  EXPECT_EQ(t.header[0], "time(millisecond)");
+}
+
 TEST(CsvTest, WrongFieldCountNamesTheLine) {
   std::istringstream in("a,b,c\n1,2,3\n4,5\n");
   try {
