@@ -191,7 +191,10 @@ FlightLog ParseFlightLog(const std::string& text, const std::string& source) {
     CheckRange(t, r, c.roll, s.gimbal_roll_deg, -180, 180, "gimbal roll");
     const double photo = OptionalNumber(t, r, c.photo);
     s.is_photo = std::isfinite(photo) && photo != 0;
-    if (s.is_photo && !previous_photo) ++log.photo_events;
+    if (s.is_photo && !previous_photo) {
+      ++log.photo_events;
+      log.photo_event_times_s.push_back(s.time_utc_s);
+    }
     previous_photo = s.is_photo;
     if (!log.samples.empty() && !(s.time_utc_s > log.samples.back().time_utc_s)) {
       throw InputError(where(r), log.layout == "AirData" ? t.header[static_cast<size_t>(time_ms)] : t.header[static_cast<size_t>(time_utc)],
@@ -199,6 +202,10 @@ FlightLog ParseFlightLog(const std::string& text, const std::string& source) {
     }
     log.samples.push_back(s);
   }
+  std::vector<double> dt;
+  for (size_t i = 1; i < log.samples.size(); ++i) dt.push_back(log.samples[i].time_utc_s - log.samples[i - 1].time_utc_s);
+  std::nth_element(dt.begin(), dt.begin() + static_cast<std::ptrdiff_t>(dt.size() / 2), dt.end());
+  log.sample_interval_s = dt[dt.size() / 2];
   return log;
 }
 
@@ -329,9 +336,36 @@ ImageGeoTags TagsFromFlightLog(const FlightLog& log, const ImageGeoTags& photo, 
   options.Check();
   FlightLogMatch m;
   m.capture = PhotoCaptureTimeUtc(photo, path, options.utc_offset_h);
-  m.state = InterpolateFlightLog(log, m.capture.time_utc_s, options.max_gap_s);
   // Truncation to the resolution: uniform over it, sigma = resolution / sqrt(12).
   m.time_sigma_s = std::hypot(m.capture.resolution_s / std::sqrt(12.0), options.clock_sigma_s);
+  const std::vector<double>& events = log.photo_event_times_s;
+  if (!events.empty()) {
+    const double t = m.capture.time_utc_s;
+    const auto it = std::lower_bound(events.begin(), events.end(), t);
+    double nearest = it == events.end() ? events.back() : *it;
+    if (it != events.begin() && (it == events.end() || t - *(it - 1) < *it - t)) nearest = *(it - 1);
+    m.photo_event_offset_s = nearest - t;
+    if (options.use_photo_events) {
+      // The shutter lies in (event - interval, event]; the DateTimeOriginal interval, widened by the clock's error
+      // and one interval, must hold exactly that one event.
+      const double reach = 0.5 * m.capture.resolution_s + 3 * options.clock_sigma_s + log.sample_interval_s;
+      const auto first = std::lower_bound(events.begin(), events.end(), t - reach);
+      const auto last = std::upper_bound(events.begin(), events.end(), t + reach);
+      if (last - first == 1) {
+        m.capture.time_utc_s = *first - 0.5 * log.sample_interval_s;
+        m.time_sigma_s = log.sample_interval_s / std::sqrt(12.0);
+        m.from_photo_event = true;
+      } else {
+        m.warnings.push_back(std::to_string(last - first) + " photo events of the log within " + Num(reach, 2) + " s of the capture time " +
+                             FormatUtcTime(t) + " (one is needed): the DateTimeOriginal instant is used (nearest event " +
+                             Num(*m.photo_event_offset_s, 2) + " s away)");
+      }
+    } else if (std::abs(*m.photo_event_offset_s) > 0.5 * m.capture.resolution_s + 3 * options.clock_sigma_s + log.sample_interval_s) {
+      m.warnings.push_back("the log's nearest photo event is " + Num(*m.photo_event_offset_s, 2) + " s from the capture time " + FormatUtcTime(t) +
+                           ": is the camera clock (--photo-utc-offset) right?");
+    }
+  }
+  m.state = InterpolateFlightLog(log, m.capture.time_utc_s, options.max_gap_s);
   m.position_sigma_m = m.state.horizontal_speed_mps * m.time_sigma_s;
   m.height_sigma_m = m.state.vertical_speed_mps * m.time_sigma_s;
   m.heading_sigma_deg = m.state.heading_rate_dps * m.time_sigma_s;

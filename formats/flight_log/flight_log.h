@@ -26,6 +26,8 @@ struct FlightLog {
   std::string layout;                   // "AirData" or "geoloc"
   std::vector<FlightLogSample> samples;  // strictly increasing time
   int photo_events = 0;                 // rows where is_photo rises from 0 to 1
+  std::vector<double> photo_event_times_s;  // their times (UTC seconds), increasing
+  double sample_interval_s = 0;         // the median time between samples
 };
 
 // Reads a flight-log CSV. AirData: time(millisecond), datetime(utc) ("YYYY-MM-DD HH:MM:SS"), latitude, longitude,
@@ -77,6 +79,11 @@ struct FlightLogMatchOptions {
   double gps_sigma_m = 5.0;             // 1-sigma horizontal error of the log's GPS fixes, metres (AirData states none)
   double clock_sigma_s = 0.1;           // 1-sigma error of the camera clock against the log's, seconds
   double max_gap_s = 2.0;               // see InterpolateFlightLog
+  // Take the capture instant from the log's photo event (AirData isPhoto: the first sample at or after the
+  // shutter) when exactly one lies inside the photo's DateTimeOriginal interval (widened by 3 clock sigmas and a
+  // sample interval): the shot is then known to a sample interval instead of a second. Otherwise the
+  // DateTimeOriginal instant stays, with a warning.
+  bool use_photo_events = false;
   void Check() const;                   // throws InputError naming the bad field
 };
 struct FlightLogMatch {
@@ -87,6 +94,9 @@ struct FlightLogMatch {
   double height_sigma_m = 0;            // vertical_speed x time_sigma
   double heading_sigma_deg = 0;         // heading_rate x time_sigma
   std::vector<std::string> filled;      // tag names taken from the log ("GPS position", "RelativeAltitude", "gimbal attitude")
+  std::optional<double> photo_event_offset_s;  // the nearest photo event minus the DateTimeOriginal instant (none: the log has none)
+  bool from_photo_event = false;        // the instant is the photo event's (use_photo_events)
+  std::vector<std::string> warnings;
 };
 ImageGeoTags TagsFromFlightLog(const FlightLog& log, const ImageGeoTags& photo, const std::string& path,
                                const FlightLogMatchOptions& options, FlightLogMatch* match);

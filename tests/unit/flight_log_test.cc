@@ -202,5 +202,38 @@ TEST(FlightLogTest, APhotoKeepsItsOwnTagsAndTakesTheRestWithTheTimingsSigma) {
   EXPECT_NE(ErrorOf([&] { TagsFromFlightLog(log, photo, "p.jpg", o, &m); }).find("gps_sigma_m"), std::string::npos);
 }
 
+TEST(FlightLogTest, ThePhotoEventInsideTheCaptureSecondGivesTheInstant) {
+  const FlightLog log = ParseFlightLog(AirDataLog(0.0, 10), "test.csv");  // one photo event, at the 16th sample (1.5 s in)
+  ASSERT_EQ(log.photo_event_times_s.size(), 1u);
+  EXPECT_NEAR(log.sample_interval_s, 0.1, 1e-6);
+  const double event = log.photo_event_times_s[0];
+  EXPECT_NEAR(event - log.samples.front().time_utc_s, 1.5, 1e-6);
+  ImageGeoTags photo;
+  photo.datetime_original = "2026:06:01 10:00:01";  // UTC, whole seconds: the event lies inside that second
+  FlightLogMatchOptions o;
+  o.utc_offset_h = 0.0;
+  o.use_photo_events = true;
+  FlightLogMatch m;
+  TagsFromFlightLog(log, photo, "p.jpg", o, &m);
+  EXPECT_TRUE(m.from_photo_event);
+  EXPECT_NEAR(m.capture.time_utc_s, event - 0.05, 1e-6);  // the shutter in (event - 0.1 s, event]
+  EXPECT_NEAR(m.time_sigma_s, 0.1 / std::sqrt(12.0), 1e-6);  // the sample interval of epoch seconds in doubles
+  EXPECT_TRUE(m.warnings.empty());
+  // A photo 4 s later has no event near it: its DateTimeOriginal instant stays, and the result says why.
+  photo.datetime_original = "2026:06:01 10:00:05";
+  TagsFromFlightLog(log, photo, "p.jpg", o, &m);
+  EXPECT_FALSE(m.from_photo_event);
+  EXPECT_NEAR(m.capture.time_utc_s, 1780308005.5, 1e-6);
+  ASSERT_EQ(m.warnings.size(), 1u);
+  EXPECT_NE(m.warnings[0].find("0 photo events"), std::string::npos) << m.warnings[0];
+  // Without use_photo_events the events still check the clock.
+  o.use_photo_events = false;
+  TagsFromFlightLog(log, photo, "p.jpg", o, &m);
+  ASSERT_TRUE(m.photo_event_offset_s.has_value());
+  EXPECT_NEAR(*m.photo_event_offset_s, event - 1780308005.5, 1e-6);
+  ASSERT_EQ(m.warnings.size(), 1u);
+  EXPECT_NE(m.warnings[0].find("--photo-utc-offset"), std::string::npos) << m.warnings[0];
+}
+
 }  // namespace
 }  // namespace geoloc

@@ -643,6 +643,7 @@ TEST(OverheadLocalizer, NoCornerInViewTwoWallsByTheGpsFix) {
   EXPECT_FALSE(r_tilted.localized);
   OverheadLocalizerOptions no_tilt_check;
   no_tilt_check.gps_decides_max_tilt_sigmas = 0;
+  no_tilt_check.few_corners_max_tilt_sigmas = 0;  // the gate of every pose on few corners, too
   const LocalizationResult r_unchecked = OverheadLocalizer(s.map, no_tilt_check).Localize(lines, s.camera, tilted);
   ASSERT_TRUE(r_unchecked.localized) << r_unchecked.reason;
   EXPECT_GT(r_unchecked.scores.at("tilt_from_gimbal_deg"), 0.6);
@@ -1106,6 +1107,7 @@ TEST(OverheadLocalizer, OneCornerIsEnoughWhenItsFacadesAreSeen) {
   EXPECT_NE(r_tilted.reason.find("from the gimbal's gravity"), std::string::npos) << r_tilted.reason;
   OverheadLocalizerOptions no_tilt_check;
   no_tilt_check.gps_decides_max_tilt_sigmas = 0;
+  no_tilt_check.few_corners_max_tilt_sigmas = 0;  // the gate of every pose on few corners, too
   const LocalizationResult r_unchecked = OverheadLocalizer(s.map, no_tilt_check).Localize(with, s.camera, tilted);
   ASSERT_TRUE(r_unchecked.localized) << r_unchecked.reason;
   EXPECT_EQ(r_unchecked.scores.at("single_corner_with_facades"), 1);

@@ -73,7 +73,8 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"max_rms_facades_confirm_px", o.max_rms_facades_confirm_px}, {"max_rms_few_corners_m", o.max_rms_few_corners_m},
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}, {"flight_log", c.flight_log},
             {"photo_utc_offset_h", std::isfinite(c.photo_utc_offset_h) ? nlohmann::ordered_json(c.photo_utc_offset_h) : nlohmann::ordered_json()},
-            {"flight_log_gps_sigma_m", c.log_match.gps_sigma_m}, {"flight_log_clock_sigma_s", c.log_match.clock_sigma_s}};
+            {"flight_log_gps_sigma_m", c.log_match.gps_sigma_m}, {"flight_log_clock_sigma_s", c.log_match.clock_sigma_s},
+            {"flight_log_photo_events", c.log_match.use_photo_events}};
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
@@ -222,7 +223,8 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
     j["flight_log"] = {{"file", ctx.cli.flight_log}, {"capture_time_utc", FormatUtcTime(log_match->capture.time_utc_s)},
                        {"utc_offset_source", log_match->capture.offset_source}, {"time_sigma_s", log_match->time_sigma_s},
                        {"horizontal_speed_mps", st.horizontal_speed_mps}, {"vertical_speed_mps", st.vertical_speed_mps},
-                       {"filled", log_match->filled}};
+                       {"filled", log_match->filled}, {"from_photo_event", log_match->from_photo_event}};
+    if (log_match->photo_event_offset_s) j["flight_log"]["nearest_photo_event_s"] = *log_match->photo_event_offset_s;
   }
   return j;
 }
@@ -827,6 +829,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--flight-log-clock-sigma", o.log_match.clock_sigma_s, "overhead, --flight-log: 1-sigma error of the camera clock against the log's, "
                 "seconds (with the capture time's resolution it widens the position, height and yaw priors by speed x time)")->capture_default_str();
   c->add_option("--flight-log-gps-sigma", o.log_match.gps_sigma_m, "overhead, --flight-log: 1-sigma horizontal error of the log's GPS fixes, metres")->capture_default_str();
+  c->add_flag("--flight-log-photo-events", o.log_match.use_photo_events, "overhead, --flight-log: take each capture instant from the log's photo "
+              "event (AirData isPhoto) when exactly one lies inside the photo's DateTimeOriginal second: a sample interval instead of a second "
+              "(the event's lag behind the shutter is the log's)");
   c->add_option("--flight-log-max-gap", o.log_match.max_gap_s, "overhead, --flight-log: longest gap between log samples to interpolate across, seconds")->capture_default_str();
   c->add_option("--altitude-sigma", o.prior.altitude_sigma_m, "overhead: 1-sigma error of the altitude, metres (the search spans 3 sigma)")->capture_default_str();
   c->add_option("--yaw-sigma", o.prior.yaw_sigma_deg, "overhead: 1-sigma error of the gimbal yaw, degrees")->capture_default_str();

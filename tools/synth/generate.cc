@@ -153,6 +153,7 @@ bool SceneOptions::Check() const {
   if (!(street.view_step_m >= 0 && street.view_step_m < 50)) throw InputError("scene options", "view_step_m", FormatValue(street.view_step_m), "expected 0-50 m");
   if (!(drone.min_altitude_m > 0 && drone.min_altitude_m <= drone.max_altitude_m)) throw InputError("scene options", "drone altitude range", FormatValue(drone.min_altitude_m) + "-" + FormatValue(drone.max_altitude_m), "expected 0 < min <= max metres");
   if (!(drone.max_tilt_deg >= 0 && drone.max_tilt_deg <= 30)) throw InputError("scene options", "drone max_tilt_deg", FormatValue(drone.max_tilt_deg), "expected 0-30 deg");
+  if (!(drone.subsec_digits >= 0 && drone.subsec_digits <= 3)) throw InputError("scene options", "drone subsec_digits", std::to_string(drone.subsec_digits), "expected 0-3");
   if (!(drone.hover_s >= 0 && drone.hover_s <= 60)) throw InputError("scene options", "drone hover_s", FormatValue(drone.hover_s), "expected 0-60 s");
   if (!(drone.speed_mps > 0 && drone.speed_mps <= 30)) throw InputError("scene options", "drone speed_mps", FormatValue(drone.speed_mps), "expected 0-30 m/s");
   if (!(std::abs(drone.utc_offset_h) <= 14)) throw InputError("scene options", "drone utc_offset_h", FormatValue(drone.utc_offset_h), "expected -14 to 14 hours");
@@ -415,13 +416,17 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
         flight.push_back(w);
       }
       photo_times.push_back(w.time_utc_s);
-      // The capture time in the camera's local clock, truncated to 10 ms (SubSecTimeOriginal, 2 digits).
+      // The capture time in the camera's local clock, truncated to SubSecTimeOriginal's digits.
       const double local_s = w.time_utc_s + o.drone.utc_offset_h * 3600.0;
       const std::string local = FormatUtcTime(std::floor(local_s));  // "YYYY-MM-DDTHH:MM:SS.000Z"
       tags.datetime_original = local.substr(0, 4) + ":" + local.substr(5, 2) + ":" + local.substr(8, 2) + " " + local.substr(11, 8);
-      char subsec[16];
-      std::snprintf(subsec, sizeof(subsec), "%02d", std::min(99, static_cast<int>(std::floor((local_s - std::floor(local_s)) * 100.0))));
-      tags.subsec_time_original = subsec;
+      if (o.drone.subsec_digits > 0) {
+        const double scale = std::pow(10.0, o.drone.subsec_digits);
+        char subsec[32];
+        std::snprintf(subsec, sizeof(subsec), "%0*d", std::clamp(o.drone.subsec_digits, 1, 3),
+                      std::min(static_cast<int>(scale) - 1, static_cast<int>(std::floor((local_s - std::floor(local_s)) * scale))));
+        tags.subsec_time_original = subsec;
+      }
       const ImageGeoTags reported = tags;
       if (!o.drone.position_tags) {
         tags.gps_lat_deg.reset();
@@ -447,7 +452,7 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
                         {"capture_time_utc", FormatUtcTime(w.time_utc_s)},
                         {"exif", {{"gps_lat_deg", *reported.gps_lat_deg}, {"gps_lon_deg", *reported.gps_lon_deg}, {"gps_h_m", *reported.gps_altitude_m},
                                   {"relative_altitude_m", *reported.relative_altitude_m}, {"gimbal_yaw_deg", *reported.gimbal_yaw_deg},
-                                  {"datetime_original", *tags.datetime_original}, {"subsec_time_original", *tags.subsec_time_original},
+                                  {"datetime_original", *tags.datetime_original}, {"subsec_time_original", tags.subsec_time_original.value_or("")},
                                   {"position_tags_written", o.drone.position_tags}}}});
       ++sum.num_drone_images;
       progress.Add();

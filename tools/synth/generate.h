@@ -33,6 +33,7 @@ struct DroneOptions {
   double speed_mps = 8;
   double hover_s = 2;            // ... hovering this long at each photo position, the photo in its middle (0: flying through)
   double utc_offset_h = 1;       // the camera clock minus UTC (DateTimeOriginal is local time; no OffsetTimeOriginal is written)
+  int subsec_digits = 2;         // SubSecTimeOriginal's digits, truncated (0: none, whole seconds as DJI cameras write)
   bool flight_log = false;       // also write flight_log.csv: AirData's CSV layout (metres), 10 Hz, the sensors' errors as in the tags
   bool position_tags = true;     // false: the photos carry no GPS, XMP RelativeAltitude or gimbal tags (the flight log has them)
 };

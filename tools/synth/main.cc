@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   app.add_option("--drone-gps-sigma", o.drone.gps_sigma_m, "1-sigma horizontal error of the drone's EXIF GPS, metres")->capture_default_str();
   app.add_option("--drone-speed", o.drone.speed_mps, "Flight speed through the photo positions (in their order), m/s: the EXIF capture times")->capture_default_str();
   app.add_option("--drone-hover", o.drone.hover_s, "Hover at each photo position this long, seconds, the photo in the middle (0: fly through)")->capture_default_str();
+  app.add_option("--drone-subsec-digits", o.drone.subsec_digits, "Digits of the photos' SubSecTimeOriginal, truncated (0: none, whole seconds)")->capture_default_str();
   app.add_option("--drone-utc-offset", o.drone.utc_offset_h, "The drone camera's clock minus UTC, hours (EXIF DateTimeOriginal is local)")->capture_default_str();
   app.add_option("--drone-flight-log", o.drone.flight_log, "Also write flight_log.csv (AirData CSV layout, metres, 10 Hz)")->capture_default_str();
   app.add_option("--drone-position-tags", o.drone.position_tags, "Write EXIF GPS, XMP RelativeAltitude and gimbal tags into the drone photos "
