@@ -2,7 +2,8 @@
 # Overhead (drone) localization on synthetic scenes with exact ground truth (issue 8's targets), one table per run:
 #   A. procedural campus, altitudes 30-150 m, tilt up to 5 deg, GPS sigma 3 m: with GPS, and without (whole map);
 #      A1. the same photos with GPS sigma 5 m (fixes up to 10 m off and beyond; their errors are printed);
-#      A3. the same photos without position tags, their priors from the drone's flight log (hovering, flying through);
+#      A3. the same photos without position tags, their priors from the drone's flight log (hovering, flying through,
+#          whole-second capture times with and without the log's photo events);
 #      A2. the same on two more campuses (seeds 21 and 31), not the scenes the defaults were first set on;
 #   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m; B2. two more such scenes (seeds 22, 32);
 #   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over (seed 13; and seed 23);
@@ -77,6 +78,12 @@ scene campus_log --seed 11 --buildings 10 --stations 40 --drone-images 40 --dron
 log_run campus_log
 scene campus_thru --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5 --drone-flight-log true --drone-position-tags false --drone-hover 0
 log_run campus_thru
+# ... and with whole-second capture times (as DJI cameras write them), flying through: the DateTimeOriginal instant,
+# then the log's photo event inside that second.
+scene campus_1s --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5 --drone-flight-log true --drone-position-tags false --drone-hover 0 \
+  --drone-subsec-digits 0
+log_run campus_1s
+run campus_1s log-events --flight-log "$work/campus_1s/flight_log.csv" --photo-utc-offset 1 --flight-log-gps-sigma 3 --flight-log-photo-events
 for seed in 21 31; do
   scene campus$seed --seed $seed --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
   run campus$seed gps
