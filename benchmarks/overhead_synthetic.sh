@@ -6,6 +6,7 @@
 #          whole-second capture times with and without the log's photo events);
 #      A2. the same on two more campuses (seeds 21 and 31), not the scenes the defaults were first set on;
 #   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m; B2. two more such scenes (seeds 22, 32);
+#      B3. B's photos with GPS errors correlated in time, corrected by localized neighbours (and wrongly assumed so);
 #   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over (seed 13; and seed 23);
 #   D. speed: 4000 x 2250 photos, 3 levels, no GPS, a 200 x 200 m search window, one core;
 #   E. FDCM vs brute-force chamfer matching on the same search (Google Benchmark kernel).
@@ -32,7 +33,7 @@ scene() {  # name, synth options...
 }
 run() {  # scene, label, localize options...
   local name=$1 label=$2; shift 2
-  rm -f "$work/$name.$label.sqlite"
+  rm -f "$work/$name.$label.sqlite" "$work/$name.$label.sqlite-wal" "$work/$name.$label.sqlite-shm"
   local t0=$(date +%s.%N)
   "$tools/geoloc-localize" --log-level error batch --mode overhead --map "$work/$name.gpkg" --camera "$work/$name.in/drone_cameras.txt" \
     --images "$work/$name/drone" --out "$work/$name.$label.sqlite" --workers 1 --altitude-sigma "$altitude_sigma" "$@" >/dev/null || true
@@ -97,6 +98,15 @@ for seed in 22 32; do
   run low$seed multi-level --strategy multi-level
   run low$seed single-scale --strategy single-scale
 done
+# B3. The photos of B (seed 12) with GPS errors that are a slowly varying bias (first-order Gauss-Markov, 300 s
+# correlation time): alone, then with --gps-correlation-time 300 (refused photos retried with the fix corrected by
+# a localized neighbour's error); and the photos of B as they are (independent fixes) with that correction wrongly
+# assumed (low_t: B's scene regenerated, the same photos and fixes, with capture times).
+scene low_gm --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 30 --drone-altitude 35,50 --drone-tilt 5 --drone-gps-correlation-time 300
+run low_gm multi-level --strategy multi-level
+run low_gm corrected --strategy multi-level --gps-correlation-time 300
+scene low_t --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 30 --drone-altitude 35,50 --drone-tilt 5
+run low_t corrected-wrongly --strategy multi-level --gps-correlation-time 300
 if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
   scene rotterdam --seed 13 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
   run rotterdam gps

@@ -860,6 +860,20 @@ double OverheadLocalizer::ChamferCostAt(const DirectionalChamferMap& dcm, const 
   return cost.PaddedMean(tau, l_min);
 }
 
+OverheadPrior PriorCorrectedByNeighbour(const OverheadPrior& prior, double time_s, const LocalizedNeighbour& n, double tau_s) {
+  if (!(tau_s > 0) || !std::isfinite(tau_s)) throw InputError("GPS correction", "correlation_time_s", Fmt(tau_s), "must be > 0 seconds");
+  if (!prior.position_xy) return prior;
+  OverheadPrior p = prior;
+  const double dt = std::abs(time_s - n.time_s);
+  const double rho = std::exp(-dt / tau_s);
+  const Eigen::Vector2d error = n.fix_xy - n.centre_xy;
+  p.position_xy = *prior.position_xy - rho * error;
+  p.position_sigma_m = std::sqrt(prior.position_sigma_m * prior.position_sigma_m * (1 - rho * rho) + rho * rho * n.centre_sigma_m * n.centre_sigma_m);
+  p.warnings.push_back("GPS fix corrected by the error of " + n.name + "'s fix (" + Fmt(error.norm()) + " m), taken " + Fmt(dt, 1) +
+                       " s apart: rho " + Fmt(rho, 3) + ", sigma " + Fmt(prior.position_sigma_m, 1) + " -> " + Fmt(p.position_sigma_m) + " m");
+  return p;
+}
+
 namespace {
 
 std::string TooFewCornersProblem(int corner_inliers, double spread, size_t line_points, const OverheadLocalizerOptions& o) {

@@ -68,6 +68,20 @@ struct OverheadPriorOptions {
 OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map, const OverheadPriorOptions& options,
                                 const FlightLogMatch* flight_log = nullptr);
 
+// GPS fixes of photos close in time share most of their error when it is a slowly varying bias (a first-order
+// Gauss-Markov process of correlation time tau, as single-frequency receivers have over minutes). A localized photo
+// measures its fix's error; a photo dt away from it then has the prior fix - rho x that error, rho = exp(-|dt| /
+// tau), with sigma sqrt(sigma^2 (1 - rho^2) + rho^2 sigma_centre^2) (sigma: its own fix's), and a warning saying
+// so. A prior without a GPS position is returned as it is. Throws InputError for tau <= 0.
+struct LocalizedNeighbour {
+  std::string name;
+  double time_s = 0;                                    // capture instant, seconds (the same clock as the photo's)
+  Eigen::Vector2d fix_xy = Eigen::Vector2d::Zero();     // its GPS fix, map frame, metres
+  Eigen::Vector2d centre_xy = Eigen::Vector2d::Zero();  // its localized camera centre, map frame, metres
+  double centre_sigma_m = 0;                            // that centre's sigma (RMS per axis), metres
+};
+OverheadPrior PriorCorrectedByNeighbour(const OverheadPrior& prior, double time_s, const LocalizedNeighbour& neighbour, double correlation_time_s);
+
 // The map z of the ground: the point-weighted median of the walls' lowest points. NaN without planes.
 double EstimateGroundZ(const MapPackage& map);
 

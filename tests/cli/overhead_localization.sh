@@ -83,6 +83,13 @@ done
 "$loc" export --results "$dir/batch.sqlite" --format GeoJSON --out "$dir/drone.geojson" >/dev/null
 ogrinfo -so "$dir/drone.geojson" camera_poses | grep -q "Feature Count: 3" || fail "GeoJSON feature count"
 
+# GPS errors as a slowly varying bias (--gps-correlation-time): a second pass retries refused photos with a fix
+# corrected by a localized neighbour's error (the example's photos all localize: none to retry); ground mode refuses it.
+"$loc" --log-level warning batch --mode overhead --map "$dir/map.gpkg" --camera "$dir/in/drone_cameras.txt" \
+  --images "$dir/s/drone" --out "$dir/batch_gm.sqlite" --gps-correlation-time 300 | grep -Eq "^GPS corrected by neighbours \(correlation time 300 s\): [0-9]+ refused photos retried" ||
+  fail "batch --gps-correlation-time summary"
+expect 1 "gps-correlation-time" -- "$loc" batch --map "$dir/map.gpkg" --images "$dir/s/drone" --out "$dir/batch_gm_ground.sqlite" --gps-correlation-time 300
+
 # Honest failure: the same photos against the map of another campus (same place on Earth) are never localized.
 "$synth" --log-level warning --out "$dir/other" --seed 5 --buildings 4 --stations 10 --drone-images 0 --street-priors 0 --street-queries 0 >/dev/null
 "$map" --log-level warning build --scans "$dir"/other/scans/*.las --out "$dir/other.gpkg" >/dev/null

@@ -1189,6 +1189,38 @@ TEST(OverheadPrior, FlightLogFieldsAreNamedAndWidenedByTheTiming) {
   EXPECT_NE(pm.altitude_source.find("XMP"), std::string::npos);
 }
 
+// A localized neighbour's GPS error corrects a photo's fix (first-order Gauss-Markov): 20 s apart at a 100 s
+// correlation time, rho = exp(-0.2).
+TEST(OverheadPrior, ALocalizedNeighboursGpsErrorCorrectsTheFix) {
+  OverheadPrior prior;
+  prior.camera_z_m = 50;
+  prior.position_xy = Eigen::Vector2d(10, 0);
+  prior.position_sigma_m = 3;
+  LocalizedNeighbour n;
+  n.name = "drone_007.jpg";
+  n.time_s = 100;
+  n.fix_xy = Eigen::Vector2d(3, 4);  // its fix 5 m off its localized centre
+  n.centre_xy = Eigen::Vector2d(0, 0);
+  n.centre_sigma_m = 0.05;
+  const OverheadPrior p = PriorCorrectedByNeighbour(prior, 120, n, 100);
+  const double rho = std::exp(-0.2);
+  ASSERT_TRUE(p.position_xy.has_value());
+  EXPECT_NEAR(p.position_xy->x(), 10 - rho * 3, 1e-9);
+  EXPECT_NEAR(p.position_xy->y(), -rho * 4, 1e-9);
+  EXPECT_NEAR(p.position_sigma_m, std::sqrt(9 * (1 - rho * rho) + rho * rho * 0.0025), 1e-9);  // 1.72 m
+  EXPECT_NEAR(*p.camera_z_m, 50, 1e-12);
+  ASSERT_EQ(p.warnings.size(), 1u);
+  EXPECT_NE(p.warnings[0].find("drone_007.jpg"), std::string::npos) << p.warnings[0];
+  // Far apart in time the neighbour says nothing: the fix and its sigma stay (to 1e-9 at 30 correlation times).
+  const OverheadPrior far = PriorCorrectedByNeighbour(prior, 100 + 3000, n, 100);
+  EXPECT_NEAR(far.position_xy->x(), 10, 1e-9);
+  EXPECT_NEAR(far.position_sigma_m, 3, 1e-9);
+  OverheadPrior no_gps = prior;
+  no_gps.position_xy.reset();
+  EXPECT_FALSE(PriorCorrectedByNeighbour(no_gps, 120, n, 100).position_xy.has_value());
+  EXPECT_THROW(PriorCorrectedByNeighbour(prior, 120, n, 0), InputError);
+}
+
 TEST(OverheadLocalizer, PriorGate) {
   EXPECT_NEAR(ChiSquareQuantile(1, 0.999), 10.828, 1e-3);
   EXPECT_NEAR(ChiSquareQuantile(2, 0.999), 13.816, 1e-3);

@@ -54,6 +54,7 @@ struct ImageCliOptions {
   std::string flight_log;          // overhead: a flight-log CSV giving photos without position tags their prior
   double photo_utc_offset_h = std::nan("");  // camera clock minus UTC, hours (NaN: the photos' OffsetTimeOriginal)
   FlightLogMatchOptions log_match;
+  double gps_correlation_s = 0;    // batch, overhead: > 0: refused photos retried with a localized neighbour's GPS error (s)
 };
 
 nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
@@ -74,7 +75,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}, {"flight_log", c.flight_log},
             {"photo_utc_offset_h", std::isfinite(c.photo_utc_offset_h) ? nlohmann::ordered_json(c.photo_utc_offset_h) : nlohmann::ordered_json()},
             {"flight_log_gps_sigma_m", c.log_match.gps_sigma_m}, {"flight_log_clock_sigma_s", c.log_match.clock_sigma_s},
-            {"flight_log_photo_events", c.log_match.use_photo_events}};
+            {"flight_log_photo_events", c.log_match.use_photo_events}, {"gps_correlation_s", c.gps_correlation_s}};
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
@@ -185,23 +186,48 @@ Camera CameraOfImage(const std::string& path, int width, int height, const Image
   throw InputError(path, "intrinsics", "none", "give --camera (COLMAP cameras.txt) or --estimate-focal: the image has no EXIF focal length");
 }
 
-// Overhead mode: line segments, the sensor prior from EXIF/XMP, the shape-matching localizer.
-nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const LocalizeContext& ctx, LocalizationResult* r) {
-  const auto t0 = Clock::now();
-  const ImageLines lines = DetectImageLines(path, ctx.cli.overhead);
-  const double seconds_lines = std::chrono::duration<double>(Clock::now() - t0).count();
-  ImageGeoTags tags = TagsOrNone(path);
-  std::optional<FlightLogMatch> log_match;
-  if (ctx.flight_log && !HasOwnPositionTags(tags)) {
-    log_match.emplace();
-    tags = TagsFromFlightLog(*ctx.flight_log, tags, path, ctx.cli.log_match, &*log_match);
+// Overhead mode: the sensor prior of a photo from its EXIF/XMP tags, or from the flight log for those it lacks
+// (`tags` gets the photo's tags with the log's filled in).
+OverheadPrior OverheadPriorOfFile(const std::string& path, const LocalizeContext& ctx, ImageGeoTags* tags, std::optional<FlightLogMatch>* log_match) {
+  *tags = TagsOrNone(path);
+  if (ctx.flight_log && !HasOwnPositionTags(*tags)) {
+    log_match->emplace();
+    *tags = TagsFromFlightLog(*ctx.flight_log, *tags, path, ctx.cli.log_match, &**log_match);
   }
-  std::string camera_source;
-  const Camera camera = CameraOfImage(path, lines.width, lines.height, tags, ctx, &camera_source, 8);
   OverheadPriorOptions po = ctx.cli.prior;
   if (std::isfinite(ctx.cli.altitude_m)) po.camera_z_m = ctx.cli.altitude_m;
   if (std::isfinite(ctx.cli.takeoff_z_m)) po.takeoff_z_m = ctx.cli.takeoff_z_m;
-  const OverheadPrior prior = MakeOverheadPrior(tags, *ctx.map, po, log_match ? &*log_match : nullptr);
+  return MakeOverheadPrior(*tags, *ctx.map, po, *log_match ? &**log_match : nullptr);
+}
+
+// The capture instant of a photo on one clock for the whole archive (for time differences): UTC with
+// --photo-utc-offset or the photo's OffsetTimeOriginal, else the camera clock itself. None without DateTimeOriginal.
+std::optional<double> CaptureClockTime(const ImageGeoTags& tags, const std::string& path, const LocalizeContext& ctx) {
+  if (!tags.datetime_original) return std::nullopt;
+  const std::optional<double> offset = ctx.cli.log_match.utc_offset_h ? ctx.cli.log_match.utc_offset_h
+                                       : tags.offset_time_original   ? std::nullopt
+                                                                     : std::optional<double>(0.0);
+  return PhotoCaptureTimeUtc(tags, path, offset).time_utc_s;
+}
+
+// Overhead mode: line segments, the sensor prior, the shape-matching localizer. `neighbour`: a localized photo
+// whose GPS error corrects this one's fix (--gps-correlation-time).
+nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const LocalizeContext& ctx, LocalizationResult* r,
+                                            const LocalizedNeighbour* neighbour = nullptr) {
+  const auto t0 = Clock::now();
+  const ImageLines lines = DetectImageLines(path, ctx.cli.overhead);
+  const double seconds_lines = std::chrono::duration<double>(Clock::now() - t0).count();
+  ImageGeoTags tags;
+  std::optional<FlightLogMatch> log_match;
+  OverheadPrior prior = OverheadPriorOfFile(path, ctx, &tags, &log_match);
+  std::string camera_source;
+  const Camera camera = CameraOfImage(path, lines.width, lines.height, tags, ctx, &camera_source, 8);
+  std::optional<double> capture_s;
+  if (neighbour) {
+    capture_s = CaptureClockTime(tags, path, ctx);
+    if (!capture_s) throw InputError(path, "EXIF DateTimeOriginal", "none", "a GPS correction by a neighbour needs the capture time");
+    prior = PriorCorrectedByNeighbour(prior, *capture_s, *neighbour, ctx.cli.gps_correlation_s);
+  }
   if (!prior.camera_z_m) {
     throw InputError(path, "altitude", "none", "no XMP RelativeAltitude and no GPS altitude with a georeferenced map: give --altitude (camera z in the map frame, metres) or the drone's --flight-log");
   }
@@ -226,15 +252,20 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
                        {"filled", log_match->filled}, {"from_photo_event", log_match->from_photo_event}};
     if (log_match->photo_event_offset_s) j["flight_log"]["nearest_photo_event_s"] = *log_match->photo_event_offset_s;
   }
+  if (neighbour && prior.position_xy) {
+    j["gps_corrected_by"] = {{"image", neighbour->name}, {"dt_s", std::abs(*capture_s - neighbour->time_s)},
+                             {"correlation_time_s", ctx.cli.gps_correlation_s}, {"prior_sigma_m", prior.position_sigma_m}};
+  }
   return j;
 }
 
 // Localizes one image file; bad input (unreadable, truncated, wrong size, no intrinsics) becomes status "error".
-nlohmann::ordered_json LocalizeImageFile(const std::string& path, const LocalizeContext& ctx, LocalizationResult* r) {
+nlohmann::ordered_json LocalizeImageFile(const std::string& path, const LocalizeContext& ctx, LocalizationResult* r,
+                                         const LocalizedNeighbour* neighbour = nullptr) {
   const auto t0 = Clock::now();
   *r = LocalizationResult();
   try {
-    if (ctx.overhead) return LocalizeOverheadFile(path, ctx, r);
+    if (ctx.overhead) return LocalizeOverheadFile(path, ctx, r, neighbour);
     ImageFeatures f = ExtractFeaturesFromFile(path, ctx.cli.loc.features);
     const double seconds_features = std::chrono::duration<double>(Clock::now() - t0).count();
     const ImageGeoTags tags = TagsOrNone(path);
@@ -285,6 +316,9 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
   o.loc.gps_radius_m = o.gps_radius_m;
   o.loc.Check();
   if (o.mode != "ground" && o.mode != "overhead") throw InputError("--mode", "value", o.mode, "expected ground or overhead");
+  if (o.gps_correlation_s != 0 && (o.mode != "overhead" || !(o.gps_correlation_s > 0))) {
+    throw InputError("--gps-correlation-time", "value", std::to_string(o.gps_correlation_s), "> 0 seconds, in --mode overhead (drone photos)");
+  }
   auto lm = std::make_unique<LoadedMap>();
   const auto t_load = Clock::now();
   if (o.mode == "overhead") {
@@ -323,9 +357,9 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
   lm->ctx.overhead = lm->overhead.get();
   lm->ctx.camera_file = o.camera;
   lm->ctx.gps_radius_m = o.gps_radius_m;
+  if (std::isfinite(o.photo_utc_offset_h)) o.log_match.utc_offset_h = o.photo_utc_offset_h;
   if (!o.flight_log.empty()) {
     if (o.mode != "overhead") throw InputError("--flight-log", "mode", o.mode, "a flight log is read in --mode overhead only (drone photos)");
-    if (std::isfinite(o.photo_utc_offset_h)) o.log_match.utc_offset_h = o.photo_utc_offset_h;
     o.log_match.Check();
     auto log = std::make_shared<FlightLog>(ReadFlightLog(o.flight_log));
     GEOLOC_LOG(kInfo) << o.flight_log << ": " << log->layout << " flight log, " << log->samples.size() << " samples from "
@@ -380,6 +414,84 @@ struct BatchOptions {
   int workers = 0;
   std::string ground_truth, plots;  // optional: evaluate the whole results file at the end
 };
+
+// Batch, --gps-correlation-time: GPS errors of photos close in time are nearly the same (a slowly varying bias).
+// Each photo refused with a GPS prior ("not_localized") is localized once more with its fix corrected by the error
+// that its nearest localized photo in time (within 3 correlation times) measured: PriorCorrectedByNeighbour. A
+// photo retried before (its result has gps_corrected_by) is not retried again; the new result replaces the old.
+void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsStore* store, int n_threads) {
+  const double tau = o.image.gps_correlation_s;
+  struct Shot {
+    std::string key, path;
+    std::optional<double> time_s;
+    bool localized = false, retry = false;
+    LocalizedNeighbour self;  // fix and centre (localized photos)
+  };
+  std::vector<Shot> shots;
+  for (const StoredResult& sr : store->ReadAll()) {
+    const nlohmann::json j = nlohmann::json::parse(sr.json, nullptr, false);
+    if (j.is_discarded() || sr.status == "error") continue;
+    Shot s;
+    s.key = sr.key;
+    s.path = sr.image;
+    s.localized = sr.status == "localized";
+    s.retry = sr.status == "not_localized" && j.value("gps_prior_used", false) && !j.contains("gps_corrected_by");
+    if (!s.localized && !s.retry) continue;
+    try {
+      ImageGeoTags tags;
+      std::optional<FlightLogMatch> log_match;
+      const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
+      s.time_s = CaptureClockTime(tags, s.path, lm.ctx);
+      if (!s.time_s || !prior.position_xy) continue;
+      s.self.name = fs::path(s.path).filename().string();
+      s.self.time_s = *s.time_s;
+      s.self.fix_xy = *prior.position_xy;
+      if (s.localized) {
+        const auto& c = j.at("pose").at("centre_in_map_m");
+        s.self.centre_xy = Eigen::Vector2d(c.at(0).get<double>(), c.at(1).get<double>());
+        s.self.centre_sigma_m = j.at("pose").value("sigma_position_m", 0.0);
+      }
+    } catch (const std::exception& e) {
+      GEOLOC_LOG(kWarning) << s.path << ": not used for GPS corrections (" << e.what() << ")";
+      continue;
+    }
+    shots.push_back(s);
+  }
+  struct Retry {
+    const Shot* shot;
+    LocalizedNeighbour neighbour;
+  };
+  std::vector<Retry> retries;
+  for (const Shot& s : shots) {
+    if (!s.retry) continue;
+    const Shot* best = nullptr;
+    for (const Shot& n : shots) {
+      if (n.localized && std::abs(*n.time_s - *s.time_s) <= 3 * tau && (!best || std::abs(*n.time_s - *s.time_s) < std::abs(*best->time_s - *s.time_s))) best = &n;
+    }
+    if (best) retries.push_back({&s, best->self});
+  }
+  std::atomic<size_t> next{0}, localized{0};
+  ProgressReporter::Options popt;
+  popt.unit = "images";
+  popt.share_label = "localized";
+  ProgressReporter progress("GPS corrected by neighbours", retries.size(), popt);
+  const auto work = [&] {
+    for (size_t i; (i = next.fetch_add(1)) < retries.size();) {
+      LocalizationResult r;
+      const nlohmann::ordered_json j = LocalizeImageFile(retries[i].shot->path, lm.ctx, &r, &retries[i].neighbour);
+      store->Put({retries[i].shot->key, retries[i].shot->path, j["status"].get<std::string>(), j.dump(2) + "\n"});
+      if (r.localized) ++localized;
+      progress.Add(1, r.localized ? 1 : 0);
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+  progress.Finish();
+  std::cout << "GPS corrected by neighbours (correlation time " << tau << " s): " << retries.size() << " refused photos retried, " << localized
+            << " localized\n";
+}
 
 int RunBatch(BatchOptions o) {
   if (o.image.out_dir.empty()) throw InputError("--out", "value", "", "batch needs a results file");
@@ -478,6 +590,7 @@ int RunBatch(BatchOptions o) {
   progress.Finish();
   std::cout << "batch: " << images.size() << " images, " << done_before << " done before, " << todo.size() << " localized now by "
             << n_threads << " workers: " << localized << " localized\n";
+  if (o.image.gps_correlation_s > 0) RetryWithNeighbourGps(o, *lm, &store, n_threads);
   for (const auto& [reason, n] : reasons) std::cout << "  " << n << " x " << reason << "\n";
   const double wall = std::chrono::duration<double>(Clock::now() - t_start).count();
   if (!todo.empty()) {
@@ -956,6 +1069,10 @@ void AddBatchCommand(CLI::App& app) {
   c->add_option("--plots", o->plots, "With --ground-truth: the plots of eval --plots into this directory");
   AddGroundOptions(c, o->image);
   AddOverheadOptions(c, o->image);
+  c->add_option("--gps-correlation-time", o->image.gps_correlation_s, "overhead: the drone GPS error is a slowly varying bias of this correlation "
+                "time, seconds (first-order Gauss-Markov): after the pass over the archive, each photo refused with a GPS prior is localized "
+                "once more with its fix corrected by the error its nearest localized photo in time measured (within 3 correlation times; "
+                "rho = exp(-dt / tau), sigma x sqrt(1 - rho^2)); 0: off, every fix on its own")->capture_default_str();
   cli::SetRun(c, [o] { return RunBatch(*o); });
 }
 

@@ -154,6 +154,7 @@ bool SceneOptions::Check() const {
   if (!(drone.min_altitude_m > 0 && drone.min_altitude_m <= drone.max_altitude_m)) throw InputError("scene options", "drone altitude range", FormatValue(drone.min_altitude_m) + "-" + FormatValue(drone.max_altitude_m), "expected 0 < min <= max metres");
   if (!(drone.max_tilt_deg >= 0 && drone.max_tilt_deg <= 30)) throw InputError("scene options", "drone max_tilt_deg", FormatValue(drone.max_tilt_deg), "expected 0-30 deg");
   if (!(drone.subsec_digits >= 0 && drone.subsec_digits <= 3)) throw InputError("scene options", "drone subsec_digits", std::to_string(drone.subsec_digits), "expected 0-3");
+  if (!(drone.gps_correlation_s >= 0)) throw InputError("scene options", "drone gps_correlation_s", FormatValue(drone.gps_correlation_s), "expected >= 0 s");
   if (!(drone.hover_s >= 0 && drone.hover_s <= 60)) throw InputError("scene options", "drone hover_s", FormatValue(drone.hover_s), "expected 0-60 s");
   if (!(drone.speed_mps > 0 && drone.speed_mps <= 30)) throw InputError("scene options", "drone speed_mps", FormatValue(drone.speed_mps), "expected 0-30 m/s");
   if (!(std::abs(drone.utc_offset_h) <= 14)) throw InputError("scene options", "drone utc_offset_h", FormatValue(drone.utc_offset_h), "expected -14 to 14 hours");
@@ -335,6 +336,8 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   };
   std::vector<WayPoint> flight;
   std::vector<double> photo_times;  // UTC seconds
+  Rng gps_rng(o.seed, "gps-gauss-markov");
+  Eigen::Vector2d gps_error = Eigen::Vector2d::Zero();  // east, north, metres (gps_correlation_s > 0)
   {
     WayPoint takeoff;
     takeoff.time_utc_s = kFlightStartUtcS;
@@ -393,6 +396,17 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       w.time_utc_s = flight.back().time_utc_s + (centre - flight.back().centre).norm() / o.drone.speed_mps;
       const double arrive_s = w.time_utc_s;
       w.time_utc_s += 0.5 * o.drone.hover_s;
+      if (o.drone.gps_correlation_s > 0) {
+        // The GPS error as a first-order Gauss-Markov process over the flight (a slowly varying bias, as single-
+        // frequency receivers have): e_k = rho e_(k-1) + sqrt(1 - rho^2) n_k, rho = exp(-dt / tau), each axis
+        // N(0, sigma) at every instant. From a generator of its own: the photos and other tags stay the scene's.
+        const double rho = photo_times.empty() ? 0.0 : std::exp(-(w.time_utc_s - photo_times.back()) / o.drone.gps_correlation_s);
+        const double innovation = o.drone.gps_sigma_m * std::sqrt(1 - rho * rho);
+        gps_error = rho * gps_error + Eigen::Vector2d(gps_rng.Normal(0, innovation), gps_rng.Normal(0, innovation));
+        const Geodetic fix = LocalEnu(geo.position).GeodeticFromEnu(Eigen::Vector3d(gps_error.x(), gps_error.y(), 0));
+        tags.gps_lat_deg = fix.lat_deg;
+        tags.gps_lon_deg = fix.lon_deg;
+      }
       w.reported = Geodetic{*tags.gps_lat_deg, *tags.gps_lon_deg, *tags.gps_altitude_m};
       w.reported_height_m = *tags.relative_altitude_m;
       w.gimbal_heading_deg = *tags.gimbal_yaw_deg < 0 ? *tags.gimbal_yaw_deg + 360 : *tags.gimbal_yaw_deg;

@@ -25,6 +25,8 @@ struct DroneOptions {
   double sensor_width_mm = 6.3;  // with focal_length_mm: fx = focal / sensor_width * width
   double k1 = 0;                 // radial distortion; non-zero gives a SIMPLE_RADIAL camera
   double gps_sigma_m = 3;        // 1-sigma horizontal error of the EXIF GPS position
+  double gps_correlation_s = 0;  // > 0: that error is a first-order Gauss-Markov process over the flight time with this
+                                 // correlation time (a slowly varying bias); 0: independent per photo
   double altitude_sigma_m = 0.3; // 1-sigma error of the reported relative altitude
   double yaw_sigma_deg = 2;      // 1-sigma error of the reported gimbal yaw
   double tilt_sigma_deg = 0;     // 1-sigma error of the reported gimbal tilt (pitch, roll), per horizontal axis; 0: exact

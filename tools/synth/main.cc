@@ -40,6 +40,8 @@ int main(int argc, char** argv) {
   app.add_option("--drone-height", o.drone.height_px, "Drone image height, pixels")->capture_default_str();
   app.add_option("--drone-k1", o.drone.k1, "Radial distortion k1 of the drone camera (0: SIMPLE_PINHOLE)")->capture_default_str();
   app.add_option("--drone-gps-sigma", o.drone.gps_sigma_m, "1-sigma horizontal error of the drone's EXIF GPS, metres")->capture_default_str();
+  app.add_option("--drone-gps-correlation-time", o.drone.gps_correlation_s, "Correlation time of the drone GPS error along the flight, seconds "
+                 "(first-order Gauss-Markov: a slowly varying bias; 0: independent per photo)")->capture_default_str();
   app.add_option("--drone-speed", o.drone.speed_mps, "Flight speed through the photo positions (in their order), m/s: the EXIF capture times")->capture_default_str();
   app.add_option("--drone-hover", o.drone.hover_s, "Hover at each photo position this long, seconds, the photo in the middle (0: fly through)")->capture_default_str();
   app.add_option("--drone-subsec-digits", o.drone.subsec_digits, "Digits of the photos' SubSecTimeOriginal, truncated (0: none, whole seconds)")->capture_default_str();
