@@ -24,6 +24,7 @@
 #include "formats/core/log.h"
 #include "formats/core/progress.h"
 #include "formats/core/version.h"
+#include "formats/core/parallel.h"
 #include "formats/features/features.h"
 #include "formats/image/exif.h"
 #include "formats/map_package/map_package_io.h"
@@ -470,24 +471,17 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
     }
     if (best) retries.push_back({&s, best->self});
   }
-  std::atomic<size_t> next{0}, localized{0};
-  ProgressReporter::Options popt;
-  popt.unit = "images";
-  popt.share_label = "localized";
-  ProgressReporter progress("GPS corrected by neighbours", retries.size(), popt);
-  const auto work = [&] {
-    for (size_t i; (i = next.fetch_add(1)) < retries.size();) {
+  std::atomic<size_t> localized{0};
+  ProgressReporter progress("GPS corrected by neighbours", retries.size(), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", "localized"});
+  ParallelFor(retries.size(), n_threads, 1, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
       LocalizationResult r;
       const nlohmann::ordered_json j = LocalizeImageFile(retries[i].shot->path, lm.ctx, &r, &retries[i].neighbour);
       store->Put({retries[i].shot->key, retries[i].shot->path, j["status"].get<std::string>(), j.dump(2) + "\n"});
       if (r.localized) ++localized;
       progress.Add(1, r.localized ? 1 : 0);
     }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
-  work();
-  for (std::thread& t : pool) t.join();
+  });
   progress.Finish();
   std::cout << "GPS corrected by neighbours (correlation time " << tau << " s): " << retries.size() << " refused photos retried, " << localized
             << " localized\n";
