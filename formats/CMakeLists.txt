@@ -52,7 +52,7 @@ geoloc_add_library(NAME flight_log
   SRCS flight_log/flight_log.cc
   HDRS flight_log/flight_log.h
   PUBLIC_DEPS geoloc::core geoloc::image_meta
-  PRIVATE_DEPS geoloc::text)
+  PRIVATE_DEPS geoloc::text geoloc::geometry)
 
 # The map package: GeoPackage written through GDAL/OGR, read through SQLite.
 geoloc_add_library(NAME map_package

@@ -51,7 +51,7 @@ geoloc_add_test(NAME synth_test SRCS unit/synth_test.cc
 get_filename_component(GEOLOC_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
 geoloc_add_test(NAME cityjson_test SRCS integration/cityjson_test.cc DEPS geoloc::synth LABELS integration)
 target_compile_definitions(cityjson_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
-geoloc_add_test(NAME flight_log_chia_test SRCS integration/flight_log_chia_test.cc DEPS geoloc::flight_log geoloc::image_meta geoloc::text LABELS integration)
+geoloc_add_test(NAME flight_log_chia_test SRCS integration/flight_log_chia_test.cc DEPS geoloc::flight_log geoloc::geometry geoloc::image_meta geoloc::text LABELS integration)
 target_compile_definitions(flight_log_chia_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
 geoloc_add_test(NAME delft_georef_test SRCS integration/delft_georef_test.cc DEPS geoloc::geodesy nlohmann_json::nlohmann_json LABELS integration)
 target_compile_definitions(delft_georef_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")

@@ -9,6 +9,7 @@
 
 #include "formats/core/atomic_file.h"
 #include "formats/core/error.h"
+#include "formats/geometry/angles.h"
 #include "formats/text/csv.h"
 
 namespace geoloc {
@@ -54,19 +55,6 @@ bool ParseCivilTime(const std::string& text, double* epoch_s) {
   if (!ValidCivil(y, mo, d, h, mi, s) || !std::isfinite(s)) return false;
   *epoch_s = CivilToEpoch(y, mo, d, h, mi, s);
   return true;
-}
-
-double WrapDeg360(double a) {
-  a = std::fmod(a, 360.0);
-  return a < 0 ? a + 360.0 : a;
-}
-
-// Signed shortest turn from a to b, degrees in (-180, 180].
-double TurnDeg(double a, double b) {
-  double d = std::fmod(b - a, 360.0);
-  if (d > 180) d -= 360;
-  if (d <= -180) d += 360;
-  return d;
 }
 
 struct Columns {
@@ -191,10 +179,7 @@ FlightLog ParseFlightLog(const std::string& text, const std::string& source) {
     CheckRange(t, r, c.roll, s.gimbal_roll_deg, -180, 180, "gimbal roll");
     const double photo = OptionalNumber(t, r, c.photo);
     s.is_photo = std::isfinite(photo) && photo != 0;
-    if (s.is_photo && !previous_photo) {
-      ++log.photo_events;
-      log.photo_event_times_s.push_back(s.time_utc_s);
-    }
+    if (s.is_photo && !previous_photo) log.photo_event_times_s.push_back(s.time_utc_s);
     previous_photo = s.is_photo;
     if (!log.samples.empty() && !(s.time_utc_s > log.samples.back().time_utc_s)) {
       throw InputError(where(r), log.layout == "AirData" ? t.header[static_cast<size_t>(time_ms)] : t.header[static_cast<size_t>(time_utc)],
@@ -252,7 +237,7 @@ FlightLogState InterpolateFlightLog(const FlightLog& log, double time_utc_s, dou
   // Outside [a, b] (within max_gap_s of an end) the nearest sample's state is held, not extrapolated.
   const double u = std::clamp((time_utc_s - a.time_utc_s) / dt, 0.0, 1.0);
   const auto lerp = [u](double x, double y) { return x + u * (y - x); };
-  const auto lerp_angle = [u](double x, double y) { return std::isfinite(x) && std::isfinite(y) ? WrapDeg360(x + u * TurnDeg(x, y)) : kNaN; };
+  const auto lerp_angle = [u](double x, double y) { return std::isfinite(x) && std::isfinite(y) ? WrapDeg360(x + u * WrapDeg180(y - x)) : kNaN; };
   FlightLogState st;
   st.interval_s = dt;
   FlightLogSample& r = st.sample;
@@ -266,15 +251,15 @@ FlightLogState InterpolateFlightLog(const FlightLog& log, double time_utc_s, dou
   r.is_photo = (u < 0.5 ? a : b).is_photo;
   if (std::isfinite(a.lat_deg) && std::isfinite(b.lat_deg)) {
     // Metres per degree on a sphere of the WGS84 mean radius: ample for a speed.
-    constexpr double kMetresPerDeg = 6371008.8 * 3.14159265358979323846 / 180.0;
+    constexpr double kMetresPerDeg = DegToRad(6371008.8);
     const double north = (b.lat_deg - a.lat_deg) * kMetresPerDeg;
-    const double east = (b.lon_deg - a.lon_deg) * kMetresPerDeg * std::cos(a.lat_deg * 3.14159265358979323846 / 180.0);
+    const double east = (b.lon_deg - a.lon_deg) * kMetresPerDeg * std::cos(DegToRad(a.lat_deg));
     st.horizontal_speed_mps = std::hypot(north, east) / dt;
   }
   if (std::isfinite(a.height_above_takeoff_m) && std::isfinite(b.height_above_takeoff_m)) {
     st.vertical_speed_mps = std::abs(b.height_above_takeoff_m - a.height_above_takeoff_m) / dt;
   }
-  if (std::isfinite(a.gimbal_heading_deg) && std::isfinite(b.gimbal_heading_deg)) st.heading_rate_dps = std::abs(TurnDeg(a.gimbal_heading_deg, b.gimbal_heading_deg)) / dt;
+  if (std::isfinite(a.gimbal_heading_deg) && std::isfinite(b.gimbal_heading_deg)) st.heading_rate_dps = std::abs(WrapDeg180(b.gimbal_heading_deg - a.gimbal_heading_deg)) / dt;
   return st;
 }
 
@@ -384,8 +369,7 @@ ImageGeoTags TagsFromFlightLog(const FlightLog& log, const ImageGeoTags& photo, 
   if (!t.gimbal_pitch_deg && std::isfinite(s.gimbal_pitch_deg)) {
     t.gimbal_pitch_deg = s.gimbal_pitch_deg;
     t.gimbal_roll_deg = std::isfinite(s.gimbal_roll_deg) ? std::optional<double>(s.gimbal_roll_deg) : std::nullopt;
-    t.gimbal_yaw_deg = std::isfinite(s.gimbal_heading_deg) ? std::optional<double>(s.gimbal_heading_deg > 180 ? s.gimbal_heading_deg - 360 : s.gimbal_heading_deg)
-                                                           : std::nullopt;
+    t.gimbal_yaw_deg = std::isfinite(s.gimbal_heading_deg) ? std::optional<double>(WrapDeg180(s.gimbal_heading_deg)) : std::nullopt;
     m.filled.push_back("gimbal attitude");
   }
   if (match) *match = m;

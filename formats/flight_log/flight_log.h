@@ -25,8 +25,7 @@ struct FlightLog {
   std::string source;                   // file name, for messages
   std::string layout;                   // "AirData" or "geoloc"
   std::vector<FlightLogSample> samples;  // strictly increasing time
-  int photo_events = 0;                 // rows where is_photo rises from 0 to 1
-  std::vector<double> photo_event_times_s;  // their times (UTC seconds), increasing
+  std::vector<double> photo_event_times_s;  // the photo events (rows where is_photo rises from 0 to 1): UTC seconds, increasing
   double sample_interval_s = 0;         // the median time between samples
 };
 

@@ -466,8 +466,8 @@ OverheadPrior MakeOverheadPrior(const ImageGeoTags& tags, const MapPackage& map,
   const auto from_log = [flight_log](const char* field) {
     return flight_log && std::find(flight_log->filled.begin(), flight_log->filled.end(), field) != flight_log->filled.end();
   };
-  const std::string log_at = flight_log ? " at " + FormatUtcTime(flight_log->capture.time_utc_s) + (flight_log->from_photo_event ? " (the log's photo event" : " (") +
-                                               (flight_log->from_photo_event ? ", " : "") + "time sigma " + Fmt(flight_log->time_sigma_s) + " s)"
+  const std::string log_at = flight_log ? " at " + FormatUtcTime(flight_log->capture.time_utc_s) + " (" + (flight_log->from_photo_event ? "the log's photo event, " : "") +
+                                               "time sigma " + Fmt(flight_log->time_sigma_s) + " s)"
                                          : std::string();
   p.camera_z_sigma_m = o.altitude_sigma_m;
   p.yaw_sigma_deg = o.yaw_sigma_deg;

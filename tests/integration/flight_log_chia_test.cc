@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "formats/flight_log/flight_log.h"
+#include "formats/geometry/angles.h"
 #include "formats/image/exif.h"
 #include "formats/text/csv.h"
 
@@ -54,7 +55,7 @@ TEST(FlightLogChia, PhotosBetweenTheirNeighboursLandWithinTheTimingSigma) {
       s.lat_deg = table.GetDouble(r, lat);
       s.lon_deg = table.GetDouble(r, lon);
       s.height_above_takeoff_m = table.GetDouble(r, height);
-      s.gimbal_heading_deg = std::fmod(table.GetDouble(r, yaw) + 360.0, 360.0);
+      s.gimbal_heading_deg = WrapDeg360(table.GetDouble(r, yaw));
       s.gimbal_pitch_deg = table.GetDouble(r, pitch);
       s.gimbal_roll_deg = table.GetDouble(r, roll);
       log.samples.push_back(s);
@@ -71,12 +72,11 @@ TEST(FlightLogChia, PhotosBetweenTheirNeighboursLandWithinTheTimingSigma) {
     FlightLogMatch m;
     const ImageGeoTags filled = TagsFromFlightLog(log, bare, path, o, &m);
     ASSERT_TRUE(filled.gps_lat_deg && filled.relative_altitude_m && filled.gimbal_yaw_deg) << held_out;
-    constexpr double kMetresPerDeg = 6371008.8 * 3.14159265358979323846 / 180.0;
+    constexpr double kMetresPerDeg = DegToRad(6371008.8);
     const double north = (*filled.gps_lat_deg - *own.gps_lat_deg) * kMetresPerDeg;
-    const double east = (*filled.gps_lon_deg - *own.gps_lon_deg) * kMetresPerDeg * std::cos(*own.gps_lat_deg * 3.14159265358979323846 / 180.0);
+    const double east = (*filled.gps_lon_deg - *own.gps_lon_deg) * kMetresPerDeg * std::cos(DegToRad(*own.gps_lat_deg));
     const double error_m = std::hypot(north, east);
-    double yaw_error = std::fmod(std::abs(*filled.gimbal_yaw_deg - *own.gimbal_yaw_deg), 360.0);
-    if (yaw_error > 180) yaw_error = 360 - yaw_error;
+    const double yaw_error = std::abs(WrapDeg180(*filled.gimbal_yaw_deg - *own.gimbal_yaw_deg));
     std::printf("%s at %s: %.1f m/s, GPS %.2f m off its own fix (timing sigma %.2f m), height %+.2f m, yaw %.2f deg\n", held_out.c_str(),
                 FormatUtcTime(m.capture.time_utc_s).c_str(), m.state.horizontal_speed_mps, error_m, m.position_sigma_m,
                 *filled.relative_altitude_m - *own.relative_altitude_m, yaw_error);

@@ -49,7 +49,7 @@ TEST(FlightLogTest, AirDataTimesAreRebuiltFromTheWholeSecondsAndTheMillisecondCo
   ASSERT_EQ(log.samples.size(), 301u);
   EXPECT_NEAR(log.samples.front().time_utc_s, kStart + 0.37, 0.05 + 1e-6);
   EXPECT_NEAR(log.samples.back().time_utc_s - log.samples.front().time_utc_s, 30.0, 1e-9);
-  EXPECT_EQ(log.photo_events, 1);
+  EXPECT_EQ(log.photo_event_times_s.size(), 1u);
   EXPECT_NEAR(log.samples[10].height_above_takeoff_m, 30.5, 1e-9);
   EXPECT_NEAR(log.samples[10].gimbal_heading_deg, 352.0, 1e-9);
   EXPECT_NEAR(log.samples[0].gimbal_pitch_deg, -90.0, 1e-9);
@@ -120,7 +120,7 @@ TEST(FlightLogTest, GeolocLayoutRoundTrips) {
     EXPECT_TRUE(std::isnan(r.samples[k].gimbal_roll_deg));
     EXPECT_EQ(r.samples[k].is_photo, log.samples[k].is_photo);
   }
-  EXPECT_EQ(r.photo_events, 1);
+  EXPECT_EQ(r.photo_event_times_s.size(), 1u);
   std::remove(path.c_str());
 }
 

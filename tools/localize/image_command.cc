@@ -365,7 +365,7 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
     auto log = std::make_shared<FlightLog>(ReadFlightLog(o.flight_log));
     GEOLOC_LOG(kInfo) << o.flight_log << ": " << log->layout << " flight log, " << log->samples.size() << " samples from "
                       << FormatUtcTime(log->samples.front().time_utc_s) << " to " << FormatUtcTime(log->samples.back().time_utc_s) << ", "
-                      << log->photo_events << " photo events";
+                      << log->photo_event_times_s.size() << " photo events";
     lm->ctx.flight_log = std::move(log);
   }
   lm->ctx.cli = o;
@@ -429,6 +429,7 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
     LocalizedNeighbour self;  // fix and centre (localized photos)
   };
   std::vector<Shot> shots;
+  size_t refused_without_time = 0;  // refused photos that cannot be retried: no capture time
   for (const StoredResult& sr : store->ReadAll()) {
     const nlohmann::json j = nlohmann::json::parse(sr.json, nullptr, false);
     if (j.is_discarded() || sr.status == "error") continue;
@@ -443,6 +444,7 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
       std::optional<FlightLogMatch> log_match;
       const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
       s.time_s = CaptureClockTime(tags, s.path, lm.ctx);
+      if (!s.time_s && s.retry) ++refused_without_time;
       if (!s.time_s || !prior.position_xy) continue;
       s.self.name = fs::path(s.path).filename().string();
       s.self.time_s = *s.time_s;
@@ -484,7 +486,8 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
   });
   progress.Finish();
   std::cout << "GPS corrected by neighbours (correlation time " << tau << " s): " << retries.size() << " refused photos retried, " << localized
-            << " localized\n";
+            << " localized" << (refused_without_time ? ", " + std::to_string(refused_without_time) + " refused photos without a capture time (EXIF DateTimeOriginal) not retried" : "")
+            << "\n";
 }
 
 int RunBatch(BatchOptions o) {

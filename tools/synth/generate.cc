@@ -98,13 +98,22 @@ constexpr double kFlightStartUtcS = 1780308000.0;
 // go linearly from one way point's to the next's (at a photo's instant the log says what its tags say).
 // datetime(utc) is whole seconds (truncated), time(millisecond) counts from the take-off; isPhoto marks the
 // sample at or just after each photo's instant.
-template <typename WayPoint>
+// A way point of the drone's flight (take-off, a photo's position or its hover's ends) with what the sensors
+// report there.
+struct WayPoint {
+  double time_utc_s = 0;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // true, map frame
+  Geodetic reported;                                 // GPS fix (lat, lon) as reported
+  double reported_height_m = 0;                      // barometric height above take-off as reported
+  double gimbal_heading_deg = 0, gimbal_pitch_deg = -90, gimbal_roll_deg = 0;
+};
+
 void WriteAirDataFlightLog(const std::string& path, const std::vector<WayPoint>& flight, const std::vector<double>& photo_times) {
   std::ostringstream out;
   WriteCsvRow(out, {"time(millisecond)", "datetime(utc)", "latitude", "longitude", "height_above_takeoff(meters)", "speed(m/s)", "isPhoto",
                     "gimbal_heading(degrees)", "gimbal_pitch(degrees)", "gimbal_roll(degrees)"});
   const double t0 = flight.front().time_utc_s, t_end = flight.back().time_utc_s + 5.0;
-  size_t leg = 1;
+  size_t leg = 1, next_photo = 0;
   const auto num = [](double v, int precision) {
     char buf[64];
     std::snprintf(buf, sizeof(buf), "%.*f", precision, v);
@@ -118,17 +127,14 @@ void WriteAirDataFlightLog(const std::string& path, const std::vector<WayPoint>&
     const double span = b.time_utc_s - a.time_utc_s;
     const double u = span > 0 ? std::clamp((t - a.time_utc_s) / span, 0.0, 1.0) : 1.0;
     const auto lerp = [u](double x, double y) { return x + u * (y - x); };
-    double turn = std::fmod(b.gimbal_heading_deg - a.gimbal_heading_deg, 360.0);
-    if (turn > 180) turn -= 360;
-    if (turn <= -180) turn += 360;
-    double heading = std::fmod(a.gimbal_heading_deg + u * turn, 360.0);
-    if (heading < 0) heading += 360;
+    const double heading = WrapDeg360(a.gimbal_heading_deg + u * WrapDeg180(b.gimbal_heading_deg - a.gimbal_heading_deg));
     const bool moving = span > 0 && t < b.time_utc_s;
     const double speed = moving ? (b.centre - a.centre).norm() / span : 0.0;
-    // isPhoto: the first sample at or after a photo's instant.
-    const bool photo = std::any_of(photo_times.begin(), photo_times.end(), [t](double p) { return t >= p && t - 0.1 < p; });
+    // isPhoto: the first sample at or after a photo's instant (photo_times increase).
+    bool photo = false;
+    for (; next_photo < photo_times.size() && photo_times[next_photo] <= t; ++next_photo) photo = true;
     const std::string utc = FormatUtcTime(std::floor(t + 1e-9));
-    WriteCsvRow(out, {std::to_string(std::llround(100.0 * static_cast<double>(k)) ), utc.substr(0, 10) + " " + utc.substr(11, 8),
+    WriteCsvRow(out, {std::to_string(100 * k), utc.substr(0, 10) + " " + utc.substr(11, 8),
                       num(lerp(a.reported.lat_deg, b.reported.lat_deg), 9), num(lerp(a.reported.lon_deg, b.reported.lon_deg), 9),
                       num(lerp(a.reported_height_m, b.reported_height_m), 3), num(speed, 2), photo ? "1" : "0", num(heading, 3),
                       num(lerp(a.gimbal_pitch_deg, b.gimbal_pitch_deg), 3), num(lerp(a.gimbal_roll_deg, b.gimbal_roll_deg), 3)});
@@ -326,14 +332,6 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   Rng drone_rng(o.seed, "drone");
   // The flight through the photo positions: its way points (take-off, then each photo) with what the sensors
   // report there; the flight log interpolates between them.
-  struct WayPoint {
-    double time_utc_s = 0;
-    Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // true, map frame
-    Geodetic reported;                                 // GPS fix (lat, lon) as reported
-    double reported_height_m = 0;                      // barometric height above take-off as reported
-    double gimbal_heading_deg = 0, gimbal_pitch_deg = -90, gimbal_roll_deg = 0;
-    bool photo = false;  // a photo's own instant (not its hover's ends)
-  };
   std::vector<WayPoint> flight;
   std::vector<double> photo_times;  // UTC seconds
   Rng gps_rng(o.seed, "gps-gauss-markov");
@@ -409,10 +407,9 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       }
       w.reported = Geodetic{*tags.gps_lat_deg, *tags.gps_lon_deg, *tags.gps_altitude_m};
       w.reported_height_m = *tags.relative_altitude_m;
-      w.gimbal_heading_deg = *tags.gimbal_yaw_deg < 0 ? *tags.gimbal_yaw_deg + 360 : *tags.gimbal_yaw_deg;
+      w.gimbal_heading_deg = WrapDeg360(*tags.gimbal_yaw_deg);
       w.gimbal_pitch_deg = *tags.gimbal_pitch_deg;
       w.gimbal_roll_deg = *tags.gimbal_roll_deg;
-      w.photo = true;
       if (flight.size() == 1) {  // the take-off's gimbal as the first photo's
         flight[0].gimbal_heading_deg = w.gimbal_heading_deg;
         flight[0].gimbal_pitch_deg = w.gimbal_pitch_deg;
@@ -421,7 +418,6 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
       if (o.drone.hover_s > 0) {
         WayPoint arrive = w;
         arrive.time_utc_s = arrive_s;
-        arrive.photo = false;
         WayPoint leave = arrive;
         leave.time_utc_s = arrive_s + o.drone.hover_s;
         flight.push_back(arrive);
