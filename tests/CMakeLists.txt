@@ -39,6 +39,7 @@ geoloc_add_test(NAME triangulation_test SRCS unit/triangulation_test.cc DEPS geo
 geoloc_add_test(NAME descriptor_index_test SRCS unit/descriptor_index_test.cc DEPS geoloc::descriptor_index)
 geoloc_add_test(NAME ground_refine_test SRCS unit/ground_refine_test.cc DEPS geoloc::ground_localizer)
 geoloc_add_test(NAME overhead_test SRCS unit/overhead_test.cc DEPS geoloc::overhead_localizer opencv_imgcodecs opencv_imgproc opencv_core)
+geoloc_add_test(NAME neighbour_registration_test SRCS unit/neighbour_registration_test.cc DEPS geoloc::overhead_localizer)
 geoloc_add_test(NAME ply_test SRCS unit/ply_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME text_cloud_test SRCS unit/text_cloud_test.cc DEPS geoloc::pointcloud)
 geoloc_add_test(NAME exif_test SRCS unit/exif_test.cc DEPS geoloc::image_meta opencv_imgcodecs)

@@ -31,6 +31,7 @@
 #include "formats/flight_log/flight_log.h"
 #include "formats/results/results_store.h"
 #include "localization/ground/ground_localizer.h"
+#include "localization/overhead/neighbour_registration.h"
 #include "localization/overhead/overhead_localizer.h"
 #include "tools/common/cli.h"
 #include "tools/localize/plots.h"
@@ -56,6 +57,10 @@ struct ImageCliOptions {
   double photo_utc_offset_h = std::nan("");  // camera clock minus UTC, hours (NaN: the photos' OffsetTimeOriginal)
   FlightLogMatchOptions log_match;
   double gps_correlation_s = 0;    // batch, overhead: > 0: refused photos retried with a localized neighbour's GPS error (s)
+  bool register_from_neighbours = false;  // batch, overhead: refused photos registered from overlapping localized ones
+  NeighbourRegistrationOptions neighbours;
+  int neighbour_max_photos = 6;           // localized photos tried per refused photo, the nearest
+  int neighbour_rounds = 3;               // passes (photos registered in one are neighbours in the next)
 };
 
 nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
@@ -76,7 +81,9 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"use_gps", c.prior.use_gps}, {"use_attitude", c.prior.use_attitude}, {"flight_log", c.flight_log},
             {"photo_utc_offset_h", std::isfinite(c.photo_utc_offset_h) ? nlohmann::ordered_json(c.photo_utc_offset_h) : nlohmann::ordered_json()},
             {"flight_log_gps_sigma_m", c.log_match.gps_sigma_m}, {"flight_log_clock_sigma_s", c.log_match.clock_sigma_s},
-            {"flight_log_photo_events", c.log_match.use_photo_events}, {"gps_correlation_s", c.gps_correlation_s}};
+            {"flight_log_photo_events", c.log_match.use_photo_events}, {"gps_correlation_s", c.gps_correlation_s},
+            {"register_from_neighbours", c.register_from_neighbours}, {"neighbour_min_inliers", c.neighbours.min_inliers}, {"neighbour_max_photos", c.neighbour_max_photos},
+            {"neighbour_rounds", c.neighbour_rounds}};
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
@@ -320,6 +327,12 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
   if (o.gps_correlation_s != 0 && (o.mode != "overhead" || !(o.gps_correlation_s > 0))) {
     throw InputError("--gps-correlation-time", "value", std::to_string(o.gps_correlation_s), "> 0 seconds, in --mode overhead (drone photos)");
   }
+  if (o.register_from_neighbours) {
+    if (o.mode != "overhead") throw InputError("--register-from-neighbours", "mode", o.mode, "registration from neighbours is for --mode overhead (drone photos)");
+    o.neighbours.Check();
+    if (o.neighbour_max_photos < o.neighbours.min_views) throw InputError("--neighbour-max-photos", "value", std::to_string(o.neighbour_max_photos), ">= 2");
+    if (o.neighbour_rounds < 1) throw InputError("--neighbour-rounds", "value", std::to_string(o.neighbour_rounds), ">= 1");
+  }
   auto lm = std::make_unique<LoadedMap>();
   const auto t_load = Clock::now();
   if (o.mode == "overhead") {
@@ -490,6 +503,210 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
             << "\n";
 }
 
+// Batch, --register-from-neighbours: each photo the shape matcher refused is registered from the localized photos
+// that overlap it (RegisterFromLocalizedNeighbours: SIFT matches, points triangulated from two or more of them, PnP,
+// the sensor priors' gate). Candidates: the localized photos whose centres lie within the refused photo's ground
+// footprint diagonal (plus 3 GPS sigmas) of its GPS fix, nearest first; without a fix, the nearest in capture time.
+// Photos registered in one round are neighbours in the next (at most neighbour_rounds). A photo whose candidates
+// have not changed since its last try is not tried again. The result replaces the refused one, which is kept in it
+// under "shape_matching"; a failed try is recorded in the refused result under "neighbour_registration".
+void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsStore* store, int n_threads) {
+  const ImageCliOptions& cli = o.image;
+  struct Shot {
+    std::string key, path;
+    nlohmann::json result;
+    bool localized = false;
+    std::optional<Eigen::Vector2d> fix_xy;  // GPS fix in the map frame
+    double fix_sigma_m = 0, footprint_m = 0;
+    std::optional<double> time_s;
+    Eigen::Vector2d centre_xy = Eigen::Vector2d::Zero();
+    LocalizedOverheadPhoto photo;  // localized ones
+    std::vector<std::string> tried_with;
+  };
+  std::vector<Shot> shots;
+  const double ground_z = EstimateGroundZ(*lm.ctx.map);
+  size_t refused_without_position = 0;
+  const auto pose_from_json = [](const nlohmann::json& p) {
+    const auto& q = p.at("cam_from_map").at("qvec_wxyz");
+    const auto& t = p.at("cam_from_map").at("tvec_m");
+    return Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>())),
+                   Eigen::Vector3d(t.at(0).get<double>(), t.at(1).get<double>(), t.at(2).get<double>()));
+  };
+  for (const StoredResult& sr : store->ReadAll()) {
+    Shot s;
+    s.result = nlohmann::json::parse(sr.json, nullptr, false);
+    if (s.result.is_discarded() || sr.status == "error") continue;
+    s.key = sr.key;
+    s.path = sr.image;
+    s.localized = sr.status == "localized";
+    try {
+      if (s.localized) {
+        const nlohmann::json& cam = s.result.at("camera");
+        s.photo.camera.model_id = CameraModelFromName(cam.at("model").get<std::string>());
+        s.photo.camera.width = cam.at("width").get<int>();
+        s.photo.camera.height = cam.at("height").get<int>();
+        s.photo.camera.params = cam.at("params").get<std::vector<double>>();
+        s.photo.camera.Check(s.path + " result camera");
+        s.photo.cam_from_map = pose_from_json(s.result.at("pose"));
+        s.photo.sigma_position_m = s.result.at("pose").value("sigma_position_max_m", 0.0);
+        s.photo.name = fs::path(s.path).filename().string();
+        s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
+      }
+      ImageGeoTags tags;
+      std::optional<FlightLogMatch> log_match;
+      const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
+      s.time_s = CaptureClockTime(tags, s.path, lm.ctx);
+      if (prior.position_xy) s.fix_xy = *prior.position_xy, s.fix_sigma_m = prior.position_sigma_m;
+      if (!s.localized && !s.fix_xy && !s.time_s) ++refused_without_position;
+      if (!s.localized && prior.camera_z_m && lm.ctx.file_camera) {
+        const Camera& c = *lm.ctx.file_camera;
+        s.footprint_m = std::max(0.0, *prior.camera_z_m - ground_z) * std::hypot(c.width, c.height) / c.MeanFocalLength();
+      }
+      if (!s.localized && s.footprint_m <= 0) s.footprint_m = 1e9;  // no camera file: no footprint, the nearest photos
+      if (s.result.contains("neighbour_registration")) {
+        for (const auto& n : s.result["neighbour_registration"].value("tried_with", nlohmann::json::array())) s.tried_with.push_back(n.get<std::string>());
+      }
+    } catch (const std::exception& e) {
+      GEOLOC_LOG(kWarning) << s.path << ": left out of the registration from neighbours (" << e.what() << ")";
+      continue;
+    }
+    shots.push_back(std::move(s));
+  }
+  std::map<std::string, std::shared_ptr<const ImageFeatures>> features;  // by path
+  FeatureOptions fo;
+  fo.first_octave = 0;      // the native resolution: overlapping nadir photos at one altitude share their scale
+  fo.max_features = 6000;
+  int registered_total = 0, tried_total = 0;
+  for (int round = 0; round < cli.neighbour_rounds; ++round) {
+    struct Try {
+      Shot* shot;
+      std::vector<const Shot*> neighbours;
+    };
+    std::vector<Try> tries;
+    for (Shot& s : shots) {
+      if (s.localized || (!s.fix_xy && !s.time_s)) continue;
+      std::vector<std::pair<double, const Shot*>> near;
+      for (const Shot& n : shots) {
+        if (!n.localized) continue;
+        if (s.fix_xy) {
+          const double d = (n.centre_xy - *s.fix_xy).norm();
+          if (d <= s.footprint_m + 3 * s.fix_sigma_m) near.emplace_back(d, &n);
+        } else if (n.time_s) {
+          near.emplace_back(std::abs(*n.time_s - *s.time_s), &n);
+        }
+      }
+      std::sort(near.begin(), near.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+      if (near.size() > static_cast<size_t>(cli.neighbour_max_photos)) near.resize(static_cast<size_t>(cli.neighbour_max_photos));
+      if (static_cast<int>(near.size()) < cli.neighbours.min_views) continue;
+      Try t{&s, {}};
+      std::vector<std::string> names;
+      for (const auto& [d, n] : near) t.neighbours.push_back(n), names.push_back(n->photo.name);
+      std::sort(names.begin(), names.end());
+      if (names == s.tried_with) continue;  // the same candidates as the last try
+      tries.push_back(t);
+    }
+    if (tries.empty()) break;
+    // Features of every photo this round needs, once.
+    std::vector<std::string> need;
+    for (const Try& t : tries) {
+      need.push_back(t.shot->path);
+      for (const Shot* n : t.neighbours) need.push_back(n->path);
+    }
+    std::sort(need.begin(), need.end());
+    need.erase(std::unique(need.begin(), need.end()), need.end());
+    need.erase(std::remove_if(need.begin(), need.end(), [&](const std::string& p) { return features.count(p) > 0; }), need.end());
+    std::vector<std::shared_ptr<const ImageFeatures>> extracted(need.size());
+    ParallelFor(need.size(), n_threads, 1, [&](size_t begin, size_t end) {
+      for (size_t i = begin; i < end; ++i) {
+        try {
+          extracted[i] = std::make_shared<const ImageFeatures>(ExtractFeaturesFromFile(need[i], fo));
+        } catch (const InputError& e) {
+          GEOLOC_LOG(kWarning) << need[i] << ": no features for the registration from neighbours (" << e.what() << ")";
+          extracted[i] = std::make_shared<const ImageFeatures>();
+        }
+      }
+    });
+    for (size_t i = 0; i < need.size(); ++i) features[need[i]] = extracted[i];
+    std::atomic<int> registered{0};
+    std::vector<char> now_localized(tries.size(), 0);
+    std::vector<nlohmann::ordered_json> new_results(tries.size());
+    ProgressReporter progress("registering from neighbours, round " + std::to_string(round + 1), tries.size(),
+                              ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", "localized"});
+    ParallelFor(tries.size(), n_threads, 1, [&](size_t begin, size_t end) {
+      for (size_t i = begin; i < end; ++i) {
+        Shot& s = *tries[i].shot;
+        std::vector<LocalizedOverheadPhoto> localized;
+        std::vector<std::string> names;
+        for (const Shot* n : tries[i].neighbours) {
+          LocalizedOverheadPhoto p = n->photo;
+          p.features = features.at(n->path).get();
+          localized.push_back(p);
+          names.push_back(p.name);
+        }
+        std::sort(names.begin(), names.end());
+        nlohmann::ordered_json j;
+        bool ok = false;
+        try {
+          ImageGeoTags tags;
+          std::optional<FlightLogMatch> log_match;
+          const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
+          const ImageFeatures& f = *features.at(s.path);
+          std::string camera_source;
+          const Camera camera = CameraOfImage(s.path, f.width, f.height, tags, lm.ctx, &camera_source, 8);
+          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(f, camera, prior, localized, cli.neighbours);
+          nlohmann::ordered_json tried = nlohmann::ordered_json::array();
+          for (const NeighbourMatchCount& n : reg.neighbours) tried.push_back({{"image", n.name}, {"matches", n.matches}, {"inlier_points", n.inliers}});
+          if (reg.result.localized) {
+            j = ResultJson(reg.result, *lm.ctx.map, s.path, camera, camera_source, OptionsJson(cli));
+            j["altitude_source"] = s.result.value("altitude_source", std::string());
+            if (prior.camera_z_m) j["prior_camera_z_m"] = *prior.camera_z_m;
+            j["gps_prior_used"] = prior.position_xy.has_value();
+            j["attitude_prior_used"] = prior.map_from_cam_attitude.has_value();
+            j["registered_from"] = {{"points", reg.num_points}, {"round", round + 1}, {"neighbours", tried}};
+            j["shape_matching"] = {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}};
+            ok = true;
+          } else {
+            j = s.result;
+            j["neighbour_registration"] = {{"reason", reg.result.reason}, {"points", reg.num_points}, {"round", round + 1}, {"neighbours", tried}, {"tried_with", names}};
+          }
+        } catch (const InputError& e) {
+          j = s.result;
+          j["neighbour_registration"] = {{"reason", std::string("error: ") + e.what()}, {"tried_with", names}};
+        }
+        s.tried_with = names;
+        new_results[i] = j;
+        now_localized[i] = ok;
+        if (ok) ++registered;
+        progress.Add(1, ok ? 1 : 0);
+      }
+    });
+    progress.Finish();
+    for (size_t i = 0; i < tries.size(); ++i) {
+      Shot& s = *tries[i].shot;
+      store->Put({s.key, s.path, new_results[i]["status"].get<std::string>(), new_results[i].dump(2) + "\n"});
+      s.result = nlohmann::json::parse(new_results[i].dump());
+      if (now_localized[i]) {
+        s.localized = true;
+        const Rigid3d pose = pose_from_json(s.result.at("pose"));
+        s.photo.camera.model_id = CameraModelFromName(s.result["camera"]["model"].get<std::string>());
+        s.photo.camera.width = s.result["camera"]["width"].get<int>();
+        s.photo.camera.height = s.result["camera"]["height"].get<int>();
+        s.photo.camera.params = s.result["camera"]["params"].get<std::vector<double>>();
+        s.photo.cam_from_map = pose;
+        s.photo.sigma_position_m = s.result["pose"].value("sigma_position_max_m", 0.0);
+        s.photo.name = fs::path(s.path).filename().string();
+        s.centre_xy = pose.InverseTranslation().head<2>();
+      }
+    }
+    tried_total += static_cast<int>(tries.size());
+    registered_total += registered;
+    std::cout << "registered from neighbours, round " << round + 1 << ": " << tries.size() << " refused photos tried, " << registered << " localized\n";
+    if (registered == 0) break;
+  }
+  std::cout << "registration from neighbours: " << tried_total << " tries, " << registered_total << " photos localized"
+            << (refused_without_position ? ", " + std::to_string(refused_without_position) + " refused photos without GPS fix or capture time not tried" : "") << "\n";
+}
+
 int RunBatch(BatchOptions o) {
   if (o.image.out_dir.empty()) throw InputError("--out", "value", "", "batch needs a results file");
   // The archive: every image file of a directory (recursively) or the lines of a list file, sorted. Each image's
@@ -588,6 +805,7 @@ int RunBatch(BatchOptions o) {
   std::cout << "batch: " << images.size() << " images, " << done_before << " done before, " << todo.size() << " localized now by "
             << n_threads << " workers: " << localized << " localized\n";
   if (o.image.gps_correlation_s > 0) RetryWithNeighbourGps(o, *lm, &store, n_threads);
+  if (o.image.register_from_neighbours) RegisterFromNeighbours(o, *lm, &store, n_threads);
   for (const auto& [reason, n] : reasons) std::cout << "  " << n << " x " << reason << "\n";
   const double wall = std::chrono::duration<double>(Clock::now() - t_start).count();
   if (!todo.empty()) {
@@ -1070,6 +1288,16 @@ void AddBatchCommand(CLI::App& app) {
                 "time, seconds (first-order Gauss-Markov): after the pass over the archive, each photo refused with a GPS prior is localized "
                 "once more with its fix corrected by the error its nearest localized photo in time measured (within 3 correlation times; "
                 "rho = exp(-dt / tau), sigma x sqrt(1 - rho^2)); 0: off, every fix on its own")->capture_default_str();
+  c->add_flag("--register-from-neighbours", o->image.register_from_neighbours, "overhead: after the pass over the archive, register each refused photo "
+              "from the localized photos that overlap it (SIFT matches, points triangulated from 2 or more of them, PnP, the sensor priors' gate; "
+              "method overhead-neighbours)");
+  c->add_option("--neighbour-min-inliers", o->image.neighbours.min_inliers, "With --register-from-neighbours: PnP inliers a registered pose needs")->capture_default_str();
+  c->add_option("--neighbour-max-photos", o->image.neighbour_max_photos, "With --register-from-neighbours: localized photos tried per refused photo, "
+                "the nearest to its GPS fix (within its footprint diagonal + 3 GPS sigmas) or in capture time")->capture_default_str();
+  c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds (photos registered in one are neighbours "
+                "in the next)")->capture_default_str();
+  c->add_option("--neighbour-max-tilt", o->image.neighbours.max_tilt_from_gimbal_deg, "With --register-from-neighbours: a registered pose's gravity "
+                "at most this far from the gimbal's, degrees (0: not checked)")->capture_default_str();
   cli::SetRun(c, [o] { return RunBatch(*o); });
 }
 

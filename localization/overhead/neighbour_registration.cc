@@ -1,0 +1,293 @@
+#include "localization/overhead/neighbour_registration.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <opencv2/features2d.hpp>
+#include <optional>
+#include <sstream>
+
+#include "formats/core/error.h"
+#include "formats/geometry/angles.h"
+
+namespace geoloc {
+namespace {
+
+std::string Fmt(double v, int precision = 2) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(precision);
+  s << v;
+  return s.str();
+}
+
+cv::Mat FloatDescriptors(const ImageFeatures& f) {
+  const cv::Mat d(static_cast<int>(f.size()), 128, CV_8U, const_cast<std::uint8_t*>(f.descriptors.data()));
+  cv::Mat out;
+  d.convertTo(out, CV_32F);
+  return out;
+}
+
+struct Observation {
+  size_t photo;          // index into the localized photos
+  Eigen::Vector2d xy;    // px
+};
+
+// Least-squares intersection of the rays (the point nearest to all of them), with the widest angle between two of
+// them (radians). nullopt when the rays are (nearly) parallel.
+std::optional<Eigen::Vector3d> IntersectRays(const std::vector<Eigen::Vector3d>& centres, const std::vector<Eigen::Vector3d>& directions, double* widest_rad) {
+  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < centres.size(); ++i) {
+    const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - directions[i] * directions[i].transpose();
+    a += p;
+    b += p * centres[i];
+  }
+  *widest_rad = 0;
+  for (size_t i = 0; i < directions.size(); ++i) {
+    for (size_t k = i + 1; k < directions.size(); ++k) *widest_rad = std::max(*widest_rad, std::acos(std::clamp(directions[i].dot(directions[k]), -1.0, 1.0)));
+  }
+  const Eigen::FullPivLU<Eigen::Matrix3d> lu(a);
+  if (lu.rank() < 3) return std::nullopt;
+  return lu.solve(b);
+}
+
+}  // namespace
+
+void NeighbourRegistrationOptions::Check() const {
+  const auto bad = [](const std::string& field, double v, const std::string& expected) {
+    throw InputError("neighbour registration options", field, Fmt(v, 4), expected);
+  };
+  if (!(ratio > 0 && ratio <= 1)) bad("ratio", ratio, "in (0, 1]");
+  if (min_views < 2) bad("min_views", min_views, ">= 2 (a point is triangulated from two localized photos at least)");
+  if (!(min_triangulation_angle_deg > 0 && min_triangulation_angle_deg < 90)) bad("min_triangulation_angle_deg", min_triangulation_angle_deg, "in (0, 90) degrees");
+  if (!(max_triangulation_error_px > 0)) bad("max_triangulation_error_px", max_triangulation_error_px, "> 0 px");
+  if (!(ransac_threshold_px > 0)) bad("ransac_threshold_px", ransac_threshold_px, "> 0 px");
+  if (min_inliers < 6) bad("min_inliers", min_inliers, ">= 6");
+  if (!(min_inlier_area_share >= 0 && min_inlier_area_share < 1)) bad("min_inlier_area_share", min_inlier_area_share, "in [0, 1)");
+  if (!(max_rms_px > 0)) bad("max_rms_px", max_rms_px, "> 0 px");
+  if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "in [0, 1) (0: off)");
+  if (!(max_tilt_from_gimbal_deg >= 0)) bad("max_tilt_from_gimbal_deg", max_tilt_from_gimbal_deg, ">= 0 degrees (0: off)");
+  if (!(max_position_sigma_m > 0)) bad("max_position_sigma_m", max_position_sigma_m, "> 0 metres");
+}
+
+NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior,
+                                                      const std::vector<LocalizedOverheadPhoto>& localized,
+                                                      const NeighbourRegistrationOptions& o) {
+  o.Check();
+  const auto t0 = std::chrono::steady_clock::now();
+  NeighbourRegistration out;
+  LocalizationResult& r = out.result;
+  r.method = "overhead-neighbours";
+  r.num_features = static_cast<int>(photo.size());
+  const auto finish = [&](const std::string& reason) -> NeighbourRegistration& {
+    r.reason = reason;
+    r.seconds["total"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  };
+  if (static_cast<int>(localized.size()) < o.min_views) {
+    return finish("too few localized neighbours: " + std::to_string(localized.size()) + " (at least " + std::to_string(o.min_views) + ")");
+  }
+  if (photo.size() < static_cast<size_t>(o.min_inliers)) return finish("too few features: " + std::to_string(photo.size()));
+  // Matches of the photo's keypoints to each localized photo's (ratio test).
+  const cv::Mat query = FloatDescriptors(photo);
+  std::vector<std::vector<Observation>> seen_in(photo.size());
+  cv::BFMatcher matcher(cv::NORM_L2);
+  for (size_t n = 0; n < localized.size(); ++n) {
+    const ImageFeatures& f = *localized[n].features;
+    NeighbourMatchCount count;
+    count.name = localized[n].name;
+    if (f.size() >= 2) {
+      std::vector<std::vector<cv::DMatch>> knn;
+      matcher.knnMatch(query, FloatDescriptors(f), knn, 2);
+      for (const auto& m : knn) {
+        if (m.size() < 2 || !(m[0].distance < o.ratio * m[1].distance)) continue;
+        const Eigen::Vector4f& k = f.keypoints[static_cast<size_t>(m[0].trainIdx)];
+        seen_in[static_cast<size_t>(m[0].queryIdx)].push_back({n, Eigen::Vector2d(k.x(), k.y())});
+        ++count.matches;
+      }
+    }
+    out.neighbours.push_back(count);
+    r.num_matches += count.matches;
+  }
+  // Points of the scene: each photo keypoint seen in min_views localized photos, triangulated from them.
+  std::vector<Eigen::Vector2d> points2d;
+  std::vector<Eigen::Vector3d> points3d;
+  std::vector<std::vector<size_t>> point_views;
+  const double min_angle = DegToRad(o.min_triangulation_angle_deg);
+  for (size_t q = 0; q < photo.size(); ++q) {
+    std::vector<Observation> obs = seen_in[q];
+    while (static_cast<int>(obs.size()) >= o.min_views) {
+      std::vector<Eigen::Vector3d> centres, directions;
+      bool rays_ok = true;
+      for (const Observation& ob : obs) {
+        const LocalizedOverheadPhoto& p = localized[ob.photo];
+        const auto ray = p.camera.RayFromImg(ob.xy);
+        if (!ray) {
+          rays_ok = false;
+          break;
+        }
+        centres.push_back(p.cam_from_map.InverseTranslation());
+        directions.push_back((p.cam_from_map.rotation.conjugate() * *ray).normalized());
+      }
+      if (!rays_ok) break;
+      double widest = 0;
+      const auto x = IntersectRays(centres, directions, &widest);
+      if (!x || widest < min_angle) break;
+      // Its reprojection in each localized photo; the worst view of three or more is dropped once and the rest tried.
+      double worst = 0;
+      size_t worst_i = 0;
+      for (size_t i = 0; i < obs.size(); ++i) {
+        const LocalizedOverheadPhoto& p = localized[obs[i].photo];
+        const auto px = p.camera.Project(p.cam_from_map * *x);
+        const double e = px ? (*px - obs[i].xy).norm() : 1e9;
+        if (e > worst) worst = e, worst_i = i;
+      }
+      if (worst <= o.max_triangulation_error_px) {
+        points2d.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
+        points3d.push_back(*x);
+        std::vector<size_t> views;
+        for (const Observation& ob : obs) views.push_back(ob.photo);
+        point_views.push_back(views);
+        break;
+      }
+      if (static_cast<int>(obs.size()) == o.min_views) break;
+      obs.erase(obs.begin() + static_cast<std::ptrdiff_t>(worst_i));
+    }
+  }
+  out.num_points = static_cast<int>(points3d.size());
+  r.scores["triangulated_points"] = out.num_points;
+  if (out.num_points < o.min_inliers) {
+    return finish("too few points: " + std::to_string(out.num_points) + " of the photo's keypoints triangulated from " + std::to_string(o.min_views) +
+                  " or more localized photos (at least " + std::to_string(o.min_inliers) + "; " + std::to_string(r.num_matches) + " matches)");
+  }
+  // PnP RANSAC on normalized coordinates (the distortion removed), then the Ceres refinement on the inliers.
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> normalized;
+  std::vector<size_t> kept;
+  for (size_t i = 0; i < points3d.size(); ++i) {
+    const auto uv = camera.CamFromImg(points2d[i]);
+    if (!uv) continue;
+    object.emplace_back(points3d[i].x(), points3d[i].y(), points3d[i].z());
+    normalized.emplace_back(uv->x(), uv->y());
+    kept.push_back(i);
+  }
+  const double f_px = camera.MeanFocalLength();
+  cv::Mat rvec, tvec;
+  std::vector<int> ransac_inliers;
+  // The points' mean is subtracted: map coordinates of hundreds of metres would cost the minimal solver precision.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : object) mean += Eigen::Vector3d(p.x, p.y, p.z);
+  mean /= static_cast<double>(std::max<size_t>(1, object.size()));
+  std::vector<cv::Point3d> centred;
+  for (const auto& p : object) centred.emplace_back(p.x - mean.x(), p.y - mean.y(), p.z - mean.z());
+  const bool solved = object.size() >= 6 && cv::solvePnPRansac(centred, normalized, cv::Mat::eye(3, 3, CV_64F), cv::Mat(), rvec, tvec, false, 2000,
+                                                               o.ransac_threshold_px / f_px, 0.9999, ransac_inliers, cv::SOLVEPNP_EPNP);
+  if (!solved || static_cast<int>(ransac_inliers.size()) < o.min_inliers) {
+    return finish("too few PnP inliers: " + std::to_string(ransac_inliers.size()) + " of " + std::to_string(object.size()) + " points (at least " +
+                  std::to_string(o.min_inliers) + ")");
+  }
+  cv::Mat rm;
+  cv::Rodrigues(rvec, rm);
+  Eigen::Matrix3d rot;
+  cv::cv2eigen(rm, rot);
+  Eigen::Vector3d t(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+  Rigid3d cam_from_map(Eigen::Quaterniond(rot), t - rot * mean);
+  std::vector<Eigen::Vector2d> in2d;
+  std::vector<Eigen::Vector3d> in3d;
+  for (const int i : ransac_inliers) {
+    in2d.push_back(points2d[kept[static_cast<size_t>(i)]]);
+    in3d.push_back(points3d[kept[static_cast<size_t>(i)]]);
+  }
+  Eigen::Matrix<double, 6, 6> cov;
+  bool has_cov = false;
+  if (!RefinePose(camera, in2d, in3d, 1.0, &cam_from_map, &cov, &has_cov)) return finish("refinement failed");
+  r.has_pose = true;
+  r.cam_from_map = cam_from_map;
+  // Inliers of the refined pose over all points, their RMS and extent.
+  double sq = 0;
+  int inliers = 0;
+  Eigen::Vector2d lo(1e18, 1e18), hi(-1e18, -1e18);
+  std::vector<int> per_photo(localized.size(), 0);
+  for (size_t i = 0; i < points3d.size(); ++i) {
+    const auto px = camera.Project(cam_from_map * points3d[i]);
+    if (!px) continue;
+    const double e = (*px - points2d[i]).norm();
+    if (e > o.ransac_threshold_px) continue;
+    ++inliers;
+    sq += e * e;
+    lo = lo.cwiseMin(points2d[i]);
+    hi = hi.cwiseMax(points2d[i]);
+    for (const size_t v : point_views[i]) ++per_photo[v];
+  }
+  r.num_inliers = inliers;
+  r.reprojection_rms_px = inliers ? std::sqrt(sq / inliers) : 0;
+  for (size_t n = 0; n < localized.size(); ++n) {
+    out.neighbours[n].inliers = per_photo[n];
+    if (per_photo[n] > 0) r.reference_images.push_back(localized[n].name);
+  }
+  // The localized photos' own errors move their triangulated points together: their largest position variance is
+  // added to the centre's (a conservative bound; the rotation's is left to the reprojection).
+  double neighbour_var = 0;
+  for (size_t n = 0; n < localized.size(); ++n) {
+    if (per_photo[n] > 0) neighbour_var = std::max(neighbour_var, localized[n].sigma_position_m * localized[n].sigma_position_m);
+  }
+  if (has_cov) cov.block<3, 3>(3, 3) += neighbour_var * Eigen::Matrix3d::Identity();
+  r.covariance = cov;
+  r.has_covariance = has_cov;
+  r.scores["pnp_inliers"] = inliers;
+  const double area_share = inliers ? std::max(0.0, (hi - lo).x()) * std::max(0.0, (hi - lo).y()) / (static_cast<double>(camera.width) * camera.height) : 0;
+  r.scores["inlier_area_share"] = area_share;
+  if (inliers < o.min_inliers) return finish("too few inliers after the refinement: " + std::to_string(inliers) + " (at least " + std::to_string(o.min_inliers) + ")");
+  if (area_share < o.min_inlier_area_share) {
+    return finish("inliers in a corner of the photo: their extent covers " + Fmt(100 * area_share, 0) + " % of it (at least " + Fmt(100 * o.min_inlier_area_share, 0) + " %)");
+  }
+  if (r.reprojection_rms_px > o.max_rms_px) return finish("reprojection RMS " + Fmt(r.reprojection_rms_px) + " px is too high (at most " + Fmt(o.max_rms_px) + ")");
+  // The sensors gate the pose as they gate the shape matcher's (chi-square of the centre against altitude and GPS).
+  const Eigen::Vector3d c = cam_from_map.InverseTranslation();
+  double chi2 = 0;
+  int dof = 0;
+  std::string prior_text;
+  if (prior.camera_z_m) {
+    chi2 += std::pow((c.z() - *prior.camera_z_m) / prior.camera_z_sigma_m, 2);
+    ++dof;
+    prior_text = Fmt(c.z() - *prior.camera_z_m) + " m from the altitude";
+  }
+  if (prior.position_xy) {
+    const double d = (c.head<2>() - *prior.position_xy).norm();
+    chi2 += std::pow(d / prior.position_sigma_m, 2);
+    dof += 2;
+    prior_text += (prior_text.empty() ? "" : ", ") + Fmt(d, 1) + " m from the GPS fix";
+  }
+  r.scores["prior_chi2"] = chi2;
+  if (o.prior_gate_probability > 0 && dof > 0) {
+    const double gate = ChiSquareQuantile(dof, o.prior_gate_probability);
+    if (chi2 > gate) {
+      return finish("inconsistent with the sensor priors: the registered camera is " + prior_text + " (chi-square " + Fmt(chi2, 1) + " > " + Fmt(gate, 1) + ", " +
+                    std::to_string(dof) + " degrees of freedom)");
+    }
+  }
+  if (prior.map_from_cam_attitude) {
+    const Eigen::Vector3d up_pose = cam_from_map.rotation * Eigen::Vector3d::UnitZ();
+    const Eigen::Vector3d up_gimbal = prior.map_from_cam_attitude->transpose() * Eigen::Vector3d::UnitZ();
+    const double tilt_deg = RadToDeg(std::acos(std::clamp(up_pose.dot(up_gimbal), -1.0, 1.0)));
+    r.scores["tilt_from_gimbal_deg"] = tilt_deg;
+    if (o.max_tilt_from_gimbal_deg > 0 && tilt_deg > o.max_tilt_from_gimbal_deg) {
+      return finish("inconsistent with the gimbal: the registered pose's gravity is " + Fmt(tilt_deg) + " deg from the gimbal's (at most " + Fmt(o.max_tilt_from_gimbal_deg) + ")");
+    }
+  }
+  if (!has_cov) return finish("degenerate: the pose covariance is rank-deficient");
+  if (r.MaxPositionSigmaM() > o.max_position_sigma_m) {
+    return finish("poorly constrained: position sigma " + Fmt(r.MaxPositionSigmaM()) + " m (at most " + Fmt(o.max_position_sigma_m) + ")");
+  }
+  r.localized = true;
+  r.status = "localized";
+  return finish("ok");
+}
+
+}  // namespace geoloc

@@ -1,0 +1,71 @@
+#pragma once
+// Overhead photos registered from overlapping photos that are already localized: the resection step of aerial
+// triangulation (and of incremental SfM, e.g. COLMAP's image registration). The shape matcher of seed 000 refuses
+// a photo whose view holds too little of the map (no corner, wall tops in one direction, a look-alike roof within
+// the GPS window); a survey's photos overlap, and where a refused photo shares texture with two or more localized
+// ones, the SIFT matches it has with both are points of the scene those localized poses triangulate. PnP (RANSAC)
+// on those points and a Ceres refinement give its 6-DoF pose, checked against its own sensor priors (altitude, GPS,
+// gimbal gravity) as the shape matcher's poses are.
+//
+// No assumption about the scene's surface (ground plane, roofs) is made: every 3D point is triangulated from at
+// least two localized photos, with a minimum intersection angle and a reprojection check in each of them.
+// The pose's covariance is the reprojection covariance of the refinement plus the localized photos' own position
+// variance (the largest of them, added on the diagonal: their errors move the triangulated points together).
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "formats/camera/camera_models.h"
+#include "formats/features/features.h"
+#include "formats/geometry/rigid3.h"
+#include "localization/ground/ground_localizer.h"
+#include "localization/overhead/overhead_localizer.h"
+
+namespace geoloc {
+
+struct NeighbourRegistrationOptions {
+  double ratio = 0.8;                        // Lowe's ratio test of the SIFT matches of the photo to each localized one
+  int min_views = 2;                         // localized photos a 3D point is triangulated from, at least
+  double min_triangulation_angle_deg = 3.0;  // the widest angle between its rays, at least (degrees)
+  double max_triangulation_error_px = 2.0;   // its reprojection error in each of those photos, at most (px)
+  double ransac_threshold_px = 3.0;          // PnP RANSAC inlier threshold (px)
+  int min_inliers = 40;                      // PnP inliers after the refinement, at least
+  double min_inlier_area_share = 0.1;        // the inliers' bounding box covers at least this share of the image
+  double max_rms_px = 2.0;                   // reprojection RMS of the inliers, at most (px; the neighbours' pose errors move their points)
+  double prior_gate_probability = 0.999;     // refined centre inside this chi-square quantile of the GPS and altitude priors
+  double max_tilt_from_gimbal_deg = 0.6;     // gravity of the pose within this of the gimbal's (0: not checked)
+  double max_position_sigma_m = 0.5;         // worst-axis position sigma, at most (metres)
+  void Check() const;                        // throws InputError naming the bad field
+};
+
+// A localized photo: its pose, intrinsics, features and how well its position is known.
+struct LocalizedOverheadPhoto {
+  std::string name;
+  Camera camera;
+  Rigid3d cam_from_map;
+  double sigma_position_m = 0;      // worst-axis 1-sigma of its camera centre, metres
+  const ImageFeatures* features = nullptr;
+};
+
+struct NeighbourMatchCount {
+  std::string name;
+  int matches = 0;      // ratio-test matches with the photo
+  int inliers = 0;      // of them, observations of PnP inliers
+};
+
+struct NeighbourRegistration {
+  // method "overhead-neighbours"; localized or not with the reason; scores: points, inliers, prior chi-square,
+  // tilt from the gimbal. reference_images: the localized photos whose points are inliers.
+  LocalizationResult result;
+  int num_points = 0;                            // triangulated 3D points matched to the photo
+  std::vector<NeighbourMatchCount> neighbours;   // per localized photo given
+};
+
+// Registers `photo` (intrinsics `camera`, sensor prior `prior`) from `localized` (two or more overlapping
+// localized photos). `tilt_sigma_deg` is the gimbal's; `altitude` and GPS priors gate the pose as
+// OverheadLocalizerOptions::prior_gate_probability does. Thread-safe; throws InputError for bad options.
+NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior,
+                                                      const std::vector<LocalizedOverheadPhoto>& localized,
+                                                      const NeighbourRegistrationOptions& options);
+
+}  // namespace geoloc

@@ -1,0 +1,152 @@
+// Registration of an overhead photo from localized overlapping photos on a problem with a known answer: scene points
+// with unique random descriptors, seen by nadir cameras of known poses; the photo's pose is recovered from the
+// points its localized neighbours triangulate, and each refusal names its reason.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <random>
+
+#include "formats/core/error.h"
+#include "formats/geometry/angles.h"
+#include "localization/overhead/neighbour_registration.h"
+
+namespace geoloc {
+namespace {
+
+constexpr int kWidth = 2000, kHeight = 1500;
+constexpr double kFocal = 1400;
+
+Rigid3d NadirCamFromMap(const Eigen::Vector3d& centre, double yaw_deg, double tilt_deg = 0) {
+  // map_from_cam: x right, y down, z along the view (down), turned by yaw about the vertical, tilted about x.
+  const Eigen::Matrix3d nadir = (Eigen::Matrix3d() << 1, 0, 0, 0, -1, 0, 0, 0, -1).finished();
+  const Eigen::Matrix3d map_from_cam = Eigen::AngleAxisd(DegToRad(yaw_deg), Eigen::Vector3d::UnitZ()).toRotationMatrix() * nadir *
+                                       Eigen::AngleAxisd(DegToRad(tilt_deg), Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const Eigen::Quaterniond q(map_from_cam.transpose());
+  return Rigid3d(q, -(q * centre));
+}
+
+struct Scene {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::array<std::uint8_t, 128>> descriptors;
+};
+
+Scene MakeScene(int n, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> xy(-40, 40), roof(0, 1);
+  std::uniform_int_distribution<int> byte(0, 255);
+  Scene s;
+  for (int i = 0; i < n; ++i) {
+    const double x = xy(rng), y = xy(rng);
+    const double z = (x > 0 && y > 0) ? 18 : (roof(rng) < 0.1 ? 0.5 : 0);  // a roof at 18 m, ground, a little clutter
+    s.points.emplace_back(x, y, z);
+    std::array<std::uint8_t, 128> d{};
+    for (auto& b : d) b = static_cast<std::uint8_t>(byte(rng));
+    s.descriptors.push_back(d);
+  }
+  return s;
+}
+
+ImageFeatures Observe(const Scene& s, const Camera& camera, const Rigid3d& cam_from_map, double noise_px, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0, noise_px);
+  ImageFeatures f;
+  f.width = camera.width;
+  f.height = camera.height;
+  for (size_t i = 0; i < s.points.size(); ++i) {
+    const auto px = camera.Project(cam_from_map * s.points[i]);
+    if (!px || px->x() < 0 || px->y() < 0 || px->x() >= camera.width || px->y() >= camera.height) continue;
+    f.keypoints.emplace_back(static_cast<float>(px->x() + noise(rng)), static_cast<float>(px->y() + noise(rng)), 2.f, 0.f);
+    f.descriptors.insert(f.descriptors.end(), s.descriptors[i].begin(), s.descriptors[i].end());
+  }
+  return f;
+}
+
+struct KnownScene {
+  Scene scene = MakeScene(3000, 7);
+  Camera camera = Camera::Create(CameraModelId::kSimplePinhole, kFocal, kWidth, kHeight);
+  std::vector<Rigid3d> poses = {NadirCamFromMap({-8, 0, 60}, 10), NadirCamFromMap({8, 2, 61}, 12), NadirCamFromMap({0, 10, 59}, 8)};
+  std::vector<ImageFeatures> features;
+  std::vector<LocalizedOverheadPhoto> localized;
+  Rigid3d truth = NadirCamFromMap({2, -6, 60.5}, 11, 1.0);
+  OverheadPrior prior;
+  KnownScene() {
+    for (size_t i = 0; i < poses.size(); ++i) features.push_back(Observe(scene, camera, poses[i], 0.3, 100 + static_cast<std::uint32_t>(i)));
+    for (size_t i = 0; i < poses.size(); ++i) localized.push_back({"n" + std::to_string(i) + ".jpg", camera, poses[i], 0.05, &features[i]});
+    prior.camera_z_m = 60.4;
+    prior.camera_z_sigma_m = 0.3;
+    prior.position_xy = Eigen::Vector2d(3, -4);
+    prior.position_sigma_m = 3;
+    prior.map_from_cam_attitude = truth.rotation.conjugate().toRotationMatrix();
+    prior.has_yaw = true;
+  }
+};
+
+TEST(NeighbourRegistration, RecoversTheKnownPose) {
+  KnownScene s;
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, NeighbourRegistrationOptions());
+  ASSERT_TRUE(reg.result.localized) << reg.result.reason;
+  EXPECT_EQ(reg.result.method, "overhead-neighbours");
+  EXPECT_LT((reg.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.05);
+  EXPECT_LT(RadToDeg(reg.result.cam_from_map.rotation.angularDistance(s.truth.rotation)), 0.05);
+  EXPECT_GT(reg.num_points, 500);
+  EXPECT_LT(reg.result.reprojection_rms_px, 0.8);
+  ASSERT_TRUE(reg.result.has_covariance);
+  // The neighbours' own 5 cm is in the reported sigma.
+  EXPECT_GE(reg.result.MaxPositionSigmaM(), 0.05);
+  EXPECT_LT(reg.result.MaxPositionSigmaM(), 0.2);
+  EXPECT_EQ(reg.neighbours.size(), 3u);
+  for (const NeighbourMatchCount& n : reg.neighbours) EXPECT_GT(n.inliers, 100) << n.name;
+}
+
+TEST(NeighbourRegistration, RefusalsNameTheirReason) {
+  KnownScene s;
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  NeighbourRegistrationOptions o;
+  // One localized photo triangulates nothing.
+  {
+    const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, {s.localized[0]}, o);
+    EXPECT_FALSE(reg.result.localized);
+    EXPECT_NE(reg.result.reason.find("too few localized neighbours"), std::string::npos) << reg.result.reason;
+  }
+  // A photo of another place: its descriptors match nothing.
+  {
+    const ImageFeatures other = Observe(MakeScene(3000, 99), s.camera, s.truth, 0.3, 5);
+    const auto reg = RegisterFromLocalizedNeighbours(other, s.camera, s.prior, s.localized, o);
+    EXPECT_FALSE(reg.result.localized);
+    EXPECT_NE(reg.result.reason.find("too few points"), std::string::npos) << reg.result.reason;
+  }
+  // A GPS fix 20 m off (3 m sigma): the sensors refuse the pose.
+  {
+    OverheadPrior far = s.prior;
+    far.position_xy = Eigen::Vector2d(22, -6);
+    const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, far, s.localized, o);
+    EXPECT_FALSE(reg.result.localized);
+    EXPECT_TRUE(reg.result.has_pose);
+    EXPECT_NE(reg.result.reason.find("inconsistent with the sensor priors"), std::string::npos) << reg.result.reason;
+  }
+  // A gimbal 2 deg off the photo's gravity.
+  {
+    OverheadPrior tilted = s.prior;
+    tilted.map_from_cam_attitude = NadirCamFromMap({0, 0, 0}, 11, 3.0).rotation.conjugate().toRotationMatrix();
+    const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, tilted, s.localized, o);
+    EXPECT_FALSE(reg.result.localized);
+    EXPECT_NE(reg.result.reason.find("inconsistent with the gimbal"), std::string::npos) << reg.result.reason;
+  }
+  // Localized photos 10 cm apart see the points from one place: no intersection angle.
+  {
+    std::vector<ImageFeatures> f;
+    const std::vector<Rigid3d> poses = {NadirCamFromMap({0, 0, 60}, 10), NadirCamFromMap({0.1, 0, 60}, 10)};
+    for (size_t i = 0; i < poses.size(); ++i) f.push_back(Observe(s.scene, s.camera, poses[i], 0.3, 200 + static_cast<std::uint32_t>(i)));
+    const std::vector<LocalizedOverheadPhoto> close = {{"a.jpg", s.camera, poses[0], 0.05, &f[0]}, {"b.jpg", s.camera, poses[1], 0.05, &f[1]}};
+    const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, close, o);
+    EXPECT_FALSE(reg.result.localized);
+    EXPECT_NE(reg.result.reason.find("too few points"), std::string::npos) << reg.result.reason;
+  }
+  // Bad options are refused, naming the field.
+  o.min_views = 1;
+  EXPECT_THROW(RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, o), InputError);
+}
+
+}  // namespace
+}  // namespace geoloc
