@@ -231,13 +231,40 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     out.neighbours[n].inliers = per_photo[n];
     if (per_photo[n] > 0) r.reference_images.push_back(localized[n].name);
   }
-  // The localized photos' own errors move their triangulated points together: their largest position variance is
-  // added to the centre's (a conservative bound; the rotation's is left to the reprojection).
-  double neighbour_var = 0;
-  for (size_t n = 0; n < localized.size(); ++n) {
-    if (per_photo[n] > 0) neighbour_var = std::max(neighbour_var, localized[n].sigma_position_m * localized[n].sigma_position_m);
+  // The localized photos' own pose errors move and turn their triangulated points together, and the photo
+  // inherits them: their covariances, weighted by their shares of the inlier observations, times the square of the
+  // depth-to-baseline ratio of the points (an error of the baseline b between two photos moves a point at depth d
+  // by d / b times it along the depth: the structure the photo is registered on is that much less certain than
+  // its makers).
+  if (has_cov) {
+    double observations = 0;
+    Eigen::Matrix<double, 6, 6> inherited = Eigen::Matrix<double, 6, 6>::Zero();
+    for (size_t n = 0; n < localized.size(); ++n) observations += per_photo[n];
+    for (size_t n = 0; n < localized.size(); ++n) {
+      if (per_photo[n] > 0) inherited += (per_photo[n] / observations) * localized[n].covariance;
+    }
+    // Per inlier point: its mean depth in its views over the widest baseline between them; the median of those.
+    std::vector<double> ratios;
+    for (size_t i = 0; i < points3d.size(); ++i) {
+      const auto px = camera.Project(cam_from_map * points3d[i]);
+      if (!px || (*px - points2d[i]).norm() > o.ransac_threshold_px) continue;
+      double depth = 0, baseline = 0;
+      for (const size_t v : point_views[i]) {
+        depth += (localized[v].cam_from_map * points3d[i]).z() / static_cast<double>(point_views[i].size());
+        for (const size_t w : point_views[i]) {
+          baseline = std::max(baseline, (localized[v].cam_from_map.InverseTranslation() - localized[w].cam_from_map.InverseTranslation()).norm());
+        }
+      }
+      if (baseline > 0) ratios.push_back(depth / baseline);
+    }
+    double amplification = 1.0;
+    if (!ratios.empty()) {
+      std::nth_element(ratios.begin(), ratios.begin() + static_cast<std::ptrdiff_t>(ratios.size() / 2), ratios.end());
+      amplification = std::max(1.0, ratios[ratios.size() / 2]);
+    }
+    r.scores["depth_to_baseline"] = amplification;
+    cov += amplification * amplification * inherited;
   }
-  if (has_cov) cov.block<3, 3>(3, 3) += neighbour_var * Eigen::Matrix3d::Identity();
   r.covariance = cov;
   r.has_covariance = has_cov;
   r.scores["pnp_inliers"] = inliers;

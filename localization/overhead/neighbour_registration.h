@@ -9,8 +9,10 @@
 //
 // No assumption about the scene's surface (ground plane, roofs) is made: every 3D point is triangulated from at
 // least two localized photos, with a minimum intersection angle and a reprojection check in each of them.
-// The pose's covariance is the reprojection covariance of the refinement plus the localized photos' own position
-// variance (the largest of them, added on the diagonal: their errors move the triangulated points together).
+// The pose's covariance is the reprojection covariance of the refinement plus the covariances of the localized photos
+// whose points are inliers, weighted by their shares of the inlier observations: their pose errors move and turn the
+// points they triangulate together, and the photo registered on them inherits those errors (on the low synthetic
+// scenes its attitude errors were 10-30 times what the reprojection alone said).
 #include <Eigen/Core>
 #include <string>
 #include <vector>
@@ -43,7 +45,7 @@ struct LocalizedOverheadPhoto {
   std::string name;
   Camera camera;
   Rigid3d cam_from_map;
-  double sigma_position_m = 0;      // worst-axis 1-sigma of its camera centre, metres
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();  // of [w rad, centre m], as LocalizationResult
   const ImageFeatures* features = nullptr;
 };
 

@@ -90,6 +90,26 @@ ogrinfo -so "$dir/drone.geojson" camera_poses | grep -q "Feature Count: 3" || fa
   fail "batch --gps-correlation-time summary"
 expect 1 "gps-correlation-time" -- "$loc" batch --map "$dir/map.gpkg" --images "$dir/s/drone" --out "$dir/batch_gm_ground.sqlite" --gps-correlation-time 300
 
+# Registration from localized neighbours (--register-from-neighbours): 6 overlapping photos at 110-130 m; 4 localized
+# by shape matching first, then all 6 with the chamfer gate closed (--max-chamfer 0.01: the 2 new ones refused, "no
+# match"): the pass registers them from the 4 (method overhead-neighbours, every one right), and against the map of
+# another campus (no photo localized) nothing is registered. Ground mode refuses the option.
+"$synth" --log-level warning --out "$dir/nb" --seed 2026 --buildings 4 --stations 20 --drone-images 6 --drone-width 1600 \
+  --drone-height 1200 --drone-altitude 110,130 --street-priors 0 --street-queries 0 >/dev/null
+"$map" --log-level warning build --scans "$dir"/nb/scans/*.las --out "$dir/nb.gpkg" >/dev/null
+"$ds" --log-level warning synthetic --scene "$dir/nb" --out "$dir/nb.in" >/dev/null
+ls "$dir"/nb/drone/*.jpg > "$dir/nb_all.txt"; head -4 "$dir/nb_all.txt" > "$dir/nb_first.txt"
+"$loc" --log-level error batch --mode overhead --map "$dir/nb.gpkg" --camera "$dir/nb.in/drone_cameras.txt" --images "$dir/nb_first.txt" \
+  --out "$dir/nb.sqlite" --workers 2 | grep -q "4 localized now by 2 workers: 4 localized" || fail "neighbours: the first 4 photos"
+"$loc" --log-level error batch --mode overhead --map "$dir/nb.gpkg" --camera "$dir/nb.in/drone_cameras.txt" --images "$dir/nb_all.txt" \
+  --out "$dir/nb.sqlite" --workers 2 --max-chamfer 0.01 --register-from-neighbours > "$dir/nb.txt" 2>&1 || true
+grep -q "2 localized now by 2 workers: 0 localized" "$dir/nb.txt" || fail "neighbours: the chamfer gate refuses the 2 new photos"
+grep -q "^registration from neighbours: 2 tries, 2 photos localized" "$dir/nb.txt" || { cat "$dir/nb.txt"; fail "neighbours: 2 registered"; }
+[ "$(sqlite3 "$dir/nb.sqlite" "SELECT count(*) FROM geoloc_results WHERE json LIKE '%\"method\": \"overhead-neighbours\"%'")" = 2 ] || fail "neighbours: method"
+"$loc" eval --results "$dir/nb.sqlite" --ground-truth "$dir/nb.in/drone_poses.txt" --map "$dir/nb.gpkg" > "$dir/nb_eval.txt"
+awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++ } END { exit !(n == 6 && bad == 0) }' "$dir/nb_eval.txt" || { cat "$dir/nb_eval.txt"; fail "neighbours: 6 right poses"; }
+expect 1 "register-from-neighbours" -- "$loc" batch --map "$dir/map.gpkg" --images "$dir/s/drone" --out "$dir/nb_ground.sqlite" --register-from-neighbours
+
 # Honest failure: the same photos against the map of another campus (same place on Earth) are never localized.
 "$synth" --log-level warning --out "$dir/other" --seed 5 --buildings 4 --stations 10 --drone-images 0 --street-priors 0 --street-queries 0 >/dev/null
 "$map" --log-level warning build --scans "$dir"/other/scans/*.las --out "$dir/other.gpkg" >/dev/null
@@ -98,6 +118,10 @@ set +e
 out=$("$loc" --log-level warning image --mode overhead --map "$dir/other.gpkg" --camera "$dir/in/drone_cameras.txt" --image "$dir"/s/drone/*.jpg 2>&1)
 set -e
 echo "$out" | grep -q "0/3 localized" || { echo "$out"; fail "images over another campus were localized"; }
+"$loc" --log-level error batch --mode overhead --map "$dir/other.gpkg" --camera "$dir/nb.in/drone_cameras.txt" --images "$dir/nb_all.txt" \
+  --out "$dir/nb_other.sqlite" --workers 2 --register-from-neighbours > "$dir/nb_other.txt" 2>&1 || true
+grep -q "6 localized now by 2 workers: 0 localized" "$dir/nb_other.txt" && grep -q "^registration from neighbours: 0 tries, 0 photos localized" "$dir/nb_other.txt" ||
+  { cat "$dir/nb_other.txt"; fail "neighbours: photos over another campus registered"; }
 
 # Bad input: clear statuses, no crash.
 img="$dir/s/drone/drone_000.jpg"

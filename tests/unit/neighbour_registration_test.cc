@@ -71,7 +71,9 @@ struct KnownScene {
   OverheadPrior prior;
   KnownScene() {
     for (size_t i = 0; i < poses.size(); ++i) features.push_back(Observe(scene, camera, poses[i], 0.3, 100 + static_cast<std::uint32_t>(i)));
-    for (size_t i = 0; i < poses.size(); ++i) localized.push_back({"n" + std::to_string(i) + ".jpg", camera, poses[i], 0.05, &features[i]});
+    Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
+    cov.diagonal() << 1e-6, 1e-6, 1e-6, 0.05 * 0.05, 0.05 * 0.05, 0.05 * 0.05;  // 0.06 deg, 5 cm
+    for (size_t i = 0; i < poses.size(); ++i) localized.push_back({"n" + std::to_string(i) + ".jpg", camera, poses[i], cov, &features[i]});
     prior.camera_z_m = 60.4;
     prior.camera_z_sigma_m = 0.3;
     prior.position_xy = Eigen::Vector2d(3, -4);
@@ -92,7 +94,7 @@ TEST(NeighbourRegistration, RecoversTheKnownPose) {
   EXPECT_GT(reg.num_points, 500);
   EXPECT_LT(reg.result.reprojection_rms_px, 0.8);
   ASSERT_TRUE(reg.result.has_covariance);
-  // The neighbours' own 5 cm is in the reported sigma.
+  // The neighbours' own 5 cm are in the reported sigma (weighted by their shares of the inliers).
   EXPECT_GE(reg.result.MaxPositionSigmaM(), 0.05);
   EXPECT_LT(reg.result.MaxPositionSigmaM(), 0.2);
   EXPECT_EQ(reg.neighbours.size(), 3u);
@@ -138,7 +140,7 @@ TEST(NeighbourRegistration, RefusalsNameTheirReason) {
     std::vector<ImageFeatures> f;
     const std::vector<Rigid3d> poses = {NadirCamFromMap({0, 0, 60}, 10), NadirCamFromMap({0.1, 0, 60}, 10)};
     for (size_t i = 0; i < poses.size(); ++i) f.push_back(Observe(s.scene, s.camera, poses[i], 0.3, 200 + static_cast<std::uint32_t>(i)));
-    const std::vector<LocalizedOverheadPhoto> close = {{"a.jpg", s.camera, poses[0], 0.05, &f[0]}, {"b.jpg", s.camera, poses[1], 0.05, &f[1]}};
+    const std::vector<LocalizedOverheadPhoto> close = {{"a.jpg", s.camera, poses[0], s.localized[0].covariance, &f[0]}, {"b.jpg", s.camera, poses[1], s.localized[0].covariance, &f[1]}};
     const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, close, o);
     EXPECT_FALSE(reg.result.localized);
     EXPECT_NE(reg.result.reason.find("too few points"), std::string::npos) << reg.result.reason;

@@ -532,6 +532,12 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     return Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>())),
                    Eigen::Vector3d(t.at(0).get<double>(), t.at(1).get<double>(), t.at(2).get<double>()));
   };
+  // A localized pose without a covariance (not computed) is not a neighbour: its errors would be unknown.
+  const auto CovarianceFromJson = [](const nlohmann::json& p) {
+    const std::vector<double> v = p.at("covariance_w_rad_centre_m").get<std::vector<double>>();
+    if (v.size() != 36) throw InputError("result", "covariance_w_rad_centre_m", std::to_string(v.size()) + " values", "36");
+    return Eigen::Matrix<double, 6, 6>(Eigen::Map<const Eigen::Matrix<double, 6, 6>>(v.data()));
+  };
   for (const StoredResult& sr : store->ReadAll()) {
     Shot s;
     s.result = nlohmann::json::parse(sr.json, nullptr, false);
@@ -548,7 +554,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
         s.photo.camera.params = cam.at("params").get<std::vector<double>>();
         s.photo.camera.Check(s.path + " result camera");
         s.photo.cam_from_map = pose_from_json(s.result.at("pose"));
-        s.photo.sigma_position_m = s.result.at("pose").value("sigma_position_max_m", 0.0);
+        s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
         s.photo.name = fs::path(s.path).filename().string();
         s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
       }
@@ -693,7 +699,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
         s.photo.camera.height = s.result["camera"]["height"].get<int>();
         s.photo.camera.params = s.result["camera"]["params"].get<std::vector<double>>();
         s.photo.cam_from_map = pose;
-        s.photo.sigma_position_m = s.result["pose"].value("sigma_position_max_m", 0.0);
+        s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
         s.photo.name = fs::path(s.path).filename().string();
         s.centre_xy = pose.InverseTranslation().head<2>();
       }
