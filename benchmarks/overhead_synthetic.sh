@@ -107,6 +107,11 @@ run low_gm multi-level --strategy multi-level
 run low_gm corrected --strategy multi-level --gps-correlation-time 300
 scene low_t --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 30 --drone-altitude 35,50 --drone-tilt 5
 run low_t corrected-wrongly --strategy multi-level --gps-correlation-time 300
+# B4. The low scenes of B with --register-from-neighbours: each photo the shape matcher refused is registered from
+# the localized photos that overlap it (points triangulated from 2 or more of them, PnP, the sensor gates).
+for s in low low22 low32; do
+  run $s neighbours --strategy multi-level --register-from-neighbours
+done
 if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
   scene rotterdam --seed 13 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
   run rotterdam gps

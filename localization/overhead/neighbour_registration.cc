@@ -1,6 +1,7 @@
 #include "localization/overhead/neighbour_registration.h"
 
 #include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -72,7 +73,8 @@ void NeighbourRegistrationOptions::Check() const {
   if (!(min_inlier_area_share >= 0 && min_inlier_area_share < 1)) bad("min_inlier_area_share", min_inlier_area_share, "in [0, 1)");
   if (!(max_rms_px > 0)) bad("max_rms_px", max_rms_px, "> 0 px");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "in [0, 1) (0: off)");
-  if (!(max_tilt_from_gimbal_deg >= 0)) bad("max_tilt_from_gimbal_deg", max_tilt_from_gimbal_deg, ">= 0 degrees (0: off)");
+  if (!(gimbal_tilt_sigma_deg > 0)) bad("gimbal_tilt_sigma_deg", gimbal_tilt_sigma_deg, "> 0 degrees");
+  if (!(max_tilt_sigmas >= 0)) bad("max_tilt_sigmas", max_tilt_sigmas, ">= 0 (0: not checked)");
   if (!(max_position_sigma_m > 0)) bad("max_position_sigma_m", max_position_sigma_m, "> 0 metres");
 }
 
@@ -299,13 +301,18 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
                     std::to_string(dof) + " degrees of freedom)");
     }
   }
-  if (prior.map_from_cam_attitude) {
+  if (prior.map_from_cam_attitude && has_cov) {
     const Eigen::Vector3d up_pose = cam_from_map.rotation * Eigen::Vector3d::UnitZ();
     const Eigen::Vector3d up_gimbal = prior.map_from_cam_attitude->transpose() * Eigen::Vector3d::UnitZ();
     const double tilt_deg = RadToDeg(std::acos(std::clamp(up_pose.dot(up_gimbal), -1.0, 1.0)));
+    // The pose's tilt sigma: its rotation perturbation about the horizontal map axes, the worse of the two.
+    const double pose_tilt_sigma_deg = RadToDeg(std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov.block<2, 2>(0, 0)).eigenvalues().maxCoeff())));
+    const double limit_deg = o.max_tilt_sigmas * std::hypot(o.gimbal_tilt_sigma_deg, pose_tilt_sigma_deg);
     r.scores["tilt_from_gimbal_deg"] = tilt_deg;
-    if (o.max_tilt_from_gimbal_deg > 0 && tilt_deg > o.max_tilt_from_gimbal_deg) {
-      return finish("inconsistent with the gimbal: the registered pose's gravity is " + Fmt(tilt_deg) + " deg from the gimbal's (at most " + Fmt(o.max_tilt_from_gimbal_deg) + ")");
+    r.scores["tilt_sigma_deg"] = pose_tilt_sigma_deg;
+    if (o.max_tilt_sigmas > 0 && tilt_deg > limit_deg) {
+      return finish("inconsistent with the gimbal: the registered pose's gravity is " + Fmt(tilt_deg) + " deg from the gimbal's (at most " + Fmt(limit_deg) + ": " +
+                    Fmt(o.max_tilt_sigmas, 1) + " x sqrt(gimbal " + Fmt(o.gimbal_tilt_sigma_deg) + "^2 + pose " + Fmt(pose_tilt_sigma_deg) + "^2))");
     }
   }
   if (!has_cov) return finish("degenerate: the pose covariance is rank-deficient");

@@ -35,7 +35,10 @@ struct NeighbourRegistrationOptions {
   double min_inlier_area_share = 0.1;        // the inliers' bounding box covers at least this share of the image
   double max_rms_px = 2.0;                   // reprojection RMS of the inliers, at most (px; the neighbours' pose errors move their points)
   double prior_gate_probability = 0.999;     // refined centre inside this chi-square quantile of the GPS and altitude priors
-  double max_tilt_from_gimbal_deg = 0.6;     // gravity of the pose within this of the gimbal's (0: not checked)
+  // The pose's gravity against the gimbal's (which is not in the registration): within this many sigmas of their
+  // difference, sqrt(gimbal_tilt_sigma^2 + the pose's own tilt sigma^2) (0: not checked).
+  double gimbal_tilt_sigma_deg = 0.2;        // 1-sigma of the gimbal's tilt (pitch, roll), degrees
+  double max_tilt_sigmas = 3.0;
   double max_position_sigma_m = 0.5;         // worst-axis position sigma, at most (metres)
   void Check() const;                        // throws InputError naming the bad field
 };

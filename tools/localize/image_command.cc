@@ -329,6 +329,7 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
   }
   if (o.register_from_neighbours) {
     if (o.mode != "overhead") throw InputError("--register-from-neighbours", "mode", o.mode, "registration from neighbours is for --mode overhead (drone photos)");
+    o.neighbours.gimbal_tilt_sigma_deg = o.overhead.tilt_sigma_deg;
     o.neighbours.Check();
     if (o.neighbour_max_photos < o.neighbours.min_views) throw InputError("--neighbour-max-photos", "value", std::to_string(o.neighbour_max_photos), ">= 2");
     if (o.neighbour_rounds < 1) throw InputError("--neighbour-rounds", "value", std::to_string(o.neighbour_rounds), ">= 1");
@@ -674,6 +675,12 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           } else {
             j = s.result;
             j["neighbour_registration"] = {{"reason", reg.result.reason}, {"points", reg.num_points}, {"round", round + 1}, {"neighbours", tried}, {"tried_with", names}};
+            if (!reg.result.scores.empty()) j["neighbour_registration"]["scores"] = reg.result.scores;
+            if (reg.result.has_pose) {  // for diagnosis, as a refused shape-matching pose is kept
+              const Eigen::Vector4d q = QuaternionToWxyz(reg.result.cam_from_map.rotation);
+              const Eigen::Vector3d& t = reg.result.cam_from_map.translation;
+              j["neighbour_registration"]["rejected_pose"] = {{"cam_from_map", {{"qvec_wxyz", {q[0], q[1], q[2], q[3]}}, {"tvec_m", {t.x(), t.y(), t.z()}}}}};
+            }
           }
         } catch (const InputError& e) {
           j = s.result;
@@ -1302,8 +1309,8 @@ void AddBatchCommand(CLI::App& app) {
                 "the nearest to its GPS fix (within its footprint diagonal + 3 GPS sigmas) or in capture time")->capture_default_str();
   c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds (photos registered in one are neighbours "
                 "in the next)")->capture_default_str();
-  c->add_option("--neighbour-max-tilt", o->image.neighbours.max_tilt_from_gimbal_deg, "With --register-from-neighbours: a registered pose's gravity "
-                "at most this far from the gimbal's, degrees (0: not checked)")->capture_default_str();
+  c->add_option("--neighbour-tilt-sigmas", o->image.neighbours.max_tilt_sigmas, "With --register-from-neighbours: a registered pose's gravity "
+                "at most this many sigmas from the gimbal's (sigma: --tilt-sigma and the pose's own tilt sigma combined; 0: not checked)")->capture_default_str();
   cli::SetRun(c, [o] { return RunBatch(*o); });
 }
 

@@ -162,6 +162,8 @@ bool SceneOptions::Check() const {
   if (!(drone.subsec_digits >= 0 && drone.subsec_digits <= 3)) throw InputError("scene options", "drone subsec_digits", std::to_string(drone.subsec_digits), "expected 0-3");
   if (!(drone.gps_correlation_s >= 0)) throw InputError("scene options", "drone gps_correlation_s", FormatValue(drone.gps_correlation_s), "expected >= 0 s");
   if (!(drone.hover_s >= 0 && drone.hover_s <= 60)) throw InputError("scene options", "drone hover_s", FormatValue(drone.hover_s), "expected 0-60 s");
+  if (!(drone.survey_forward_overlap >= 0 && drone.survey_forward_overlap < 0.95)) throw InputError("scene options", "drone survey_forward_overlap", FormatValue(drone.survey_forward_overlap), "expected 0 (no survey) to 0.95");
+  if (!(drone.survey_side_overlap >= 0 && drone.survey_side_overlap < 0.95)) throw InputError("scene options", "drone survey_side_overlap", FormatValue(drone.survey_side_overlap), "expected 0-0.95");
   if (!(drone.speed_mps > 0 && drone.speed_mps <= 30)) throw InputError("scene options", "drone speed_mps", FormatValue(drone.speed_mps), "expected 0-30 m/s");
   if (!(std::abs(drone.utc_offset_h) <= 14)) throw InputError("scene options", "drone utc_offset_h", FormatValue(drone.utc_offset_h), "expected -14 to 14 hours");
   if (!(drone.tilt_sigma_deg >= 0 && drone.tilt_sigma_deg <= 5)) throw InputError("scene options", "drone tilt_sigma_deg", FormatValue(drone.tilt_sigma_deg), "expected 0-5 deg");
@@ -345,17 +347,47 @@ SceneSummary GenerateScene(const SceneOptions& o, const std::string& out_dir) {
   }
   {
     ProgressReporter progress("drone images", static_cast<std::uint64_t>(o.drone.num_images), ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", ""});
-    for (int i = 0; i < o.drone.num_images; ++i) {
-      // Above a random roof, offset by up to a quarter of the ground footprint of the image, so that every image
-      // sees buildings even where they are sparse.
-      const double alt = drone_rng.Uniform(min_alt, o.drone.max_altitude_m);
-      const RoofTruth& roof = scene.roofs[static_cast<size_t>(drone_rng.UniformInt(0, static_cast<int>(scene.roofs.size()) - 1))];
-      Eigen::Vector2d roof_centre = Eigen::Vector2d::Zero();
-      for (const Eigen::Vector2d& c : roof.outline) roof_centre += c;
-      roof_centre /= static_cast<double>(roof.outline.size());
-      const double reach = 0.25 * alt * drone_cam.height / drone_cam.MeanFocalLength();
-      const Eigen::Vector2d xy = roof_centre + Eigen::Vector2d(drone_rng.Uniform(-reach, reach), drone_rng.Uniform(-reach, reach));
-      const double heading = drone_rng.Uniform(0, 360);
+    // A survey: the photo positions and headings of its strips over the roofs' bounding box (see DroneOptions).
+    std::vector<Eigen::Vector3d> survey;  // x, y, heading (degrees)
+    const double survey_alt = 0.5 * (min_alt + o.drone.max_altitude_m);
+    if (o.drone.survey_forward_overlap > 0) {
+      Eigen::Vector2d lo(1e18, 1e18), hi(-1e18, -1e18);
+      for (const RoofTruth& roof : scene.roofs) {
+        for (const Eigen::Vector2d& c : roof.outline) lo = lo.cwiseMin(c), hi = hi.cwiseMax(c);
+      }
+      // Strips along map y (heading 0 or 180: north or south), the image's long side (width) across them (east).
+      const double across = survey_alt * drone_cam.width / drone_cam.MeanFocalLength();
+      const double along = survey_alt * drone_cam.height / drone_cam.MeanFocalLength();
+      const double step_across = (1 - o.drone.survey_side_overlap) * across, step_along = (1 - o.drone.survey_forward_overlap) * along;
+      const int strips = std::max(1, static_cast<int>(std::ceil((hi.x() - lo.x()) / step_across)) + 1);
+      const int per_strip = std::max(1, static_cast<int>(std::ceil((hi.y() - lo.y()) / step_along)) + 1);
+      for (int k = 0; k < strips && static_cast<int>(survey.size()) < o.drone.num_images; ++k) {
+        for (int m = 0; m < per_strip && static_cast<int>(survey.size()) < o.drone.num_images; ++m) {
+          const bool north = k % 2 == 0;
+          const double y = north ? lo.y() + m * step_along : lo.y() + (per_strip - 1 - m) * step_along;
+          survey.emplace_back(lo.x() + k * step_across, y, north ? 0.0 : 180.0);
+        }
+      }
+    }
+    const int num_photos = o.drone.survey_forward_overlap > 0 ? static_cast<int>(survey.size()) : o.drone.num_images;
+    for (int i = 0; i < num_photos; ++i) {
+      double alt = survey_alt, heading = 0;
+      Eigen::Vector2d xy;
+      if (o.drone.survey_forward_overlap > 0) {
+        xy = survey[static_cast<size_t>(i)].head<2>();
+        heading = survey[static_cast<size_t>(i)].z();
+      } else {
+        // Above a random roof, offset by up to a quarter of the ground footprint of the image, so that every image
+        // sees buildings even where they are sparse.
+        alt = drone_rng.Uniform(min_alt, o.drone.max_altitude_m);
+        const RoofTruth& roof = scene.roofs[static_cast<size_t>(drone_rng.UniformInt(0, static_cast<int>(scene.roofs.size()) - 1))];
+        Eigen::Vector2d roof_centre = Eigen::Vector2d::Zero();
+        for (const Eigen::Vector2d& c : roof.outline) roof_centre += c;
+        roof_centre /= static_cast<double>(roof.outline.size());
+        const double reach = 0.25 * alt * drone_cam.height / drone_cam.MeanFocalLength();
+        xy = roof_centre + Eigen::Vector2d(drone_rng.Uniform(-reach, reach), drone_rng.Uniform(-reach, reach));
+        heading = drone_rng.Uniform(0, 360);
+      }
       const double tilt = drone_rng.Uniform(0, o.drone.max_tilt_deg), tilt_dir = drone_rng.Uniform(0, 2 * kPi);
       const Eigen::Matrix3d nadir = EnuFromCamRotation({heading, -90, 0});  // map axes as east/north/up
       const Eigen::Matrix3d world_from_cam =

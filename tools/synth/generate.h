@@ -33,6 +33,13 @@ struct DroneOptions {
   // Every photo has an EXIF capture time: the drone takes off from the map origin at 10:00:00 UTC (2026-06-01)
   // and flies straight from one photo position to the next in their order at `speed_mps`.
   double speed_mps = 8;
+  // > 0: a survey instead of photos over random roofs: parallel strips (lawnmower, alternate directions, the image's
+  // long side across them) over the roofs' bounding box at one altitude (the middle of the altitude range), photos
+  // this share of their ground footprint apart along a strip minus one (forward overlap) and survey_side_overlap
+  // across strips; num_images caps it (the first photos of the flight). The yaw follows the strip, the tilt as for
+  // the random photos.
+  double survey_forward_overlap = 0;
+  double survey_side_overlap = 0.6;
   double hover_s = 2;            // ... hovering this long at each photo position, the photo in its middle (0: flying through)
   double utc_offset_h = 1;       // the camera clock minus UTC (DateTimeOriginal is local time; no OffsetTimeOriginal is written)
   int subsec_digits = 2;         // SubSecTimeOriginal's digits, truncated (0: none, whole seconds as DJI cameras write)

@@ -43,6 +43,9 @@ int main(int argc, char** argv) {
   app.add_option("--drone-gps-correlation-time", o.drone.gps_correlation_s, "Correlation time of the drone GPS error along the flight, seconds "
                  "(first-order Gauss-Markov: a slowly varying bias; 0: independent per photo)")->capture_default_str();
   app.add_option("--drone-speed", o.drone.speed_mps, "Flight speed through the photo positions (in their order), m/s: the EXIF capture times")->capture_default_str();
+  std::string survey_text;
+  app.add_option("--drone-survey", survey_text, "Fly a survey instead of photos over random roofs: FORWARD,SIDE overlaps (0-0.95, e.g. 0.7,0.6) "
+                 "of parallel strips over the buildings at the middle of --drone-altitude; --drone-images caps the photos (the first of the flight)");
   app.add_option("--drone-hover", o.drone.hover_s, "Hover at each photo position this long, seconds, the photo in the middle (0: fly through)")->capture_default_str();
   app.add_option("--drone-subsec-digits", o.drone.subsec_digits, "Digits of the photos' SubSecTimeOriginal, truncated (0: none, whole seconds)")->capture_default_str();
   app.add_option("--drone-utc-offset", o.drone.utc_offset_h, "The drone camera's clock minus UTC, hours (EXIF DateTimeOriginal is local)")->capture_default_str();
@@ -73,6 +76,12 @@ int main(int argc, char** argv) {
     const std::vector<double> alt = geoloc::cli::ParseNumberList(drone_alt, "--drone-altitude", 2, "min,max metres");
     o.drone.min_altitude_m = alt[0];
     o.drone.max_altitude_m = alt[1];
+    if (!survey_text.empty()) {
+      const std::vector<double> ov = geoloc::cli::ParseNumberList(survey_text, "--drone-survey", 2, "forward,side overlaps");
+      o.drone.survey_forward_overlap = ov[0];
+      o.drone.survey_side_overlap = ov[1];
+      if (!(ov[0] > 0)) throw geoloc::InputError("--drone-survey", "forward overlap", survey_text, "expected > 0");
+    }
     const std::vector<double> g = geoloc::cli::ParseNumberList(origin_text, "--origin", 3, "lat,lon,h");
     o.origin = geoloc::Geodetic{g[0], g[1], g[2]};
     o.render.shadows = !no_shadows;
