@@ -112,6 +112,16 @@ run low_t corrected-wrongly --strategy multi-level --gps-correlation-time 300
 for s in low low22 low32; do
   run $s neighbours --strategy multi-level --register-from-neighbours
 done
+# C. Surveys (--drone-survey 0.7,0.6: parallel strips, 70 % forward and 60 % side overlap, one altitude): the low
+# scene of B flown as a survey at 42.5 m (60 photos, with GPS), and the campus of A at 90 m without GPS (40 photos;
+# the registration's candidates are then the photos nearest in capture time, the strip's neighbours); each by
+# shape matching alone and with --register-from-neighbours.
+scene low_sv --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 60 --drone-altitude 35,50 --drone-tilt 5 --drone-survey 0.7,0.6
+run low_sv gps --strategy multi-level
+run low_sv gps-neighbours --strategy multi-level --register-from-neighbours
+scene campus_sv --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5 --drone-survey 0.7,0.6
+run campus_sv nogps --no-gps
+run campus_sv nogps-neighbours --no-gps --register-from-neighbours
 if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
   scene rotterdam --seed 13 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
   run rotterdam gps
