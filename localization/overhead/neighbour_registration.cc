@@ -282,14 +282,19 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
   double chi2 = 0;
   int dof = 0;
   std::string prior_text;
+  // (The innovations' variances: the sensor's and the registered centre's own, which the neighbours' errors at
+  // depth / baseline make decimetres.)
+  const Eigen::Matrix3d centre_cov = has_cov ? Eigen::Matrix3d(cov.block<3, 3>(3, 3)) : Eigen::Matrix3d::Zero();
   if (prior.camera_z_m) {
-    chi2 += std::pow((c.z() - *prior.camera_z_m) / prior.camera_z_sigma_m, 2);
+    chi2 += std::pow(c.z() - *prior.camera_z_m, 2) / (prior.camera_z_sigma_m * prior.camera_z_sigma_m + centre_cov(2, 2));
     ++dof;
     prior_text = Fmt(c.z() - *prior.camera_z_m) + " m from the altitude";
   }
   if (prior.position_xy) {
-    const double d = (c.head<2>() - *prior.position_xy).norm();
-    chi2 += std::pow(d / prior.position_sigma_m, 2);
+    const Eigen::Vector2d e = c.head<2>() - *prior.position_xy;
+    const double d = e.norm();
+    const Eigen::Matrix2d s2 = prior.position_sigma_m * prior.position_sigma_m * Eigen::Matrix2d::Identity() + centre_cov.block<2, 2>(0, 0);
+    chi2 += e.dot(s2.ldlt().solve(e));
     dof += 2;
     prior_text += (prior_text.empty() ? "" : ", ") + Fmt(d, 1) + " m from the GPS fix";
   }
@@ -316,8 +321,67 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     }
   }
   if (!has_cov) return finish("degenerate: the pose covariance is rank-deficient");
+  // The registration must stand on its own before the sensors refine it (a short baseline at 10 times its depth
+  // left 1.5 m errors that the altitude's fusion would have hidden under a 0.24 m sigma).
   if (r.MaxPositionSigmaM() > o.max_position_sigma_m) {
     return finish("poorly constrained: position sigma " + Fmt(r.MaxPositionSigmaM()) + " m (at most " + Fmt(o.max_position_sigma_m) + ")");
+  }
+  // The sensors that passed their gates are fused into the pose, as the shape matcher's adjustment weighs them: the
+  // altitude (camera z) and the gimbal's gravity (the rotation about the two horizontal map axes), a linear update
+  // of [w, C] with their sigmas (the triangulated structure leaves the height at depth / baseline times the
+  // neighbours' errors; the barometer knows it to a few decimetres).
+  if (o.fuse_priors) {
+    std::vector<std::pair<Eigen::Matrix<double, 1, 6>, std::pair<double, double>>> rows;  // H row, (residual, sigma)
+    if (prior.camera_z_m) {
+      Eigen::Matrix<double, 1, 6> h = Eigen::Matrix<double, 1, 6>::Zero();
+      h(5) = 1;
+      rows.push_back({h, {*prior.camera_z_m - c.z(), prior.camera_z_sigma_m}});
+    }
+    if (prior.map_from_cam_attitude) {
+      // Gravity: the pose's R exp([w]x) e_z against the gimbal's, in map axes to first order r = w x e_z = (w_y, -w_x, 0).
+      const Eigen::Vector3d r_map = cam_from_map.rotation.conjugate() * (prior.map_from_cam_attitude->transpose() * Eigen::Vector3d::UnitZ()) - Eigen::Vector3d::UnitZ();
+      const double sigma = DegToRad(o.gimbal_tilt_sigma_deg);
+      Eigen::Matrix<double, 1, 6> hx = Eigen::Matrix<double, 1, 6>::Zero(), hy = Eigen::Matrix<double, 1, 6>::Zero();
+      hx(1) = 1;   // r_x = w_y
+      hy(0) = -1;  // r_y = -w_x
+      rows.push_back({hx, {r_map.x(), sigma}});
+      rows.push_back({hy, {r_map.y(), sigma}});
+    }
+    if (!rows.empty()) {
+      Eigen::MatrixXd h(static_cast<Eigen::Index>(rows.size()), 6);
+      Eigen::VectorXd residual(static_cast<Eigen::Index>(rows.size()));
+      Eigen::MatrixXd noise = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(rows.size()));
+      for (size_t i = 0; i < rows.size(); ++i) {
+        const auto k = static_cast<Eigen::Index>(i);
+        h.row(k) = rows[i].first;
+        residual(k) = rows[i].second.first;
+        noise(k, k) = rows[i].second.second * rows[i].second.second;
+      }
+      const Eigen::MatrixXd gain = cov * h.transpose() * (h * cov * h.transpose() + noise).inverse();
+      const Eigen::Matrix<double, 6, 1> dx = gain * residual;
+      const Eigen::Matrix<double, 6, 6> fused = (Eigen::Matrix<double, 6, 6>::Identity() - gain * h) * cov;
+      const Eigen::Vector3d w = dx.head<3>();
+      const Eigen::Quaterniond turn = w.norm() > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w.normalized())) : Eigen::Quaterniond::Identity();
+      const Eigen::Quaterniond rotation = (cam_from_map.rotation * turn).normalized();
+      const Eigen::Vector3d centre = c + dx.tail<3>();
+      cam_from_map = Rigid3d(rotation, -(rotation * centre));
+      cov = 0.5 * (fused + fused.transpose());
+      r.cam_from_map = cam_from_map;
+      r.covariance = cov;
+      r.scores["fused_altitude_shift_m"] = dx(5);
+      // The RMS at the fused pose (the inliers as counted above).
+      double fused_sq = 0;
+      int n = 0;
+      for (size_t i = 0; i < points3d.size(); ++i) {
+        const auto px = camera.Project(cam_from_map * points3d[i]);
+        if (!px) continue;
+        const double e = (*px - points2d[i]).norm();
+        if (e > o.ransac_threshold_px) continue;
+        fused_sq += e * e;
+        ++n;
+      }
+      if (n > 0) r.reprojection_rms_px = std::sqrt(fused_sq / n);
+    }
   }
   r.localized = true;
   r.status = "localized";

@@ -39,7 +39,8 @@ struct NeighbourRegistrationOptions {
   // difference, sqrt(gimbal_tilt_sigma^2 + the pose's own tilt sigma^2) (0: not checked).
   double gimbal_tilt_sigma_deg = 0.2;        // 1-sigma of the gimbal's tilt (pitch, roll), degrees
   double max_tilt_sigmas = 3.0;
-  double max_position_sigma_m = 0.5;         // worst-axis position sigma, at most (metres)
+  double max_position_sigma_m = 0.5;         // worst-axis position sigma, at most (metres; before the fusion)
+  bool fuse_priors = true;                   // the altitude and the gimbal's gravity fused into the pose once they passed their gates
   void Check() const;                        // throws InputError naming the bad field
 };
 

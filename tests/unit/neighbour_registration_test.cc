@@ -101,6 +101,31 @@ TEST(NeighbourRegistration, RecoversTheKnownPose) {
   for (const NeighbourMatchCount& n : reg.neighbours) EXPECT_GT(n.inliers, 100) << n.name;
 }
 
+TEST(NeighbourRegistration, TheAltitudeIsFusedIntoThePose) {
+  // The localized photos' poses all 0.4 m too high (their stated z sigma 0.1 m): the points they triangulate are
+  // 0.4 m too high, and so is the photo registered on them; the barometer (at the truth, 5 cm) pulls it back.
+  KnownScene s;
+  for (LocalizedOverheadPhoto& p : s.localized) {
+    const Eigen::Vector3d c = p.cam_from_map.InverseTranslation() + Eigen::Vector3d(0, 0, 0.4);
+    p.cam_from_map = Rigid3d(p.cam_from_map.rotation, -(p.cam_from_map.rotation * c));
+    p.covariance(5, 5) = 0.1 * 0.1;
+  }
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  OverheadPrior prior = s.prior;
+  prior.camera_z_m = s.truth.InverseTranslation().z();
+  prior.camera_z_sigma_m = 0.05;
+  NeighbourRegistrationOptions o;
+  o.fuse_priors = false;
+  const auto unfused = RegisterFromLocalizedNeighbours(photo, s.camera, prior, s.localized, o);
+  ASSERT_TRUE(unfused.result.localized) << unfused.result.reason;
+  EXPECT_NEAR(unfused.result.CameraCentre().z() - s.truth.InverseTranslation().z(), 0.4, 0.05);
+  o.fuse_priors = true;
+  const auto fused = RegisterFromLocalizedNeighbours(photo, s.camera, prior, s.localized, o);
+  ASSERT_TRUE(fused.result.localized) << fused.result.reason;
+  EXPECT_LT(std::abs(fused.result.CameraCentre().z() - s.truth.InverseTranslation().z()), 0.05);
+  EXPECT_LT(fused.result.MaxPositionSigmaM(), unfused.result.MaxPositionSigmaM());
+}
+
 TEST(NeighbourRegistration, RefusalsNameTheirReason) {
   KnownScene s;
   const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);

@@ -42,6 +42,12 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
+std::string Fmt(double v, int precision) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(precision) << v;
+  return s.str();
+}
+
 struct ImageCliOptions {
   std::string map, camera, out_dir;
   std::vector<std::string> images;
@@ -565,11 +571,11 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       s.time_s = CaptureClockTime(tags, s.path, lm.ctx);
       if (prior.position_xy) s.fix_xy = *prior.position_xy, s.fix_sigma_m = prior.position_sigma_m;
       if (!s.localized && !s.fix_xy && !s.time_s) ++refused_without_position;
-      if (!s.localized && prior.camera_z_m && lm.ctx.file_camera) {
+      if (prior.camera_z_m && lm.ctx.file_camera) {
         const Camera& c = *lm.ctx.file_camera;
         s.footprint_m = std::max(0.0, *prior.camera_z_m - ground_z) * std::hypot(c.width, c.height) / c.MeanFocalLength();
       }
-      if (!s.localized && s.footprint_m <= 0) s.footprint_m = 1e9;  // no camera file: no footprint, the nearest photos
+      if (s.footprint_m <= 0) s.footprint_m = 1e9;  // no camera file: no footprint, the nearest photos
       if (s.result.contains("neighbour_registration")) {
         for (const auto& n : s.result["neighbour_registration"].value("tried_with", nlohmann::json::array())) s.tried_with.push_back(n.get<std::string>());
       }
@@ -583,6 +589,157 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   FeatureOptions fo;
   fo.first_octave = 0;      // the native resolution: overlapping nadir photos at one altitude share their scale
   fo.max_features = 6000;
+  const auto ensure_features = [&](std::vector<std::string> need) {
+    std::sort(need.begin(), need.end());
+    need.erase(std::unique(need.begin(), need.end()), need.end());
+    need.erase(std::remove_if(need.begin(), need.end(), [&](const std::string& p) { return features.count(p) > 0; }), need.end());
+    std::vector<std::shared_ptr<const ImageFeatures>> extracted(need.size());
+    ParallelFor(need.size(), n_threads, 1, [&](size_t begin, size_t end) {
+      for (size_t i = begin; i < end; ++i) {
+        try {
+          extracted[i] = std::make_shared<const ImageFeatures>(ExtractFeaturesFromFile(need[i], fo));
+        } catch (const InputError& e) {
+          GEOLOC_LOG(kWarning) << need[i] << ": no features for the registration from neighbours (" << e.what() << ")";
+          extracted[i] = std::make_shared<const ImageFeatures>();
+        }
+      }
+    });
+    for (size_t i = 0; i < need.size(); ++i) features[need[i]] = extracted[i];
+  };
+  const auto localized_from = [&](Shot& s, const nlohmann::json& result) {
+    s.result = result;
+    s.localized = true;
+    const nlohmann::json& cam = s.result.at("camera");
+    s.photo.camera.model_id = CameraModelFromName(cam.at("model").get<std::string>());
+    s.photo.camera.width = cam.at("width").get<int>();
+    s.photo.camera.height = cam.at("height").get<int>();
+    s.photo.camera.params = cam.at("params").get<std::vector<double>>();
+    s.photo.cam_from_map = pose_from_json(s.result.at("pose"));
+    s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
+    s.photo.name = fs::path(s.path).filename().string();
+    s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
+  };
+  // The localized photos nearest to `xy` (within `radius` metres), other than `self`, at most neighbour_max_photos.
+  const auto nearest_localized = [&](const Eigen::Vector2d& xy, double radius, const Shot* self) {
+    std::vector<std::pair<double, const Shot*>> near;
+    for (const Shot& n : shots) {
+      if (!n.localized || &n == self) continue;
+      const double d = (n.centre_xy - xy).norm();
+      if (d <= radius) near.emplace_back(d, &n);
+    }
+    std::sort(near.begin(), near.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    if (near.size() > static_cast<size_t>(cli.neighbour_max_photos)) near.resize(static_cast<size_t>(cli.neighbour_max_photos));
+    std::vector<const Shot*> out;
+    for (const auto& [d, n] : near) out.push_back(n);
+    return out;
+  };
+  // First the cross-check: a pose the shape matcher accepted on fewer than min_corners corners (decided by its
+  // facades, two directions of wall tops or the GPS fix) is registered from its localized neighbours too. Where the
+  // registration stands and the two disagree by more than 3 sigmas of their difference and 1 m (survey photos at
+  // a campus's edge: shape poses 4-5 m off on one corner), the weak pose is the look-alike: the registered one
+  // replaces it (its evidence hundreds of triangulated points), the shape pose kept under "shape_matching"; where
+  // the registration is too uncertain to stand (its sigma only), the shape pose is refused.
+  constexpr double kCrossCheckMinM = 1.0;  // a disagreement below this many metres is never a look-alike
+  int checked = 0, replaced = 0, refused = 0;
+  {
+    std::vector<std::pair<Shot*, std::vector<const Shot*>>> checks;
+    for (Shot& s : shots) {
+      if (!s.localized || s.result.value("method", std::string()) == "overhead-neighbours" || s.result.contains("neighbour_check")) continue;
+      const double corners = s.result.contains("scores") ? s.result["scores"].value("corner_inliers", 0.0) : 0.0;
+      if (corners >= cli.overhead.min_corners) continue;
+      std::vector<const Shot*> near = nearest_localized(s.centre_xy, s.footprint_m, &s);
+      if (static_cast<int>(near.size()) >= cli.neighbours.min_views) checks.emplace_back(&s, near);
+    }
+    std::vector<std::string> need;
+    for (const auto& [s, near] : checks) {
+      need.push_back(s->path);
+      for (const Shot* n : near) need.push_back(n->path);
+    }
+    ensure_features(need);
+    std::vector<nlohmann::ordered_json> checked_results(checks.size());
+    std::vector<char> was_replaced(checks.size(), 0);
+    ProgressReporter progress("cross-checking few-corner poses with their neighbours", checks.size(),
+                              ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", "replaced"});
+    ParallelFor(checks.size(), n_threads, 1, [&](size_t begin, size_t end) {
+      for (size_t i = begin; i < end; ++i) {
+        Shot& s = *checks[i].first;
+        std::vector<LocalizedOverheadPhoto> localized;
+        for (const Shot* n : checks[i].second) {
+          LocalizedOverheadPhoto p = n->photo;
+          p.features = features.at(n->path).get();
+          localized.push_back(p);
+        }
+        nlohmann::ordered_json j = nlohmann::ordered_json::parse(s.result.dump());
+        try {
+          ImageGeoTags tags;
+          std::optional<FlightLogMatch> log_match;
+          const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
+          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(*features.at(s.path), s.photo.camera, prior, localized, cli.neighbours);
+          nlohmann::ordered_json check = {{"registered", reg.result.localized}, {"reason", reg.result.reason}, {"points", reg.num_points}};
+          // A registration refused only for its position sigma still tests the shape pose (within that sigma).
+          const bool usable = reg.result.localized || (reg.result.has_pose && reg.result.has_covariance && reg.result.reason.rfind("poorly constrained", 0) == 0);
+          if (usable) {
+            const double d = (reg.result.CameraCentre() - s.photo.cam_from_map.InverseTranslation()).norm();
+            const double sigma_shape = s.result.at("pose").value("sigma_position_max_m", 0.0);
+            const double sigma = std::hypot(sigma_shape, reg.result.MaxPositionSigmaM());
+            check["distance_m"] = d;
+            check["sigmas"] = sigma > 0 ? d / sigma : 0.0;
+            // Only a discrepancy of metres: below it the neighbours' own errors (a shape pose 0.4 m off with a 6 cm
+            // sigma among them) would replace right poses.
+            const bool inconsistent = d > 3 * sigma && d > kCrossCheckMinM;
+            if (inconsistent && !reg.result.localized) {
+              // Two answers that disagree, and the registration too uncertain to stand: neither is reported.
+              j["status"] = "not_localized";
+              j["reason"] = "inconsistent with its localized neighbours: the pose on " + Fmt(s.result["scores"].value("corner_inliers", 0.0), 0) + " corners is " + Fmt(d, 2) +
+                            " m (" + Fmt(d / sigma, 1) + " sigmas) from the pose they register (" + std::to_string(reg.num_points) + " points, its sigma " +
+                            Fmt(reg.result.MaxPositionSigmaM(), 2) + " m)";
+              j["rejected_pose"] = j["pose"];
+              j.erase("pose");
+              j.erase("geo");
+              was_replaced[i] = 2;
+            } else if (inconsistent) {
+              std::string camera_source = s.result.value("camera_source", std::string());
+              nlohmann::ordered_json rj = ResultJson(reg.result, *lm.ctx.map, s.path, s.photo.camera, camera_source, OptionsJson(cli));
+              for (const char* key : {"altitude_source", "prior_camera_z_m", "gps_prior_used", "attitude_prior_used", "yaw_prior_used"}) {
+                if (s.result.contains(key)) rj[key] = s.result[key];
+              }
+              nlohmann::ordered_json tried = nlohmann::ordered_json::array();
+              for (const NeighbourMatchCount& n : reg.neighbours) tried.push_back({{"image", n.name}, {"matches", n.matches}, {"inlier_points", n.inliers}});
+              rj["registered_from"] = {{"points", reg.num_points}, {"round", 0}, {"neighbours", tried}};
+              rj["shape_matching"] = {{"status", "localized"}, {"reason", "replaced: " + Fmt(d, 2) + " m (" + Fmt(d / sigma, 1) + " sigmas) from the pose its localized neighbours register"},
+                                      {"pose", s.result.at("pose")}, {"scores", s.result.value("scores", nlohmann::json::object())}};
+              rj["neighbour_check"] = check;
+              j = rj;
+              was_replaced[i] = 1;
+            }
+          }
+          if (was_replaced[i] != 1) j["neighbour_check"] = check;
+        } catch (const InputError& e) {
+          j["neighbour_check"] = {{"registered", false}, {"reason", std::string("error: ") + e.what()}};
+        }
+        checked_results[i] = j;
+        progress.Add(1, was_replaced[i] == 1 ? 1 : 0);
+      }
+    });
+    progress.Finish();
+    for (size_t i = 0; i < checks.size(); ++i) {
+      Shot& s = *checks[i].first;
+      store->Put({s.key, s.path, checked_results[i]["status"].get<std::string>(), checked_results[i].dump(2) + "\n"});
+      if (was_replaced[i] == 1) {
+        localized_from(s, nlohmann::json::parse(checked_results[i].dump()));
+        ++replaced;
+      } else if (was_replaced[i] == 2) {
+        s.result = nlohmann::json::parse(checked_results[i].dump());
+        s.localized = false;
+        ++refused;
+      } else {
+        s.result = nlohmann::json::parse(checked_results[i].dump());
+      }
+    }
+    checked = static_cast<int>(checks.size());
+    std::cout << "cross-check of few-corner poses with their neighbours: " << checked << " checked, " << replaced << " replaced by the registered pose, " << refused
+              << " refused (inconsistent, the registration too uncertain)\n";
+  }
   int registered_total = 0, tried_total = 0;
   for (int round = 0; round < cli.neighbour_rounds; ++round) {
     struct Try {
@@ -619,21 +776,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       need.push_back(t.shot->path);
       for (const Shot* n : t.neighbours) need.push_back(n->path);
     }
-    std::sort(need.begin(), need.end());
-    need.erase(std::unique(need.begin(), need.end()), need.end());
-    need.erase(std::remove_if(need.begin(), need.end(), [&](const std::string& p) { return features.count(p) > 0; }), need.end());
-    std::vector<std::shared_ptr<const ImageFeatures>> extracted(need.size());
-    ParallelFor(need.size(), n_threads, 1, [&](size_t begin, size_t end) {
-      for (size_t i = begin; i < end; ++i) {
-        try {
-          extracted[i] = std::make_shared<const ImageFeatures>(ExtractFeaturesFromFile(need[i], fo));
-        } catch (const InputError& e) {
-          GEOLOC_LOG(kWarning) << need[i] << ": no features for the registration from neighbours (" << e.what() << ")";
-          extracted[i] = std::make_shared<const ImageFeatures>();
-        }
-      }
-    });
-    for (size_t i = 0; i < need.size(); ++i) features[need[i]] = extracted[i];
+    ensure_features(need);
     std::atomic<int> registered{0};
     std::vector<char> now_localized(tries.size(), 0);
     std::vector<nlohmann::ordered_json> new_results(tries.size());
@@ -698,18 +841,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       Shot& s = *tries[i].shot;
       store->Put({s.key, s.path, new_results[i]["status"].get<std::string>(), new_results[i].dump(2) + "\n"});
       s.result = nlohmann::json::parse(new_results[i].dump());
-      if (now_localized[i]) {
-        s.localized = true;
-        const Rigid3d pose = pose_from_json(s.result.at("pose"));
-        s.photo.camera.model_id = CameraModelFromName(s.result["camera"]["model"].get<std::string>());
-        s.photo.camera.width = s.result["camera"]["width"].get<int>();
-        s.photo.camera.height = s.result["camera"]["height"].get<int>();
-        s.photo.camera.params = s.result["camera"]["params"].get<std::vector<double>>();
-        s.photo.cam_from_map = pose;
-        s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
-        s.photo.name = fs::path(s.path).filename().string();
-        s.centre_xy = pose.InverseTranslation().head<2>();
-      }
+      if (now_localized[i]) localized_from(s, s.result);
     }
     tried_total += static_cast<int>(tries.size());
     registered_total += registered;
