@@ -16,8 +16,8 @@ geoloc_add_library(NAME geometry
   PUBLIC_DEPS geoloc::core Eigen3::Eigen)
 
 geoloc_add_library(NAME camera
-  SRCS camera/camera_models.cc camera/pose_files.cc
-  HDRS camera/camera_models.h camera/pose_files.h
+  SRCS camera/camera_models.cc camera/pose_files.cc camera/triangulation.cc
+  HDRS camera/camera_models.h camera/pose_files.h camera/triangulation.h
   PUBLIC_DEPS geoloc::core geoloc::geometry Eigen3::Eigen)
 
 # The only library that touches GeographicLib and PROJ (privately: neither appears in its headers).

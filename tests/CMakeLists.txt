@@ -35,7 +35,7 @@ geoloc_add_test(NAME pose_files_test SRCS unit/pose_files_test.cc DEPS geoloc::c
 geoloc_add_test(NAME colmap_test SRCS unit/colmap_test.cc DEPS geoloc::colmap geoloc::sfm_mapping SQLite::SQLite3)
 geoloc_add_test(NAME point_raycaster_test SRCS unit/point_raycaster_test.cc DEPS geoloc::raycast)
 geoloc_add_test(NAME free_space_test SRCS unit/free_space_test.cc DEPS geoloc::image_mapping)
-geoloc_add_test(NAME triangulation_test SRCS unit/triangulation_test.cc DEPS geoloc::image_mapping)
+geoloc_add_test(NAME triangulation_test SRCS unit/triangulation_test.cc DEPS geoloc::camera)
 geoloc_add_test(NAME descriptor_index_test SRCS unit/descriptor_index_test.cc DEPS geoloc::descriptor_index)
 geoloc_add_test(NAME ground_refine_test SRCS unit/ground_refine_test.cc DEPS geoloc::ground_localizer)
 geoloc_add_test(NAME overhead_test SRCS unit/overhead_test.cc DEPS geoloc::overhead_localizer opencv_imgcodecs opencv_imgproc opencv_core)

@@ -13,6 +13,7 @@
 #include <optional>
 #include <sstream>
 
+#include "formats/camera/triangulation.h"
 #include "formats/core/error.h"
 #include "formats/geometry/angles.h"
 
@@ -38,25 +39,6 @@ struct Observation {
   size_t photo;          // index into the localized photos
   Eigen::Vector2d xy;    // px
 };
-
-// Least-squares intersection of the rays (the point nearest to all of them), with the widest angle between two of
-// them (radians). nullopt when the rays are (nearly) parallel.
-std::optional<Eigen::Vector3d> IntersectRays(const std::vector<Eigen::Vector3d>& centres, const std::vector<Eigen::Vector3d>& directions, double* widest_rad) {
-  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d b = Eigen::Vector3d::Zero();
-  for (size_t i = 0; i < centres.size(); ++i) {
-    const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - directions[i] * directions[i].transpose();
-    a += p;
-    b += p * centres[i];
-  }
-  *widest_rad = 0;
-  for (size_t i = 0; i < directions.size(); ++i) {
-    for (size_t k = i + 1; k < directions.size(); ++k) *widest_rad = std::max(*widest_rad, std::acos(std::clamp(directions[i].dot(directions[k]), -1.0, 1.0)));
-  }
-  const Eigen::FullPivLU<Eigen::Matrix3d> lu(a);
-  if (lu.rank() < 3) return std::nullopt;
-  return lu.solve(b);
-}
 
 }  // namespace
 
@@ -123,44 +105,22 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
   std::vector<std::vector<size_t>> point_views;
   const double min_angle = DegToRad(o.min_triangulation_angle_deg);
   for (size_t q = 0; q < photo.size(); ++q) {
-    std::vector<Observation> obs = seen_in[q];
-    while (static_cast<int>(obs.size()) >= o.min_views) {
-      std::vector<Eigen::Vector3d> centres, directions;
-      bool rays_ok = true;
-      for (const Observation& ob : obs) {
-        const LocalizedOverheadPhoto& p = localized[ob.photo];
-        const auto ray = p.camera.RayFromImg(ob.xy);
-        if (!ray) {
-          rays_ok = false;
-          break;
-        }
-        centres.push_back(p.cam_from_map.InverseTranslation());
-        directions.push_back((p.cam_from_map.rotation.conjugate() * *ray).normalized());
-      }
-      if (!rays_ok) break;
-      double widest = 0;
-      const auto x = IntersectRays(centres, directions, &widest);
-      if (!x || widest < min_angle) break;
-      // Its reprojection in each localized photo; the worst view of three or more is dropped once and the rest tried.
-      double worst = 0;
-      size_t worst_i = 0;
-      for (size_t i = 0; i < obs.size(); ++i) {
-        const LocalizedOverheadPhoto& p = localized[obs[i].photo];
-        const auto px = p.camera.Project(p.cam_from_map * *x);
-        const double e = px ? (*px - obs[i].xy).norm() : 1e9;
-        if (e > worst) worst = e, worst_i = i;
-      }
-      if (worst <= o.max_triangulation_error_px) {
-        points2d.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
-        points3d.push_back(*x);
-        std::vector<size_t> views;
-        for (const Observation& ob : obs) views.push_back(ob.photo);
-        point_views.push_back(views);
-        break;
-      }
-      if (static_cast<int>(obs.size()) == o.min_views) break;
-      obs.erase(obs.begin() + static_cast<std::ptrdiff_t>(worst_i));
+    const std::vector<Observation>& obs = seen_in[q];
+    if (static_cast<int>(obs.size()) < o.min_views) continue;
+    std::vector<TriangulationView> views;
+    for (const Observation& ob : obs) views.push_back({&localized[ob.photo].camera, &localized[ob.photo].cam_from_map, ob.xy});
+    const auto x = TriangulateViews(views, o.min_views, min_angle, o.max_triangulation_error_px);
+    if (!x) continue;
+    std::vector<size_t> kept_views;  // the views it fits (TriangulateViews may have dropped the worst)
+    for (const Observation& ob : obs) {
+      const LocalizedOverheadPhoto& p = localized[ob.photo];
+      const Eigen::Vector3d in_cam = p.cam_from_map * *x;
+      const auto px = in_cam.z() > 0 ? p.camera.Project(in_cam) : std::nullopt;
+      if (px && (*px - ob.xy).norm() <= o.max_triangulation_error_px) kept_views.push_back(ob.photo);
     }
+    points2d.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
+    points3d.push_back(*x);
+    point_views.push_back(kept_views);
   }
   out.num_points = static_cast<int>(points3d.size());
   r.scores["triangulated_points"] = out.num_points;

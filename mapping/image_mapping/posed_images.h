@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "formats/camera/camera_models.h"
+#include "formats/camera/triangulation.h"
 #include "formats/features/features.h"
 #include "formats/geometry/point_raycaster.h"
 #include "formats/geometry/rigid3.h"
@@ -70,19 +71,6 @@ struct PosedImagesSummary {
   double seconds_features = 0, seconds_raycast = 0, seconds_verify = 0, seconds_total = 0;  // features/raycast summed over threads
   std::string BriefReport() const;
 };
-
-// One observation of a point for TriangulateViews: a camera, its pose, the keypoint position (px).
-struct TriangulationView {
-  const Camera* camera;
-  const Rigid3d* cam_from_map;
-  Eigen::Vector2d xy;
-};
-
-// The point seen in views[0] (the keypoint's own image) and the others: midpoint of the rays, then Gauss-Newton on
-// the reprojection errors; while a view's error exceeds max_px the worst of the others is dropped. Nothing (nullopt)
-// when fewer than min_views remain, no other ray is min_angle_rad away from views[0]'s, views[0] itself does not fit,
-// or a view sees the point behind it.
-std::optional<Eigen::Vector3d> TriangulateViews(std::vector<TriangulationView> views, int min_views, double min_angle_rad, double max_px);
 
 // Appends the images (ids after the map's largest) and their keypoints to `map`. The cloud must be in the map
 // frame. Throws InputError naming the image for an unreadable image or one whose size differs from its camera's;

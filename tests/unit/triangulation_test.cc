@@ -5,7 +5,7 @@
 #include <random>
 
 #include "formats/geometry/angles.h"
-#include "mapping/image_mapping/posed_images.h"
+#include "formats/camera/triangulation.h"
 
 namespace geoloc {
 namespace {

@@ -638,7 +638,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   // registration stands and the two disagree by more than 3 sigmas of their difference and 1 m (survey photos at
   // a campus's edge: shape poses 4-5 m off on one corner), the weak pose is the look-alike: the registered one
   // replaces it (its evidence hundreds of triangulated points), the shape pose kept under "shape_matching"; where
-  // the registration is too uncertain to stand (its sigma only), the shape pose is refused.
+  // the registration cannot stand itself (its sigma or its gravity only), the shape pose is refused.
   constexpr double kCrossCheckMinM = 1.0;  // a disagreement below this many metres is never a look-alike
   int checked = 0, replaced = 0, refused = 0;
   {
@@ -676,8 +676,11 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
           const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(*features.at(s.path), s.photo.camera, prior, localized, cli.neighbours);
           nlohmann::ordered_json check = {{"registered", reg.result.localized}, {"reason", reg.result.reason}, {"points", reg.num_points}};
-          // A registration refused only for its position sigma still tests the shape pose (within that sigma).
-          const bool usable = reg.result.localized || (reg.result.has_pose && reg.result.has_covariance && reg.result.reason.rfind("poorly constrained", 0) == 0);
+          // A registration refused only for its position sigma or its gravity (its position stands on hundreds of
+          // points: at least twice the inliers a registration needs) still tests the shape pose, within its sigma.
+          const bool usable = reg.result.localized ||
+                              (reg.result.has_pose && reg.result.has_covariance && reg.result.num_inliers >= 2 * cli.neighbours.min_inliers &&
+                               (reg.result.reason.rfind("poorly constrained", 0) == 0 || reg.result.reason.rfind("inconsistent with the gimbal", 0) == 0));
           if (usable) {
             const double d = (reg.result.CameraCentre() - s.photo.cam_from_map.InverseTranslation()).norm();
             const double sigma_shape = s.result.at("pose").value("sigma_position_max_m", 0.0);
