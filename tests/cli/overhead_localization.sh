@@ -105,6 +105,7 @@ ls "$dir"/nb/drone/*.jpg > "$dir/nb_all.txt"; head -4 "$dir/nb_all.txt" > "$dir/
   --out "$dir/nb.sqlite" --workers 2 --max-chamfer 0.01 --register-from-neighbours > "$dir/nb.txt" 2>&1 || true
 grep -q "2 localized now by 2 workers: 0 localized" "$dir/nb.txt" || fail "neighbours: the chamfer gate refuses the 2 new photos"
 grep -q "^registration from neighbours: 2 tries, 2 photos localized" "$dir/nb.txt" || { cat "$dir/nb.txt"; fail "neighbours: 2 registered"; }
+grep -Eq "^cross-check of few-corner poses with their neighbours: [0-9]+ checked, 0 replaced" "$dir/nb.txt" || { cat "$dir/nb.txt"; fail "neighbours: the cross-check"; }
 [ "$(sqlite3 "$dir/nb.sqlite" "SELECT count(*) FROM geoloc_results WHERE json LIKE '%\"method\": \"overhead-neighbours\"%'")" = 2 ] || fail "neighbours: method"
 "$loc" eval --results "$dir/nb.sqlite" --ground-truth "$dir/nb.in/drone_poses.txt" --map "$dir/nb.gpkg" > "$dir/nb_eval.txt"
 awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++ } END { exit !(n == 6 && bad == 0) }' "$dir/nb_eval.txt" || { cat "$dir/nb_eval.txt"; fail "neighbours: 6 right poses"; }

@@ -545,26 +545,28 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     if (v.size() != 36) throw InputError("result", "covariance_w_rad_centre_m", std::to_string(v.size()) + " values", "36");
     return Eigen::Matrix<double, 6, 6>(Eigen::Map<const Eigen::Matrix<double, 6, 6>>(v.data()));
   };
+  const auto localized_from = [&pose_from_json, &CovarianceFromJson](Shot& s, const nlohmann::json& result) {
+    s.result = result;
+    s.localized = true;
+    const nlohmann::json& cam = s.result.at("camera");
+    s.photo.camera.model_id = CameraModelFromName(cam.at("model").get<std::string>());
+    s.photo.camera.width = cam.at("width").get<int>();
+    s.photo.camera.height = cam.at("height").get<int>();
+    s.photo.camera.params = cam.at("params").get<std::vector<double>>();
+    s.photo.camera.Check(s.path + " result camera");
+    s.photo.cam_from_map = pose_from_json(s.result.at("pose"));
+    s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
+    s.photo.name = fs::path(s.path).filename().string();
+    s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
+  };
   for (const StoredResult& sr : store->ReadAll()) {
     Shot s;
     s.result = nlohmann::json::parse(sr.json, nullptr, false);
     if (s.result.is_discarded() || sr.status == "error") continue;
     s.key = sr.key;
     s.path = sr.image;
-    s.localized = sr.status == "localized";
     try {
-      if (s.localized) {
-        const nlohmann::json& cam = s.result.at("camera");
-        s.photo.camera.model_id = CameraModelFromName(cam.at("model").get<std::string>());
-        s.photo.camera.width = cam.at("width").get<int>();
-        s.photo.camera.height = cam.at("height").get<int>();
-        s.photo.camera.params = cam.at("params").get<std::vector<double>>();
-        s.photo.camera.Check(s.path + " result camera");
-        s.photo.cam_from_map = pose_from_json(s.result.at("pose"));
-        s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
-        s.photo.name = fs::path(s.path).filename().string();
-        s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
-      }
+      if (sr.status == "localized") localized_from(s, nlohmann::json(s.result));
       ImageGeoTags tags;
       std::optional<FlightLogMatch> log_match;
       const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
@@ -605,19 +607,6 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       }
     });
     for (size_t i = 0; i < need.size(); ++i) features[need[i]] = extracted[i];
-  };
-  const auto localized_from = [&](Shot& s, const nlohmann::json& result) {
-    s.result = result;
-    s.localized = true;
-    const nlohmann::json& cam = s.result.at("camera");
-    s.photo.camera.model_id = CameraModelFromName(cam.at("model").get<std::string>());
-    s.photo.camera.width = cam.at("width").get<int>();
-    s.photo.camera.height = cam.at("height").get<int>();
-    s.photo.camera.params = cam.at("params").get<std::vector<double>>();
-    s.photo.cam_from_map = pose_from_json(s.result.at("pose"));
-    s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
-    s.photo.name = fs::path(s.path).filename().string();
-    s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
   };
   // The localized photos nearest to `xy` (within `radius` metres), other than `self`, at most neighbour_max_photos.
   const auto nearest_localized = [&](const Eigen::Vector2d& xy, double radius, const Shot* self) {
@@ -741,7 +730,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     }
     checked = static_cast<int>(checks.size());
     std::cout << "cross-check of few-corner poses with their neighbours: " << checked << " checked, " << replaced << " replaced by the registered pose, " << refused
-              << " refused (inconsistent, the registration too uncertain)\n";
+              << " refused (inconsistent, the registration unable to stand itself)\n";
   }
   int registered_total = 0, tried_total = 0;
   for (int round = 0; round < cli.neighbour_rounds; ++round) {
