@@ -21,6 +21,14 @@ void ErrorCollector::ThrowIfAny() const {
   throw InputError(out.str());
 }
 
+std::string FormatFixed(double value, int decimals) {
+  std::ostringstream out;
+  out.setf(std::ios::fixed);
+  out.precision(decimals);
+  out << value;
+  return out.str();
+}
+
 std::string FormatValue(double value) {
   if (std::isnan(value)) return "NaN";
   if (std::isinf(value)) return value > 0 ? "inf" : "-inf";

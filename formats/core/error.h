@@ -49,6 +49,8 @@ class ErrorCollector {
 
 // Formats a double with enough digits to round-trip, for error messages.
 std::string FormatValue(double value);
+// Formats a double with `decimals` digits after the point (fixed notation), for reasons and reports.
+std::string FormatFixed(double value, int decimals);
 
 [[noreturn]] void ThrowInternalError(const char* file, int line, const char* condition, const std::string& message);
 

@@ -20,13 +20,7 @@
 namespace geoloc {
 namespace {
 
-std::string Fmt(double v, int precision = 2) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(precision);
-  s << v;
-  return s.str();
-}
+std::string Fmt(double v, int decimals = 2) { return FormatFixed(v, decimals); }
 
 cv::Mat FloatDescriptors(const ImageFeatures& f) {
   const cv::Mat d(static_cast<int>(f.size()), 128, CV_8U, const_cast<std::uint8_t*>(f.descriptors.data()));

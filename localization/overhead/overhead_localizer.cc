@@ -61,13 +61,7 @@ Eigen::Matrix2d NadirA(double yaw) {
   return a;
 }
 
-std::string Fmt(double v, int precision = 2) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(precision);
-  s << v;
-  return s.str();
-}
+std::string Fmt(double v, int decimals = 2) { return FormatFixed(v, decimals); }
 
 LocalizationResult& Fail(LocalizationResult& r, const std::string& reason) {
   r.localized = false;

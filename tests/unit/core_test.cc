@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -39,6 +40,14 @@ TEST(ErrorTest, CollectorReportsEveryProblemAtOnce) {
     EXPECT_NE(msg.find("point count"), std::string::npos);
     EXPECT_NE(msg.find("scale x"), std::string::npos);
   }
+}
+
+TEST(ErrorTest, FormatsValuesForMessages) {
+  EXPECT_EQ(FormatFixed(3.14159, 2), "3.14");
+  EXPECT_EQ(FormatFixed(2.0, 1), "2.0");
+  EXPECT_EQ(FormatFixed(-12.5, 0).substr(0, 3), "-12");
+  EXPECT_EQ(FormatValue(0.1), "0.1");
+  EXPECT_EQ(FormatValue(std::nan("")), "NaN");
 }
 
 TEST(ErrorTest, CheckThrowsInternalErrorWithLocation) {

@@ -42,11 +42,7 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-std::string Fmt(double v, int precision) {
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(precision) << v;
-  return s.str();
-}
+std::string Fmt(double v, int decimals) { return FormatFixed(v, decimals); }
 
 struct ImageCliOptions {
   std::string map, camera, out_dir;
