@@ -1423,7 +1423,8 @@ void AddBatchCommand(CLI::App& app) {
                 "rho = exp(-dt / tau), sigma x sqrt(1 - rho^2)); 0: off, every fix on its own")->capture_default_str();
   c->add_flag("--register-from-neighbours", o->image.register_from_neighbours, "overhead: after the pass over the archive, register each refused photo "
               "from the localized photos that overlap it (SIFT matches, points triangulated from 2 or more of them, PnP, the sensor priors' gate; "
-              "method overhead-neighbours)");
+              "method overhead-neighbours); first every pose the shape matcher accepted on fewer than --min-corners corners is "
+              "registered from its neighbours too, and replaced (or refused) where the two disagree by 3 sigmas and 1 m");
   c->add_option("--neighbour-min-inliers", o->image.neighbours.min_inliers, "With --register-from-neighbours: PnP inliers a registered pose needs")->capture_default_str();
   c->add_option("--neighbour-max-photos", o->image.neighbour_max_photos, "With --register-from-neighbours: localized photos tried per refused photo, "
                 "the nearest to its GPS fix (within its footprint diagonal + 3 GPS sigmas) or in capture time")->capture_default_str();
