@@ -63,8 +63,9 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
   LocalizationResult& r = out.result;
   r.method = "overhead-neighbours";
   r.num_features = static_cast<int>(photo.size());
-  const auto finish = [&](const std::string& reason) -> NeighbourRegistration& {
+  const auto finish = [&](const std::string& reason, NeighbourRegistration::RefusedBy by = NeighbourRegistration::RefusedBy::kOther) -> NeighbourRegistration& {
     r.reason = reason;
+    out.refused_by = r.localized ? NeighbourRegistration::RefusedBy::kNone : by;
     r.seconds["total"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return out;
   };
@@ -271,14 +272,16 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     r.scores["tilt_sigma_deg"] = pose_tilt_sigma_deg;
     if (o.max_tilt_sigmas > 0 && tilt_deg > limit_deg) {
       return finish("inconsistent with the gimbal: the registered pose's gravity is " + Fmt(tilt_deg) + " deg from the gimbal's (at most " + Fmt(limit_deg) + ": " +
-                    Fmt(o.max_tilt_sigmas, 1) + " x sqrt(gimbal " + Fmt(o.gimbal_tilt_sigma_deg) + "^2 + pose " + Fmt(pose_tilt_sigma_deg) + "^2))");
+                    Fmt(o.max_tilt_sigmas, 1) + " x sqrt(gimbal " + Fmt(o.gimbal_tilt_sigma_deg) + "^2 + pose " + Fmt(pose_tilt_sigma_deg) + "^2))",
+                    NeighbourRegistration::RefusedBy::kGimbal);
     }
   }
   if (!has_cov) return finish("degenerate: the pose covariance is rank-deficient");
   // The registration must stand on its own before the sensors refine it (a short baseline at 10 times its depth
   // left 1.5 m errors that the altitude's fusion would have hidden under a 0.24 m sigma).
   if (r.MaxPositionSigmaM() > o.max_position_sigma_m) {
-    return finish("poorly constrained: position sigma " + Fmt(r.MaxPositionSigmaM()) + " m (at most " + Fmt(o.max_position_sigma_m) + ")");
+    return finish("poorly constrained: position sigma " + Fmt(r.MaxPositionSigmaM()) + " m (at most " + Fmt(o.max_position_sigma_m) + ")",
+                  NeighbourRegistration::RefusedBy::kPositionSigma);
   }
   // The sensors that passed their gates are fused into the pose, as the shape matcher's adjustment weighs them: the
   // altitude (camera z) and the gimbal's gravity (the rotation about the two horizontal map axes), a linear update

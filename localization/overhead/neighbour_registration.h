@@ -65,6 +65,10 @@ struct NeighbourRegistration {
   LocalizationResult result;
   int num_points = 0;                            // triangulated 3D points matched to the photo
   std::vector<NeighbourMatchCount> neighbours;   // per localized photo given
+  // Which gate refused a refined pose: the gimbal's gravity or the position sigma (the pose itself stands on its
+  // points: it can still test another estimate of the photo, within its sigma); kOther for every other refusal.
+  enum class RefusedBy { kNone, kGimbal, kPositionSigma, kOther };
+  RefusedBy refused_by = RefusedBy::kNone;
 };
 
 // Registers `photo` (intrinsics `camera`, sensor prior `prior`) from `localized` (two or more overlapping

@@ -88,6 +88,7 @@ TEST(NeighbourRegistration, RecoversTheKnownPose) {
   const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
   const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, NeighbourRegistrationOptions());
   ASSERT_TRUE(reg.result.localized) << reg.result.reason;
+  EXPECT_EQ(reg.refused_by, NeighbourRegistration::RefusedBy::kNone);
   EXPECT_EQ(reg.result.method, "overhead-neighbours");
   EXPECT_LT((reg.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.05);
   EXPECT_LT(RadToDeg(reg.result.cam_from_map.rotation.angularDistance(s.truth.rotation)), 0.05);
@@ -151,6 +152,7 @@ TEST(NeighbourRegistration, RefusalsNameTheirReason) {
     EXPECT_FALSE(reg.result.localized);
     EXPECT_TRUE(reg.result.has_pose);
     EXPECT_NE(reg.result.reason.find("inconsistent with the sensor priors"), std::string::npos) << reg.result.reason;
+    EXPECT_EQ(reg.refused_by, NeighbourRegistration::RefusedBy::kOther);
   }
   // A gimbal 2 deg off the photo's gravity.
   {
@@ -159,6 +161,7 @@ TEST(NeighbourRegistration, RefusalsNameTheirReason) {
     const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, tilted, s.localized, o);
     EXPECT_FALSE(reg.result.localized);
     EXPECT_NE(reg.result.reason.find("inconsistent with the gimbal"), std::string::npos) << reg.result.reason;
+    EXPECT_EQ(reg.refused_by, NeighbourRegistration::RefusedBy::kGimbal);
   }
   // Localized photos 10 cm apart see the points from one place: no intersection angle.
   {

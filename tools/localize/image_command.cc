@@ -94,6 +94,20 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
           {"equalization", o.features.equalization}, {"max_features", o.features.max_features}, {"first_octave", o.features.first_octave}, {"estimate_focal", o.estimate_focal}};
 }
 
+// A result's {"qvec_wxyz", "tvec_m"} of cam_from_map, and back (from an object holding "cam_from_map").
+nlohmann::ordered_json CamFromMapJson(const Rigid3d& cam_from_map) {
+  const Eigen::Vector4d q = QuaternionToWxyz(cam_from_map.rotation);
+  const Eigen::Vector3d& t = cam_from_map.translation;
+  return {{"qvec_wxyz", {q[0], q[1], q[2], q[3]}}, {"tvec_m", {t.x(), t.y(), t.z()}}};
+}
+template <typename Json>
+Rigid3d CamFromMapOfJson(const Json& pose) {
+  const auto& q = pose.at("cam_from_map").at("qvec_wxyz");
+  const auto& t = pose.at("cam_from_map").at("tvec_m");
+  return Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q.at(0).template get<double>(), q.at(1).template get<double>(), q.at(2).template get<double>(), q.at(3).template get<double>())),
+                 Eigen::Vector3d(t.at(0).template get<double>(), t.at(1).template get<double>(), t.at(2).template get<double>()));
+}
+
 nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage& map, const std::string& image, const Camera& camera,
                                   const std::string& camera_source, const nlohmann::ordered_json& options) {
   nlohmann::ordered_json j;
@@ -118,12 +132,10 @@ nlohmann::ordered_json ResultJson(const LocalizationResult& r, const MapPackage&
   j["options"] = options;
   if (!r.localized && r.num_inliers == 0 && !r.has_pose) return j;
   j["reprojection_rms_px"] = r.reprojection_rms_px;
-  const Eigen::Vector4d q = QuaternionToWxyz(r.cam_from_map.rotation);
-  const Eigen::Vector3d& t = r.cam_from_map.translation;
   const Eigen::Vector3d c = r.CameraCentre();
   // A pose that was not accepted is still written (for diagnosis), under a name that says so.
   const std::string key = r.localized ? "pose" : "rejected_pose";
-  j[key]["cam_from_map"] = {{"qvec_wxyz", {q[0], q[1], q[2], q[3]}}, {"tvec_m", {t.x(), t.y(), t.z()}}};
+  j[key]["cam_from_map"] = CamFromMapJson(r.cam_from_map);
   j[key]["centre_in_map_m"] = {c.x(), c.y(), c.z()};
   if (r.has_covariance) {
     std::vector<double> cov(r.covariance.data(), r.covariance.data() + 36);
@@ -513,6 +525,13 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
 // Photos registered in one round are neighbours in the next (at most neighbour_rounds). A photo whose candidates
 // have not changed since its last try is not tried again. The result replaces the refused one, which is kept in it
 // under "shape_matching"; a failed try is recorded in the refused result under "neighbour_registration".
+// Per localized photo a registration tried: its matches and inlier points.
+nlohmann::ordered_json NeighboursJson(const NeighbourRegistration& reg) {
+  nlohmann::ordered_json tried = nlohmann::ordered_json::array();
+  for (const NeighbourMatchCount& n : reg.neighbours) tried.push_back({{"image", n.name}, {"matches", n.matches}, {"inlier_points", n.inliers}});
+  return tried;
+}
+
 void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsStore* store, int n_threads) {
   const ImageCliOptions& cli = o.image;
   struct Shot {
@@ -529,19 +548,13 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   std::vector<Shot> shots;
   const double ground_z = EstimateGroundZ(*lm.ctx.map);
   size_t refused_without_position = 0;
-  const auto pose_from_json = [](const nlohmann::json& p) {
-    const auto& q = p.at("cam_from_map").at("qvec_wxyz");
-    const auto& t = p.at("cam_from_map").at("tvec_m");
-    return Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>())),
-                   Eigen::Vector3d(t.at(0).get<double>(), t.at(1).get<double>(), t.at(2).get<double>()));
-  };
   // A localized pose without a covariance (not computed) is not a neighbour: its errors would be unknown.
   const auto CovarianceFromJson = [](const nlohmann::json& p) {
     const std::vector<double> v = p.at("covariance_w_rad_centre_m").get<std::vector<double>>();
     if (v.size() != 36) throw InputError("result", "covariance_w_rad_centre_m", std::to_string(v.size()) + " values", "36");
     return Eigen::Matrix<double, 6, 6>(Eigen::Map<const Eigen::Matrix<double, 6, 6>>(v.data()));
   };
-  const auto localized_from = [&pose_from_json, &CovarianceFromJson](Shot& s, const nlohmann::json& result) {
+  const auto localized_from = [&CovarianceFromJson](Shot& s, const nlohmann::json& result) {
     s.result = result;
     s.localized = true;
     const nlohmann::json& cam = s.result.at("camera");
@@ -550,7 +563,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     s.photo.camera.height = cam.at("height").get<int>();
     s.photo.camera.params = cam.at("params").get<std::vector<double>>();
     s.photo.camera.Check(s.path + " result camera");
-    s.photo.cam_from_map = pose_from_json(s.result.at("pose"));
+    s.photo.cam_from_map = CamFromMapOfJson(s.result.at("pose"));
     s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
     s.photo.name = fs::path(s.path).filename().string();
     s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
@@ -604,19 +617,39 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     });
     for (size_t i = 0; i < need.size(); ++i) features[need[i]] = extracted[i];
   };
-  // The localized photos nearest to `xy` (within `radius` metres), other than `self`, at most neighbour_max_photos.
-  const auto nearest_localized = [&](const Eigen::Vector2d& xy, double radius, const Shot* self) {
+  // The result of a registered photo: the registration's, the shape matcher's prior keys carried over, what it was
+  // registered from, and the shape-matching result it replaces.
+  const auto registered_json = [&](const NeighbourRegistration& reg, const Shot& s, const Camera& camera, int round, nlohmann::ordered_json shape_matching) {
+    nlohmann::ordered_json j = ResultJson(reg.result, *lm.ctx.map, s.path, camera, s.result.value("camera_source", std::string()), OptionsJson(cli));
+    for (const char* key : {"altitude_source", "prior_camera_z_m", "gps_prior_used", "attitude_prior_used", "yaw_prior_used"}) {
+      if (s.result.contains(key)) j[key] = s.result[key];
+    }
+    j["registered_from"] = {{"points", reg.num_points}, {"round", round}, {"neighbours", NeighboursJson(reg)}};
+    j["shape_matching"] = std::move(shape_matching);
+    return j;
+  };
+  // The neighbour_max_photos localized photos (other than `self`) of smallest `distance` (nullopt: not a candidate).
+  const auto nearest = [&](const Shot* self, const auto& distance) {
     std::vector<std::pair<double, const Shot*>> near;
     for (const Shot& n : shots) {
       if (!n.localized || &n == self) continue;
-      const double d = (n.centre_xy - xy).norm();
-      if (d <= radius) near.emplace_back(d, &n);
+      if (const std::optional<double> d = distance(n)) near.emplace_back(*d, &n);
     }
     std::sort(near.begin(), near.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
     if (near.size() > static_cast<size_t>(cli.neighbour_max_photos)) near.resize(static_cast<size_t>(cli.neighbour_max_photos));
     std::vector<const Shot*> out;
     for (const auto& [d, n] : near) out.push_back(n);
     return out;
+  };
+  // ... by their centres within `radius` metres of `xy`; without a GPS fix, by capture time (a survey's strip neighbours).
+  const auto nearest_localized = [&](const Eigen::Vector2d& xy, double radius, const Shot* self) {
+    return nearest(self, [&](const Shot& n) -> std::optional<double> {
+      const double d = (n.centre_xy - xy).norm();
+      return d <= radius ? std::optional<double>(d) : std::nullopt;
+    });
+  };
+  const auto nearest_in_time = [&](double time_s, const Shot* self) {
+    return nearest(self, [&](const Shot& n) { return n.time_s ? std::optional<double>(std::abs(*n.time_s - time_s)) : std::nullopt; });
   };
   // First the cross-check: a pose the shape matcher accepted on fewer than min_corners corners (decided by its
   // facades, two directions of wall tops or the GPS fix) is registered from its localized neighbours too. Where the
@@ -665,7 +698,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           // points: at least twice the inliers a registration needs) still tests the shape pose, within its sigma.
           const bool usable = reg.result.localized ||
                               (reg.result.has_pose && reg.result.has_covariance && reg.result.num_inliers >= 2 * cli.neighbours.min_inliers &&
-                               (reg.result.reason.rfind("poorly constrained", 0) == 0 || reg.result.reason.rfind("inconsistent with the gimbal", 0) == 0));
+                               (reg.refused_by == NeighbourRegistration::RefusedBy::kPositionSigma || reg.refused_by == NeighbourRegistration::RefusedBy::kGimbal));
           if (usable) {
             const double d = (reg.result.CameraCentre() - s.photo.cam_from_map.InverseTranslation()).norm();
             const double sigma_shape = s.result.at("pose").value("sigma_position_max_m", 0.0);
@@ -686,16 +719,10 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
               j.erase("geo");
               was_replaced[i] = 2;
             } else if (inconsistent) {
-              std::string camera_source = s.result.value("camera_source", std::string());
-              nlohmann::ordered_json rj = ResultJson(reg.result, *lm.ctx.map, s.path, s.photo.camera, camera_source, OptionsJson(cli));
-              for (const char* key : {"altitude_source", "prior_camera_z_m", "gps_prior_used", "attitude_prior_used", "yaw_prior_used"}) {
-                if (s.result.contains(key)) rj[key] = s.result[key];
-              }
-              nlohmann::ordered_json tried = nlohmann::ordered_json::array();
-              for (const NeighbourMatchCount& n : reg.neighbours) tried.push_back({{"image", n.name}, {"matches", n.matches}, {"inlier_points", n.inliers}});
-              rj["registered_from"] = {{"points", reg.num_points}, {"round", 0}, {"neighbours", tried}};
-              rj["shape_matching"] = {{"status", "localized"}, {"reason", "replaced: " + Fmt(d, 2) + " m (" + Fmt(d / sigma, 1) + " sigmas) from the pose its localized neighbours register"},
-                                      {"pose", s.result.at("pose")}, {"scores", s.result.value("scores", nlohmann::json::object())}};
+              nlohmann::ordered_json rj = registered_json(
+                  reg, s, s.photo.camera, 0,
+                  {{"status", "localized"}, {"reason", "replaced: " + Fmt(d, 2) + " m (" + Fmt(d / sigma, 1) + " sigmas) from the pose its localized neighbours register"},
+                   {"pose", s.result.at("pose")}, {"scores", s.result.value("scores", nlohmann::json::object())}});
               rj["neighbour_check"] = check;
               j = rj;
               was_replaced[i] = 1;
@@ -737,22 +764,10 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     std::vector<Try> tries;
     for (Shot& s : shots) {
       if (s.localized || (!s.fix_xy && !s.time_s)) continue;
-      std::vector<std::pair<double, const Shot*>> near;
-      for (const Shot& n : shots) {
-        if (!n.localized) continue;
-        if (s.fix_xy) {
-          const double d = (n.centre_xy - *s.fix_xy).norm();
-          if (d <= s.footprint_m + 3 * s.fix_sigma_m) near.emplace_back(d, &n);
-        } else if (n.time_s) {
-          near.emplace_back(std::abs(*n.time_s - *s.time_s), &n);
-        }
-      }
-      std::sort(near.begin(), near.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-      if (near.size() > static_cast<size_t>(cli.neighbour_max_photos)) near.resize(static_cast<size_t>(cli.neighbour_max_photos));
-      if (static_cast<int>(near.size()) < cli.neighbours.min_views) continue;
-      Try t{&s, {}};
+      Try t{&s, s.fix_xy ? nearest_localized(*s.fix_xy, s.footprint_m + 3 * s.fix_sigma_m, &s) : nearest_in_time(*s.time_s, &s)};
+      if (static_cast<int>(t.neighbours.size()) < cli.neighbours.min_views) continue;
       std::vector<std::string> names;
-      for (const auto& [d, n] : near) t.neighbours.push_back(n), names.push_back(n->photo.name);
+      for (const Shot* n : t.neighbours) names.push_back(n->photo.name);
       std::sort(names.begin(), names.end());
       if (names == s.tried_with) continue;  // the same candidates as the last try
       tries.push_back(t);
@@ -792,25 +807,15 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           std::string camera_source;
           const Camera camera = CameraOfImage(s.path, f.width, f.height, tags, lm.ctx, &camera_source, 8);
           const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(f, camera, prior, localized, cli.neighbours);
-          nlohmann::ordered_json tried = nlohmann::ordered_json::array();
-          for (const NeighbourMatchCount& n : reg.neighbours) tried.push_back({{"image", n.name}, {"matches", n.matches}, {"inlier_points", n.inliers}});
           if (reg.result.localized) {
-            j = ResultJson(reg.result, *lm.ctx.map, s.path, camera, camera_source, OptionsJson(cli));
-            j["altitude_source"] = s.result.value("altitude_source", std::string());
-            if (prior.camera_z_m) j["prior_camera_z_m"] = *prior.camera_z_m;
-            j["gps_prior_used"] = prior.position_xy.has_value();
-            j["attitude_prior_used"] = prior.map_from_cam_attitude.has_value();
-            j["registered_from"] = {{"points", reg.num_points}, {"round", round + 1}, {"neighbours", tried}};
-            j["shape_matching"] = {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}};
+            j = registered_json(reg, s, camera, round + 1, {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}});
             ok = true;
           } else {
             j = s.result;
-            j["neighbour_registration"] = {{"reason", reg.result.reason}, {"points", reg.num_points}, {"round", round + 1}, {"neighbours", tried}, {"tried_with", names}};
+            j["neighbour_registration"] = {{"reason", reg.result.reason}, {"points", reg.num_points}, {"round", round + 1}, {"neighbours", NeighboursJson(reg)}, {"tried_with", names}};
             if (!reg.result.scores.empty()) j["neighbour_registration"]["scores"] = reg.result.scores;
             if (reg.result.has_pose) {  // for diagnosis, as a refused shape-matching pose is kept
-              const Eigen::Vector4d q = QuaternionToWxyz(reg.result.cam_from_map.rotation);
-              const Eigen::Vector3d& t = reg.result.cam_from_map.translation;
-              j["neighbour_registration"]["rejected_pose"] = {{"cam_from_map", {{"qvec_wxyz", {q[0], q[1], q[2], q[3]}}, {"tvec_m", {t.x(), t.y(), t.z()}}}}};
+              j["neighbour_registration"]["rejected_pose"] = {{"cam_from_map", CamFromMapJson(reg.result.cam_from_map)}};
             }
           }
         } catch (const InputError& e) {
@@ -1048,12 +1053,7 @@ int RunEval(const EvalOptions& o) {
           e.camera_unreadable = true;  // no coverage figure for this one; counted in the coverage line
         }
       }
-      const auto pose_of = [&](const char* key) {
-        const auto& q = j[key]["cam_from_map"]["qvec_wxyz"];
-        const auto& t = j[key]["cam_from_map"]["tvec_m"];
-        return Rigid3d(QuaternionFromWxyz(Eigen::Vector4d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>())),
-                       Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>()));
-      };
+      const auto pose_of = [&](const char* key) { return CamFromMapOfJson(j.at(key)); };
       if (e.status == "localized") {
         e.cam_from_map = pose_of("pose");
         if (j["pose"].contains("sigma_position_max_m") && j["pose"]["sigma_position_max_m"].is_number()) {
