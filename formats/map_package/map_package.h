@@ -16,7 +16,7 @@ namespace geoloc {
 
 // The on-disk format version this build writes. Readers accept every minor version of the same major.
 inline constexpr int kMapFormatMajor = 1;
-inline constexpr int kMapFormatMinor = 1;  // 1.1: the optional stored descriptor index
+inline constexpr int kMapFormatMinor = 2;  // 1.1: the optional stored descriptor index; 1.2: VerticalPlane::outward
 
 struct VerticalPlane {
   int id = 0;
@@ -28,6 +28,8 @@ struct VerticalPlane {
   int num_points = 0;
   double rms_m = 0;                                   // RMS point-to-plane distance of the inliers
   std::string source = "scan";                        // "scan", "sfm" or "ground-truth"
+  bool outward = false;  // true: `normal` points out of the building, to the side the scanner (or the cameras)
+                         // saw; false: its sign is arbitrary (a free-standing wall, a wall on a roof, no evidence)
 };
 
 // The alpha-shape outline of a plane's points, a closed ring in the map frame (on the plane).

@@ -65,6 +65,7 @@ std::map<std::string, std::string> LayerChecksums(const MapPackage& m) {
     for (const VerticalPlane& p : m.planes) {
       h.Int(p.id), h.Vec(p.normal), h.Real(p.offset_m), h.Vec(p.a), h.Vec(p.b), h.Real(p.z_min_m), h.Real(p.z_max_m);
       h.Int(p.num_points), h.Real(p.rms_m), h.Text(p.source);
+      if (m.format_minor >= 2) h.Int(p.outward ? 1 : 0);  // from format 1.2 (older files keep their checksums)
     }
     out["vertical_planes"] = h.Hex();
   }
@@ -313,7 +314,8 @@ void WriteMapPackage(const std::string& path, MapPackage* m) {
   OGRLayer* planes = CreateLayer(ds, "vertical_planes", srs.get(), wkbLineString25D,
                                  {{"plane_id", OFTInteger}, {"nx", OFTReal}, {"ny", OFTReal}, {"offset_m", OFTReal},
                                   {"ax", OFTReal}, {"ay", OFTReal}, {"bx", OFTReal}, {"by", OFTReal}, {"z_min_m", OFTReal},
-                                  {"z_max_m", OFTReal}, {"num_points", OFTInteger}, {"rms_m", OFTReal}, {"source", OFTString}},
+                                  {"z_max_m", OFTReal}, {"num_points", OFTInteger}, {"rms_m", OFTReal}, {"source", OFTString},
+                                  {"outward", OFTInteger}},
                                  path);
   in_transaction([&] {
     for (const VerticalPlane& p : m->planes) {
@@ -332,6 +334,7 @@ void WriteMapPackage(const std::string& path, MapPackage* m) {
       f->SetField("num_points", p.num_points);
       f->SetField("rms_m", p.rms_m);
       f->SetField("source", p.source.c_str());
+      f->SetField("outward", p.outward ? 1 : 0);
       OGRLineString ls;
       for (const Eigen::Vector2d& e : {p.a, p.b}) {
         const Eigen::Vector3d c = to_crs(Eigen::Vector3d(e.x(), e.y(), p.z_min_m));
@@ -768,7 +771,9 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
     m.georeference_quality.residuals_json = s.Text(16);
   }
   {
-    Db::Stmt s(db, "SELECT plane_id, nx, ny, offset_m, ax, ay, bx, by, z_min_m, z_max_m, num_points, rms_m, source FROM vertical_planes ORDER BY fid");
+    const bool has_outward = m.format_minor >= 2;  // the column came with format 1.2
+    Db::Stmt s(db, std::string("SELECT plane_id, nx, ny, offset_m, ax, ay, bx, by, z_min_m, z_max_m, num_points, rms_m, source") +
+                       (has_outward ? ", outward" : "") + " FROM vertical_planes ORDER BY fid");
     while (s.Step()) {
       VerticalPlane p;
       p.id = s.Int(0);
@@ -781,6 +786,11 @@ MapPackage ReadMapPackage(const std::string& path, const MapReadOptions& options
       p.num_points = s.Int(10);
       p.rms_m = s.Real(11);
       p.source = s.Text(12);
+      if (has_outward) {
+        const int outward = s.Int(13);
+        if (outward != 0 && outward != 1) throw InputError(path, "vertical_planes.outward (plane " + std::to_string(p.id) + ")", std::to_string(outward), "expected 0 or 1");
+        p.outward = outward == 1;
+      }
       m.planes.push_back(p);
     }
   }

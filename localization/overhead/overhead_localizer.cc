@@ -716,11 +716,29 @@ OverheadLocalizer::OverheadLocalizer(const MapPackage& map, const OverheadLocali
     if (!(s.a.allFinite() && s.b.allFinite())) throw InputError("map", "level_segments", std::to_string(s.id), "non-finite end point");
     by_level[s.level_id].push_back(&s);
   }
-  // Facades: the outer side of every level segment (from the level's closed footprints), and the foot of every wall:
-  // its plane's lowest scanned point. (The outline's lower edge under each end was tried: alpha shapes round the
-  // corners, and the campus scene's median error grew from 4 to 6 cm.)
+  // Facades: the outer side of every level segment (the map's, where the mapper saw it: VerticalPlane::outward;
+  // else from the level's closed footprints), and the foot of every wall: its plane's lowest scanned point. (The
+  // outline's lower edge under each end was tried: alpha shapes round the corners, and the campus scene's median
+  // error grew from 4 to 6 cm.)
   std::map<int, std::vector<const PlaneOutline*>> outlines_of;
-  for (const LevelSegment& s : map.segments) outward_of_segment_[s.id] = OutwardNormal(s, by_level[s.level_id]);
+  std::map<int, const VerticalPlane*> plane_of;
+  for (const VerticalPlane& p : map.planes) plane_of[p.id] = &p;
+  int outward_from_map = 0, outward_from_footprints = 0, outward_disagreements = 0;
+  for (const LevelSegment& s : map.segments) {
+    const Eigen::Vector2d closed = OutwardNormal(s, by_level[s.level_id]);
+    const auto it = plane_of.find(s.plane_id);
+    if (it != plane_of.end() && it->second->outward) {
+      outward_of_segment_[s.id] = it->second->normal.normalized();
+      ++outward_from_map;
+      if (closed.squaredNorm() > 0 && closed.dot(it->second->normal) < 0) ++outward_disagreements;
+    } else {
+      outward_of_segment_[s.id] = closed;
+      if (closed.squaredNorm() > 0) ++outward_from_footprints;
+    }
+  }
+  GEOLOC_LOG(kDebug) << "overhead: outer sides of " << map.segments.size() << " segments: " << outward_from_map << " from the map, "
+                     << outward_from_footprints << " from closed footprints, the rest unknown; " << outward_disagreements
+                     << " of the map's disagree with their closed footprint";
   for (const PlaneOutline& o : map.outlines) outlines_of[o.plane_id].push_back(&o);
   for (const VerticalPlane& p : map.planes) {
     if (std::isfinite(p.z_min_m)) foot_of_plane_[p.id] = p.z_min_m;

@@ -15,6 +15,7 @@
 #include <map>
 #include <random>
 #include <sstream>
+#include <unordered_map>
 
 #include "formats/core/error.h"
 #include "formats/core/log.h"
@@ -159,6 +160,59 @@ std::vector<std::vector<Eigen::Vector2d>> AlphaOutlines(const std::vector<Eigen:
   return out;
 }
 
+// Per plane (normal n, offset c, footprint [lo, hi] along d = n rotated by +90 deg, foot height): +1 when open
+// ground lies in front of it on the +n side only, -1 on the -n side only, 0 otherwise. Ground: points of
+// horizontal surfaces (|normal z| >= 0.9) 0.3-3 m from the plane, over its footprint less 0.5 m at each end (the
+// walls meeting it at a corner), from 1 m below its foot to 2 m above it (sloping ground). Open: at least 20 such
+// points, and at most a quarter as many 2-3 m from the plane above 2.5 m over its foot (a roof over that ground:
+// the inside of an open-sided building part, an arcade; balconies and eaves are nearer the wall). One side only:
+// at most a tenth as many ground points behind the wall (seen through windows and doors).
+template <typename Found>
+std::vector<int> OuterSides(const std::vector<Eigen::Vector3d>& pts, const std::vector<Eigen::Vector3d>& nrm, const std::vector<Found>& found,
+                            const std::vector<double>& lo, const std::vector<double>& hi, const std::vector<double>& foot,
+                            const std::vector<double>& top) {
+  constexpr double kCell = 2.0, kNear = 0.3, kFar = 3.0, kCoverNear = 2.0, kEnd = 0.5, kBelow = 1.0, kAbove = 2.0, kCoverAbove = 2.5;
+  constexpr double kGroundNz = 0.9;
+  constexpr int kMinPoints = 20;
+  const auto key = [](long long x, long long y) { return (x << 32) ^ (y & 0xffffffffLL); };
+  std::unordered_map<long long, std::vector<int>> grid;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    grid[key(static_cast<long long>(std::floor(pts[i].x() / kCell)), static_cast<long long>(std::floor(pts[i].y() / kCell)))].push_back(static_cast<int>(i));
+  }
+  std::vector<int> out(found.size(), 0);
+  for (size_t k = 0; k < found.size(); ++k) {
+    const Eigen::Vector2d n = found[k].plane.normal, d(-n.y(), n.x());
+    const double c = found[k].plane.offset;
+    if (hi[k] - lo[k] <= 2 * kEnd) continue;
+    Eigen::Vector2d box_lo = Eigen::Vector2d::Constant(1e300), box_hi = Eigen::Vector2d::Constant(-1e300);
+    for (const double t : {lo[k], hi[k]}) {
+      for (const double r : {c - kFar, c + kFar}) {
+        const Eigen::Vector2d q = t * d + r * n;
+        box_lo = box_lo.cwiseMin(q), box_hi = box_hi.cwiseMax(q);
+      }
+    }
+    int ground[2] = {0, 0}, cover[2] = {0, 0};  // [0]: the -n side, [1]: the +n side
+    for (long long gx = static_cast<long long>(std::floor(box_lo.x() / kCell)); gx <= static_cast<long long>(std::floor(box_hi.x() / kCell)); ++gx) {
+      for (long long gy = static_cast<long long>(std::floor(box_lo.y() / kCell)); gy <= static_cast<long long>(std::floor(box_hi.y() / kCell)); ++gy) {
+        const auto it = grid.find(key(gx, gy));
+        if (it == grid.end()) continue;
+        for (const int i : it->second) {
+          const Eigen::Vector3d& p = pts[static_cast<size_t>(i)];
+          const double r = n.dot(p.head<2>()) - c, t = d.dot(p.head<2>());
+          if (std::abs(r) < kNear || std::abs(r) > kFar || t < lo[k] + kEnd || t > hi[k] - kEnd) continue;
+          const int side = r > 0 ? 1 : 0;
+          if (p.z() >= foot[k] - kBelow && p.z() <= foot[k] + kAbove && std::abs(nrm[static_cast<size_t>(i)].z()) >= kGroundNz) ++ground[side];
+          if (p.z() > foot[k] + kCoverAbove && p.z() <= top[k] + kAbove && std::abs(r) >= kCoverNear) ++cover[side];
+        }
+      }
+    }
+    const auto open = [&](int side) { return ground[side] >= kMinPoints && 4 * cover[side] <= ground[side] && 10 * ground[1 - side] <= ground[side]; };
+    if (open(1)) out[k] = 1;
+    else if (open(0)) out[k] = -1;
+  }
+  return out;
+}
+
 // The peer: CGAL's Efficient RANSAC (planes only) on all points with their normals; the vertical planes it finds
 // (normal within the wall tolerance of horizontal) become our planes, refitted as lines in xy.
 std::vector<Plane2> CgalVerticalPlanes(const std::vector<Eigen::Vector3d>& pts, const std::vector<Eigen::Vector3d>& nrm,
@@ -228,7 +282,7 @@ std::string ScanMapperSummary::BriefReport() const {
   out.setf(std::ios::fixed);
   out.precision(3);
   out << input_points << " points -> " << downsampled_points << " after downsampling, " << outliers_removed << " outliers removed; " << clusters << " regions ("
-      << vertical_clusters << " vertical); " << planes_before_merge << " planes, " << planes << " after merging; vertical: "
+      << vertical_clusters << " vertical); " << planes_before_merge << " planes, " << planes << " after merging, " << walls_outward << " with their outer side known; vertical: "
       << "normals " << vertical_normals.tilt_deg << " deg from z, PCA " << (vertical_pca.success ? std::to_string(vertical_pca.tilt_deg) + " deg" : "failed (" + vertical_pca.reason + ")")
       << "; time " << seconds_total << " s (downsample " << seconds_downsample << ", normals " << seconds_normals << ", plane detection "
       << seconds_detection << " of which regions " << seconds_regions << ", planes and merging " << seconds_planes << ", outlines " << seconds_outlines << ", levels " << seconds_levels << ")";
@@ -426,6 +480,29 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   sum.planes = found.size();
   sum.seconds_planes = Since(t);
   if (found.empty()) throw InputError("scan", "vertical planes", "0", "no wall with at least " + std::to_string(o.min_plane_points) + " points: the scan has no vertical structure");
+  // 6b. The outer side of every wall: ground scanners (and the cameras of an SfM survey) stand outside the
+  // buildings and see the open ground in front of a facade, never behind it. A wall with such ground on one side
+  // only gets its normal turned towards it; a wall seen from both sides (a free-standing wall, a glass facade), from
+  // neither (a wall rising from a roof) or with a roof over the ground it faces keeps an arbitrary sign and
+  // outward = false.
+  std::vector<char> outward(found.size(), 0);
+  {
+    std::vector<double> lo(found.size()), hi(found.size()), foot(found.size()), top(found.size());
+    for (size_t k = 0; k < found.size(); ++k) {
+      extent(found[k].plane, &lo[k], &hi[k]);
+      std::vector<double> z;
+      for (int i : found[k].plane.inliers) z.push_back(pts[static_cast<size_t>(i)].z());
+      foot[k] = Quantile(z, 0.001);
+      top[k] = Quantile(z, 0.999);
+    }
+    const std::vector<int> sides = OuterSides(pts, nrm, found, lo, hi, foot, top);
+    for (size_t k = 0; k < found.size(); ++k) {
+      if (sides[k] == 0) continue;
+      outward[k] = 1;
+      if (sides[k] < 0) found[k].plane.normal = -found[k].plane.normal, found[k].plane.offset = -found[k].plane.offset;
+      ++sum.walls_outward;
+    }
+  }
   // Planes with their footprints and outlines.
   t = Clock::now();
   map->planes.clear();
@@ -469,6 +546,7 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     vp.num_points = static_cast<int>(p.inliers.size());
     vp.rms_m = std::sqrt(ss / static_cast<double>(p.inliers.size()));
     vp.source = "scan";
+    vp.outward = outward[k] != 0;
     map->planes.push_back(vp);
     for (const std::vector<Eigen::Vector2d>& ring : rings_uv[k]) {
       PlaneOutline outline;

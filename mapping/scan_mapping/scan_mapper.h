@@ -1,8 +1,8 @@
 #pragma once
 // Map layers from raw laser scans (seed 000, section 4.1): voxel downsampling, normals, the vertical direction,
 // region growing (angle tau), vertical RANSAC planes per cluster with least-squares refits, merging of coplanar
-// neighbours, alpha-shape outlines (CGAL), height levels from the histogram of cluster heights (eq. 5), line
-// segments per level and their corners. PCL and CGAL are used only inside this library's .cc files.
+// neighbours, the outer side of every wall (the side with open ground in front of it), alpha-shape outlines (CGAL),
+// height levels from the histogram of cluster heights (eq. 5), line segments per level and their corners. PCL and CGAL are used only inside this library's .cc files.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -53,6 +53,7 @@ struct ScanMapperOptions {
 struct ScanMapperSummary {
   size_t input_points = 0, downsampled_points = 0, outliers_removed = 0, clusters = 0, vertical_clusters = 0;
   size_t planes_before_merge = 0, planes = 0;
+  size_t walls_outward = 0;  // planes whose outer side the points near their foot tell (VerticalPlane::outward)
   VerticalEstimate vertical_pca, vertical_normals;
   Eigen::Matrix3d map_from_scan_rotation = Eigen::Matrix3d::Identity();  // the vertical correction
   std::vector<std::string> warnings;

@@ -18,9 +18,9 @@ ogrinfo -so "$dir/m.gpkg" prior_images | grep -q "Feature Count: 3" || fail "pri
 for layer in outlines segments corners keypoint_points height_levels keypoints provenance georeference; do
   ogrinfo -so "$dir/m.gpkg" "$layer" >/dev/null || fail "ogrinfo cannot read $layer"
 done
-"$map" validate "$dir/m.gpkg" | grep -q "valid geoloc map package 1.1" || fail validate
+"$map" validate "$dir/m.gpkg" | grep -q "valid geoloc map package 1.2" || fail validate
 "$map" info "$dir/m.gpkg" | grep -q "$walls vertical planes" || fail info
-"$map" upgrade "$dir/m.gpkg" | grep -q "already at format 1.1" || fail upgrade
+"$map" upgrade "$dir/m.gpkg" | grep -q "already at format 1.2" || fail upgrade
 "$map" --log-level warning export "$dir/m.gpkg" --layer segments --format GeoJSON --out "$dir/seg.geojson"
 ogrinfo -so "$dir/seg.geojson" segments | grep -q 'ID\["EPSG",32631\]' || fail "GeoJSON CRS"
 "$map" --log-level warning export "$dir/m.gpkg" --layer corners --format KML --out "$dir/c.kml"

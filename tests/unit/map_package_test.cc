@@ -41,6 +41,7 @@ MapPackage MakeMap(bool georeferenced = true) {
     p.z_max_m = 18.0 + i;
     p.num_points = 1000 * i;
     p.rms_m = 0.004;
+    p.outward = i % 2 == 0;
     m.planes.push_back(p);
     m.outlines.push_back(PlaneOutline{p.id, 0.3, {{1, 2, 3}, {4, 5, 6}, {7, 8, 9.5}}});
   }
@@ -107,6 +108,7 @@ TEST(MapPackageTest, EveryTableRoundTripsExactly) {
     EXPECT_EQ(r.planes[i].a, m.planes[i].a);
     EXPECT_EQ(r.planes[i].z_max_m, m.planes[i].z_max_m);
     EXPECT_EQ(r.planes[i].num_points, m.planes[i].num_points);
+    EXPECT_EQ(r.planes[i].outward, m.planes[i].outward);
     EXPECT_EQ(r.outlines[i].ring, m.outlines[i].ring);
   }
   EXPECT_EQ(r.levels.size(), 2u);
@@ -131,6 +133,16 @@ TEST(MapPackageTest, EveryTableRoundTripsExactly) {
   m2.planes[0].offset_m += 0.001;
   WriteMapPackage(again, &m2);
   EXPECT_NE(m2.revision, m.revision);
+  // Format 1.2: a wall's known outer side is content.
+  MapPackage m3 = MakeMap();
+  m3.planes[1].outward = !m3.planes[1].outward;
+  WriteMapPackage(again, &m3);
+  EXPECT_NE(m3.revision, m.revision);
+  for (int k = 1; k <= 4; ++k) Exec(again, "DROP TRIGGER rtree_vertical_planes_geom_update" + std::to_string(k));  // they call GDAL's SQL functions
+  Exec(again, "UPDATE vertical_planes SET outward = 7 WHERE plane_id = 11");
+  const std::string msg = ErrorOf(again);
+  EXPECT_NE(msg.find("vertical_planes.outward (plane 11)"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("expected 0 or 1"), std::string::npos) << msg;
 }
 
 // Format 1.1: the stored descriptor index is opaque derived data: it round-trips byte for byte, stays out of the
@@ -288,6 +300,7 @@ TEST(MapPackageTest, Format10FixtureStillOpens) {
   EXPECT_EQ(m.corners.size(), 14u);
   EXPECT_EQ(m.images.size(), 2u);
   EXPECT_EQ(m.georeference.crs().ToString(), "UTM:31N");
+  for (const VerticalPlane& p : m.planes) EXPECT_FALSE(p.outward) << "format 1.0 knows no outer sides";
 }
 
 TEST(MapPackageTest, NegativeZerosAndAwkwardDoublesKeepTheChecksum) {

@@ -1030,6 +1030,35 @@ TEST(OverheadLocalizer, FacadeOuterSidesAndFeet) {
   EXPECT_EQ(known, 12);
 }
 
+// A wall of an open footprint (its neighbours never scanned) has no inside to tell: the map's outer side
+// (VerticalPlane::outward, from the ground the scanner saw in front of it) gives it one; without it, none.
+TEST(OverheadLocalizer, OpenFootprintsTakeTheirOuterSideFromTheMap) {
+  for (const bool known : {true, false}) {
+    Scene s = MakeScene(35, 0);
+    VerticalPlane lone;
+    lone.id = 100;
+    lone.normal = {0, -1};
+    lone.offset_m = -80;
+    lone.a = {80, 80};
+    lone.b = {100, 80};
+    lone.z_min_m = -0.2;
+    lone.z_max_m = s.map.levels[0].z_m;
+    lone.outward = known;
+    s.map.planes.push_back(lone);
+    s.map.segments.push_back(LevelSegment{100, 0, 100, {80, 80}, {100, 80}});
+    const OverheadLocalizer loc(s.map, OverheadLocalizerOptions());
+    int seen = 0;
+    for (const TemplateSegment& t : loc.template_segments()) {
+      if (t.a.y() < 70) continue;
+      ++seen;
+      if (known) EXPECT_EQ(t.outward, Eigen::Vector2d(0, -1));
+      else EXPECT_EQ(t.outward.norm(), 0.0);
+      EXPECT_NEAR(t.foot_z_m, -0.2, 1e-12);
+    }
+    EXPECT_EQ(seen, 1) << known;
+  }
+}
+
 // 40 m over buildings of 12 and 24 m the facades facing the camera show their feet and vertical edges: they join
 // the refinement, and the foot corners are found (reported; they do not count as corners).
 TEST(OverheadLocalizer, LowViewUsesTheFacades) {

@@ -109,6 +109,45 @@ TEST(ScanMapperTest, TiltedBoxGivesFourWallsOneLevelAndFourCorners) {
   EXPECT_NO_THROW(m.Check("scan map"));
 }
 
+// The outer side of a wall is the one with ground in front of it: the box's four walls get their normals turned
+// out of the box; a free-standing wall on the same ground, seen from both sides, keeps an arbitrary sign.
+TEST(ScanMapperTest, WallsFacingTheGroundTheScannerSawAreOrientedOutward) {
+  const Eigen::Matrix3d tilt = Tilt(5);
+  PointCloud c = TiltedBox(tilt);
+  std::mt19937 rng(4);
+  std::normal_distribution<double> noise(0, 0.01);
+  for (double y = -10; y <= 20; y += 0.08) {
+    for (double z = 0; z <= 3.0; z += 0.08) c.xyz.push_back(tilt * Eigen::Vector3d(28 + noise(rng), y, z));  // both faces seen
+  }
+  ScanMapperOptions o;
+  o.voxel_m = 0.1;
+  MapPackage m;
+  const ScanMapperSummary s = BuildScanMap(c, o, &m);
+  ASSERT_EQ(m.planes.size(), 5u) << s.BriefReport();
+  EXPECT_EQ(s.walls_outward, 4u);
+  const Eigen::Matrix3d box_from_map = tilt.transpose() * s.map_from_scan_rotation.transpose();
+  int free_standing = 0;
+  for (const VerticalPlane& p : m.planes) {
+    const Eigen::Vector3d mid = box_from_map * Eigen::Vector3d(0.5 * (p.a.x() + p.b.x()), 0.5 * (p.a.y() + p.b.y()), 0);
+    const Eigen::Vector3d n = box_from_map * Eigen::Vector3d(p.normal.x(), p.normal.y(), 0);
+    if (std::abs(mid.x() - 28) < 0.2) {
+      ++free_standing;
+      EXPECT_FALSE(p.outward) << "plane " << p.id;
+      continue;
+    }
+    EXPECT_TRUE(p.outward) << "plane " << p.id;
+    EXPECT_GT(n.head<2>().dot(mid.head<2>() - Eigen::Vector2d(10, 6)), 0) << "plane " << p.id << " normal " << n.transpose();
+    EXPECT_NEAR(p.normal.dot(0.5 * (p.a + p.b)), p.offset_m, 1e-6) << "the offset follows the normal's sign";
+  }
+  EXPECT_EQ(free_standing, 1);
+  // The segments stay on their walls whatever the sign.
+  for (const LevelSegment& g : m.segments) {
+    const VerticalPlane& p = m.planes[static_cast<size_t>(g.plane_id)];
+    EXPECT_NEAR(p.normal.dot(g.a), p.offset_m, 1e-6);
+    EXPECT_NEAR(p.normal.dot(g.b), p.offset_m, 1e-6);
+  }
+}
+
 TEST(ScanMapperTest, BadScansAreClearErrors) {
   MapPackage m;
   ScanMapperOptions o;

@@ -74,6 +74,7 @@ MapPackage MapFromSyntheticScene(const std::string& scene_dir) {
       p.z_min_m = std::min(za, zb);
       p.z_max_m = w.at("z_top").get<double>();
       p.source = "ground-truth";
+      p.outward = true;  // the scene's wall normals point out of their buildings
       m.planes.push_back(p);
       PlaneOutline o;
       o.plane_id = p.id;
@@ -513,6 +514,9 @@ void AddPackageCommands(CLI::App& app) {
     m.parent_revision = m.revision;
     WriteMapPackage(*up_path, &m);
     std::cout << *up_path << ": upgraded from format " << version << " to " << ours << ", revision " << m.revision << "\n";
+    if (version == "1.0" || version == "1.1") {
+      std::cout << "  its walls' outer sides stay unknown (format 1.2 stores them; `geoloc-map build` orients walls from the scans)\n";
+    }
     return cli::kExitOk;
   });
 
