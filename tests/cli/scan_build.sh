@@ -16,6 +16,11 @@ grep -q "walls with >= 200 points recovered" "$dir/eval.txt" || fail "eval: $(ca
 # Most walls found, with exact normals.
 awk -F'|' '/walls with >= 200/ { split($3, a, "/"); if (a[1] + 0 < 0.6 * a[2]) exit 1 }' "$dir/eval.txt" || fail "recall: $(cat "$dir/eval.txt")"
 awk -F'|' '/mean normal error/ { if ($3 + 0 > 0.5) exit 1 }' "$dir/eval.txt" || fail "normals: $(cat "$dir/eval.txt")"
+# Outer sides: some walls have open ground the scanner saw in front of them (3 sparse stations: 2 of 7; the
+# benchmark campuses 80-85 %), and none is turned inward.
+awk -F'|' '/outer side known/ { split($3, a, "/"); if (a[1] + 0 < 1) exit 1 }' "$dir/eval.txt" || fail "outer sides known: $(cat "$dir/eval.txt")"
+awk -F'|' '/outer sides wrong/ { if ($3 + 0 != 0) exit 1 }' "$dir/eval.txt" || fail "outer sides wrong: $(cat "$dir/eval.txt")"
+grep -q "outer sides wrong" "$dir/eval.txt" || fail "no outer-side rows: $(cat "$dir/eval.txt")"
 # The peer detector runs through the same pipeline.
 "$map" --log-level warning build --scans "$dir"/s/scans/*.las --out "$dir/cgal.gpkg" --voxel 0.08 --plane-detector cgal-efficient-ransac >/dev/null
 "$map" validate "$dir/cgal.gpkg" >/dev/null || fail "cgal map"

@@ -368,6 +368,17 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
     if (!used[k] && m.planes[k].num_points > 0.01 * static_cast<double>(total_points)) ++spurious;
   }
   const size_t matched_planes = walls_of_plane.size();
+  // Outer sides (format 1.2): a matched plane's normal, where the mapper says it points out, against its true wall's.
+  int sides_known = 0, sides_wrong = 0;
+  for (const auto& [k, wis] : walls_of_plane) {
+    const VerticalPlane& p = m.planes[static_cast<size_t>(k)];
+    if (!p.outward) continue;
+    ++sides_known;
+    if ((r2 * p.normal).dot(walls[wis[0]].n) < 0) {
+      ++sides_wrong;
+      GEOLOC_LOG(kDebug) << "plane " << k << ": outer side wrong (true wall (" << walls[wis[0]].a.transpose() << ") -> (" << walls[wis[0]].b.transpose() << "))";
+    }
+  }
   std::cout << std::fixed << std::setprecision(3);
   std::cout << "| measure | value | target |\n|---|---|---|\n";
   std::cout << "| walls with >= 200 points recovered (outline covers >= 50 % of the observed wall) | " << recovered << "/" << observable << " ("
@@ -378,6 +389,8 @@ int RunEval(const std::string& map_path, const std::string& scene_dir) {
   std::cout << "| mean outline IoU against the part of those rectangles in line of sight of a station (walls occlude; range, elevation limits) | "
             << (matched_planes ? sum_iou_observed / matched_planes : 0.0) << " | |\n";
   std::cout << "| spurious planes with > 1 % of the points | " << spurious << " | 0 |\n";
+  std::cout << "| matched planes with their outer side known (open ground on one side) | " << sides_known << "/" << matched_planes << " | |\n";
+  std::cout << "| outer sides wrong | " << sides_wrong << " | 0 |\n";
   int levels_total = 0, levels_found = 0;
   double total_walls = 0;
   for (const auto& l : gt.at("height_levels")) total_walls += l["num_walls"].get<double>();
