@@ -1,6 +1,7 @@
 #include "formats/geometry/polygon2.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace geoloc {
 
@@ -14,6 +15,22 @@ bool PointInPolygon(const std::vector<Eigen::Vector2d>& poly, const Eigen::Vecto
     }
   }
   return inside;
+}
+
+int RayCrossings(const Eigen::Vector2d& origin, const Eigen::Vector2d& dir, const std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>>& segments,
+                 int skip) {
+  const auto cross = [](const Eigen::Vector2d& p, const Eigen::Vector2d& q) { return p.x() * q.y() - p.y() * q.x(); };
+  int crossings = 0;
+  for (size_t i = 0; i < segments.size(); ++i) {
+    if (static_cast<int>(i) == skip) continue;
+    const Eigen::Vector2d e = segments[i].second - segments[i].first;
+    const double den = cross(dir, e);
+    if (std::abs(den) < 1e-12) continue;
+    const Eigen::Vector2d w = segments[i].first - origin;
+    const double t = cross(w, e) / den, u = cross(w, dir) / den;  // origin + t dir = a + u (b - a)
+    if (t > 0 && u >= 0 && u < 1) ++crossings;
+  }
+  return crossings;
 }
 
 double DistanceToSegment(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {

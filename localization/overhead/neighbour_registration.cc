@@ -16,6 +16,7 @@
 #include "formats/camera/triangulation.h"
 #include "formats/core/error.h"
 #include "formats/geometry/angles.h"
+#include "formats/geometry/polygon2.h"
 
 namespace geoloc {
 namespace {
@@ -34,7 +35,74 @@ struct Observation {
   Eigen::Vector2d xy;    // px
 };
 
+// Is `xy` inside the closed footprints of `segments`? Rays in 7 directions: +1 when at least 6 of them cross the
+// segments an odd number of times, -1 when at most 1 does, 0 (open or ragged footprints) otherwise.
+int InsideFootprints(const Eigen::Vector2d& xy, const std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>>& segments) {
+  int odd = 0;
+  for (int k = 0; k < 7; ++k) {
+    const double a = 0.1 + k * 2 * 3.14159265358979323846 / 7;
+    odd += RayCrossings(xy, Eigen::Vector2d(std::cos(a), std::sin(a)), segments) % 2;
+  }
+  return odd >= 6 ? 1 : odd <= 1 ? -1 : 0;
+}
+
 }  // namespace
+
+OverheadSurfaces OverheadSurfaces::FromMap(const MapPackage& map) {
+  OverheadSurfaces out;
+  std::map<int, size_t> level_index;
+  std::vector<HeightLevel> levels = map.levels;
+  std::sort(levels.begin(), levels.end(), [](const HeightLevel& a, const HeightLevel& b) { return a.z_m > b.z_m; });
+  for (const HeightLevel& l : levels) {
+    level_index[l.id] = out.levels.size();
+    out.levels.push_back({l.z_m, {}});
+  }
+  for (const LevelSegment& g : map.segments) {
+    const auto it = level_index.find(g.level_id);
+    if (it != level_index.end() && g.a.allFinite() && g.b.allFinite()) out.levels[it->second].segments.emplace_back(g.a, g.b);
+  }
+  // The ground: most walls stand on it; their feet near the weighted median foot height, fitted by a plane.
+  const double median = EstimateGroundZ(map);
+  if (!std::isfinite(median)) return OverheadSurfaces();
+  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+  int used = 0;
+  for (const VerticalPlane& p : map.planes) {
+    if (!std::isfinite(p.z_min_m) || std::abs(p.z_min_m - median) > 1.5 || p.num_points <= 0) continue;
+    const Eigen::Vector2d mid = 0.5 * (p.a + p.b);
+    const Eigen::Vector3d row(1, mid.x(), mid.y());
+    ata += p.num_points * row * row.transpose();
+    atb += p.num_points * row * p.z_min_m;
+    ++used;
+  }
+  out.ground = Eigen::Vector3d(median, 0, 0);
+  if (used >= 3) {
+    // Centred for conditioning: z = g0 + gx x + gy y.
+    const Eigen::FullPivLU<Eigen::Matrix3d> lu(ata);
+    if (lu.rank() == 3) {
+      const Eigen::Vector3d g = lu.solve(atb);
+      if (g.allFinite() && std::hypot(g.y(), g.z()) < 0.2) out.ground = g;  // a slope beyond 20 % is no campus ground
+    }
+  }
+  return out;
+}
+
+std::vector<Eigen::Vector3d> OverheadSurfaces::Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const {
+  std::vector<Eigen::Vector3d> out;
+  if (!(dir.z() < -1e-6)) return out;
+  for (const Level& l : levels) {
+    if (origin.z() <= l.z_m) continue;
+    const Eigen::Vector3d x = origin + ((l.z_m - origin.z()) / dir.z()) * dir;
+    const int inside = InsideFootprints(x.head<2>(), l.segments);
+    if (inside < 0) continue;
+    out.push_back(x);
+    if (inside > 0) return out;  // the first roof the ray meets
+  }
+  const double den = dir.z() - ground.y() * dir.x() - ground.z() * dir.y();
+  const double t = (ground.x() + ground.y() * origin.x() + ground.z() * origin.y() - origin.z()) / den;
+  if (std::abs(den) > 1e-9 && t > 0) out.push_back(origin + t * dir);
+  return out;
+}
 
 void NeighbourRegistrationOptions::Check() const {
   const auto bad = [](const std::string& field, double v, const std::string& expected) {
@@ -56,7 +124,7 @@ void NeighbourRegistrationOptions::Check() const {
 
 NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior,
                                                       const std::vector<LocalizedOverheadPhoto>& localized,
-                                                      const NeighbourRegistrationOptions& o) {
+                                                      const NeighbourRegistrationOptions& o, const OverheadSurfaces& surfaces) {
   o.Check();
   const auto t0 = std::chrono::steady_clock::now();
   NeighbourRegistration out;
@@ -69,8 +137,9 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     r.seconds["total"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return out;
   };
-  if (static_cast<int>(localized.size()) < o.min_views) {
-    return finish("too few localized neighbours: " + std::to_string(localized.size()) + " (at least " + std::to_string(o.min_views) + ")");
+  const bool cast = !surfaces.empty();
+  if (static_cast<int>(localized.size()) < (cast ? 1 : o.min_views)) {
+    return finish("too few localized neighbours: " + std::to_string(localized.size()) + " (at least " + std::to_string(cast ? 1 : o.min_views) + ")");
   }
   if (photo.size() < static_cast<size_t>(o.min_inliers)) return finish("too few features: " + std::to_string(photo.size()));
   // Matches of the photo's keypoints to each localized photo's (ratio test).
@@ -98,6 +167,8 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
   std::vector<Eigen::Vector2d> points2d;
   std::vector<Eigen::Vector3d> points3d;
   std::vector<std::vector<size_t>> point_views;
+  std::vector<char> point_cast;  // parallel to points3d: on the map's surfaces (1) or triangulated (0)
+  std::vector<char> triangulated(photo.size(), 0);
   const double min_angle = DegToRad(o.min_triangulation_angle_deg);
   for (size_t q = 0; q < photo.size(); ++q) {
     const std::vector<Observation>& obs = seen_in[q];
@@ -116,12 +187,37 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     points2d.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
     points3d.push_back(*x);
     point_views.push_back(kept_views);
+    point_cast.push_back(0);
+    triangulated[q] = 1;
   }
-  out.num_points = static_cast<int>(points3d.size());
-  r.scores["triangulated_points"] = out.num_points;
+  const int num_triangulated = static_cast<int>(points3d.size());
+  // The rest, seen in one localized photo (or not triangulated from several): that photo's ray onto the surfaces.
+  int num_cast = 0;
+  if (cast) {
+    for (size_t q = 0; q < photo.size(); ++q) {
+      if (triangulated[q] || seen_in[q].empty()) continue;
+      const Observation& ob = seen_in[q].front();
+      const LocalizedOverheadPhoto& p = localized[ob.photo];
+      const auto uv = p.camera.CamFromImg(ob.xy);
+      if (!uv) continue;
+      const Eigen::Vector3d dir = p.cam_from_map.rotation.conjugate() * Eigen::Vector3d(uv->x(), uv->y(), 1.0);
+      const std::vector<Eigen::Vector3d> ends = surfaces.Candidates(p.cam_from_map.InverseTranslation(), dir.normalized());
+      for (const Eigen::Vector3d& x : ends) {
+        points2d.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
+        points3d.push_back(x);
+        point_views.push_back({ob.photo});
+        point_cast.push_back(1);
+      }
+      num_cast += !ends.empty();
+    }
+  }
+  out.num_points = num_triangulated + num_cast;
+  r.scores["triangulated_points"] = num_triangulated;
+  if (cast) r.scores["surface_points"] = num_cast;
   if (out.num_points < o.min_inliers) {
-    return finish("too few points: " + std::to_string(out.num_points) + " of the photo's keypoints triangulated from " + std::to_string(o.min_views) +
-                  " or more localized photos (at least " + std::to_string(o.min_inliers) + "; " + std::to_string(r.num_matches) + " matches)");
+    return finish("too few points: " + std::to_string(num_triangulated) + " of the photo's keypoints triangulated from " + std::to_string(o.min_views) +
+                  " or more localized photos" + (cast ? ", " + std::to_string(num_cast) + " on the map's surfaces from one" : std::string()) +
+                  " (at least " + std::to_string(o.min_inliers) + "; " + std::to_string(r.num_matches) + " matches)");
   }
   // PnP RANSAC on normalized coordinates (the distortion removed), then the Ceres refinement on the inliers.
   std::vector<cv::Point3d> object;
@@ -143,7 +239,7 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
   mean /= static_cast<double>(std::max<size_t>(1, object.size()));
   std::vector<cv::Point3d> centred;
   for (const auto& p : object) centred.emplace_back(p.x - mean.x(), p.y - mean.y(), p.z - mean.z());
-  const bool solved = object.size() >= 6 && cv::solvePnPRansac(centred, normalized, cv::Mat::eye(3, 3, CV_64F), cv::Mat(), rvec, tvec, false, 2000,
+  const bool solved = object.size() >= 6 && cv::solvePnPRansac(centred, normalized, cv::Mat::eye(3, 3, CV_64F), cv::Mat(), rvec, tvec, false, cast ? 5000 : 2000,
                                                                o.ransac_threshold_px / f_px, 0.9999, ransac_inliers, cv::SOLVEPNP_EPNP);
   if (!solved || static_cast<int>(ransac_inliers.size()) < o.min_inliers) {
     return finish("too few PnP inliers: " + std::to_string(ransac_inliers.size()) + " of " + std::to_string(object.size()) + " points (at least " +
@@ -168,7 +264,7 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
   r.cam_from_map = cam_from_map;
   // Inliers of the refined pose over all points, their RMS and extent.
   double sq = 0;
-  int inliers = 0;
+  int inliers = 0, cast_inliers = 0;
   Eigen::Vector2d lo(1e18, 1e18), hi(-1e18, -1e18);
   std::vector<int> per_photo(localized.size(), 0);
   for (size_t i = 0; i < points3d.size(); ++i) {
@@ -177,6 +273,7 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     const double e = (*px - points2d[i]).norm();
     if (e > o.ransac_threshold_px) continue;
     ++inliers;
+    cast_inliers += point_cast[i];
     sq += e * e;
     lo = lo.cwiseMin(points2d[i]);
     hi = hi.cwiseMax(points2d[i]);
@@ -201,10 +298,15 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
       if (per_photo[n] > 0) inherited += (per_photo[n] / observations) * localized[n].covariance;
     }
     // Per inlier point: its mean depth in its views over the widest baseline between them; the median of those.
+    // (A point on the map's surfaces moves with the one photo that casts it: ratio 1.)
     std::vector<double> ratios;
     for (size_t i = 0; i < points3d.size(); ++i) {
       const auto px = camera.Project(cam_from_map * points3d[i]);
       if (!px || (*px - points2d[i]).norm() > o.ransac_threshold_px) continue;
+      if (point_cast[i]) {
+        ratios.push_back(1.0);
+        continue;
+      }
       double depth = 0, baseline = 0;
       for (const size_t v : point_views[i]) {
         depth += (localized[v].cam_from_map * points3d[i]).z() / static_cast<double>(point_views[i].size());
@@ -221,10 +323,13 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     }
     r.scores["depth_to_baseline"] = amplification;
     cov += amplification * amplification * inherited;
+    // The surfaces' height error lifts or lowers the points cast on them together, and the camera with them.
+    if (inliers > 0) cov(5, 5) += (static_cast<double>(cast_inliers) / inliers) * surfaces.height_sigma_m * surfaces.height_sigma_m;
   }
   r.covariance = cov;
   r.has_covariance = has_cov;
   r.scores["pnp_inliers"] = inliers;
+  if (cast) r.scores["surface_inliers"] = cast_inliers;
   const double area_share = inliers ? std::max(0.0, (hi - lo).x()) * std::max(0.0, (hi - lo).y()) / (static_cast<double>(camera.width) * camera.height) : 0;
   r.scores["inlier_area_share"] = area_share;
   if (inliers < o.min_inliers) return finish("too few inliers after the refinement: " + std::to_string(inliers) + " (at least " + std::to_string(o.min_inliers) + ")");

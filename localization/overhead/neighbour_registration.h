@@ -7,8 +7,12 @@
 // on those points and a Ceres refinement give its 6-DoF pose, checked against its own sensor priors (altitude, GPS,
 // gimbal gravity) as the shape matcher's poses are.
 //
-// No assumption about the scene's surface (ground plane, roofs) is made: every 3D point is triangulated from at
-// least two localized photos, with a minimum intersection angle and a reprojection check in each of them.
+// Points: a keypoint seen in two or more localized photos is triangulated from them (a minimum intersection angle,
+// a reprojection check in each). One seen in a single localized photo (the photo overlaps one neighbour only, or its
+// neighbours overlap each other little) ends on the map's surfaces when they are given (OverheadSurfaces): the
+// neighbour's ray through it, going down, stops at the first height level whose closed footprints contain it (a
+// flat roof) or at the ground plane; where a footprint is open both are candidates. Points on pitched roofs, on
+// facades or wrongly matched are PnP outliers.
 // The pose's covariance is the reprojection covariance of the refinement plus the covariances of the localized photos
 // whose points are inliers, weighted by their shares of the inlier observations: their pose errors move and turn the
 // points they triangulate together, and the photo registered on them inherits those errors (on the low synthetic
@@ -24,6 +28,24 @@
 #include "localization/overhead/overhead_localizer.h"
 
 namespace geoloc {
+
+// The map as a 2.5D block model for rays from above: the ground plane (fitted to the feet of the walls) and, per
+// height level, its segments (closed footprints: the flat roofs at that level).
+struct OverheadSurfaces {
+  Eigen::Vector3d ground = Eigen::Vector3d::Zero();  // z = ground[0] + ground[1] x + ground[2] y, map frame metres
+  struct Level {
+    double z_m = 0;
+    std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> segments;
+  };
+  std::vector<Level> levels;  // highest first
+  double height_sigma_m = 0.3;  // 1-sigma of a surface's height (the ground's fit, a roof's flatness), metres
+  bool empty() const { return levels.empty() && ground.isZero(); }
+  // The ground plane (weighted least squares over the feet of the walls within 1.5 m of their weighted median) and
+  // the levels of `map`; an empty model for a map without walls.
+  static OverheadSurfaces FromMap(const MapPackage& map);
+  // Where a ray from `origin` (map frame) along `dir` (pointing down) can end: usually one point.
+  std::vector<Eigen::Vector3d> Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const;
+};
 
 struct NeighbourRegistrationOptions {
   double ratio = 0.8;                        // Lowe's ratio test of the SIFT matches of the photo to each localized one
@@ -72,10 +94,12 @@ struct NeighbourRegistration {
 };
 
 // Registers `photo` (intrinsics `camera`, sensor prior `prior`) from `localized` (two or more overlapping
-// localized photos). `tilt_sigma_deg` is the gimbal's; `altitude` and GPS priors gate the pose as
+// localized photos; one with `surfaces`). `tilt_sigma_deg` is the gimbal's; `altitude` and GPS priors gate the pose as
 // OverheadLocalizerOptions::prior_gate_probability does. Thread-safe; throws InputError for bad options.
+// With `surfaces` (not empty), keypoints seen in one localized photo are cast onto them, and one localized photo
+// can be enough.
 NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior,
                                                       const std::vector<LocalizedOverheadPhoto>& localized,
-                                                      const NeighbourRegistrationOptions& options);
+                                                      const NeighbourRegistrationOptions& options, const OverheadSurfaces& surfaces = {});
 
 }  // namespace geoloc

@@ -25,6 +25,7 @@
 #include "formats/core/log.h"
 #include "formats/features/features.h"
 #include "formats/geometry/angles.h"
+#include "formats/geometry/polygon2.h"
 
 namespace geoloc {
 namespace {
@@ -80,25 +81,15 @@ Eigen::Vector2d OutwardNormal(const LevelSegment& s, const std::vector<const Lev
   if (e.norm() <= 0) return Eigen::Vector2d::Zero();
   const Eigen::Vector2d n = Eigen::Vector2d(-e.y(), e.x()).normalized();
   const Eigen::Vector2d mid = 0.5 * (s.a + s.b);
-  const auto cross = [](const Eigen::Vector2d& p, const Eigen::Vector2d& q) { return p.x() * q.y() - p.y() * q.x(); };
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> others;
+  for (const LevelSegment* o : level) {
+    if (o != &s) others.emplace_back(o->a, o->b);
+  }
   int odd[2] = {0, 0};
   for (int side = 0; side < 2; ++side) {
     const Eigen::Vector2d ns = side == 0 ? n : Eigen::Vector2d(-n);
     const Eigen::Vector2d origin = mid + 0.3 * ns;
-    for (int k = -3; k <= 3; ++k) {
-      const Eigen::Vector2d r = Eigen::Rotation2Dd(k * 20.0 * kPi / 180) * ns;
-      int crossings = 0;
-      for (const LevelSegment* o : level) {
-        if (o == &s) continue;
-        const Eigen::Vector2d oe = o->b - o->a;
-        const double den = cross(r, oe);
-        if (std::abs(den) < 1e-12) continue;
-        const Eigen::Vector2d w = o->a - origin;
-        const double t = cross(w, oe) / den, u = cross(w, r) / den;  // origin + t r = a + u (b - a)
-        if (t > 0 && u >= 0 && u < 1) ++crossings;
-      }
-      odd[side] += crossings % 2;
-    }
+    for (int k = -3; k <= 3; ++k) odd[side] += RayCrossings(origin, Eigen::Rotation2Dd(k * 20.0 * kPi / 180) * ns, others) % 2;
   }
   if (odd[0] >= 5 && odd[1] <= 2) return -n;  // the inside is on the +n side
   if (odd[1] >= 5 && odd[0] <= 2) return n;

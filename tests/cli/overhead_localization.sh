@@ -110,6 +110,21 @@ grep -Eq "^cross-check of few-corner poses with their neighbours: [0-9]+ checked
 "$loc" eval --results "$dir/nb.sqlite" --ground-truth "$dir/nb.in/drone_poses.txt" --map "$dir/nb.gpkg" > "$dir/nb_eval.txt"
 awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++ } END { exit !(n == 6 && bad == 0) }' "$dir/nb_eval.txt" || { cat "$dir/nb_eval.txt"; fail "neighbours: 6 right poses"; }
 expect 1 "register-from-neighbours" -- "$loc" batch --map "$dir/map.gpkg" --images "$dir/s/drone" --out "$dir/nb_ground.sqlite" --register-from-neighbours
+# One localized photo only: its rays ended on the map's ground and roofs register the others (the default); with
+# --neighbour-map-surfaces false (triangulated points only, 2 localized photos needed) nothing is tried.
+head -1 "$dir/nb_all.txt" > "$dir/nb_one.txt"
+"$loc" --log-level error batch --mode overhead --map "$dir/nb.gpkg" --camera "$dir/nb.in/drone_cameras.txt" --images "$dir/nb_one.txt" \
+  --out "$dir/nb1.sqlite" --workers 2 | grep -q "1 localized now by 2 workers: 1 localized" || fail "neighbours: the first photo"
+cp "$dir/nb1.sqlite" "$dir/nb1_off.sqlite"
+"$loc" --log-level error batch --mode overhead --map "$dir/nb.gpkg" --camera "$dir/nb.in/drone_cameras.txt" --images "$dir/nb_all.txt" \
+  --out "$dir/nb1_off.sqlite" --workers 2 --max-chamfer 0.01 --register-from-neighbours --neighbour-map-surfaces false > "$dir/nb1_off.txt" 2>&1 || true
+grep -q "^registration from neighbours: 0 tries, 0 photos localized" "$dir/nb1_off.txt" || { cat "$dir/nb1_off.txt"; fail "neighbours: one photo, no surfaces"; }
+"$loc" --log-level error batch --mode overhead --map "$dir/nb.gpkg" --camera "$dir/nb.in/drone_cameras.txt" --images "$dir/nb_all.txt" \
+  --out "$dir/nb1.sqlite" --workers 2 --max-chamfer 0.01 --register-from-neighbours > "$dir/nb1.txt" 2>&1 || true
+registered=$(sed -n 's/^registration from neighbours: [0-9]* tries, \([0-9]*\) photos localized.*/\1/p' "$dir/nb1.txt")
+[ "${registered:-0}" -ge 3 ] || { cat "$dir/nb1.txt"; fail "neighbours: one photo and the map's surfaces registered ${registered:-0}"; }
+"$loc" eval --results "$dir/nb1.sqlite" --ground-truth "$dir/nb.in/drone_poses.txt" --map "$dir/nb.gpkg" > "$dir/nb1_eval.txt"
+awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++ } END { exit !(n >= 4 && bad == 0) }' "$dir/nb1_eval.txt" || { cat "$dir/nb1_eval.txt"; fail "neighbours: one photo, right poses"; }
 
 # Honest failure: the same photos against the map of another campus (same place on Earth) are never localized.
 "$synth" --log-level warning --out "$dir/other" --seed 5 --buildings 4 --stations 10 --drone-images 0 --street-priors 0 --street-queries 0 >/dev/null

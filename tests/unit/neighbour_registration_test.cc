@@ -180,3 +180,98 @@ TEST(NeighbourRegistration, RefusalsNameTheirReason) {
 
 }  // namespace
 }  // namespace geoloc
+
+namespace geoloc {
+namespace {
+
+// The known scene's surfaces: the ground z = 0 and a flat roof at 18 m over the quadrant x, y in [0, 40].
+OverheadSurfaces QuadrantSurfaces(bool closed) {
+  OverheadSurfaces s;
+  OverheadSurfaces::Level roof;
+  roof.z_m = 18;
+  const Eigen::Vector2d c[] = {{0, 0}, {40, 0}, {40, 40}, {0, 40}};
+  for (int i = 0; i < (closed ? 4 : 2); ++i) roof.segments.emplace_back(c[i], c[(i + 1) % 4]);
+  s.levels.push_back(roof);
+  return s;
+}
+
+TEST(OverheadSurfaces, ARayEndsOnTheFirstRoofItMeetsOrOnTheGround) {
+  const OverheadSurfaces closed = QuadrantSurfaces(true);
+  const Eigen::Vector3d down(0, 0, -1);
+  auto ends = closed.Candidates({10, 10, 60}, down);
+  ASSERT_EQ(ends.size(), 1u);
+  EXPECT_NEAR(ends[0].z(), 18, 1e-9);
+  ends = closed.Candidates({-10, 10, 60}, down);
+  ASSERT_EQ(ends.size(), 1u);
+  EXPECT_NEAR(ends[0].z(), 0, 1e-9);
+  // Oblique: the ray from (-5, 10, 60) towards +x crosses 18 m at x = 37 (inside), the ground beyond.
+  ends = closed.Candidates({-5, 10, 60}, Eigen::Vector3d(1, 0, -1).normalized());
+  ASSERT_EQ(ends.size(), 1u);
+  EXPECT_NEAR(ends[0].x(), 37, 1e-9);
+  // An open footprint (two of its four walls mapped): the roof and the ground are both candidates.
+  ends = QuadrantSurfaces(false).Candidates({10, 10, 60}, down);
+  ASSERT_EQ(ends.size(), 2u);
+  EXPECT_NEAR(ends[0].z(), 18, 1e-9);
+  EXPECT_NEAR(ends[1].z(), 0, 1e-9);
+  // A ray that does not go down ends nowhere.
+  EXPECT_TRUE(closed.Candidates({10, 10, 60}, Eigen::Vector3d(1, 0, 0)).empty());
+}
+
+TEST(OverheadSurfaces, FromMapFitsTheGroundToTheWallsFeet) {
+  MapPackage m;
+  m.levels = {{0, 12.0, 0.5}, {1, 20.0, 0.5}};
+  // Ground z = 0.5 + 0.01 x - 0.02 y; six walls on it, one on a roof at 12 m (not ground).
+  const Eigen::Vector2d mids[] = {{0, 0}, {50, 0}, {0, 50}, {50, 50}, {-40, 20}, {25, -30}, {10, 10}};
+  for (int i = 0; i < 7; ++i) {
+    VerticalPlane p;
+    p.id = i;
+    p.a = mids[i] - Eigen::Vector2d(2, 0);
+    p.b = mids[i] + Eigen::Vector2d(2, 0);
+    p.normal = {0, 1};
+    p.offset_m = mids[i].y();
+    p.z_min_m = i == 6 ? 12.0 : 0.5 + 0.01 * mids[i].x() - 0.02 * mids[i].y();
+    p.z_max_m = 20;
+    p.num_points = 1000;
+    m.planes.push_back(p);
+  }
+  m.segments = {{0, 1, 0, {0, 0}, {10, 0}}, {1, 0, 1, {0, 0}, {0, 10}}};
+  const OverheadSurfaces s = OverheadSurfaces::FromMap(m);
+  EXPECT_NEAR(s.ground.x(), 0.5, 1e-6);
+  EXPECT_NEAR(s.ground.y(), 0.01, 1e-6);
+  EXPECT_NEAR(s.ground.z(), -0.02, 1e-6);
+  ASSERT_EQ(s.levels.size(), 2u);
+  EXPECT_EQ(s.levels[0].z_m, 20.0);  // highest first
+  EXPECT_EQ(s.levels[0].segments.size(), 1u);
+  EXPECT_TRUE(OverheadSurfaces::FromMap(MapPackage()).empty());
+}
+
+// One localized neighbour triangulates nothing; its rays ended on the map's surfaces register the photo.
+TEST(NeighbourRegistration, OneNeighbourWithTheMapsSurfaces) {
+  KnownScene s;
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  const std::vector<LocalizedOverheadPhoto> one = {s.localized[0]};
+  NeighbourRegistrationOptions o;
+  const auto without = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, one, o);
+  EXPECT_FALSE(without.result.localized);
+  EXPECT_NE(without.result.reason.find("too few localized neighbours"), std::string::npos) << without.result.reason;
+  const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, one, o, QuadrantSurfaces(true));
+  ASSERT_TRUE(reg.result.localized) << reg.result.reason;
+  EXPECT_LT((reg.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.1);
+  EXPECT_LT(RadToDeg(reg.result.cam_from_map.rotation.angularDistance(s.truth.rotation)), 0.1);
+  EXPECT_EQ(reg.result.scores.at("triangulated_points"), 0);
+  EXPECT_GT(reg.result.scores.at("surface_inliers"), 500);
+  // The clutter (10 % of the ground points at 0.5 m) is outliers, not a pull: the roof and the ground hold the pose.
+  EXPECT_LT(reg.result.reprojection_rms_px, 1.0);
+  ASSERT_TRUE(reg.result.has_covariance);
+  EXPECT_GE(reg.result.MaxPositionSigmaM(), 0.05);  // the neighbour's own 5 cm
+  // A map whose roof is 3 m too high: the roof's points become outliers, the ground's hold the pose.
+  OverheadSurfaces wrong = QuadrantSurfaces(true);
+  wrong.levels[0].z_m = 21;
+  const auto off = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, one, o, wrong);
+  ASSERT_TRUE(off.result.localized) << off.result.reason;
+  EXPECT_LT((off.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.2);
+  EXPECT_LT(off.result.scores.at("surface_inliers"), reg.result.scores.at("surface_inliers"));
+}
+
+}  // namespace
+}  // namespace geoloc

@@ -63,6 +63,7 @@ struct ImageCliOptions {
   NeighbourRegistrationOptions neighbours;
   int neighbour_max_photos = 6;           // localized photos tried per refused photo, the nearest
   int neighbour_rounds = 3;               // passes (photos registered in one are neighbours in the next)
+  bool neighbour_map_surfaces = true;     // keypoints seen in one localized photo cast onto the map's ground and roofs
 };
 
 nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
@@ -85,7 +86,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"flight_log_gps_sigma_m", c.log_match.gps_sigma_m}, {"flight_log_clock_sigma_s", c.log_match.clock_sigma_s},
             {"flight_log_photo_events", c.log_match.use_photo_events}, {"gps_correlation_s", c.gps_correlation_s},
             {"register_from_neighbours", c.register_from_neighbours}, {"neighbour_min_inliers", c.neighbours.min_inliers}, {"neighbour_max_photos", c.neighbour_max_photos},
-            {"neighbour_rounds", c.neighbour_rounds}};
+            {"neighbour_rounds", c.neighbour_rounds}, {"neighbour_map_surfaces", c.neighbour_map_surfaces}};
   }
   const GroundLocalizerOptions& o = c.loc;
   return {{"mode", "ground"}, {"method", o.method}, {"index_trees", o.index.num_trees}, {"index_checks", o.index.checks},
@@ -547,6 +548,8 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   };
   std::vector<Shot> shots;
   const double ground_z = EstimateGroundZ(*lm.ctx.map);
+  const OverheadSurfaces surfaces = cli.neighbour_map_surfaces ? OverheadSurfaces::FromMap(*lm.ctx.map) : OverheadSurfaces();
+  const int min_neighbours = surfaces.empty() ? cli.neighbours.min_views : 1;
   size_t refused_without_position = 0;
   // A localized pose without a covariance (not computed) is not a neighbour: its errors would be unknown.
   const auto CovarianceFromJson = [](const nlohmann::json& p) {
@@ -666,7 +669,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       const double corners = s.result.contains("scores") ? s.result["scores"].value("corner_inliers", 0.0) : 0.0;
       if (corners >= cli.overhead.min_corners) continue;
       std::vector<const Shot*> near = nearest_localized(s.centre_xy, s.footprint_m, &s);
-      if (static_cast<int>(near.size()) >= cli.neighbours.min_views) checks.emplace_back(&s, near);
+      if (static_cast<int>(near.size()) >= min_neighbours) checks.emplace_back(&s, near);
     }
     std::vector<std::string> need;
     for (const auto& [s, near] : checks) {
@@ -692,7 +695,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           ImageGeoTags tags;
           std::optional<FlightLogMatch> log_match;
           const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
-          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(*features.at(s.path), s.photo.camera, prior, localized, cli.neighbours);
+          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(*features.at(s.path), s.photo.camera, prior, localized, cli.neighbours, surfaces);
           nlohmann::ordered_json check = {{"registered", reg.result.localized}, {"reason", reg.result.reason}, {"points", reg.num_points}};
           // A registration refused only for its position sigma or its gravity (its position stands on hundreds of
           // points: at least twice the inliers a registration needs) still tests the shape pose, within its sigma.
@@ -765,7 +768,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     for (Shot& s : shots) {
       if (s.localized || (!s.fix_xy && !s.time_s)) continue;
       Try t{&s, s.fix_xy ? nearest_localized(*s.fix_xy, s.footprint_m + 3 * s.fix_sigma_m, &s) : nearest_in_time(*s.time_s, &s)};
-      if (static_cast<int>(t.neighbours.size()) < cli.neighbours.min_views) continue;
+      if (static_cast<int>(t.neighbours.size()) < min_neighbours) continue;
       std::vector<std::string> names;
       for (const Shot* n : t.neighbours) names.push_back(n->photo.name);
       std::sort(names.begin(), names.end());
@@ -806,7 +809,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           const ImageFeatures& f = *features.at(s.path);
           std::string camera_source;
           const Camera camera = CameraOfImage(s.path, f.width, f.height, tags, lm.ctx, &camera_source, 8);
-          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(f, camera, prior, localized, cli.neighbours);
+          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(f, camera, prior, localized, cli.neighbours, surfaces);
           if (reg.result.localized) {
             j = registered_json(reg, s, camera, round + 1, {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}});
             ok = true;
@@ -1430,6 +1433,10 @@ void AddBatchCommand(CLI::App& app) {
                 "the nearest to its GPS fix (within its footprint diagonal + 3 GPS sigmas) or in capture time")->capture_default_str();
   c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds (photos registered in one are neighbours "
                 "in the next)")->capture_default_str();
+  c->add_option("--neighbour-map-surfaces", o->image.neighbour_map_surfaces, "With --register-from-neighbours: a keypoint seen in one localized "
+                "photo only ends on the map's surfaces (that photo's ray down to the first height level whose closed footprints hold it, "
+                "else the ground plane fitted to the walls' feet), so that one overlapping localized photo can do; false: triangulated "
+                "points only (2 or more localized photos)")->capture_default_str();
   c->add_option("--neighbour-tilt-sigmas", o->image.neighbours.max_tilt_sigmas, "With --register-from-neighbours: a registered pose's gravity "
                 "at most this many sigmas from the gimbal's (sigma: --tilt-sigma and the pose's own tilt sigma combined; 0: not checked)")->capture_default_str();
   cli::SetRun(c, [o] { return RunBatch(*o); });
