@@ -122,11 +122,45 @@ void NeighbourRegistrationOptions::Check() const {
   if (!(max_position_sigma_m > 0)) bad("max_position_sigma_m", max_position_sigma_m, "> 0 metres");
 }
 
-NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior,
-                                                      const std::vector<LocalizedOverheadPhoto>& localized,
-                                                      const NeighbourRegistrationOptions& o, const OverheadSurfaces& surfaces) {
-  o.Check();
-  const auto t0 = std::chrono::steady_clock::now();
+namespace {
+
+// The photo's keypoints matched to each localized photo's (ratio test).
+struct NeighbourMatches {
+  std::vector<std::vector<Observation>> seen_in;  // per photo keypoint
+  std::vector<NeighbourMatchCount> counts;        // per localized photo
+  int total = 0;
+};
+
+NeighbourMatches MatchToNeighbours(const ImageFeatures& photo, const std::vector<LocalizedOverheadPhoto>& localized, double ratio) {
+  NeighbourMatches out;
+  out.seen_in.resize(photo.size());
+  const cv::Mat query = FloatDescriptors(photo);
+  cv::BFMatcher matcher(cv::NORM_L2);
+  for (size_t n = 0; n < localized.size(); ++n) {
+    const ImageFeatures& f = *localized[n].features;
+    NeighbourMatchCount count;
+    count.name = localized[n].name;
+    if (f.size() >= 2) {
+      std::vector<std::vector<cv::DMatch>> knn;
+      matcher.knnMatch(query, FloatDescriptors(f), knn, 2);
+      for (const auto& m : knn) {
+        if (m.size() < 2 || !(m[0].distance < ratio * m[1].distance)) continue;
+        const Eigen::Vector4f& k = f.keypoints[static_cast<size_t>(m[0].trainIdx)];
+        out.seen_in[static_cast<size_t>(m[0].queryIdx)].push_back({n, Eigen::Vector2d(k.x(), k.y())});
+        ++count.matches;
+      }
+    }
+    out.counts.push_back(count);
+    out.total += count.matches;
+  }
+  return out;
+}
+
+// One registration from the matches: triangulated points, and with `cast` the matched keypoints that do not
+// triangulate ended on `surfaces`.
+NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior, const std::vector<LocalizedOverheadPhoto>& localized,
+                            const NeighbourRegistrationOptions& o, const OverheadSurfaces& surfaces, const NeighbourMatches& matches, bool cast,
+                            std::chrono::steady_clock::time_point t0) {
   NeighbourRegistration out;
   LocalizationResult& r = out.result;
   r.method = "overhead-neighbours";
@@ -137,32 +171,9 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     r.seconds["total"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return out;
   };
-  const bool cast = !surfaces.empty();
-  if (static_cast<int>(localized.size()) < (cast ? 1 : o.min_views)) {
-    return finish("too few localized neighbours: " + std::to_string(localized.size()) + " (at least " + std::to_string(cast ? 1 : o.min_views) + ")");
-  }
-  if (photo.size() < static_cast<size_t>(o.min_inliers)) return finish("too few features: " + std::to_string(photo.size()));
-  // Matches of the photo's keypoints to each localized photo's (ratio test).
-  const cv::Mat query = FloatDescriptors(photo);
-  std::vector<std::vector<Observation>> seen_in(photo.size());
-  cv::BFMatcher matcher(cv::NORM_L2);
-  for (size_t n = 0; n < localized.size(); ++n) {
-    const ImageFeatures& f = *localized[n].features;
-    NeighbourMatchCount count;
-    count.name = localized[n].name;
-    if (f.size() >= 2) {
-      std::vector<std::vector<cv::DMatch>> knn;
-      matcher.knnMatch(query, FloatDescriptors(f), knn, 2);
-      for (const auto& m : knn) {
-        if (m.size() < 2 || !(m[0].distance < o.ratio * m[1].distance)) continue;
-        const Eigen::Vector4f& k = f.keypoints[static_cast<size_t>(m[0].trainIdx)];
-        seen_in[static_cast<size_t>(m[0].queryIdx)].push_back({n, Eigen::Vector2d(k.x(), k.y())});
-        ++count.matches;
-      }
-    }
-    out.neighbours.push_back(count);
-    r.num_matches += count.matches;
-  }
+  out.neighbours = matches.counts;
+  r.num_matches = matches.total;
+  const std::vector<std::vector<Observation>>& seen_in = matches.seen_in;
   // Points of the scene: each photo keypoint seen in min_views localized photos, triangulated from them.
   std::vector<Eigen::Vector2d> points2d;
   std::vector<Eigen::Vector3d> points3d;
@@ -191,7 +202,7 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     triangulated[q] = 1;
   }
   const int num_triangulated = static_cast<int>(points3d.size());
-  // The rest, seen in one localized photo (or not triangulated from several): that photo's ray onto the surfaces.
+  // The keypoints matched to a localized photo that do not triangulate: that photo's rays ended on the surfaces.
   int num_cast = 0;
   if (cast) {
     for (size_t q = 0; q < photo.size(); ++q) {
@@ -448,6 +459,44 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
   r.localized = true;
   r.status = "localized";
   return finish("ok");
+}
+
+}  // namespace
+
+// Triangulated points first; the map's surfaces only where those cannot register the photo (too few points, or
+// refused by a gate): a pose on one neighbour's rays inherits that neighbour's error whole, where triangulation
+// from several averages their errors and refuses their disagreements (on the unseen low scene, seed 42, casting
+// beside 905 triangulated points took a photo from 0.10 to 0.50 m, after its main neighbour's 0.66 m).
+NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior,
+                                                      const std::vector<LocalizedOverheadPhoto>& localized,
+                                                      const NeighbourRegistrationOptions& o, const OverheadSurfaces& surfaces) {
+  o.Check();
+  const auto t0 = std::chrono::steady_clock::now();
+  const bool cast = !surfaces.empty();
+  const auto refused = [&](const std::string& reason) {
+    NeighbourRegistration out;
+    out.result.method = "overhead-neighbours";
+    out.result.num_features = static_cast<int>(photo.size());
+    out.result.reason = reason;
+    out.refused_by = NeighbourRegistration::RefusedBy::kOther;
+    return out;
+  };
+  if (static_cast<int>(localized.size()) < (cast ? 1 : o.min_views)) {
+    return refused("too few localized neighbours: " + std::to_string(localized.size()) + " (at least " + std::to_string(cast ? 1 : o.min_views) + ")");
+  }
+  if (photo.size() < static_cast<size_t>(o.min_inliers)) return refused("too few features: " + std::to_string(photo.size()));
+  const NeighbourMatches matches = MatchToNeighbours(photo, localized, o.ratio);
+  std::optional<NeighbourRegistration> triangulated;
+  if (static_cast<int>(localized.size()) >= o.min_views) {
+    triangulated = Solve(photo, camera, prior, localized, o, surfaces, matches, false, t0);
+    if (triangulated->result.localized || !cast) return *triangulated;
+  }
+  NeighbourRegistration on_surfaces = Solve(photo, camera, prior, localized, o, surfaces, matches, true, t0);
+  if (triangulated) {
+    on_surfaces.result.scores["triangulated_alone_refused"] = 1;
+    if (!on_surfaces.result.localized) on_surfaces.result.reason += " (triangulated points alone: " + triangulated->result.reason + ")";
+  }
+  return on_surfaces;
 }
 
 }  // namespace geoloc

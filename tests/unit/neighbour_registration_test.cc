@@ -264,6 +264,11 @@ TEST(NeighbourRegistration, OneNeighbourWithTheMapsSurfaces) {
   EXPECT_LT(reg.result.reprojection_rms_px, 1.0);
   ASSERT_TRUE(reg.result.has_covariance);
   EXPECT_GE(reg.result.MaxPositionSigmaM(), 0.05);  // the neighbour's own 5 cm
+  // With three neighbours the triangulated points suffice: none is cast (one neighbour's rays would carry its error).
+  const auto three = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, o, QuadrantSurfaces(true));
+  ASSERT_TRUE(three.result.localized) << three.result.reason;
+  EXPECT_EQ(three.result.scores.count("surface_points"), 0u);
+  EXPECT_GT(three.result.scores.at("triangulated_points"), 500);
   // A map whose roof is 3 m too high: the roof's points become outliers, the ground's hold the pose.
   OverheadSurfaces wrong = QuadrantSurfaces(true);
   wrong.levels[0].z_m = 21;

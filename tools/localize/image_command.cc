@@ -548,6 +548,9 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   };
   std::vector<Shot> shots;
   const double ground_z = EstimateGroundZ(*lm.ctx.map);
+  // The map's surfaces serve the rounds (refused photos), not the cross-check: a check resting on one neighbour's
+  // rays would test a weak pose against another (on the unseen low scene two 1-corner poses 0.9 and 1.1 m off
+  // replaced each other by registrations on each other, 1.0 and 1.4 m off).
   const OverheadSurfaces surfaces = cli.neighbour_map_surfaces ? OverheadSurfaces::FromMap(*lm.ctx.map) : OverheadSurfaces();
   const int min_neighbours = surfaces.empty() ? cli.neighbours.min_views : 1;
   size_t refused_without_position = 0;
@@ -669,7 +672,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       const double corners = s.result.contains("scores") ? s.result["scores"].value("corner_inliers", 0.0) : 0.0;
       if (corners >= cli.overhead.min_corners) continue;
       std::vector<const Shot*> near = nearest_localized(s.centre_xy, s.footprint_m, &s);
-      if (static_cast<int>(near.size()) >= min_neighbours) checks.emplace_back(&s, near);
+      if (static_cast<int>(near.size()) >= cli.neighbours.min_views) checks.emplace_back(&s, near);
     }
     std::vector<std::string> need;
     for (const auto& [s, near] : checks) {
@@ -695,7 +698,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           ImageGeoTags tags;
           std::optional<FlightLogMatch> log_match;
           const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
-          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(*features.at(s.path), s.photo.camera, prior, localized, cli.neighbours, surfaces);
+          const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(*features.at(s.path), s.photo.camera, prior, localized, cli.neighbours);
           nlohmann::ordered_json check = {{"registered", reg.result.localized}, {"reason", reg.result.reason}, {"points", reg.num_points}};
           // A registration refused only for its position sigma or its gravity (its position stands on hundreds of
           // points: at least twice the inliers a registration needs) still tests the shape pose, within its sigma.
@@ -1434,9 +1437,10 @@ void AddBatchCommand(CLI::App& app) {
   c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds (photos registered in one are neighbours "
                 "in the next)")->capture_default_str();
   c->add_option("--neighbour-map-surfaces", o->image.neighbour_map_surfaces, "With --register-from-neighbours: a keypoint seen in one localized "
-                "photo only ends on the map's surfaces (that photo's ray down to the first height level whose closed footprints hold it, "
-                "else the ground plane fitted to the walls' feet), so that one overlapping localized photo can do; false: triangulated "
-                "points only (2 or more localized photos)")->capture_default_str();
+                "photo ends on the map's surfaces (that photo's ray down to the first height level whose closed footprints hold it, "
+                "else the ground plane fitted to the walls' feet) where fewer than --neighbour-min-inliers keypoints triangulate, so "
+                "that one overlapping localized photo can do (not in the cross-check); false: triangulated points only (2 or more "
+                "localized photos)")->capture_default_str();
   c->add_option("--neighbour-tilt-sigmas", o->image.neighbours.max_tilt_sigmas, "With --register-from-neighbours: a registered pose's gravity "
                 "at most this many sigmas from the gimbal's (sigma: --tilt-sigma and the pose's own tilt sigma combined; 0: not checked)")->capture_default_str();
   cli::SetRun(c, [o] { return RunBatch(*o); });
