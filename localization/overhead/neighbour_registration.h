@@ -8,11 +8,12 @@
 // gimbal gravity) as the shape matcher's poses are.
 //
 // Points: a keypoint seen in two or more localized photos is triangulated from them (a minimum intersection angle,
-// a reprojection check in each). Where fewer than min_inliers keypoints triangulate (the photo overlaps one
-// neighbour only, or its neighbours overlap each other little) and the map's surfaces are given (OverheadSurfaces),
-// the keypoints matched to a localized photo end on them instead: that photo's ray, going down, stops at the first
-// height level whose closed footprints contain it (a flat roof) or at the ground plane; where a footprint is open
-// both are candidates. Points on pitched roofs, on facades or wrongly matched are PnP outliers.
+// a reprojection check in each). Where those cannot register the photo (too few: it overlaps one neighbour only,
+// or its neighbours overlap each other little; or refused by a gate) and the map's surfaces are given
+// (OverheadSurfaces), a second try adds the matched keypoints that do not triangulate, ended on the surfaces: a
+// localized photo's ray, going down, stops at the first height level whose closed footprints contain it (a flat
+// roof) or at the ground plane; where a footprint is open both are candidates. Points on pitched roofs, on facades
+// or wrongly matched are PnP outliers.
 // The pose's covariance is the reprojection covariance of the refinement plus the covariances of the localized photos
 // whose points are inliers, weighted by their shares of the inlier observations: their pose errors move and turn the
 // points they triangulate together, and the photo registered on them inherits those errors (on the low synthetic
@@ -96,8 +97,8 @@ struct NeighbourRegistration {
 // Registers `photo` (intrinsics `camera`, sensor prior `prior`) from `localized` (two or more overlapping
 // localized photos; one with `surfaces`). `tilt_sigma_deg` is the gimbal's; `altitude` and GPS priors gate the pose as
 // OverheadLocalizerOptions::prior_gate_probability does. Thread-safe; throws InputError for bad options.
-// With `surfaces` (not empty), where too few keypoints triangulate the matched ones are cast onto them, and one
-// localized photo can be enough.
+// With `surfaces` (not empty), where the triangulated points cannot register the photo the matched keypoints are
+// cast onto them (a second try), and one localized photo can be enough.
 NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo, const Camera& camera, const OverheadPrior& prior,
                                                       const std::vector<LocalizedOverheadPhoto>& localized,
                                                       const NeighbourRegistrationOptions& options, const OverheadSurfaces& surfaces = {});

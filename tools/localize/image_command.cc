@@ -63,7 +63,7 @@ struct ImageCliOptions {
   NeighbourRegistrationOptions neighbours;
   int neighbour_max_photos = 6;           // localized photos tried per refused photo, the nearest
   int neighbour_rounds = 3;               // passes (photos registered in one are neighbours in the next)
-  bool neighbour_map_surfaces = true;     // keypoints seen in one localized photo cast onto the map's ground and roofs
+  bool neighbour_map_surfaces = true;     // where triangulation fails: matched keypoints ended on the map's ground and roofs
 };
 
 nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
@@ -1438,9 +1438,9 @@ void AddBatchCommand(CLI::App& app) {
                 "in the next)")->capture_default_str();
   c->add_option("--neighbour-map-surfaces", o->image.neighbour_map_surfaces, "With --register-from-neighbours: a keypoint seen in one localized "
                 "photo ends on the map's surfaces (that photo's ray down to the first height level whose closed footprints hold it, "
-                "else the ground plane fitted to the walls' feet) where fewer than --neighbour-min-inliers keypoints triangulate, so "
-                "that one overlapping localized photo can do (not in the cross-check); false: triangulated points only (2 or more "
-                "localized photos)")->capture_default_str();
+                "else the ground plane fitted to the walls' feet) where the triangulated points cannot register the photo (too few, or "
+                "refused by a gate), so that one overlapping localized photo can do (not in the cross-check); false: triangulated "
+                "points only (2 or more localized photos)")->capture_default_str();
   c->add_option("--neighbour-tilt-sigmas", o->image.neighbours.max_tilt_sigmas, "With --register-from-neighbours: a registered pose's gravity "
                 "at most this many sigmas from the gimbal's (sigma: --tilt-sigma and the pose's own tilt sigma combined; 0: not checked)")->capture_default_str();
   cli::SetRun(c, [o] { return RunBatch(*o); });
