@@ -12,3 +12,8 @@ grep -q "wrote" "$dir/out.txt" || { cat "$dir/out.txt"; exit 1; }
 ogrinfo -so "$dir/d.gpkg" vertical_planes | grep -q 'ID\["EPSG",28992\]' || { echo "ogrinfo CRS"; exit 1; }
 "$map" eval-footprints --map "$dir/d.gpkg" --footprints "$data/derived/bgt_pand_footprints_EPSG28992.geojson" | tee "$dir/eval.txt"
 grep -q "160 footprints" "$dir/eval.txt"
+# The walls' outer sides (format 1.2) on real data: those along a BGT footprint edge face out of the footprint
+# (crop 2: 12 oriented, 7 along an edge, 0 facing in).
+sides=$(grep "walls with their outer side known" "$dir/eval.txt") || { echo "no outer-side line"; exit 1; }
+matched=$(sed -n 's/.*along a footprint edge: \([0-9]*\),.*/\1/p' <<<"$sides"); wrong=$(sed -n 's/.*(wrong): \([0-9]*\)$/\1/p' <<<"$sides")
+[ "${matched:-0}" -ge 3 ] && [ "${wrong:-1}" = 0 ] || { echo "outer sides: $sides"; exit 1; }

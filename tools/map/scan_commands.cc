@@ -569,7 +569,10 @@ int RunEvalFootprints(const std::string& map_path, const std::string& footprints
     for (const auto& [a, b] : segs) best = std::min(best, DistanceToSegment(p, a, b));
     return best;
   };
+  std::vector<std::vector<std::vector<Eigen::Vector2d>>> polygons_xy;  // per footprint its rings (outer, holes)
   auto ring = [&](const nlohmann::json& r) {
+    polygons_xy.back().emplace_back();
+    for (size_t i = 0; i < r.size(); ++i) polygons_xy.back().back().emplace_back(r[i][0].get<double>(), r[i][1].get<double>());
     for (size_t i = 0; i + 1 < r.size(); ++i) {
       const Eigen::Vector2d a(r[i][0].get<double>(), r[i][1].get<double>()), b(r[i + 1][0].get<double>(), r[i + 1][1].get<double>());
       const double len = (b - a).norm();
@@ -586,15 +589,50 @@ int RunEvalFootprints(const std::string& map_path, const std::string& footprints
     if (g.is_null()) continue;
     ++polygons;
     if (g["type"] == "Polygon") {
+      polygons_xy.emplace_back();
       for (const auto& r : g["coordinates"]) ring(r);
     } else if (g["type"] == "MultiPolygon") {
-      for (const auto& poly : g["coordinates"])
+      for (const auto& poly : g["coordinates"]) {
+        polygons_xy.emplace_back();
         for (const auto& r : poly) ring(r);
+      }
+    }
+  }
+  // The walls' outer sides (format 1.2) against the footprints: a plane whose footprint runs along a footprint edge
+  // (its middle within the tolerance, parallel within 10 deg) must have the building on its inner side.
+  int sides_known = 0, sides_matched = 0, sides_wrong = 0;
+  const auto inside = [](const std::vector<std::vector<Eigen::Vector2d>>& rings, const Eigen::Vector2d& p) {
+    bool is_in = false;  // even-odd over the rings: a courtyard (a hole) is outside
+    for (const auto& r : rings) is_in ^= PointInPolygon(r, p);
+    return is_in;
+  };
+  for (const VerticalPlane& p : m.planes) {
+    if (!p.outward) continue;
+    ++sides_known;
+    const Eigen::Vector2d a = m.georeference.CrsFromMap({p.a.x(), p.a.y(), 0}).head<2>(), b = m.georeference.CrsFromMap({p.b.x(), p.b.y(), 0}).head<2>();
+    const Eigen::Vector2d mid = 0.5 * (a + b);
+    const Eigen::Vector2d mid_map = 0.5 * (p.a + p.b);
+    const Eigen::Vector2d n = (m.georeference.CrsFromMap({mid_map.x() + p.normal.x(), mid_map.y() + p.normal.y(), 0}).head<2>() - mid).normalized();
+    const Eigen::Vector2d d = (b - a).normalized();
+    for (const auto& rings : polygons_xy) {
+      bool along = false;
+      for (const auto& r : rings) {
+        for (size_t i = 0; i + 1 < r.size() && !along; ++i) {
+          const Eigen::Vector2d e = r[i + 1] - r[i];
+          along = e.norm() > 0 && std::abs(e.normalized().dot(d)) >= std::cos(10 * M_PI / 180) && DistanceToSegment(mid, r[i], r[i + 1]) <= tolerance_m;
+        }
+      }
+      if (!along) continue;
+      ++sides_matched;
+      if (inside(rings, mid + 0.5 * n) || !inside(rings, mid - 0.5 * n)) ++sides_wrong;
+      break;
     }
   }
   std::cout << std::fixed << std::setprecision(1) << polygons << " footprints, " << total << " m of edges; within "
             << tolerance_m << " m of a map segment: " << near << " m (" << (total > 0 ? 100.0 * near / total : 0.0)
             << " %); the map has " << m.planes.size() << " planes, " << m.segments.size() << " segments\n";
+  std::cout << "walls with their outer side known: " << sides_known << "; along a footprint edge: " << sides_matched << ", of them facing into "
+            << "the footprint (wrong): " << sides_wrong << "\n";
   if (!lod1.empty()) EvalLod1Heights(m, lod1);
   return cli::kExitOk;
 }
