@@ -75,6 +75,7 @@ OverheadSurfaces OverheadSurfaces::FromMap(const MapPackage& map) {
     atb += p.num_points * row * p.z_min_m;
     ++used;
   }
+  out.has_ground = true;
   out.ground = Eigen::Vector3d(median, 0, 0);
   if (used >= 3) {
     // Centred for conditioning: z = g0 + gx x + gy y.
@@ -98,6 +99,7 @@ std::vector<Eigen::Vector3d> OverheadSurfaces::Candidates(const Eigen::Vector3d&
     out.push_back(x);
     if (inside > 0) return out;  // the first roof the ray meets
   }
+  if (!has_ground) return out;
   const double den = dir.z() - ground.y() * dir.x() - ground.z() * dir.y();
   const double t = (ground.x() + ground.y() * origin.x() + ground.z() * origin.y() - origin.z()) / den;
   if (std::abs(den) > 1e-9 && t > 0) out.push_back(origin + t * dir);

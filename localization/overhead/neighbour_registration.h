@@ -33,6 +33,7 @@ namespace geoloc {
 // The map as a 2.5D block model for rays from above: the ground plane (fitted to the feet of the walls) and, per
 // height level, its segments (closed footprints: the flat roofs at that level).
 struct OverheadSurfaces {
+  bool has_ground = false;
   Eigen::Vector3d ground = Eigen::Vector3d::Zero();  // z = ground[0] + ground[1] x + ground[2] y, map frame metres
   struct Level {
     double z_m = 0;
@@ -40,7 +41,7 @@ struct OverheadSurfaces {
   };
   std::vector<Level> levels;  // highest first
   double height_sigma_m = 0.3;  // 1-sigma of a surface's height (the ground's fit, a roof's flatness), metres
-  bool empty() const { return levels.empty() && ground.isZero(); }
+  bool empty() const { return levels.empty() && !has_ground; }
   // The ground plane (weighted least squares over the feet of the walls within 1.5 m of their weighted median) and
   // the levels of `map`; an empty model for a map without walls.
   static OverheadSurfaces FromMap(const MapPackage& map);

@@ -187,6 +187,7 @@ namespace {
 // The known scene's surfaces: the ground z = 0 and a flat roof at 18 m over the quadrant x, y in [0, 40].
 OverheadSurfaces QuadrantSurfaces(bool closed) {
   OverheadSurfaces s;
+  s.has_ground = true;  // z = 0
   OverheadSurfaces::Level roof;
   roof.z_m = 18;
   const Eigen::Vector2d c[] = {{0, 0}, {40, 0}, {40, 40}, {0, 40}};
@@ -242,7 +243,13 @@ TEST(OverheadSurfaces, FromMapFitsTheGroundToTheWallsFeet) {
   ASSERT_EQ(s.levels.size(), 2u);
   EXPECT_EQ(s.levels[0].z_m, 20.0);  // highest first
   EXPECT_EQ(s.levels[0].segments.size(), 1u);
+  EXPECT_TRUE(s.has_ground);
   EXPECT_TRUE(OverheadSurfaces::FromMap(MapPackage()).empty());
+  // Roofs only (no ground): a ray outside every footprint ends nowhere.
+  OverheadSurfaces roofs = QuadrantSurfaces(true);
+  roofs.has_ground = false;
+  EXPECT_FALSE(roofs.empty());
+  EXPECT_TRUE(roofs.Candidates({-10, 10, 60}, {0, 0, -1}).empty());
 }
 
 // One localized neighbour triangulates nothing; its rays ended on the map's surfaces register the photo.
