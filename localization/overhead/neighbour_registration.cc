@@ -40,7 +40,7 @@ struct Observation {
 int InsideFootprints(const Eigen::Vector2d& xy, const std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>>& segments) {
   int odd = 0;
   for (int k = 0; k < 7; ++k) {
-    const double a = 0.1 + k * 2 * 3.14159265358979323846 / 7;
+    const double a = 0.1 + k * 2 * kPi / 7;
     odd += RayCrossings(xy, Eigen::Vector2d(std::cos(a), std::sin(a)), segments) % 2;
   }
   return odd >= 6 ? 1 : odd <= 1 ? -1 : 0;
@@ -78,7 +78,7 @@ OverheadSurfaces OverheadSurfaces::FromMap(const MapPackage& map) {
   out.has_ground = true;
   out.ground = Eigen::Vector3d(median, 0, 0);
   if (used >= 3) {
-    // Centred for conditioning: z = g0 + gx x + gy y.
+    // Weighted least squares of z = g0 + gx x + gy y (map coordinates of a campus: hundreds of metres).
     const Eigen::FullPivLU<Eigen::Matrix3d> lu(ata);
     if (lu.rank() == 3) {
       const Eigen::Vector3d g = lu.solve(atb);
