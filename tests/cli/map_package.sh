@@ -19,7 +19,7 @@ for layer in outlines segments corners keypoint_points height_levels keypoints p
   ogrinfo -so "$dir/m.gpkg" "$layer" >/dev/null || fail "ogrinfo cannot read $layer"
 done
 "$map" validate "$dir/m.gpkg" | grep -q "valid geoloc map package 1.2" || fail validate
-"$map" info "$dir/m.gpkg" | grep -q "$walls vertical planes" || fail info
+"$map" info "$dir/m.gpkg" | grep -q "$walls vertical planes ($walls with their outer side known)" || fail "info (a ground-truth map knows every outer side)"
 "$map" upgrade "$dir/m.gpkg" | grep -q "already at format 1.2" || fail upgrade
 "$map" --log-level warning export "$dir/m.gpkg" --layer segments --format GeoJSON --out "$dir/seg.geojson"
 ogrinfo -so "$dir/seg.geojson" segments | grep -q 'ID\["EPSG",32631\]' || fail "GeoJSON CRS"

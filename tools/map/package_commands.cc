@@ -5,6 +5,7 @@
 #include <ogr_api.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <ctime>
 #include <filesystem>
@@ -184,7 +185,8 @@ void PrintInfo(const std::string& path, const MapPackage& m, std::ostream& out) 
     kp += k.keypoints.size();
     kp3 += k.NumWithPoint();
   }
-  out << "  layers: " << m.planes.size() << " vertical planes, " << m.outlines.size() << " outlines, " << m.levels.size()
+  const auto outward = std::count_if(m.planes.begin(), m.planes.end(), [](const VerticalPlane& p) { return p.outward; });
+  out << "  layers: " << m.planes.size() << " vertical planes (" << outward << " with their outer side known), " << m.outlines.size() << " outlines, " << m.levels.size()
       << " height levels, " << m.segments.size() << " segments, " << m.corners.size() << " corners, " << m.images.size()
       << " prior images, " << kp << " keypoints (" << kp3 << " with 3D points)\n";
   for (const HeightLevel& l : m.levels) out << "    level " << l.id << ": z " << l.z_m << " m, weight " << l.weight << "\n";
