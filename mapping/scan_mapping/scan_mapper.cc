@@ -486,15 +486,18 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
   // neither (a wall rising from a roof) or with a roof over the ground it faces keeps an arbitrary sign and
   // outward = false.
   std::vector<char> outward(found.size(), 0);
+  // Near-extreme heights of each plane's points (scan density falls with height, the top samples lie within a beam
+  // spacing of the true top): its foot and top, here and in the map.
+  std::vector<double> foot(found.size()), top(found.size());
+  for (size_t k = 0; k < found.size(); ++k) {
+    std::vector<double> z;
+    for (int i : found[k].plane.inliers) z.push_back(pts[static_cast<size_t>(i)].z());
+    foot[k] = Quantile(z, 0.001);
+    top[k] = Quantile(z, 0.999);
+  }
   {
-    std::vector<double> lo(found.size()), hi(found.size()), foot(found.size()), top(found.size());
-    for (size_t k = 0; k < found.size(); ++k) {
-      extent(found[k].plane, &lo[k], &hi[k]);
-      std::vector<double> z;
-      for (int i : found[k].plane.inliers) z.push_back(pts[static_cast<size_t>(i)].z());
-      foot[k] = Quantile(z, 0.001);
-      top[k] = Quantile(z, 0.999);
-    }
+    std::vector<double> lo(found.size()), hi(found.size());  // footprints along the unflipped normals
+    for (size_t k = 0; k < found.size(); ++k) extent(found[k].plane, &lo[k], &hi[k]);
     const std::vector<int> sides = OuterSides(pts, nrm, found, lo, hi, foot, top);
     for (size_t k = 0; k < found.size(); ++k) {
       if (sides[k] == 0) continue;
@@ -531,17 +534,13 @@ ScanMapperSummary BuildScanMap(const PointCloud& cloud, const ScanMapperOptions&
     const Eigen::Vector2d d(-p.normal.y(), p.normal.x());
     vp.a = lo * d + p.offset * p.normal;
     vp.b = hi * d + p.offset * p.normal;
-    std::vector<double> z;
     double ss = 0;
     for (int i : p.inliers) {
-      const Eigen::Vector3d& q = pts[static_cast<size_t>(i)];
-      z.push_back(q.z());
-      const double r2 = p.normal.dot(q.head<2>()) - p.offset;
+      const double r2 = p.normal.dot(pts[static_cast<size_t>(i)].head<2>()) - p.offset;
       ss += r2 * r2;
     }
-    // Near-extremes: scan density falls with height, the top samples lie within a beam spacing of the true top.
-    vp.z_min_m = Quantile(z, 0.001);
-    vp.z_max_m = Quantile(z, 0.999);
+    vp.z_min_m = foot[k];
+    vp.z_max_m = top[k];
     cluster_heights.push_back({vp.z_max_m, static_cast<int>(p.inliers.size())});
     vp.num_points = static_cast<int>(p.inliers.size());
     vp.rms_m = std::sqrt(ss / static_cast<double>(p.inliers.size()));
