@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
@@ -44,6 +45,146 @@ int InsideFootprints(const Eigen::Vector2d& xy, const std::vector<std::pair<Eige
     odd += RayCrossings(xy, Eigen::Vector2d(std::cos(a), std::sin(a)), segments) % 2;
   }
   return odd >= 6 ? 1 : odd <= 1 ? -1 : 0;
+}
+
+
+// A point the photo is registered on, for InheritedCovariance: its pixel in the photo, its map position, the
+// localized photos' observations it was made from, and (cast) the surface it was cast on.
+struct InheritedPoint {
+  Eigen::Vector2d xy;
+  Eigen::Vector3d x;
+  std::vector<Observation> obs;
+  bool cast;
+  int surface;
+};
+
+// A pose moved by d = [w rad, dC m] as its covariance is meant: rotation R exp([w]x), centre C + dC.
+Rigid3d Perturbed(const Rigid3d& cam_from_map, const Eigen::Matrix<double, 6, 1>& d) {
+  const Eigen::Vector3d w = d.head<3>();
+  const Eigen::Quaterniond turn = w.norm() > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w.normalized())) : Eigen::Quaterniond::Identity();
+  const Eigen::Quaterniond rotation = (cam_from_map.rotation * turn).normalized();
+  const Eigen::Vector3d centre = cam_from_map.InverseTranslation() + d.tail<3>();
+  return Rigid3d(rotation, -(rotation * centre));
+}
+
+std::optional<Eigen::Vector2d> ProjectPx(const Camera& camera, const Rigid3d& cam_from_map, const Eigen::Vector3d& x) {
+  const Eigen::Vector3d in_cam = cam_from_map * x;
+  if (!(in_cam.z() > 0)) return std::nullopt;
+  return camera.Project(in_cam);
+}
+
+constexpr double kStepRad = 1e-6, kStepM = 1e-5;  // central differences: rotation (rad), position (m)
+
+// d(pixel)/d(pose) (2x6, the pose as Perturbed moves it) and d(pixel)/d(x) (2x3) by central differences.
+bool ProjectionJacobians(const Camera& camera, const Rigid3d& cam_from_map, const Eigen::Vector3d& x, Eigen::Matrix<double, 2, 6>* d_pose,
+                         Eigen::Matrix<double, 2, 3>* d_point) {
+  for (int k = 0; k < 6; ++k) {
+    Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+    const double step = k < 3 ? kStepRad : kStepM;
+    d(k) = step;
+    const auto a = ProjectPx(camera, Perturbed(cam_from_map, d), x), b = ProjectPx(camera, Perturbed(cam_from_map, -d), x);
+    if (!a || !b) return false;
+    d_pose->col(k) = (*a - *b) / (2 * step);
+  }
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Vector3d d = kStepM * Eigen::Vector3d::Unit(k);
+    const auto a = ProjectPx(camera, cam_from_map, x + d), b = ProjectPx(camera, cam_from_map, x - d);
+    if (!a || !b) return false;
+    d_point->col(k) = (*a - *b) / (2 * kStepM);
+  }
+  return true;
+}
+
+// The end of a localized photo's ray through `xy` on `surface`, the photo at `cam_from_map` and the surface
+// `height_offset_m` higher.
+std::optional<Eigen::Vector3d> CastEnd(const OverheadSurfaces& surfaces, int surface, const Camera& camera, const Rigid3d& cam_from_map, const Eigen::Vector2d& xy,
+                                       double height_offset_m = 0) {
+  const auto uv = camera.CamFromImg(xy);
+  if (!uv) return std::nullopt;
+  const Eigen::Vector3d dir = cam_from_map.rotation.conjugate() * Eigen::Vector3d(uv->x(), uv->y(), 1.0);
+  return surfaces.Intersect(surface, cam_from_map.InverseTranslation(), dir, height_offset_m);
+}
+
+// The registered pose's sensitivities (first order) to the localized photos' poses (`by_photo`, 6x6 each, [w, C]
+// as LocalizationResult's covariance) and to the surfaces' heights (`by_surface`, per surface). The pose minimizes
+// the reprojection errors of `points` given their map positions x_i, so dpose = -M^-1 sum_i J_i^T P_i dx_i
+// (Gauss-Newton, M = sum_i J_i^T J_i; J_i, P_i: the pixel's derivatives by the pose and by x_i). A triangulated x_i
+// minimizes its reprojection errors in the photos it was made from, so dx_i = -N_i^-1 A_v^T B_v dphi_v for photo
+// v's pose phi_v (N_i = sum_v A_v^T A_v; A_v, B_v: photo v's pixel derivatives by x_i and by phi_v); a cast x_i is
+// its ray's end on its surface's plane, differentiated through the ray and the plane's height. False when the
+// linearization is singular.
+bool PoseSensitivities(const Camera& camera, const Rigid3d& cam_from_map, const std::vector<InheritedPoint>& points, const std::vector<LocalizedOverheadPhoto>& localized,
+                       const OverheadSurfaces& surfaces, std::vector<Eigen::Matrix<double, 6, 6>>* by_photo, std::map<int, Eigen::Matrix<double, 6, 1>>* by_surface) {
+  Eigen::Matrix<double, 6, 6> m = Eigen::Matrix<double, 6, 6>::Zero();
+  by_photo->assign(localized.size(), Eigen::Matrix<double, 6, 6>::Zero());  // sum_i J^T P dx_i/dphi_v, then -M^-1 times it
+  by_surface->clear();                                                      // sum_i J^T P dx_i/dh_s, then -M^-1 times it
+  for (const InheritedPoint& p : points) {
+    Eigen::Matrix<double, 2, 6> j;
+    Eigen::Matrix<double, 2, 3> px_by_x;
+    if (!ProjectionJacobians(camera, cam_from_map, p.x, &j, &px_by_x)) continue;
+    m += j.transpose() * j;
+    const Eigen::Matrix<double, 6, 3> jp = j.transpose() * px_by_x;
+    if (p.cast) {
+      const Observation& ob = p.obs.front();
+      const LocalizedOverheadPhoto& v = localized[ob.photo];
+      Eigen::Matrix<double, 3, 6> x_by_phi;
+      bool ok = true;
+      for (int k = 0; k < 6 && ok; ++k) {
+        Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+        const double step = k < 3 ? kStepRad : kStepM;
+        d(k) = step;
+        const auto a = CastEnd(surfaces, p.surface, v.camera, Perturbed(v.cam_from_map, d), ob.xy);
+        const auto b = CastEnd(surfaces, p.surface, v.camera, Perturbed(v.cam_from_map, -d), ob.xy);
+        ok = a && b;
+        if (ok) x_by_phi.col(k) = (*a - *b) / (2 * step);
+      }
+      const auto up = CastEnd(surfaces, p.surface, v.camera, v.cam_from_map, ob.xy, kStepM);
+      const auto down = CastEnd(surfaces, p.surface, v.camera, v.cam_from_map, ob.xy, -kStepM);
+      if (!ok || !up || !down) continue;
+      (*by_photo)[ob.photo] += jp * x_by_phi;
+      auto it = by_surface->try_emplace(p.surface, Eigen::Matrix<double, 6, 1>::Zero()).first;
+      it->second += jp * ((*up - *down) / (2 * kStepM));
+      continue;
+    }
+    Eigen::Matrix3d n = Eigen::Matrix3d::Zero();
+    std::vector<std::pair<Eigen::Matrix<double, 2, 3>, Eigen::Matrix<double, 2, 6>>> views;  // (A_v, B_v)
+    bool ok = true;
+    for (const Observation& ob : p.obs) {
+      const LocalizedOverheadPhoto& v = localized[ob.photo];
+      Eigen::Matrix<double, 2, 6> b;
+      Eigen::Matrix<double, 2, 3> a;
+      if (!ProjectionJacobians(v.camera, v.cam_from_map, p.x, &b, &a)) {
+        ok = false;
+        break;
+      }
+      n += a.transpose() * a;
+      views.emplace_back(a, b);
+    }
+    const Eigen::FullPivLU<Eigen::Matrix3d> lu(n);
+    if (!ok || lu.rank() < 3) continue;
+    const Eigen::Matrix3d n_inv = lu.inverse();
+    for (size_t k = 0; k < p.obs.size(); ++k) (*by_photo)[p.obs[k].photo] -= jp * (n_inv * views[k].first.transpose() * views[k].second);
+  }
+  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(m);
+  if (lu.rank() < 6) return false;
+  const Eigen::Matrix<double, 6, 6> m_inv = lu.inverse();
+  for (Eigen::Matrix<double, 6, 6>& g : *by_photo) g = -(m_inv * g);
+  for (auto& [surface, g] : *by_surface) g = -(m_inv * g);
+  for (const auto& g : *by_photo) {
+    if (!g.allFinite()) return false;
+  }
+  for (const auto& [surface, g] : *by_surface) {
+    if (!g.allFinite()) return false;
+  }
+  return true;
+}
+
+std::string SurfaceSourceId(int surface) { return surface == OverheadSurfaces::kGround ? "surface ground" : "surface " + std::to_string(surface); }
+
+Eigen::Matrix<double, 6, 6> SumOfSources(const std::vector<PoseErrorSource>& sources) {
+  Eigen::Matrix<double, 6, 6> sum = Eigen::Matrix<double, 6, 6>::Zero();
+  for (const PoseErrorSource& k : sources) sum += k.sensitivity * k.covariance * k.sensitivity.transpose();
+  return 0.5 * (sum + sum.transpose());
 }
 
 }  // namespace
@@ -88,21 +229,35 @@ OverheadSurfaces OverheadSurfaces::FromMap(const MapPackage& map) {
   return out;
 }
 
-std::vector<Eigen::Vector3d> OverheadSurfaces::Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const {
-  std::vector<Eigen::Vector3d> out;
+std::pair<Eigen::Vector3d, double> OverheadSurfaces::Plane(int surface) const {
+  if (surface == kGround) return {Eigen::Vector3d(-ground.y(), -ground.z(), 1.0), ground.x()};
+  GEOLOC_CHECK(surface >= 0 && static_cast<size_t>(surface) < levels.size(), "no such surface");
+  return {Eigen::Vector3d::UnitZ(), levels[static_cast<size_t>(surface)].z_m};
+}
+
+std::optional<Eigen::Vector3d> OverheadSurfaces::Intersect(int surface, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double height_offset_m) const {
+  const auto [n, h] = Plane(surface);
+  const double den = n.dot(dir);
+  if (!(std::abs(den) > 1e-9)) return std::nullopt;
+  const double t = (h + height_offset_m - n.dot(origin)) / den;
+  if (!(t > 0)) return std::nullopt;
+  return origin + t * dir;
+}
+
+std::vector<OverheadSurfaces::Hit> OverheadSurfaces::Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const {
+  std::vector<Hit> out;
   if (!(dir.z() < -1e-6)) return out;
-  for (const Level& l : levels) {
+  for (size_t i = 0; i < levels.size(); ++i) {
+    const Level& l = levels[i];
     if (origin.z() <= l.z_m) continue;
     const Eigen::Vector3d x = origin + ((l.z_m - origin.z()) / dir.z()) * dir;
     const int inside = InsideFootprints(x.head<2>(), l.segments);
     if (inside < 0) continue;
-    out.push_back(x);
+    out.push_back({x, static_cast<int>(i)});
     if (inside > 0) return out;  // the first roof the ray meets
   }
   if (!has_ground) return out;
-  const double den = dir.z() - ground.y() * dir.x() - ground.z() * dir.y();
-  const double t = (ground.x() + ground.y() * origin.x() + ground.z() * origin.y() - origin.z()) / den;
-  if (std::abs(den) > 1e-9 && t > 0) out.push_back(origin + t * dir);
+  if (const auto x = Intersect(kGround, origin, dir)) out.push_back({*x, kGround});
   return out;
 }
 
@@ -125,6 +280,45 @@ void NeighbourRegistrationOptions::Check() const {
 }
 
 namespace {
+
+// A sensor's linear observation of the pose error [w, C]: h . dx = residual, with its 1-sigma.
+struct SensorRow {
+  Eigen::Matrix<double, 1, 6> h;
+  double residual;
+  double sigma;
+};
+
+// One linear (Kalman) update of the pose and its covariance by independent sensor rows, in Joseph's form source by
+// source: every source's sensitivity through (I - K H); the sensors' noise, this photo's own, joins its own
+// measurement's source (the first). Returns the shift of [w, C].
+Eigen::Matrix<double, 6, 1> FuseSensors(const std::vector<SensorRow>& rows, Rigid3d* cam_from_map, Eigen::Matrix<double, 6, 6>* cov, std::vector<PoseErrorSource>* sources) {
+  const auto m = static_cast<Eigen::Index>(rows.size());
+  Eigen::MatrixXd h(m, 6), noise = Eigen::MatrixXd::Zero(m, m);
+  Eigen::VectorXd residual(m);
+  for (Eigen::Index k = 0; k < m; ++k) {
+    h.row(k) = rows[static_cast<size_t>(k)].h;
+    residual(k) = rows[static_cast<size_t>(k)].residual;
+    noise(k, k) = rows[static_cast<size_t>(k)].sigma * rows[static_cast<size_t>(k)].sigma;
+  }
+  const Eigen::MatrixXd gain = *cov * h.transpose() * (h * *cov * h.transpose() + noise).inverse();
+  const Eigen::Matrix<double, 6, 1> dx = gain * residual;
+  const Eigen::Matrix<double, 6, 6> keep = Eigen::Matrix<double, 6, 6>::Identity() - gain * h;
+  Eigen::Matrix<double, 6, 6> fused = keep * *cov * keep.transpose() + gain * noise * gain.transpose();
+  if (!sources->empty()) {
+    for (PoseErrorSource& k : *sources) k.sensitivity = keep * k.sensitivity;
+    PoseErrorSource& own = sources->front();
+    own.covariance = own.sensitivity * own.covariance * own.sensitivity.transpose() + gain * noise * gain.transpose();
+    own.sensitivity.setIdentity();
+    fused = SumOfSources(*sources);
+  }
+  const Eigen::Vector3d w = dx.head<3>();
+  const Eigen::Quaterniond turn = w.norm() > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w.normalized())) : Eigen::Quaterniond::Identity();
+  const Eigen::Quaterniond rotation = (cam_from_map->rotation * turn).normalized();
+  const Eigen::Vector3d centre = cam_from_map->InverseTranslation() + dx.tail<3>();
+  *cam_from_map = Rigid3d(rotation, -(rotation * centre));
+  *cov = 0.5 * (fused + fused.transpose());
+  return dx;
+}
 
 // The photo's keypoints matched to each localized photo's (ratio test).
 struct NeighbourMatches {
@@ -180,7 +374,9 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
   std::vector<Eigen::Vector2d> points2d;
   std::vector<Eigen::Vector3d> points3d;
   std::vector<std::vector<size_t>> point_views;
-  std::vector<char> point_cast;  // parallel to points3d: on the map's surfaces (1) or triangulated (0)
+  std::vector<std::vector<Observation>> point_obs;  // parallel to points3d: the localized photos' observations of it
+  std::vector<char> point_cast;     // parallel to points3d: on the map's surfaces (1) or triangulated (0)
+  std::vector<int> point_surface;   // parallel to points3d: the surface a cast point lies on
   std::vector<char> triangulated(photo.size(), 0);
   const double min_angle = DegToRad(o.min_triangulation_angle_deg);
   for (size_t q = 0; q < photo.size(); ++q) {
@@ -191,16 +387,21 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
     const auto x = TriangulateViews(views, o.min_views, min_angle, o.max_triangulation_error_px);
     if (!x) continue;
     std::vector<size_t> kept_views;  // the views it fits (TriangulateViews may have dropped the worst)
+    std::vector<Observation> kept_obs;
     for (const Observation& ob : obs) {
       const LocalizedOverheadPhoto& p = localized[ob.photo];
-      const Eigen::Vector3d in_cam = p.cam_from_map * *x;
-      const auto px = in_cam.z() > 0 ? p.camera.Project(in_cam) : std::nullopt;
-      if (px && (*px - ob.xy).norm() <= o.max_triangulation_error_px) kept_views.push_back(ob.photo);
+      const auto px = ProjectPx(p.camera, p.cam_from_map, *x);
+      if (px && (*px - ob.xy).norm() <= o.max_triangulation_error_px) {
+        kept_views.push_back(ob.photo);
+        kept_obs.push_back(ob);
+      }
     }
     points2d.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
     points3d.push_back(*x);
     point_views.push_back(kept_views);
+    point_obs.push_back(kept_obs);
     point_cast.push_back(0);
+    point_surface.push_back(OverheadSurfaces::kGround);
     triangulated[q] = 1;
   }
   const int num_triangulated = static_cast<int>(points3d.size());
@@ -214,12 +415,14 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
       const auto uv = p.camera.CamFromImg(ob.xy);
       if (!uv) continue;
       const Eigen::Vector3d dir = p.cam_from_map.rotation.conjugate() * Eigen::Vector3d(uv->x(), uv->y(), 1.0);
-      const std::vector<Eigen::Vector3d> ends = surfaces.Candidates(p.cam_from_map.InverseTranslation(), dir.normalized());
-      for (const Eigen::Vector3d& x : ends) {
+      const std::vector<OverheadSurfaces::Hit> ends = surfaces.Candidates(p.cam_from_map.InverseTranslation(), dir.normalized());
+      for (const OverheadSurfaces::Hit& end : ends) {
         points2d.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
-        points3d.push_back(x);
+        points3d.push_back(end.x);
         point_views.push_back({ob.photo});
+        point_obs.push_back({ob});
         point_cast.push_back(1);
+        point_surface.push_back(end.surface);
       }
       num_cast += !ends.empty();
     }
@@ -280,12 +483,14 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
   int inliers = 0, cast_inliers = 0;
   Eigen::Vector2d lo(1e18, 1e18), hi(-1e18, -1e18);
   std::vector<int> per_photo(localized.size(), 0);
+  std::vector<size_t> inlier_points;
   for (size_t i = 0; i < points3d.size(); ++i) {
     const auto px = camera.Project(cam_from_map * points3d[i]);
     if (!px) continue;
     const double e = (*px - points2d[i]).norm();
     if (e > o.ransac_threshold_px) continue;
     ++inliers;
+    inlier_points.push_back(i);
     cast_inliers += point_cast[i];
     sq += e * e;
     lo = lo.cwiseMin(points2d[i]);
@@ -298,28 +503,14 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
     out.neighbours[n].inliers = per_photo[n];
     if (per_photo[n] > 0) r.reference_images.push_back(localized[n].name);
   }
-  // The localized photos' own pose errors move and turn their triangulated points together, and the photo
-  // inherits them: their covariances, weighted by their shares of the inlier observations, times the square of the
-  // depth-to-baseline ratio of the points (an error of the baseline b between two photos moves a point at depth d
-  // by d / b times it along the depth: the structure the photo is registered on is that much less certain than
-  // its makers).
-  if (has_cov) {
-    double observations = 0;
-    Eigen::Matrix<double, 6, 6> inherited = Eigen::Matrix<double, 6, 6>::Zero();
-    for (size_t n = 0; n < localized.size(); ++n) observations += per_photo[n];
-    for (size_t n = 0; n < localized.size(); ++n) {
-      if (per_photo[n] > 0) inherited += (per_photo[n] / observations) * localized[n].covariance;
-    }
-    // Per inlier point: its mean depth in its views over the widest baseline between them; the median of those.
-    // (A point on the map's surfaces moves with the one photo that casts it: ratio 1.)
+  // The localized photos' own pose errors move and turn the points the photo is registered on, and the surfaces'
+  // height errors lift or lower the points cast on them: the photo inherits both, propagated to first order
+  // (InheritedCovariance). The depth-to-baseline ratio of the triangulated points (the median over the inliers) is
+  // reported: the larger it is, the more the neighbours' errors move the structure along the depth.
+  {
     std::vector<double> ratios;
-    for (size_t i = 0; i < points3d.size(); ++i) {
-      const auto px = camera.Project(cam_from_map * points3d[i]);
-      if (!px || (*px - points2d[i]).norm() > o.ransac_threshold_px) continue;
-      if (point_cast[i]) {
-        ratios.push_back(1.0);
-        continue;
-      }
+    for (const size_t i : inlier_points) {
+      if (point_cast[i]) continue;
       double depth = 0, baseline = 0;
       for (const size_t v : point_views[i]) {
         depth += (localized[v].cam_from_map * points3d[i]).z() / static_cast<double>(point_views[i].size());
@@ -329,15 +520,48 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
       }
       if (baseline > 0) ratios.push_back(depth / baseline);
     }
-    double amplification = 1.0;
     if (!ratios.empty()) {
       std::nth_element(ratios.begin(), ratios.begin() + static_cast<std::ptrdiff_t>(ratios.size() / 2), ratios.end());
-      amplification = std::max(1.0, ratios[ratios.size() / 2]);
+      r.scores["depth_to_baseline"] = ratios[ratios.size() / 2];
     }
-    r.scores["depth_to_baseline"] = amplification;
-    cov += amplification * amplification * inherited;
-    // The surfaces' height error lifts or lowers the points cast on them together, and the camera with them.
-    if (inliers > 0) cov(5, 5) += (static_cast<double>(cast_inliers) / inliers) * surfaces.height_sigma_m * surfaces.height_sigma_m;
+  }
+  if (has_cov) {
+    std::vector<InheritedPoint> used;
+    for (const size_t i : inlier_points) used.push_back({points2d[i], points3d[i], point_obs[i], point_cast[i] != 0, point_surface[i]});
+    std::vector<Eigen::Matrix<double, 6, 6>> by_photo;
+    std::map<int, Eigen::Matrix<double, 6, 1>> by_surface;
+    if (PoseSensitivities(camera, cam_from_map, used, localized, surfaces, &by_photo, &by_surface)) {
+      // The sources: each localized photo's (itself, or those it was registered on), through its sensitivity; each
+      // surface's height; a source shared by several photos (or a photo and a surface) adds up its sensitivities.
+      std::map<std::string, PoseErrorSource> sources;
+      const auto add = [&sources](const PoseErrorSource& k, const Eigen::Matrix<double, 6, 6>& g) {
+        auto [it, inserted] = sources.try_emplace(k.id, PoseErrorSource{k.id, k.covariance, Eigen::Matrix<double, 6, 6>::Zero()});
+        it->second.sensitivity += g * k.sensitivity;
+      };
+      for (size_t n = 0; n < localized.size(); ++n) {
+        if (per_photo[n] == 0) continue;
+        if (localized[n].sources.empty()) {
+          add({localized[n].name, localized[n].covariance, Eigen::Matrix<double, 6, 6>::Identity()}, by_photo[n]);
+        } else {
+          for (const PoseErrorSource& k : localized[n].sources) add(k, by_photo[n]);
+        }
+      }
+      for (const auto& [surface, g] : by_surface) {
+        PoseErrorSource k{SurfaceSourceId(surface), Eigen::Matrix<double, 6, 6>::Zero(), Eigen::Matrix<double, 6, 6>::Zero()};
+        k.covariance(0, 0) = surfaces.height_sigma_m * surfaces.height_sigma_m;
+        k.sensitivity(0, 0) = 1;
+        Eigen::Matrix<double, 6, 6> gm = Eigen::Matrix<double, 6, 6>::Zero();
+        gm.col(0) = g;
+        add(k, gm);
+      }
+      out.sources.push_back({"", cov, Eigen::Matrix<double, 6, 6>::Identity()});  // its own measurement
+      for (auto& [id, k] : sources) out.sources.push_back(k);
+      const Eigen::Matrix<double, 6, 6> inherited = SumOfSources(out.sources) - cov;
+      r.scores["inherited_position_sigma_m"] = std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(inherited.block<3, 3>(3, 3)).eigenvalues().maxCoeff()));
+      cov = SumOfSources(out.sources);
+    } else {
+      has_cov = false;
+    }
   }
   r.covariance = cov;
   r.has_covariance = has_cov;
@@ -395,68 +619,51 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
     }
   }
   if (!has_cov) return finish("degenerate: the pose covariance is rank-deficient");
-  // The registration must stand on its own before the sensors refine it (a short baseline at 10 times its depth
-  // left 1.5 m errors that the altitude's fusion would have hidden under a 0.24 m sigma).
+  // The sensors that passed their gates are fused into the pose, as the shape matcher's adjustment weighs them,
+  // first the gimbal's gravity (the rotation about the two horizontal map axes: over a near-planar scene a tilt
+  // and a shift of the camera explain the points alike, the gravity tells them apart), then the altitude.
+  bool fused = false;
+  if (o.fuse_priors && prior.map_from_cam_attitude) {
+    // The pose's gravity R exp([w]x) e_z against the gimbal's, in map axes to first order r = w x e_z = (w_y, -w_x, 0).
+    const Eigen::Vector3d r_map = cam_from_map.rotation.conjugate() * (prior.map_from_cam_attitude->transpose() * Eigen::Vector3d::UnitZ()) - Eigen::Vector3d::UnitZ();
+    const double sigma = DegToRad(o.gimbal_tilt_sigma_deg);
+    SensorRow hx{Eigen::Matrix<double, 1, 6>::Zero(), r_map.x(), sigma}, hy{Eigen::Matrix<double, 1, 6>::Zero(), r_map.y(), sigma};
+    hx.h(1) = 1;   // r_x = w_y
+    hy.h(0) = -1;  // r_y = -w_x
+    FuseSensors({hx, hy}, &cam_from_map, &cov, &out.sources);
+    fused = true;
+  }
+  r.cam_from_map = cam_from_map;
+  r.covariance = cov;
+  // The registration (with the gravity) must stand on its own before the altitude refines it (a short baseline at
+  // 10 times its depth left 1.5 m errors that the altitude's fusion would have hidden under a 0.24 m sigma).
   if (r.MaxPositionSigmaM() > o.max_position_sigma_m) {
     return finish("poorly constrained: position sigma " + Fmt(r.MaxPositionSigmaM()) + " m (at most " + Fmt(o.max_position_sigma_m) + ")",
                   NeighbourRegistration::RefusedBy::kPositionSigma);
   }
-  // The sensors that passed their gates are fused into the pose, as the shape matcher's adjustment weighs them: the
-  // altitude (camera z) and the gimbal's gravity (the rotation about the two horizontal map axes), a linear update
-  // of [w, C] with their sigmas (the triangulated structure leaves the height at depth / baseline times the
-  // neighbours' errors; the barometer knows it to a few decimetres).
-  if (o.fuse_priors) {
-    std::vector<std::pair<Eigen::Matrix<double, 1, 6>, std::pair<double, double>>> rows;  // H row, (residual, sigma)
-    if (prior.camera_z_m) {
-      Eigen::Matrix<double, 1, 6> h = Eigen::Matrix<double, 1, 6>::Zero();
-      h(5) = 1;
-      rows.push_back({h, {*prior.camera_z_m - c.z(), prior.camera_z_sigma_m}});
+  // The altitude: the triangulated structure leaves the height at depth / baseline times the neighbours' errors;
+  // the barometer knows it to a few decimetres.
+  if (o.fuse_priors && prior.camera_z_m) {
+    SensorRow hz{Eigen::Matrix<double, 1, 6>::Zero(), *prior.camera_z_m - cam_from_map.InverseTranslation().z(), prior.camera_z_sigma_m};
+    hz.h(5) = 1;
+    r.scores["fused_altitude_shift_m"] = FuseSensors({hz}, &cam_from_map, &cov, &out.sources)(5);
+    fused = true;
+  }
+  r.cam_from_map = cam_from_map;
+  r.covariance = cov;
+  if (fused) {
+    // The RMS at the fused pose (the inliers as counted above).
+    double fused_sq = 0;
+    int n = 0;
+    for (size_t i = 0; i < points3d.size(); ++i) {
+      const auto px = camera.Project(cam_from_map * points3d[i]);
+      if (!px) continue;
+      const double e = (*px - points2d[i]).norm();
+      if (e > o.ransac_threshold_px) continue;
+      fused_sq += e * e;
+      ++n;
     }
-    if (prior.map_from_cam_attitude) {
-      // Gravity: the pose's R exp([w]x) e_z against the gimbal's, in map axes to first order r = w x e_z = (w_y, -w_x, 0).
-      const Eigen::Vector3d r_map = cam_from_map.rotation.conjugate() * (prior.map_from_cam_attitude->transpose() * Eigen::Vector3d::UnitZ()) - Eigen::Vector3d::UnitZ();
-      const double sigma = DegToRad(o.gimbal_tilt_sigma_deg);
-      Eigen::Matrix<double, 1, 6> hx = Eigen::Matrix<double, 1, 6>::Zero(), hy = Eigen::Matrix<double, 1, 6>::Zero();
-      hx(1) = 1;   // r_x = w_y
-      hy(0) = -1;  // r_y = -w_x
-      rows.push_back({hx, {r_map.x(), sigma}});
-      rows.push_back({hy, {r_map.y(), sigma}});
-    }
-    if (!rows.empty()) {
-      Eigen::MatrixXd h(static_cast<Eigen::Index>(rows.size()), 6);
-      Eigen::VectorXd residual(static_cast<Eigen::Index>(rows.size()));
-      Eigen::MatrixXd noise = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(rows.size()));
-      for (size_t i = 0; i < rows.size(); ++i) {
-        const auto k = static_cast<Eigen::Index>(i);
-        h.row(k) = rows[i].first;
-        residual(k) = rows[i].second.first;
-        noise(k, k) = rows[i].second.second * rows[i].second.second;
-      }
-      const Eigen::MatrixXd gain = cov * h.transpose() * (h * cov * h.transpose() + noise).inverse();
-      const Eigen::Matrix<double, 6, 1> dx = gain * residual;
-      const Eigen::Matrix<double, 6, 6> fused = (Eigen::Matrix<double, 6, 6>::Identity() - gain * h) * cov;
-      const Eigen::Vector3d w = dx.head<3>();
-      const Eigen::Quaterniond turn = w.norm() > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w.normalized())) : Eigen::Quaterniond::Identity();
-      const Eigen::Quaterniond rotation = (cam_from_map.rotation * turn).normalized();
-      const Eigen::Vector3d centre = c + dx.tail<3>();
-      cam_from_map = Rigid3d(rotation, -(rotation * centre));
-      cov = 0.5 * (fused + fused.transpose());
-      r.cam_from_map = cam_from_map;
-      r.covariance = cov;
-      r.scores["fused_altitude_shift_m"] = dx(5);
-      // The RMS at the fused pose (the inliers as counted above).
-      double fused_sq = 0;
-      int n = 0;
-      for (size_t i = 0; i < points3d.size(); ++i) {
-        const auto px = camera.Project(cam_from_map * points3d[i]);
-        if (!px) continue;
-        const double e = (*px - points2d[i]).norm();
-        if (e > o.ransac_threshold_px) continue;
-        fused_sq += e * e;
-        ++n;
-      }
-      if (n > 0) r.reprojection_rms_px = std::sqrt(fused_sq / n);
-    }
+    if (n > 0) r.reprojection_rms_px = std::sqrt(fused_sq / n);
   }
   r.localized = true;
   r.status = "localized";

@@ -22,6 +22,9 @@
 #include <string>
 #include <vector>
 
+#include <optional>
+#include <utility>
+
 #include "formats/camera/camera_models.h"
 #include "formats/features/features.h"
 #include "formats/geometry/rigid3.h"
@@ -45,8 +48,18 @@ struct OverheadSurfaces {
   // The ground plane (weighted least squares over the feet of the walls within 1.5 m of their weighted median) and
   // the levels of `map`; an empty model for a map without walls.
   static OverheadSurfaces FromMap(const MapPackage& map);
+  // Where a ray ends on a surface: the point and the surface (an index into `levels`, or kGround).
+  static constexpr int kGround = -1;
+  struct Hit {
+    Eigen::Vector3d x;
+    int surface;
+  };
   // Where a ray from `origin` (map frame) along `dir` (pointing down) can end: usually one point.
-  std::vector<Eigen::Vector3d> Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const;
+  std::vector<Hit> Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const;
+  // A surface as a plane n . x = h (map frame; n's z component 1): a level's roof or the ground.
+  std::pair<Eigen::Vector3d, double> Plane(int surface) const;
+  // Where the ray meets that plane (nullopt: parallel to it, or behind the origin).
+  std::optional<Eigen::Vector3d> Intersect(int surface, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double height_offset_m = 0) const;
 };
 
 struct NeighbourRegistrationOptions {
@@ -68,6 +81,14 @@ struct NeighbourRegistrationOptions {
   void Check() const;                        // throws InputError naming the bad field
 };
 
+// One independent cause of pose errors (a shape-matched pose, a registration's own measurement, a surface's height):
+// its covariance, and a pose's sensitivity to it (the pose error is the sum over its sources of sensitivity x error).
+struct PoseErrorSource {
+  std::string id;  // the photo's name, or "surface <level index>" / "surface ground"
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 6> sensitivity = Eigen::Matrix<double, 6, 6>::Identity();
+};
+
 // A localized photo: its pose, intrinsics, features and how well its position is known.
 struct LocalizedOverheadPhoto {
   std::string name;
@@ -75,6 +96,9 @@ struct LocalizedOverheadPhoto {
   Rigid3d cam_from_map;
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();  // of [w rad, centre m], as LocalizationResult
   const ImageFeatures* features = nullptr;
+  // Where its pose error comes from (the sum over them is `covariance`): a photo registered on photos that share
+  // sources inherits their errors together, not as independent ones. Empty: the pose is its own single source.
+  std::vector<PoseErrorSource> sources;
 };
 
 struct NeighbourMatchCount {
@@ -93,6 +117,9 @@ struct NeighbourRegistration {
   // points: it can still test another estimate of the photo, within its sigma); kOther for every other refusal.
   enum class RefusedBy { kNone, kGimbal, kPositionSigma, kOther };
   RefusedBy refused_by = RefusedBy::kNone;
+  // The registered pose's error sources (result.covariance is their sum): those it inherits from the localized
+  // photos' and the surfaces', and its own measurement under the id "" (the caller names it).
+  std::vector<PoseErrorSource> sources;
 };
 
 // Registers `photo` (intrinsics `camera`, sensor prior `prior`) from `localized` (two or more overlapping

@@ -3,7 +3,9 @@
 // points its localized neighbours triangulate, and each refusal names its reason.
 #include <gtest/gtest.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <random>
 
 #include "formats/core/error.h"
@@ -73,7 +75,7 @@ struct KnownScene {
     for (size_t i = 0; i < poses.size(); ++i) features.push_back(Observe(scene, camera, poses[i], 0.3, 100 + static_cast<std::uint32_t>(i)));
     Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
     cov.diagonal() << 1e-6, 1e-6, 1e-6, 0.05 * 0.05, 0.05 * 0.05, 0.05 * 0.05;  // 0.06 deg, 5 cm
-    for (size_t i = 0; i < poses.size(); ++i) localized.push_back({"n" + std::to_string(i) + ".jpg", camera, poses[i], cov, &features[i]});
+    for (size_t i = 0; i < poses.size(); ++i) localized.push_back({"n" + std::to_string(i) + ".jpg", camera, poses[i], cov, &features[i], {}});
     prior.camera_z_m = 60.4;
     prior.camera_z_sigma_m = 0.3;
     prior.position_xy = Eigen::Vector2d(3, -4);
@@ -103,19 +105,29 @@ TEST(NeighbourRegistration, RecoversTheKnownPose) {
 }
 
 TEST(NeighbourRegistration, TheAltitudeIsFusedIntoThePose) {
-  // The localized photos' poses all 0.4 m too high (their stated z sigma 0.1 m): the points they triangulate are
-  // 0.4 m too high, and so is the photo registered on them; the barometer (at the truth, 5 cm) pulls it back.
+  // The localized photos' poses all 0.4 m too high, one error they share (all registered on one pose: one error
+  // source, z sigma 0.1 m): the points they triangulate are 0.4 m too high, and so is the photo registered on
+  // them; the barometer (at the truth, 5 cm) pulls it back.
   KnownScene s;
   for (LocalizedOverheadPhoto& p : s.localized) {
     const Eigen::Vector3d c = p.cam_from_map.InverseTranslation() + Eigen::Vector3d(0, 0, 0.4);
     p.cam_from_map = Rigid3d(p.cam_from_map.rotation, -(p.cam_from_map.rotation * c));
     p.covariance(5, 5) = 0.1 * 0.1;
+    p.sources = {{"root.jpg", p.covariance, Eigen::Matrix<double, 6, 6>::Identity()}};
   }
   const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
   OverheadPrior prior = s.prior;
   prior.camera_z_m = s.truth.InverseTranslation().z();
   prior.camera_z_sigma_m = 0.05;
   NeighbourRegistrationOptions o;
+  {
+    // Were their errors independent, a shared 0.4 m would be 8 sigmas of their mean: the barometer refuses it.
+    std::vector<LocalizedOverheadPhoto> independent = s.localized;
+    for (LocalizedOverheadPhoto& p : independent) p.sources.clear();
+    const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, prior, independent, o);
+    EXPECT_FALSE(reg.result.localized);
+    EXPECT_NE(reg.result.reason.find("inconsistent with the sensor priors"), std::string::npos) << reg.result.reason;
+  }
   o.fuse_priors = false;
   const auto unfused = RegisterFromLocalizedNeighbours(photo, s.camera, prior, s.localized, o);
   ASSERT_TRUE(unfused.result.localized) << unfused.result.reason;
@@ -123,8 +135,52 @@ TEST(NeighbourRegistration, TheAltitudeIsFusedIntoThePose) {
   o.fuse_priors = true;
   const auto fused = RegisterFromLocalizedNeighbours(photo, s.camera, prior, s.localized, o);
   ASSERT_TRUE(fused.result.localized) << fused.result.reason;
-  EXPECT_LT(std::abs(fused.result.CameraCentre().z() - s.truth.InverseTranslation().z()), 0.05);
+  // Weighted by their variances, the barometer's 0.05^2 against the shared source's 0.1^2: 0.4 x 0.2 m remain.
+  EXPECT_NEAR(fused.result.CameraCentre().z() - s.truth.InverseTranslation().z(), 0.4 * 0.05 * 0.05 / (0.05 * 0.05 + 0.1 * 0.1), 0.03);
   EXPECT_LT(fused.result.MaxPositionSigmaM(), unfused.result.MaxPositionSigmaM());
+}
+
+// The position-sigma gate weighs the registration with the gimbal's gravity fused (a tilt and a shift of a nadir
+// camera explain the points alike; the gravity tells them apart), not yet with the altitude.
+TEST(NeighbourRegistration, ThePositionGateWeighsTheGravity) {
+  // Neighbours known to 1 cm; the photo's keypoints noisy (1.5 px) and in a band across it (5 % of its height): its
+  // own measurement decides the sigma, and its tilt about the band and its shift across it are entangled.
+  KnownScene s;
+  for (LocalizedOverheadPhoto& p : s.localized) p.covariance.diagonal() << Eigen::Vector3d::Constant(1e-9), Eigen::Vector3d::Constant(1e-4);
+  ImageFeatures photo;
+  {
+    const ImageFeatures all = Observe(s.scene, s.camera, s.truth, 1.5, 5);
+    photo.width = all.width;
+    photo.height = all.height;
+    for (size_t i = 0; i < all.size(); ++i) {
+      const Eigen::Vector4f& k = all.keypoints[i];
+      if (std::abs(k.y() - kHeight / 2.0) > kHeight / 40.0) continue;
+      photo.keypoints.push_back(k);
+      photo.descriptors.insert(photo.descriptors.end(), all.descriptors.begin() + static_cast<std::ptrdiff_t>(128 * i), all.descriptors.begin() + static_cast<std::ptrdiff_t>(128 * (i + 1)));
+    }
+  }
+  NeighbourRegistrationOptions o;
+  o.min_inlier_area_share = 0;  // the band is 5 % of the photo
+  o.fuse_priors = false;
+  const auto alone = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, o);
+  ASSERT_TRUE(alone.result.localized) << alone.result.reason;
+  o.fuse_priors = true;
+  OverheadPrior no_altitude = s.prior;
+  no_altitude.camera_z_m.reset();
+  const auto with_gravity = RegisterFromLocalizedNeighbours(photo, s.camera, no_altitude, s.localized, o);
+  ASSERT_TRUE(with_gravity.result.localized) << with_gravity.result.reason;
+  const double sigma_alone = alone.result.MaxPositionSigmaM(), sigma_gravity = with_gravity.result.MaxPositionSigmaM();
+  ASSERT_LT(sigma_gravity, 0.9 * sigma_alone);
+  // A gate between the two: the registration alone is refused by it, with the gravity it passes (the altitude too).
+  o.max_position_sigma_m = 0.5 * (sigma_alone + sigma_gravity);
+  o.fuse_priors = false;
+  const auto refused = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, o);
+  EXPECT_FALSE(refused.result.localized);
+  EXPECT_EQ(refused.refused_by, NeighbourRegistration::RefusedBy::kPositionSigma) << refused.result.reason;
+  o.fuse_priors = true;
+  const auto passed = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, o);
+  EXPECT_TRUE(passed.result.localized) << passed.result.reason;
+  EXPECT_LT((passed.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 3 * passed.result.MaxPositionSigmaM());
 }
 
 TEST(NeighbourRegistration, RefusalsNameTheirReason) {
@@ -168,7 +224,7 @@ TEST(NeighbourRegistration, RefusalsNameTheirReason) {
     std::vector<ImageFeatures> f;
     const std::vector<Rigid3d> poses = {NadirCamFromMap({0, 0, 60}, 10), NadirCamFromMap({0.1, 0, 60}, 10)};
     for (size_t i = 0; i < poses.size(); ++i) f.push_back(Observe(s.scene, s.camera, poses[i], 0.3, 200 + static_cast<std::uint32_t>(i)));
-    const std::vector<LocalizedOverheadPhoto> close = {{"a.jpg", s.camera, poses[0], s.localized[0].covariance, &f[0]}, {"b.jpg", s.camera, poses[1], s.localized[0].covariance, &f[1]}};
+    const std::vector<LocalizedOverheadPhoto> close = {{"a.jpg", s.camera, poses[0], s.localized[0].covariance, &f[0], {}}, {"b.jpg", s.camera, poses[1], s.localized[0].covariance, &f[1], {}}};
     const auto reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, close, o);
     EXPECT_FALSE(reg.result.localized);
     EXPECT_NE(reg.result.reason.find("too few points"), std::string::npos) << reg.result.reason;
@@ -177,6 +233,7 @@ TEST(NeighbourRegistration, RefusalsNameTheirReason) {
   o.min_views = 1;
   EXPECT_THROW(RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, o), InputError);
 }
+
 
 }  // namespace
 }  // namespace geoloc
@@ -201,19 +258,22 @@ TEST(OverheadSurfaces, ARayEndsOnTheFirstRoofItMeetsOrOnTheGround) {
   const Eigen::Vector3d down(0, 0, -1);
   auto ends = closed.Candidates({10, 10, 60}, down);
   ASSERT_EQ(ends.size(), 1u);
-  EXPECT_NEAR(ends[0].z(), 18, 1e-9);
+  EXPECT_NEAR(ends[0].x.z(), 18, 1e-9);
+  EXPECT_EQ(ends[0].surface, 0);
   ends = closed.Candidates({-10, 10, 60}, down);
   ASSERT_EQ(ends.size(), 1u);
-  EXPECT_NEAR(ends[0].z(), 0, 1e-9);
+  EXPECT_NEAR(ends[0].x.z(), 0, 1e-9);
+  EXPECT_EQ(ends[0].surface, OverheadSurfaces::kGround);
   // Oblique: the ray from (-5, 10, 60) towards +x crosses 18 m at x = 37 (inside), the ground beyond.
   ends = closed.Candidates({-5, 10, 60}, Eigen::Vector3d(1, 0, -1).normalized());
   ASSERT_EQ(ends.size(), 1u);
-  EXPECT_NEAR(ends[0].x(), 37, 1e-9);
+  EXPECT_NEAR(ends[0].x.x(), 37, 1e-9);
   // An open footprint (two of its four walls mapped): the roof and the ground are both candidates.
   ends = QuadrantSurfaces(false).Candidates({10, 10, 60}, down);
   ASSERT_EQ(ends.size(), 2u);
-  EXPECT_NEAR(ends[0].z(), 18, 1e-9);
-  EXPECT_NEAR(ends[1].z(), 0, 1e-9);
+  EXPECT_NEAR(ends[0].x.z(), 18, 1e-9);
+  EXPECT_NEAR(ends[1].x.z(), 0, 1e-9);
+  EXPECT_EQ(ends[1].surface, OverheadSurfaces::kGround);
   // A ray that does not go down ends nowhere.
   EXPECT_TRUE(closed.Candidates({10, 10, 60}, Eigen::Vector3d(1, 0, 0)).empty());
 }
@@ -284,6 +344,75 @@ TEST(NeighbourRegistration, OneNeighbourWithTheMapsSurfaces) {
   EXPECT_LT((off.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.2);
   EXPECT_LT(off.result.scores.at("surface_inliers"), reg.result.scores.at("surface_inliers"));
 }
+
+// The centre covariance a registered pose inherits from the sources named `ids` (all but its own measurement: empty).
+Eigen::Matrix3d InheritedCentreCovariance(const NeighbourRegistration& reg, const std::vector<std::string>& ids = {}) {
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (size_t k = 1; k < reg.sources.size(); ++k) {
+    const PoseErrorSource& src = reg.sources[k];
+    if (!ids.empty() && std::find(ids.begin(), ids.end(), src.id) == ids.end()) continue;
+    sum += (src.sensitivity * src.covariance * src.sensitivity.transpose()).block<3, 3>(3, 3);
+  }
+  return sum;
+}
+
+// A pose drawn from its covariance (of [w, C]: rotation R exp([w]x), centre C + dC).
+Rigid3d Draw(const Rigid3d& cam_from_map, const Eigen::Matrix<double, 6, 6>& covariance, std::mt19937* rng) {
+  std::normal_distribution<double> n01(0, 1);
+  Eigen::Matrix<double, 6, 1> z;
+  for (int k = 0; k < 6; ++k) z(k) = n01(*rng);
+  const Eigen::Matrix<double, 6, 1> d = Eigen::LLT<Eigen::Matrix<double, 6, 6>>(covariance).matrixL() * z;
+  const Eigen::Vector3d w = d.head<3>();
+  const Eigen::Quaterniond r = (cam_from_map.rotation * Eigen::Quaterniond(Eigen::AngleAxisd(w.norm(), w.normalized()))).normalized();
+  const Eigen::Vector3d c = cam_from_map.InverseTranslation() + d.tail<3>();
+  return Rigid3d(r, -(r * c));
+}
+
+// The covariance a registered pose inherits is the spread its neighbours' pose errors give it: 30 draws of their
+// errors from their stated covariances, the registered centres' spread against the prediction, axis by axis; for
+// points triangulated from three neighbours and for one neighbour's rays cast on the map's surfaces.
+TEST(NeighbourRegistration, TheInheritedCovarianceIsTheSpreadOfTheNeighboursErrors) {
+  KnownScene s;
+  // Errors the triangulation's 2 px tolerance keeps consistent: 0.02 deg, 3 cm (1 sigma).
+  for (LocalizedOverheadPhoto& p : s.localized) p.covariance.diagonal() << Eigen::Vector3d::Constant(std::pow(DegToRad(0.02), 2)), Eigen::Vector3d::Constant(0.03 * 0.03);
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  NeighbourRegistrationOptions o;
+  o.fuse_priors = false;  // the registration alone, every draw accepted
+  o.prior_gate_probability = 0;
+  o.max_tilt_sigmas = 0;
+  o.max_position_sigma_m = 10;
+  for (const bool cast : {false, true}) {
+    SCOPED_TRACE(cast ? "one neighbour, cast on the surfaces" : "three neighbours, triangulated");
+    const std::vector<LocalizedOverheadPhoto> neighbours = cast ? std::vector<LocalizedOverheadPhoto>{s.localized[0]} : s.localized;
+    const OverheadSurfaces surfaces = cast ? QuadrantSurfaces(true) : OverheadSurfaces();
+    const NeighbourRegistration nominal = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, neighbours, o, surfaces);
+    ASSERT_TRUE(nominal.result.localized) << nominal.result.reason;
+    std::vector<std::string> ids;
+    for (const LocalizedOverheadPhoto& p : neighbours) ids.push_back(p.name);
+    const Eigen::Matrix3d predicted = InheritedCentreCovariance(nominal, ids);
+    std::mt19937 rng(cast ? 21 : 11);
+    std::vector<Eigen::Vector3d> centres;
+    for (int draw = 0; draw < 30; ++draw) {
+      std::vector<LocalizedOverheadPhoto> drawn = neighbours;
+      for (LocalizedOverheadPhoto& p : drawn) p.cam_from_map = Draw(p.cam_from_map, p.covariance, &rng);
+      const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, drawn, o, surfaces);
+      ASSERT_TRUE(reg.result.localized) << reg.result.reason;
+      centres.push_back(reg.result.CameraCentre());
+    }
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const Eigen::Vector3d& c : centres) mean += c / static_cast<double>(centres.size());
+    Eigen::Matrix3d spread = Eigen::Matrix3d::Zero();
+    for (const Eigen::Vector3d& c : centres) spread += (c - mean) * (c - mean).transpose() / static_cast<double>(centres.size() - 1);
+    for (int k = 0; k < 3; ++k) {
+      const double ratio = std::sqrt(spread(k, k) / predicted(k, k));
+      EXPECT_GT(ratio, 0.6) << "axis " << k << ": spread " << std::sqrt(spread(k, k)) << " m, predicted " << std::sqrt(predicted(k, k)) << " m";
+      EXPECT_LT(ratio, 1.6) << "axis " << k << ": spread " << std::sqrt(spread(k, k)) << " m, predicted " << std::sqrt(predicted(k, k)) << " m";
+    }
+    // The reported covariance holds the prediction (and the photo's own measurement).
+    EXPECT_GE(nominal.result.covariance(5, 5), predicted(2, 2));
+  }
+}
+
 
 }  // namespace
 }  // namespace geoloc

@@ -526,6 +526,17 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
 // Photos registered in one round are neighbours in the next (at most neighbour_rounds). A photo whose candidates
 // have not changed since its last try is not tried again. The result replaces the refused one, which is kept in it
 // under "shape_matching"; a failed try is recorded in the refused result under "neighbour_registration".
+// A registered pose's error sources, its own measurement's named after the photo: the photos registered on it later
+// inherit its errors and those of the photos it rests on together. (Photos registered by an earlier run of the pass
+// are read back with their covariance alone: each their own source.)
+std::vector<PoseErrorSource> NamedSources(const NeighbourRegistration& reg, const std::string& name) {
+  std::vector<PoseErrorSource> sources = reg.sources;
+  for (PoseErrorSource& k : sources) {
+    if (k.id.empty()) k.id = name;
+  }
+  return sources;
+}
+
 // Per localized photo a registration tried: its matches and inlier points.
 nlohmann::ordered_json NeighboursJson(const NeighbourRegistration& reg) {
   nlohmann::ordered_json tried = nlohmann::ordered_json::array();
@@ -682,6 +693,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     ensure_features(need);
     std::vector<nlohmann::ordered_json> checked_results(checks.size());
     std::vector<char> was_replaced(checks.size(), 0);
+    std::vector<std::vector<PoseErrorSource>> replaced_sources(checks.size());
     ProgressReporter progress("cross-checking few-corner poses with their neighbours", checks.size(),
                               ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", "replaced"});
     ParallelFor(checks.size(), n_threads, 1, [&](size_t begin, size_t end) {
@@ -732,6 +744,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
               rj["neighbour_check"] = check;
               j = rj;
               was_replaced[i] = 1;
+              replaced_sources[i] = NamedSources(reg, s.photo.name);
             }
           }
           if (was_replaced[i] != 1) j["neighbour_check"] = check;
@@ -748,6 +761,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       store->Put({s.key, s.path, checked_results[i]["status"].get<std::string>(), checked_results[i].dump(2) + "\n"});
       if (was_replaced[i] == 1) {
         localized_from(s, nlohmann::json::parse(checked_results[i].dump()));
+        s.photo.sources = replaced_sources[i];
         ++replaced;
       } else if (was_replaced[i] == 2) {
         s.result = nlohmann::json::parse(checked_results[i].dump());
@@ -789,6 +803,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     std::atomic<int> registered{0};
     std::vector<char> now_localized(tries.size(), 0);
     std::vector<nlohmann::ordered_json> new_results(tries.size());
+    std::vector<std::vector<PoseErrorSource>> new_sources(tries.size());
     ProgressReporter progress("registering from neighbours, round " + std::to_string(round + 1), tries.size(),
                               ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", "localized"});
     ParallelFor(tries.size(), n_threads, 1, [&](size_t begin, size_t end) {
@@ -815,6 +830,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(f, camera, prior, localized, cli.neighbours, surfaces);
           if (reg.result.localized) {
             j = registered_json(reg, s, camera, round + 1, {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}});
+            new_sources[i] = NamedSources(reg, s.photo.name.empty() ? fs::path(s.path).filename().string() : s.photo.name);
             ok = true;
           } else {
             j = s.result;
@@ -840,7 +856,10 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       Shot& s = *tries[i].shot;
       store->Put({s.key, s.path, new_results[i]["status"].get<std::string>(), new_results[i].dump(2) + "\n"});
       s.result = nlohmann::json::parse(new_results[i].dump());
-      if (now_localized[i]) localized_from(s, s.result);
+      if (now_localized[i]) {
+        localized_from(s, s.result);
+        s.photo.sources = new_sources[i];
+      }
     }
     tried_total += static_cast<int>(tries.size());
     registered_total += registered;
