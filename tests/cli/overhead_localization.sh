@@ -109,6 +109,9 @@ grep -Eq "^cross-check of few-corner poses with their neighbours: [0-9]+ checked
 [ "$(sqlite3 "$dir/nb.sqlite" "SELECT count(*) FROM geoloc_results WHERE json LIKE '%\"method\": \"overhead-neighbours\"%'")" = 2 ] || fail "neighbours: method"
 "$loc" eval --results "$dir/nb.sqlite" --ground-truth "$dir/nb.in/drone_poses.txt" --map "$dir/nb.gpkg" > "$dir/nb_eval.txt"
 awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++ } END { exit !(n == 6 && bad == 0) }' "$dir/nb_eval.txt" || { cat "$dir/nb_eval.txt"; fail "neighbours: 6 right poses"; }
+# eval reports the covariance's honesty per method: the 2 registered poses apart from the 4 shape poses.
+grep -Eq "^  overhead-neighbours: median [0-9.]+, 90 % [0-9.]+; beyond 3 sigmas [0-9]+ of 2$" "$dir/nb_eval.txt" &&
+  grep -Eq "^  overhead-multi-level: median [0-9.]+, 90 % [0-9.]+; beyond 3 sigmas [0-9]+ of 4$" "$dir/nb_eval.txt" || { cat "$dir/nb_eval.txt"; fail "neighbours: eval by method"; }
 expect 1 "register-from-neighbours" -- "$loc" batch --map "$dir/map.gpkg" --images "$dir/s/drone" --out "$dir/nb_ground.sqlite" --register-from-neighbours
 # One localized photo only: its rays ended on the map's ground and roofs register the others (the default); with
 # --neighbour-map-surfaces false (triangulated points only, 2 localized photos needed) nothing is tried.

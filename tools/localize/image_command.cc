@@ -723,6 +723,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
             const double sigma = std::hypot(sigma_shape, reg.result.MaxPositionSigmaM());
             check["distance_m"] = d;
             check["sigmas"] = sigma > 0 ? d / sigma : 0.0;
+            check["registered_pose"] = {{"cam_from_map", CamFromMapJson(reg.result.cam_from_map)}, {"sigma_position_max_m", reg.result.MaxPositionSigmaM()}};
             // Only a discrepancy of metres: below it the neighbours' own errors (a shape pose 0.4 m off with a 6 cm
             // sigma among them) would replace right poses.
             const bool inconsistent = d > 3 * sigma && d > kCrossCheckMinM;
@@ -1040,6 +1041,7 @@ int RunEval(const EvalOptions& o) {
     bool camera_unreadable = false;         // an overhead result whose camera field could not be read
     bool rejected_pose_unreadable = false;  // a not-localized result whose rejected_pose could not be read
     std::optional<double> sigma_position_max_m = std::nullopt;  // a localized result's reported position sigma along its worst axis
+    std::string method = std::string();                          // the result's method ("overhead-neighbours", ...)
   };
   std::vector<Entry> entries;
   std::set<std::string> only;
@@ -1079,6 +1081,7 @@ int RunEval(const EvalOptions& o) {
         }
       }
       const auto pose_of = [&](const char* key) { return CamFromMapOfJson(j.at(key)); };
+      e.method = j.value("method", "");
       if (e.status == "localized") {
         e.cam_from_map = pose_of("pose");
         if (j["pose"].contains("sigma_position_max_m") && j["pose"]["sigma_position_max_m"].is_number()) {
@@ -1102,6 +1105,7 @@ int RunEval(const EvalOptions& o) {
   std::vector<PlanViewCamera> plan;
   std::vector<double> rejected_errors;  // position errors of the rejected poses of not-localized results, metres
   std::vector<double> error_in_sigmas;  // position error / reported sigma (worst axis) of the localized results
+  std::map<std::string, std::vector<double>> error_in_sigmas_by_method;
   int rejected_unreadable = 0;
   // Overhead photos over ground the map does not cover cannot be localized and must not be: how much wall top the
   // true pose sees (>= 10 m in the image: "over mapped walls").
@@ -1192,7 +1196,10 @@ int RunEval(const EvalOptions& o) {
     const double re = RotationAngleBetween(est.rotation, gt_cam_from_map.rotation) * 180 / 3.14159265358979323846;
     pos.push_back(pe);
     rot.push_back(re);
-    if (e.sigma_position_max_m && *e.sigma_position_max_m > 0) error_in_sigmas.push_back(pe / *e.sigma_position_max_m);
+    if (e.sigma_position_max_m && *e.sigma_position_max_m > 0) {
+      error_in_sigmas.push_back(pe / *e.sigma_position_max_m);
+      error_in_sigmas_by_method[e.method].push_back(pe / *e.sigma_position_max_m);
+    }
     const Eigen::Vector3d dc = est.InverseTranslation() - gt_cam_from_map.InverseTranslation();
     // Yaw: the turn about the map's vertical of map_from_cam(estimate) * map_from_cam(truth)^-1.
     const Eigen::Matrix3d d = (est.rotation.conjugate() * gt_cam_from_map.rotation).toRotationMatrix();
@@ -1260,6 +1267,12 @@ int RunEval(const EvalOptions& o) {
     const auto beyond = std::count_if(error_in_sigmas.begin(), error_in_sigmas.end(), [](double x) { return x > 3; });
     std::cout << "position error / reported sigma (worst axis): median " << stat(error_in_sigmas, 0.5) << ", 90 % " << stat(error_in_sigmas, 0.9)
               << "; beyond 3 sigmas " << beyond << " of " << error_in_sigmas.size() << "\n";
+    if (error_in_sigmas_by_method.size() > 1) {  // the shape matcher's poses and the registered ones apart
+      for (auto& [method, v] : error_in_sigmas_by_method) {
+        std::cout << "  " << (method.empty() ? "(no method)" : method) << ": median " << stat(v, 0.5) << ", 90 % " << stat(v, 0.9) << "; beyond 3 sigmas "
+                  << std::count_if(v.begin(), v.end(), [](double x) { return x > 3; }) << " of " << v.size() << "\n";
+      }
+    }
   }
   if (!o.plots.empty()) {
     const std::string label = fs::path(o.results).filename().string();
