@@ -674,7 +674,12 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   // a campus's edge: shape poses 4-5 m off on one corner), the weak pose is the look-alike: the registered one
   // replaces it (its evidence hundreds of triangulated points), the shape pose kept under "shape_matching"; where
   // the registration cannot stand itself (its sigma or its gravity only), the shape pose is refused.
-  constexpr double kCrossCheckMinM = 1.0;  // a disagreement below this many metres is never a look-alike
+  // A disagreement below this many metres is never a look-alike. (1 m while the registrations' sigmas were too
+  // small; with their covariance propagated from their neighbours, 0 of 77 registered poses of the benchmarks lay
+  // beyond 3 sigmas, and every disagreement of 0.3-0.8 m between a few-corner pose and a registration that stood on the
+  // low scenes but one had the registration nearer the truth: seed 42 photo 42, 0.66 m off on one corner at a
+  // 0.11 m sigma, its registration 0.04 m off, 4.5 sigmas apart.)
+  constexpr double kCrossCheckMinM = 0.5;
   int checked = 0, replaced = 0, refused = 0;
   {
     std::vector<std::pair<Shot*, std::vector<const Shot*>>> checks;
@@ -724,8 +729,8 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
             check["distance_m"] = d;
             check["sigmas"] = sigma > 0 ? d / sigma : 0.0;
             check["registered_pose"] = {{"cam_from_map", CamFromMapJson(reg.result.cam_from_map)}, {"sigma_position_max_m", reg.result.MaxPositionSigmaM()}};
-            // Only a discrepancy of metres: below it the neighbours' own errors (a shape pose 0.4 m off with a 6 cm
-            // sigma among them) would replace right poses.
+            // Only a discrepancy of half a metre or more: below it the neighbours' own errors (a shape pose 0.4 m
+            // off with a 6 cm sigma among them) would replace right poses.
             const bool inconsistent = d > 3 * sigma && d > kCrossCheckMinM;
             if (inconsistent && !reg.result.localized) {
               // Two answers that disagree, and the registration too uncertain to stand: neither is reported.
