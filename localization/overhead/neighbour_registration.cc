@@ -47,8 +47,7 @@ int InsideFootprints(const Eigen::Vector2d& xy, const std::vector<std::pair<Eige
   return odd >= 6 ? 1 : odd <= 1 ? -1 : 0;
 }
 
-
-// A point the photo is registered on, for InheritedCovariance: its pixel in the photo, its map position, the
+// A point the photo is registered on, for PoseSensitivities: its pixel in the photo, its map position, the
 // localized photos' observations it was made from, and (cast) the surface it was cast on.
 struct InheritedPoint {
   Eigen::Vector2d xy;
@@ -181,13 +180,13 @@ bool PoseSensitivities(const Camera& camera, const Rigid3d& cam_from_map, const 
 
 std::string SurfaceSourceId(int surface) { return surface == OverheadSurfaces::kGround ? "surface ground" : "surface " + std::to_string(surface); }
 
+}  // namespace
+
 Eigen::Matrix<double, 6, 6> SumOfSources(const std::vector<PoseErrorSource>& sources) {
   Eigen::Matrix<double, 6, 6> sum = Eigen::Matrix<double, 6, 6>::Zero();
   for (const PoseErrorSource& k : sources) sum += k.sensitivity * k.covariance * k.sensitivity.transpose();
   return 0.5 * (sum + sum.transpose());
 }
-
-}  // namespace
 
 OverheadSurfaces OverheadSurfaces::FromMap(const MapPackage& map) {
   OverheadSurfaces out;
@@ -505,8 +504,8 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
   }
   // The localized photos' own pose errors move and turn the points the photo is registered on, and the surfaces'
   // height errors lift or lower the points cast on them: the photo inherits both, propagated to first order
-  // (InheritedCovariance). The depth-to-baseline ratio of the triangulated points (the median over the inliers) is
-  // reported: the larger it is, the more the neighbours' errors move the structure along the depth.
+  // (PoseSensitivities, the sources below). The depth-to-baseline ratio of the triangulated points (the median over
+  // the inliers) is reported: the larger it is, the more the neighbours' errors move the structure along the depth.
   {
     std::vector<double> ratios;
     for (const size_t i : inlier_points) {
@@ -534,16 +533,17 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
       // The sources: each localized photo's (itself, or those it was registered on), through its sensitivity; each
       // surface's height; a source shared by several photos (or a photo and a surface) adds up its sensitivities.
       std::map<std::string, PoseErrorSource> sources;
-      const auto add = [&sources](const PoseErrorSource& k, const Eigen::Matrix<double, 6, 6>& g) {
-        auto [it, inserted] = sources.try_emplace(k.id, PoseErrorSource{k.id, k.covariance, Eigen::Matrix<double, 6, 6>::Zero()});
+      const auto add = [&sources](const std::string& id, const PoseErrorSource& k, const Eigen::Matrix<double, 6, 6>& g) {
+        auto [it, inserted] = sources.try_emplace(id, PoseErrorSource{id, k.covariance, Eigen::Matrix<double, 6, 6>::Zero()});
         it->second.sensitivity += g * k.sensitivity;
       };
       for (size_t n = 0; n < localized.size(); ++n) {
         if (per_photo[n] == 0) continue;
         if (localized[n].sources.empty()) {
-          add({localized[n].name, localized[n].covariance, Eigen::Matrix<double, 6, 6>::Identity()}, by_photo[n]);
+          add(localized[n].name, {localized[n].name, localized[n].covariance, Eigen::Matrix<double, 6, 6>::Identity()}, by_photo[n]);
         } else {
-          for (const PoseErrorSource& k : localized[n].sources) add(k, by_photo[n]);
+          // (An unnamed source of a neighbour is its own measurement: it takes the neighbour's name.)
+          for (const PoseErrorSource& k : localized[n].sources) add(k.id.empty() ? localized[n].name : k.id, k, by_photo[n]);
         }
       }
       for (const auto& [surface, g] : by_surface) {
@@ -552,7 +552,7 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
         k.sensitivity(0, 0) = 1;
         Eigen::Matrix<double, 6, 6> gm = Eigen::Matrix<double, 6, 6>::Zero();
         gm.col(0) = g;
-        add(k, gm);
+        add(k.id, k, gm);
       }
       out.sources.push_back({"", cov, Eigen::Matrix<double, 6, 6>::Identity()});  // its own measurement
       for (auto& [id, k] : sources) out.sources.push_back(k);

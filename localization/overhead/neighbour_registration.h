@@ -89,6 +89,9 @@ struct PoseErrorSource {
   Eigen::Matrix<double, 6, 6> sensitivity = Eigen::Matrix<double, 6, 6>::Identity();
 };
 
+// The pose covariance the sources give: sum of sensitivity x covariance x sensitivity^T (symmetrized).
+Eigen::Matrix<double, 6, 6> SumOfSources(const std::vector<PoseErrorSource>& sources);
+
 // A localized photo: its pose, intrinsics, features and how well its position is known.
 struct LocalizedOverheadPhoto {
   std::string name;

@@ -128,6 +128,64 @@ registered=$(sed -n 's/^registration from neighbours: [0-9]* tries, \([0-9]*\) p
 [ "${registered:-0}" -ge 3 ] || { cat "$dir/nb1.txt"; fail "neighbours: one photo and the map's surfaces registered ${registered:-0}"; }
 "$loc" eval --results "$dir/nb1.sqlite" --ground-truth "$dir/nb.in/drone_poses.txt" --map "$dir/nb.gpkg" > "$dir/nb1_eval.txt"
 awk '$2 == "localized" { n++; if ($3 > 0.5 || $4 > 2) bad++ } END { exit !(n >= 4 && bad == 0) }' "$dir/nb1_eval.txt" || { cat "$dir/nb1_eval.txt"; fail "neighbours: one photo, right poses"; }
+# A survey strip (8 photos at 120 m, 80 % forward overlap), the first photo localized: the pass registers the others
+# over two rounds, the second round's photos on the first round's, which rest on the first photo. Each registered
+# pose keeps its error sources (pose.error_sources): a source naming another registered photo is that photo's own
+# measurement (not its whole covariance: what it rests on is carried as the sources themselves), and the sources sum
+# to the pose's covariance. The pass resumed round by round (--neighbour-rounds 1, run again) reads them back and
+# gives the poses and sigmas of one run.
+"$synth" --log-level warning --out "$dir/sv" --seed 2026 --buildings 4 --stations 20 --drone-images 8 --drone-width 1600 \
+  --drone-height 1200 --drone-altitude 110,130 --drone-survey 0.8,0.6 --street-priors 0 --street-queries 0 >/dev/null
+"$map" --log-level warning build --scans "$dir"/sv/scans/*.las --out "$dir/sv.gpkg" >/dev/null
+"$ds" --log-level warning synthetic --scene "$dir/sv" --out "$dir/sv.in" >/dev/null
+ls "$dir"/sv/drone/*.jpg > "$dir/sv_all.txt"; head -1 "$dir/sv_all.txt" > "$dir/sv_one.txt"
+sv_batch() {  # results file, images list, options...
+  local out=$1 list=$2; shift 2
+  "$loc" --log-level warning batch --mode overhead --map "$dir/sv.gpkg" --camera "$dir/sv.in/drone_cameras.txt" --images "$list" --out "$out" --workers 2 "$@"
+}
+sv_batch "$dir/sv.sqlite" "$dir/sv_one.txt" 2>/dev/null | grep -q "1 localized now by 2 workers: 1 localized" || fail "survey: the first photo"
+cp "$dir/sv.sqlite" "$dir/sv_step.sqlite"
+sv_batch "$dir/sv.sqlite" "$dir/sv_all.txt" --max-chamfer 0.01 --register-from-neighbours > "$dir/sv.txt" 2>&1 || true
+grep -q "^registered from neighbours, round 2: [0-9]* refused photos tried, [1-9]" "$dir/sv.txt" || { cat "$dir/sv.txt"; fail "survey: no second round"; }
+for step in 1 2 3 4; do
+  sv_batch "$dir/sv_step.sqlite" "$dir/sv_all.txt" --max-chamfer 0.01 --register-from-neighbours --neighbour-rounds 1 > "$dir/sv_step.txt" 2>&1 || true
+  ! grep -q "left out of the registration" "$dir/sv_step.txt" || { cat "$dir/sv_step.txt"; fail "survey: a registered result not read back"; }
+  grep -q "^registration from neighbours: [0-9]* tries, 0 photos localized" "$dir/sv_step.txt" && break
+done
+python3 - "$dir/sv.sqlite" "$dir/sv_step.sqlite" <<'PY' || fail "survey: the error sources"
+import json, os, sqlite3, sys
+def load(path):
+    return {os.path.basename(i): json.loads(j) for i, j in sqlite3.connect(path).execute("SELECT image, json FROM geoloc_results")}
+one, step = load(sys.argv[1]), load(sys.argv[2])
+assert sorted(one) == sorted(step) and len(one) == 8, (sorted(one), sorted(step))
+registered = {n: r for n, r in one.items() if r.get("method") == "overhead-neighbours"}
+assert len(registered) == 7 and any(r["registered_from"]["round"] == 2 for r in registered.values()), [(n, r["status"]) for n, r in one.items()]
+def mul(a, b): return [[sum(a[i][k] * b[k][j] for k in range(6)) for j in range(6)] for i in range(6)]
+def mat(v): return [v[6 * r:6 * r + 6] for r in range(6)]
+def close(a, b, tol): return max(abs(x - y) for x, y in zip(a, b)) <= tol * max(1e-12, max(abs(y) for y in b))
+for n, r in registered.items():
+    src = {k["id"]: k for k in r["pose"]["error_sources"]}
+    total = [0.0] * 36
+    for k in src.values():
+        s, c = mat(k["sensitivity"]), mat(k["covariance"])
+        t = mul(mul(s, c), [list(x) for x in zip(*s)])
+        total = [a + b for a, b in zip(total, sum(t, []))]
+    assert close(total, r["pose"]["covariance_w_rad_centre_m"], 1e-6), n + ": the sources do not sum to the covariance"
+    for q, k in src.items():
+        if q == n or q not in registered: continue
+        own = {x["id"]: x for x in registered[q]["pose"]["error_sources"]}
+        assert close(k["covariance"], own[q]["covariance"], 1e-9), n + ": source " + q + " is not its own measurement"
+        assert set(own) <= set(src), n + ": misses sources of " + q + ": " + str(set(own) - set(src))
+    s1, s2 = r["pose"]["sigma_position_max_m"], step[n]["pose"]["sigma_position_max_m"]
+    assert step[n]["status"] == "localized" and abs(s1 - s2) <= 1e-6 * s1, (n, s1, s2)
+PY
+# A result whose sources no longer sum to its covariance (an edited file) is left out, named, not used.
+cp "$dir/sv.sqlite" "$dir/sv_bad.sqlite"
+sqlite3 "$dir/sv_bad.sqlite" "UPDATE geoloc_results SET json = json_set(json, '\$.pose.error_sources[0].covariance[0]', 99.0) WHERE image LIKE '%drone_001.jpg'"
+sv_batch "$dir/sv_bad.sqlite" "$dir/sv_all.txt" --register-from-neighbours > "$dir/sv_bad.txt" 2>&1 || true
+grep -q "drone_001.jpg: left out of the registration from neighbours (.*pose.error_sources" "$dir/sv_bad.txt" || { cat "$dir/sv_bad.txt"; fail "survey: edited sources"; }
+"$loc" eval --results "$dir/sv.sqlite" --ground-truth "$dir/sv.in/drone_poses.txt" --map "$dir/sv.gpkg" > "$dir/sv_eval.txt"
+awk '$2 == "localized" { n++; if ($3 > 0.6 || $4 > 2) bad++ } END { exit !(n == 8 && bad == 0) }' "$dir/sv_eval.txt" || { cat "$dir/sv_eval.txt"; fail "survey: right poses"; }
 
 # Honest failure: the same photos against the map of another campus (same place on Earth) are never localized.
 "$synth" --log-level warning --out "$dir/other" --seed 5 --buildings 4 --stations 10 --drone-images 0 --street-priors 0 --street-queries 0 >/dev/null

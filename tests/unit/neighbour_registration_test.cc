@@ -7,6 +7,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <random>
+#include <set>
 
 #include "formats/core/error.h"
 #include "formats/geometry/angles.h"
@@ -413,6 +414,33 @@ TEST(NeighbourRegistration, TheInheritedCovarianceIsTheSpreadOfTheNeighboursErro
   }
 }
 
+// A photo registered on a registered photo and on that photo's own neighbours inherits each of their errors once:
+// the sources by name, the registered photo's own measurement (unnamed in its registration) under its name.
+TEST(NeighbourRegistration, AChainOfRegistrationsInheritsEachSourceOnce) {
+  KnownScene s;
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  const NeighbourRegistration first = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, NeighbourRegistrationOptions());
+  ASSERT_TRUE(first.result.localized) << first.result.reason;
+  ASSERT_EQ(first.sources.size(), 4u);  // its own measurement and the three neighbours
+  EXPECT_EQ(first.sources[0].id, "");
+  LocalizedOverheadPhoto registered{"r.jpg", s.camera, first.result.cam_from_map, first.result.covariance, &photo, first.sources};
+  std::vector<LocalizedOverheadPhoto> neighbours = s.localized;
+  neighbours.push_back(registered);
+  const Rigid3d next_truth = NadirCamFromMap({4, -2, 60.2}, 9);
+  const ImageFeatures next = Observe(s.scene, s.camera, next_truth, 0.3, 6);
+  OverheadPrior prior = s.prior;
+  prior.position_xy = Eigen::Vector2d(4, -2);
+  prior.map_from_cam_attitude = next_truth.rotation.conjugate().toRotationMatrix();
+  const NeighbourRegistration second = RegisterFromLocalizedNeighbours(next, s.camera, prior, neighbours, NeighbourRegistrationOptions());
+  ASSERT_TRUE(second.result.localized) << second.result.reason;
+  std::set<std::string> ids;
+  for (const PoseErrorSource& k : second.sources) EXPECT_TRUE(ids.insert(k.id).second) << "source " << k.id << " twice";
+  EXPECT_EQ(ids, (std::set<std::string>{"", "n0.jpg", "n1.jpg", "n2.jpg", "r.jpg"}));
+  // The reported covariance is the sum over the sources.
+  Eigen::Matrix<double, 6, 6> sum = Eigen::Matrix<double, 6, 6>::Zero();
+  for (const PoseErrorSource& k : second.sources) sum += k.sensitivity * k.covariance * k.sensitivity.transpose();
+  EXPECT_LT((sum - second.result.covariance).norm(), 1e-9 * second.result.covariance.norm());
+}
 
 }  // namespace
 }  // namespace geoloc

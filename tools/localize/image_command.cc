@@ -527,12 +527,61 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
 // have not changed since its last try is not tried again. The result replaces the refused one, which is kept in it
 // under "shape_matching"; a failed try is recorded in the refused result under "neighbour_registration".
 // A registered pose's error sources, its own measurement's named after the photo: the photos registered on it later
-// inherit its errors and those of the photos it rests on together. (Photos registered by an earlier run of the pass
-// are read back with their covariance alone: each their own source.)
+// inherit its errors and those of the photos it rests on together. They are written with the pose
+// (`pose.error_sources`) and read back by a later run of the pass (a resumed or repeated one).
 std::vector<PoseErrorSource> NamedSources(const NeighbourRegistration& reg, const std::string& name) {
   std::vector<PoseErrorSource> sources = reg.sources;
   for (PoseErrorSource& k : sources) {
     if (k.id.empty()) k.id = name;
+  }
+  return sources;
+}
+
+std::vector<double> RowMajor(const Eigen::Matrix<double, 6, 6>& m) {
+  std::vector<double> v;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) v.push_back(m(r, c));
+  }
+  return v;
+}
+
+nlohmann::ordered_json ErrorSourcesJson(const std::vector<PoseErrorSource>& sources) {
+  nlohmann::ordered_json a = nlohmann::ordered_json::array();
+  for (const PoseErrorSource& k : sources) a.push_back({{"id", k.id}, {"covariance", RowMajor(k.covariance)}, {"sensitivity", RowMajor(k.sensitivity)}});
+  return a;
+}
+
+// `pose.error_sources` of a result (`where` names it in errors): each source's 6x6 matrices finite, the covariances
+// symmetric, and their sum the pose's covariance (else the file was edited or mixed: an error, not a silent guess).
+std::vector<PoseErrorSource> ErrorSourcesOfJson(const nlohmann::json& pose, const Eigen::Matrix<double, 6, 6>& covariance, const std::string& where) {
+  std::vector<PoseErrorSource> sources;
+  if (!pose.contains("error_sources")) return sources;
+  const auto matrix = [&](const nlohmann::json& k, const char* key, size_t i) {
+    const std::string field = "pose.error_sources[" + std::to_string(i) + "]." + key;
+    if (!k.contains(key) || !k[key].is_array() || k[key].size() != 36) throw InputError(where, field, k.contains(key) ? k[key].dump().substr(0, 40) : "missing", "36 numbers");
+    Eigen::Matrix<double, 6, 6> m;
+    for (int r = 0; r < 6; ++r) {
+      for (int c = 0; c < 6; ++c) {
+        const nlohmann::json& x = k[key][static_cast<size_t>(6 * r + c)];
+        if (!x.is_number() || !std::isfinite(x.get<double>())) throw InputError(where, field, x.dump(), "finite numbers");
+        m(r, c) = x.get<double>();
+      }
+    }
+    return m;
+  };
+  const nlohmann::json& a = pose["error_sources"];
+  if (!a.is_array()) throw InputError(where, "pose.error_sources", a.dump().substr(0, 40), "an array");
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!a[i].contains("id") || !a[i]["id"].is_string()) throw InputError(where, "pose.error_sources[" + std::to_string(i) + "].id", "missing", "a string");
+    PoseErrorSource k{a[i]["id"].get<std::string>(), matrix(a[i], "covariance", i), matrix(a[i], "sensitivity", i)};
+    if ((k.covariance - k.covariance.transpose()).norm() > 1e-9 * (1 + k.covariance.norm())) {
+      throw InputError(where, "pose.error_sources[" + std::to_string(i) + "].covariance", "asymmetric", "a symmetric 6x6 matrix");
+    }
+    sources.push_back(std::move(k));
+  }
+  const double off = (SumOfSources(sources) - covariance).norm();
+  if (off > 1e-6 * covariance.norm() + 1e-15) {
+    throw InputError(where, "pose.error_sources", "sum " + Fmt(off, 9) + " from covariance_w_rad_centre_m", "sources whose sum is the pose's covariance");
   }
   return sources;
 }
@@ -582,6 +631,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     s.photo.camera.Check(s.path + " result camera");
     s.photo.cam_from_map = CamFromMapOfJson(s.result.at("pose"));
     s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
+    s.photo.sources = ErrorSourcesOfJson(s.result.at("pose"), s.photo.covariance, s.path + " result");
     s.photo.name = fs::path(s.path).filename().string();
     s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
   };
@@ -636,8 +686,10 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   };
   // The result of a registered photo: the registration's, the shape matcher's prior keys carried over, what it was
   // registered from, and the shape-matching result it replaces.
-  const auto registered_json = [&](const NeighbourRegistration& reg, const Shot& s, const Camera& camera, int round, nlohmann::ordered_json shape_matching) {
+  const auto registered_json = [&](const NeighbourRegistration& reg, const std::vector<PoseErrorSource>& sources, const Shot& s, const Camera& camera, int round,
+                                   nlohmann::ordered_json shape_matching) {
     nlohmann::ordered_json j = ResultJson(reg.result, *lm.ctx.map, s.path, camera, s.result.value("camera_source", std::string()), OptionsJson(cli));
+    if (!sources.empty()) j["pose"]["error_sources"] = ErrorSourcesJson(sources);
     for (const char* key : {"altitude_source", "prior_camera_z_m", "gps_prior_used", "attitude_prior_used", "yaw_prior_used"}) {
       if (s.result.contains(key)) j[key] = s.result[key];
     }
@@ -698,7 +750,6 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     ensure_features(need);
     std::vector<nlohmann::ordered_json> checked_results(checks.size());
     std::vector<char> was_replaced(checks.size(), 0);
-    std::vector<std::vector<PoseErrorSource>> replaced_sources(checks.size());
     ProgressReporter progress("cross-checking few-corner poses with their neighbours", checks.size(),
                               ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", "replaced"});
     ParallelFor(checks.size(), n_threads, 1, [&](size_t begin, size_t end) {
@@ -744,13 +795,12 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
               was_replaced[i] = 2;
             } else if (inconsistent) {
               nlohmann::ordered_json rj = registered_json(
-                  reg, s, s.photo.camera, 0,
+                  reg, NamedSources(reg, s.photo.name), s, s.photo.camera, 0,
                   {{"status", "localized"}, {"reason", "replaced: " + Fmt(d, 2) + " m (" + Fmt(d / sigma, 1) + " sigmas) from the pose its localized neighbours register"},
                    {"pose", s.result.at("pose")}, {"scores", s.result.value("scores", nlohmann::json::object())}});
               rj["neighbour_check"] = check;
               j = rj;
               was_replaced[i] = 1;
-              replaced_sources[i] = NamedSources(reg, s.photo.name);
             }
           }
           if (was_replaced[i] != 1) j["neighbour_check"] = check;
@@ -766,8 +816,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       Shot& s = *checks[i].first;
       store->Put({s.key, s.path, checked_results[i]["status"].get<std::string>(), checked_results[i].dump(2) + "\n"});
       if (was_replaced[i] == 1) {
-        localized_from(s, nlohmann::json::parse(checked_results[i].dump()));
-        s.photo.sources = replaced_sources[i];
+        localized_from(s, nlohmann::json::parse(checked_results[i].dump()));  // its sources with it
         ++replaced;
       } else if (was_replaced[i] == 2) {
         s.result = nlohmann::json::parse(checked_results[i].dump());
@@ -809,7 +858,6 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     std::atomic<int> registered{0};
     std::vector<char> now_localized(tries.size(), 0);
     std::vector<nlohmann::ordered_json> new_results(tries.size());
-    std::vector<std::vector<PoseErrorSource>> new_sources(tries.size());
     ProgressReporter progress("registering from neighbours, round " + std::to_string(round + 1), tries.size(),
                               ProgressReporter::Options{ProgressReporter::Mode::kAuto, 10., 0.1, "images", "localized"});
     ParallelFor(tries.size(), n_threads, 1, [&](size_t begin, size_t end) {
@@ -835,8 +883,8 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           const Camera camera = CameraOfImage(s.path, f.width, f.height, tags, lm.ctx, &camera_source, 8);
           const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(f, camera, prior, localized, cli.neighbours, surfaces);
           if (reg.result.localized) {
-            j = registered_json(reg, s, camera, round + 1, {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}});
-            new_sources[i] = NamedSources(reg, s.photo.name.empty() ? fs::path(s.path).filename().string() : s.photo.name);
+            // (its own measurement under the name localized_from gives it)
+            j = registered_json(reg, NamedSources(reg, fs::path(s.path).filename().string()), s, camera, round + 1, {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}});
             ok = true;
           } else {
             j = s.result;
@@ -863,8 +911,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       store->Put({s.key, s.path, new_results[i]["status"].get<std::string>(), new_results[i].dump(2) + "\n"});
       s.result = nlohmann::json::parse(new_results[i].dump());
       if (now_localized[i]) {
-        localized_from(s, s.result);
-        s.photo.sources = new_sources[i];
+        localized_from(s, s.result);  // its sources with it
       }
     }
     tried_total += static_cast<int>(tries.size());
