@@ -270,11 +270,12 @@ struct BaObservations {
 };
 
 // Returns false if the solver fails. `covariance` (null: not computed): of [w, C] as in LocalizationResult, scaled by the residual
-// variance of the image observations.
+// variance of the image observations; with `jackknife_centre_cov`, the centre's delete-one-correspondence jackknife
+// covariance, and the reported centre covariance widened to cover it.
 bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const std::optional<Eigen::Matrix3d>& attitude_prior,
                         bool prior_has_yaw, double tilt_sigma_rad, double yaw_sigma_rad, const HeightPrior& height_prior, double loss_px,
                         bool refine_focal, Rigid3d* cam_from_map, double* focal_factor, Eigen::Matrix<double, 6, 6>* covariance,
-                        bool* has_covariance, double map_sigma_m = 0) {
+                        bool* has_covariance, double map_sigma_m = 0, Eigen::Matrix3d* jackknife_centre_cov = nullptr) {
   if (has_covariance) *has_covariance = false;
   const Eigen::Matrix3d r0 = cam_from_map->rotation.toRotationMatrix();
   double w[3] = {0, 0, 0};
@@ -284,28 +285,34 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   // The residuals: corners, line points (each weighted by line_weight(i), 1 = as a point), the gimbal attitude and
   // the altitude (XMP, GPS or --altitude) with its sigma: it holds the height where the image alone cannot (a single
   // corner and the two walls through it fix the directions, not the scale).
-  const auto add_residuals = [&](ceres::Problem* p, const std::function<double(size_t)>& corner_weight, const std::function<double(size_t)>& line_weight) {
+  const auto add_residuals_to = [&](ceres::Problem* p, const std::function<double(size_t)>& corner_weight, const std::function<double(size_t)>& line_weight,
+                                    double* pw, double* pc, double* pf) {
     for (size_t i = 0; i < obs.corner_xy.size(); ++i) {
       const double weight = corner_weight(i);
+      if (weight == 0) continue;
       ceres::LossFunction* loss = new ceres::CauchyLoss(loss_px);
       if (weight != 1.0) loss = new ceres::ScaledLoss(loss, weight, ceres::TAKE_OWNERSHIP);
       p->AddResidualBlock(new ceres::AutoDiffCostFunction<CornerCost, 2, 3, 3, 1>(new CornerCost(camera, r0, obs.corner_xy[i], obs.corner_x[i])),
-                          loss, w, c, f);
+                          loss, pw, pc, pf);
     }
     for (size_t i = 0; i < obs.line_e.size(); ++i) {
       const double weight = line_weight(i);
+      if (weight == 0) continue;
       ceres::LossFunction* loss = new ceres::CauchyLoss(loss_px);
       if (weight != 1.0) loss = new ceres::ScaledLoss(loss, weight, ceres::TAKE_OWNERSHIP);
       p->AddResidualBlock(new ceres::AutoDiffCostFunction<LineCost, 1, 3, 3, 1>(new LineCost(camera, r0, obs.line_e[i], obs.line_a[i], obs.line_b[i])), loss,
-                          w, c, f);
+                          pw, pc, pf);
     }
     if (attitude_prior) {
       p->AddResidualBlock(new ceres::AutoDiffCostFunction<AttitudePriorCost, 3, 3>(
                               new AttitudePriorCost(r0, *attitude_prior, tilt_sigma_rad, yaw_sigma_rad, prior_has_yaw)),
-                          nullptr, w);
+                          nullptr, pw);
     }
-    p->AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)), nullptr, c);
-    if (!refine_focal) p->SetParameterBlockConstant(f);
+    p->AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)), nullptr, pc);
+    if (!refine_focal) p->SetParameterBlockConstant(pf);
+  };
+  const auto add_residuals = [&](ceres::Problem* p, const std::function<double(size_t)>& corner_weight, const std::function<double(size_t)>& line_weight) {
+    add_residuals_to(p, corner_weight, line_weight, w, c, f);
   };
   ceres::Problem problem;
   add_residuals(&problem, [](size_t) { return 1.0; }, [](size_t) { return 1.0; });
@@ -368,6 +375,41 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   copt.algorithm_type = ceres::DENSE_SVD;
   if (!internal::ComputePoseCovariance(&cov_problem, w, c, 1.0, copt, covariance)) return true;
   *has_covariance = true;
+  if (jackknife_centre_cov != nullptr) {
+    // The delete-one-group jackknife of the centre (Efron & Tibshirani 1993, ch. 11): the pose re-solved without
+    // each corner and without each map line (all its points: they share its errors), from the solution. Where one
+    // correspondence is wrong (a corner at the image border, a wall top matched to a parallel edge) and the rest
+    // fit it, the model covariance above cannot see it; the spread of the re-solved centres does:
+    // (n - 1) / n sum (c_i - mean)(c_i - mean)^T.
+    std::vector<int> line_unit(obs.line_e.size());
+    std::map<std::array<double, 6>, int> unit_of_line;
+    for (size_t i = 0; i < obs.line_e.size(); ++i) {
+      line_unit[i] = unit_of_line.try_emplace(line_key(i), static_cast<int>(obs.corner_xy.size() + unit_of_line.size())).first->second;
+    }
+    const int units = static_cast<int>(obs.corner_xy.size() + unit_of_line.size());
+    std::vector<Eigen::Vector3d> centres;
+    for (int u = 0; u < units; ++u) {
+      double wu[3] = {w[0], w[1], w[2]}, cu[3] = {c[0], c[1], c[2]}, fu[1] = {f[0]};
+      ceres::Problem pu;
+      add_residuals_to(&pu, [&](size_t i) { return static_cast<int>(i) == u ? 0.0 : 1.0; }, [&](size_t i) { return line_unit[i] == u ? 0.0 : 1.0; }, wu, cu, fu);
+      ceres::Solver::Summary su;
+      ceres::Solve(options, &pu, &su);
+      if (su.IsSolutionUsable()) centres.emplace_back(cu[0], cu[1], cu[2]);
+    }
+    jackknife_centre_cov->setZero();
+    if (centres.size() >= 2) {
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (const Eigen::Vector3d& x : centres) mean += x;
+      mean /= static_cast<double>(centres.size());
+      for (const Eigen::Vector3d& x : centres) *jackknife_centre_cov += (x - mean) * (x - mean).transpose();
+      *jackknife_centre_cov *= static_cast<double>(centres.size() - 1) / static_cast<double>(centres.size());
+    }
+    // The reported centre covariance covers both: the model's plus what the jackknife finds beyond it (the positive
+    // part of their difference; a PSD term on the centre block keeps the whole 6x6 PSD).
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> beyond(*jackknife_centre_cov - covariance->block<3, 3>(3, 3));
+    const Eigen::Vector3d excess = beyond.eigenvalues().cwiseMax(0.0);
+    covariance->block<3, 3>(3, 3) += beyond.eigenvectors() * excess.asDiagonal() * beyond.eigenvectors().transpose();
+  }
   return true;
 }
 
@@ -1957,11 +1999,13 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // (The pose is still adjusted and verified when the corners are too few, so that the rejected pose and its scores
     // say how far it got.)
     if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(res, corner_problem.empty() ? "too few correspondences" : corner_problem);
+    Eigen::Matrix3d jackknife = Eigen::Matrix3d::Zero();
     if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, height_prior, inlier_px, options_.refine_focal, &pose, &focal_factor,
-                            &res.covariance, &has_cov, options_.map_sigma_m)) {
+                            &res.covariance, &has_cov, options_.map_sigma_m, options_.jackknife_covariance ? &jackknife : nullptr)) {
       return Fail(res, "refinement diverged (Ceres)");
     }
     res.has_covariance = has_cov;
+    if (has_cov && options_.jackknife_covariance) res.scores["jackknife_position_sigma_m"] = std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(jackknife).eigenvalues().maxCoeff()));
     res.cam_from_map = pose;
     {
       const Camera fin = WithFocalFactor(camera, focal_factor);

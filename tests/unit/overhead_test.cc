@@ -523,6 +523,7 @@ TEST(OverheadLocalizer, CovarianceKeepsThePriorsSigmas) {
     prior.camera_z_sigma_m = altitude_sigma_m;
     OverheadLocalizerOptions o;
     o.map_sigma_m = map_sigma_m;
+    o.jackknife_covariance = false;  // the model's covariance (the jackknife's widening: JackknifeSeesAWrongCorrespondence)
     const LocalizationResult r = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
     EXPECT_TRUE(r.localized) << r.reason;
     EXPECT_TRUE(r.has_covariance);
@@ -1468,6 +1469,55 @@ TEST(OverheadLocalizer, HonestFailures) {
   MapPackage bare;
   bare.levels = s.map.levels;
   EXPECT_THROW(OverheadLocalizer give_up(bare, OverheadLocalizerOptions()), InputError);
+}
+
+// One wrong correspondence that the others fit: the image segments of one wall top shifted 2.5 px across it (the
+// line detector on a parallel edge, a parapet). The model covariance (residuals at their RMS, each line as two
+// points) reports the pose far more precise than the error it makes; the delete-one jackknife, the pose re-solved
+// without that line, sees the shift and the reported covariance covers the error.
+TEST(OverheadLocalizer, JackknifeSeesAWrongCorrespondence) {
+  const Scene s = MakeScene(35, 0);
+  const Eigen::Vector3d truth(-2, 3, 80);
+  const OverheadPrior prior = MakePrior(s, 80.0, Eigen::Vector2d(4, -1), 0);
+  // The centre's error in sigmas of the reported covariance (Mahalanobis), and the worst-axis sigma.
+  const auto localize = [&](const ImageLines& lines, bool jackknife) {
+    OverheadLocalizerOptions o;
+    o.jackknife_covariance = jackknife;
+    const LocalizationResult r = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
+    EXPECT_TRUE(r.localized && r.has_covariance) << r.reason;
+    const Eigen::Vector3d e = r.CameraCentre() - truth;
+    return std::make_tuple(r.CameraCentre(), std::sqrt(e.dot(r.covariance.block<3, 3>(3, 3).ldlt().solve(e))), r.MaxPositionSigmaM());
+  };
+  {  // Right correspondences: the jackknife widens the model's sigma little.
+    std::mt19937 rng(11);
+    const ImageLines lines = ProjectLines(s, rng);
+    const auto [c0, m0, sigma0] = localize(lines, false);
+    const auto [c1, m1, sigma1] = localize(lines, true);
+    EXPECT_LT((c1 - c0).norm(), 1e-9);  // the same pose
+    EXPECT_GE(sigma1, sigma0 - 1e-12);
+    EXPECT_LT(sigma1, 1.5 * sigma0);
+    EXPECT_LT(m1, 2.5);
+  }
+  double worst_model = 0, worst_jackknife = 0;
+  for (size_t wall = 0; wall < 12; ++wall) {
+    std::mt19937 rng(11);
+    ImageLines lines = ProjectLines(s, rng);
+    for (size_t k = 5 * wall; k < 5 * wall + 5; ++k) {  // the wall's three pieces and two corner ends
+      Segment2d& g = lines.segments[k];
+      const Eigen::Vector2d d = (g.b - g.a).normalized(), n(-d.y(), d.x());
+      g.a += 2.5 * n;
+      g.b += 2.5 * n;
+    }
+    const auto [c0, m0, sigma0] = localize(lines, false);
+    const auto [c1, m1, sigma1] = localize(lines, true);
+    EXPECT_LT((c1 - c0).norm(), 1e-9) << "wall " << wall;
+    EXPECT_LT(m1, 2.5) << "wall " << wall << ": " << (c1 - truth).norm() << " m off at a sigma of " << sigma1 << " m";
+    worst_model = std::max(worst_model, m0);
+    worst_jackknife = std::max(worst_jackknife, m1);
+  }
+  // Measured: the model alone up to 4.5 sigmas (wall 1: 0.25 m off at a 0.08 m sigma), with the jackknife 1.5.
+  EXPECT_GT(worst_model, 4.0);
+  EXPECT_LT(worst_jackknife, 2.0);
 }
 
 }  // namespace
