@@ -2215,6 +2215,17 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         verified.back() = std::move(again);
       }
     }
+    // A pose on few corners can settle in the basin of a wrong association of its lines: seed 42 photo 34, started
+    // 7.5 cm below the altitude (the chamfer search's height), refined 0.36 m too low on one corner at an RMS of 0.23
+    // px; started at the altitude, on two corners at 0.08 px, 4 cm off. The minimum is refined again from the
+    // altitude's height; both go to ChooseVerifiedPose (within 4 sigmas one pose: the one on more corners stands).
+    if (options_.altitude_restart && std::abs(candidates[i]->z - z0) > 1e-3 && verified.back().has_pose &&
+        verified.back().scores.count("corner_inliers") && verified.back().scores.at("corner_inliers") < options_.min_corners) {
+      Hypothesis at_altitude = *candidates[i];
+      at_altitude.z = z0;
+      verified.push_back(verify(at_altitude, r, static_cast<int>(i)));
+      verified.back().scores["altitude_restart"] = 1;
+    }
     verified.back().seconds["refinement"] = Since(t_hypothesis);  // this hypothesis: corners, lines, adjustment, verification
     if (!options_.debug_dir.empty()) {  // each hypothesis on stderr, for diagnosis (the distance to a known pose with GEOLOC_DEBUG_POSE)
       const LocalizationResult& v = verified.back();

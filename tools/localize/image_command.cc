@@ -72,7 +72,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px}, {"map_sigma_m", o.map_sigma_m},
             {"jackknife_covariance", o.jackknife_covariance}, {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"min_template_px", o.min_template_px}, {"min_template_alt_px", o.min_template_alt_px}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
-            {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"facade_shift_retry", o.facade_shift_retry}, {"spread_points_per_wall", o.spread_points_per_wall},
+            {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"facade_shift_retry", o.facade_shift_retry}, {"altitude_restart", o.altitude_restart}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
             {"prior_gate_probability", o.prior_gate_probability}, {"few_corner_prior_gate_probability", o.few_corner_prior_gate_probability},
             {"no_gps_few_corners_need_facades", o.no_gps_few_corners_need_facades}, {"single_corner_facade_share", o.single_corner_facade_share},
@@ -1443,6 +1443,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                 "at its depth, whichever is more (the map corners' accuracy; 0: 3 px only)")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
+  c->add_flag("--no-altitude-restart{false}", v.altitude_restart, "overhead: refine each chamfer minimum from its own height only (default: one that "
+              "refines onto fewer than --min-corners corners is refined again from the altitude's, both verified, the one on more corners standing "
+              "where they are one pose)");
   c->add_flag("--no-jackknife-covariance{false}", v.jackknife_covariance, "overhead: report the covariance of the adjustment's model alone (default: the "
               "centre's covariance widened to the delete-one jackknife's, the pose re-solved without each corner and each map line, where that is larger: "
               "one wrong correspondence that the rest fit shows in it; score jackknife_position_sigma_m)");
