@@ -6,7 +6,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
-#include <limits>
 #include <map>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
@@ -95,14 +94,14 @@ bool ProjectionJacobians(const Camera& camera, const Rigid3d& cam_from_map, cons
   return true;
 }
 
-// The end of a localized photo's ray through `xy` on `surface`, the photo at `cam_from_map` and the surface moved by
-// `offset_m` (OverheadSurfaces::Intersect).
+// The end of a localized photo's ray through `xy` on `surface`, the photo at `cam_from_map` and the surface
+// `height_offset_m` higher.
 std::optional<Eigen::Vector3d> CastEnd(const OverheadSurfaces& surfaces, int surface, const Camera& camera, const Rigid3d& cam_from_map, const Eigen::Vector2d& xy,
-                                       double offset_m = 0) {
+                                       double height_offset_m = 0) {
   const auto uv = camera.CamFromImg(xy);
   if (!uv) return std::nullopt;
   const Eigen::Vector3d dir = cam_from_map.rotation.conjugate() * Eigen::Vector3d(uv->x(), uv->y(), 1.0);
-  return surfaces.Intersect(surface, cam_from_map.InverseTranslation(), dir, offset_m);
+  return surfaces.Intersect(surface, cam_from_map.InverseTranslation(), dir, height_offset_m);
 }
 
 // The registered pose's sensitivities (first order) to the localized photos' poses (`by_photo`, 6x6 each, [w, C]
@@ -179,10 +178,7 @@ bool PoseSensitivities(const Camera& camera, const Rigid3d& cam_from_map, const 
   return true;
 }
 
-std::string SurfaceSourceId(const OverheadSurfaces& surfaces, int surface) {
-  if (OverheadSurfaces::IsWall(surface)) return "wall " + std::to_string(surfaces.walls[static_cast<size_t>(-2 - surface)].plane_id);
-  return surface == OverheadSurfaces::kGround ? "surface ground" : "surface " + std::to_string(surface);
-}
+std::string SurfaceSourceId(int surface) { return surface == OverheadSurfaces::kGround ? "surface ground" : "surface " + std::to_string(surface); }
 
 }  // namespace
 
@@ -219,14 +215,6 @@ OverheadSurfaces OverheadSurfaces::FromMap(const MapPackage& map) {
     atb += p.num_points * row * p.z_min_m;
     ++used;
   }
-  for (const VerticalPlane& p : map.planes) {
-    const double length = (p.b - p.a).norm();
-    if (!p.a.allFinite() || !p.b.allFinite() || !(length > 0.5) || !std::isfinite(p.offset_m) || !(p.z_max_m > p.z_min_m + 0.5) ||
-        !(std::abs(p.normal.norm() - 1) < 1e-3)) {
-      continue;
-    }
-    out.walls.push_back({p.id, p.a, p.b, p.normal, p.offset_m, p.z_min_m, p.z_max_m, p.outward});
-  }
   out.has_ground = true;
   out.ground = Eigen::Vector3d(median, 0, 0);
   if (used >= 3) {
@@ -242,20 +230,15 @@ OverheadSurfaces OverheadSurfaces::FromMap(const MapPackage& map) {
 
 std::pair<Eigen::Vector3d, double> OverheadSurfaces::Plane(int surface) const {
   if (surface == kGround) return {Eigen::Vector3d(-ground.y(), -ground.z(), 1.0), ground.x()};
-  if (IsWall(surface)) {
-    GEOLOC_CHECK(static_cast<size_t>(-2 - surface) < walls.size(), "no such wall");
-    const Wall& w = walls[static_cast<size_t>(-2 - surface)];
-    return {Eigen::Vector3d(w.normal.x(), w.normal.y(), 0.0), w.offset_m};
-  }
   GEOLOC_CHECK(surface >= 0 && static_cast<size_t>(surface) < levels.size(), "no such surface");
   return {Eigen::Vector3d::UnitZ(), levels[static_cast<size_t>(surface)].z_m};
 }
 
-std::optional<Eigen::Vector3d> OverheadSurfaces::Intersect(int surface, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double offset_m) const {
+std::optional<Eigen::Vector3d> OverheadSurfaces::Intersect(int surface, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double height_offset_m) const {
   const auto [n, h] = Plane(surface);
   const double den = n.dot(dir);
   if (!(std::abs(den) > 1e-9)) return std::nullopt;
-  const double t = (h + offset_m - n.dot(origin)) / den;
+  const double t = (h + height_offset_m - n.dot(origin)) / den;
   if (!(t > 0)) return std::nullopt;
   return origin + t * dir;
 }
@@ -263,36 +246,14 @@ std::optional<Eigen::Vector3d> OverheadSurfaces::Intersect(int surface, const Ei
 std::vector<OverheadSurfaces::Hit> OverheadSurfaces::Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const {
   std::vector<Hit> out;
   if (!(dir.z() < -1e-6)) return out;
-  // The nearest wall the ray meets inside its footprint segment and heights (from its outer side when known).
-  double wall_t = std::numeric_limits<double>::infinity();
-  std::optional<Hit> wall_hit;
-  for (size_t i = 0; i < walls.size(); ++i) {
-    const Wall& w = walls[i];
-    const double den = w.normal.dot(dir.head<2>());
-    if (!(std::abs(den) > 1e-9) || (w.outward && den >= 0)) continue;
-    const double t = (w.offset_m - w.normal.dot(origin.head<2>())) / den;
-    if (!(t > 0) || t >= wall_t) continue;
-    const Eigen::Vector3d x = origin + t * dir;
-    const Eigen::Vector2d ab = w.b - w.a;
-    const double along = (x.head<2>() - w.a).dot(ab) / ab.squaredNorm();
-    if (along < 0 || along > 1 || x.z() < w.z_min_m || x.z() > w.z_max_m) continue;
-    wall_t = t;
-    wall_hit = Hit{x, WallSurface(i)};
-  }
-  const auto before_wall = [&](const Eigen::Vector3d& x) { return (x - origin).norm() < wall_t * dir.norm(); };
   for (size_t i = 0; i < levels.size(); ++i) {
     const Level& l = levels[i];
     if (origin.z() <= l.z_m) continue;
     const Eigen::Vector3d x = origin + ((l.z_m - origin.z()) / dir.z()) * dir;
-    if (!before_wall(x)) break;
     const int inside = InsideFootprints(x.head<2>(), l.segments);
     if (inside < 0) continue;
     out.push_back({x, static_cast<int>(i)});
     if (inside > 0) return out;  // the first roof the ray meets
-  }
-  if (wall_hit) {  // the ray meets a facade before the ground (and before any closed roof)
-    out.push_back(*wall_hit);
-    return out;
   }
   if (!has_ground) return out;
   if (const auto x = Intersect(kGround, origin, dir)) out.push_back({*x, kGround});
@@ -586,8 +547,8 @@ NeighbourRegistration Solve(const ImageFeatures& photo, const Camera& camera, co
         }
       }
       for (const auto& [surface, g] : by_surface) {
-        PoseErrorSource k{SurfaceSourceId(surfaces, surface), Eigen::Matrix<double, 6, 6>::Zero(), Eigen::Matrix<double, 6, 6>::Zero()};
-        k.covariance(0, 0) = surfaces.Sigma(surface) * surfaces.Sigma(surface);
+        PoseErrorSource k{SurfaceSourceId(surface), Eigen::Matrix<double, 6, 6>::Zero(), Eigen::Matrix<double, 6, 6>::Zero()};
+        k.covariance(0, 0) = surfaces.height_sigma_m * surfaces.height_sigma_m;
         k.sensitivity(0, 0) = 1;
         Eigen::Matrix<double, 6, 6> gm = Eigen::Matrix<double, 6, 6>::Zero();
         gm.col(0) = g;

@@ -11,13 +11,13 @@
 // a reprojection check in each). Where those cannot register the photo (too few: it overlaps one neighbour only,
 // or its neighbours overlap each other little; or refused by a gate) and the map's surfaces are given
 // (OverheadSurfaces), a second try adds the matched keypoints that do not triangulate, ended on the surfaces: a
-// localized photo's ray, going down, stops at the first surface it meets: a wall of the map (a facade, from its outer
-// side), a height level whose closed footprints contain it (a flat roof) or the ground plane; where a footprint is
-// open both the roof and what lies below are candidates. Points on pitched roofs, on what the map lacks or wrongly
-// matched are PnP outliers.
-// The pose's covariance is the reprojection covariance of the refinement plus what it inherits, propagated to first
-// order (PoseErrorSource): the localized photos' pose errors move and turn the points they triangulate or cast, and
-// the surfaces' errors (a roof's or the ground's height, a wall's position) move the points cast on them.
+// localized photo's ray, going down, stops at the first height level whose closed footprints contain it (a flat
+// roof) or at the ground plane; where a footprint is open both are candidates. Points on pitched roofs, on facades
+// or wrongly matched are PnP outliers.
+// The pose's covariance is the reprojection covariance of the refinement plus the covariances of the localized photos
+// whose points are inliers, weighted by their shares of the inlier observations: their pose errors move and turn the
+// points they triangulate together, and the photo registered on them inherits those errors (on the low synthetic
+// scenes its attitude errors were 10-30 times what the reprojection alone said).
 #include <Eigen/Core>
 #include <string>
 #include <vector>
@@ -33,9 +33,8 @@
 
 namespace geoloc {
 
-// The map as a block model for rays from above: the ground plane (fitted to the feet of the walls), per height
-// level its segments (closed footprints: the flat roofs at that level), and the walls (the map's vertical planes
-// over their footprint segments and heights: a low view's facades).
+// The map as a 2.5D block model for rays from above: the ground plane (fitted to the feet of the walls) and, per
+// height level, its segments (closed footprints: the flat roofs at that level).
 struct OverheadSurfaces {
   bool has_ground = false;
   Eigen::Vector3d ground = Eigen::Vector3d::Zero();  // z = ground[0] + ground[1] x + ground[2] y, map frame metres
@@ -44,22 +43,10 @@ struct OverheadSurfaces {
     std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> segments;
   };
   std::vector<Level> levels;  // highest first
-  struct Wall {
-    int plane_id = 0;
-    Eigen::Vector2d a = Eigen::Vector2d::Zero(), b = Eigen::Vector2d::Zero();  // footprint segment
-    Eigen::Vector2d normal = Eigen::Vector2d::UnitX();                         // unit, horizontal
-    double offset_m = 0, z_min_m = 0, z_max_m = 0;                             // normal . xy = offset_m
-    bool outward = false;  // `normal` points out of the building: a ray meets the wall only from that side
-  };
-  std::vector<Wall> walls;
   double height_sigma_m = 0.3;  // 1-sigma of a surface's height (the ground's fit, a roof's flatness), metres
-  double wall_sigma_m = 0.05;   // 1-sigma of a wall's position along its normal (a scanned plane), metres
-  bool empty() const { return levels.empty() && !has_ground && walls.empty(); }
-  // Surface ids: a level's index, kGround, or WallSurface(i) for walls[i].
-  static int WallSurface(size_t i) { return -2 - static_cast<int>(i); }
-  static bool IsWall(int surface) { return surface <= -2; }
-  // The ground plane (weighted least squares over the feet of the walls within 1.5 m of their weighted median), the
-  // levels and the walls of `map`; an empty model for a map without walls.
+  bool empty() const { return levels.empty() && !has_ground; }
+  // The ground plane (weighted least squares over the feet of the walls within 1.5 m of their weighted median) and
+  // the levels of `map`; an empty model for a map without walls.
   static OverheadSurfaces FromMap(const MapPackage& map);
   // Where a ray ends on a surface: the point and the surface (an index into `levels`, or kGround).
   static constexpr int kGround = -1;
@@ -67,17 +54,12 @@ struct OverheadSurfaces {
     Eigen::Vector3d x;
     int surface;
   };
-  // Where a ray from `origin` (map frame) along `dir` (pointing down) can end: usually one point (a wall it meets
-  // before any roof or the ground is its only end).
+  // Where a ray from `origin` (map frame) along `dir` (pointing down) can end: usually one point.
   std::vector<Hit> Candidates(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const;
-  // A surface as a plane n . x = h (map frame): a level's roof or the ground (n's z component 1), a wall (n its
-  // horizontal unit normal).
+  // A surface as a plane n . x = h (map frame; n's z component 1): a level's roof or the ground.
   std::pair<Eigen::Vector3d, double> Plane(int surface) const;
-  // Where the ray meets that plane, the plane moved by `offset_m` (up for a roof or the ground, along the normal for
-  // a wall); nullopt: parallel to it, or behind the origin.
-  std::optional<Eigen::Vector3d> Intersect(int surface, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double offset_m = 0) const;
-  // The 1-sigma of that offset: height_sigma_m or wall_sigma_m.
-  double Sigma(int surface) const { return IsWall(surface) ? wall_sigma_m : height_sigma_m; }
+  // Where the ray meets that plane (nullopt: parallel to it, or behind the origin).
+  std::optional<Eigen::Vector3d> Intersect(int surface, const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double height_offset_m = 0) const;
 };
 
 struct NeighbourRegistrationOptions {

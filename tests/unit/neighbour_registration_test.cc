@@ -279,53 +279,6 @@ TEST(OverheadSurfaces, ARayEndsOnTheFirstRoofItMeetsOrOnTheGround) {
   EXPECT_TRUE(closed.Candidates({10, 10, 60}, Eigen::Vector3d(1, 0, 0)).empty());
 }
 
-// The quadrant's building with its four walls (0-18 m; outer normals): a ray that meets a facade before the ground
-// ends on it, one that passes over the wall top ends on the roof, one that would meet a wall from inside does not.
-TEST(OverheadSurfaces, ARayEndsOnAFacadeItMeetsBeforeTheGround) {
-  OverheadSurfaces s = QuadrantSurfaces(true);
-  const Eigen::Vector2d c[] = {{0, 0}, {40, 0}, {40, 40}, {0, 40}};
-  for (size_t i = 0; i < 4; ++i) {
-    const Eigen::Vector2d d = (c[(i + 1) % 4] - c[i]).normalized(), n(d.y(), -d.x());  // counter-clockwise: outward
-    s.walls.push_back({static_cast<int>(10 + i), c[i], c[(i + 1) % 4], n, n.dot(c[i]), 0.0, 18.0, true});
-  }
-  // From (-30, 20, 40) going +x and down at 45 deg: at the wall x = 0 the ray is at z = 10, below the top: the facade.
-  const Eigen::Vector3d oblique = Eigen::Vector3d(1, 0, -1).normalized();
-  auto ends = s.Candidates({-30, 20, 40}, oblique);
-  ASSERT_EQ(ends.size(), 1u);
-  EXPECT_TRUE(OverheadSurfaces::IsWall(ends[0].surface));
-  EXPECT_NEAR(ends[0].x.x(), 0, 1e-9);
-  EXPECT_NEAR(ends[0].x.z(), 10, 1e-9);
-  EXPECT_EQ(s.walls[static_cast<size_t>(-2 - ends[0].surface)].plane_id, 13);  // the wall from (0, 40) to (0, 0)
-  // The plane and the sigma of a wall; moved 0.1 m out along its normal, the ray meets it 0.1 m earlier in x.
-  const auto [n, h] = s.Plane(ends[0].surface);
-  EXPECT_NEAR(n.dot(ends[0].x), h, 1e-9);
-  EXPECT_EQ(s.Sigma(ends[0].surface), s.wall_sigma_m);
-  EXPECT_NEAR(s.Intersect(ends[0].surface, {-30, 20, 40}, oblique, 0.1)->x(), -0.1, 1e-9);
-  // From (-10, 20, 40): at x = 0 the ray is at z = 30, over the wall top; it meets the roof at 18 m, x = 12.
-  ends = s.Candidates({-10, 20, 40}, oblique);
-  ASSERT_EQ(ends.size(), 1u);
-  EXPECT_EQ(ends[0].surface, 0);
-  EXPECT_NEAR(ends[0].x.x(), 12, 1e-9);
-  // From (-60, 20, 40): at x = 0 it is below the ground (z = -20): it ends on the ground at x = -20.
-  ends = s.Candidates({-60, 20, 40}, oblique);
-  ASSERT_EQ(ends.size(), 1u);
-  EXPECT_EQ(ends[0].surface, OverheadSurfaces::kGround);
-  EXPECT_NEAR(ends[0].x.x(), -20, 1e-9);
-  // Over an open footprint (no roof), going +x from inside at (5, 20, 50): the far wall x = 40 is met from inside at
-  // z = 15 (its outer normal +x along the ray): not a facade; the ground, at x = 55.
-  OverheadSurfaces open = s;
-  open.levels.clear();
-  ends = open.Candidates({5, 20, 50}, Eigen::Vector3d(1, 0, -1).normalized());
-  ASSERT_EQ(ends.size(), 1u);
-  EXPECT_EQ(ends[0].surface, OverheadSurfaces::kGround);
-  EXPECT_NEAR(ends[0].x.x(), 55, 1e-9);
-  // A wall of unknown outer side is met from either side.
-  open.walls[1].outward = false;
-  ends = open.Candidates({5, 20, 50}, Eigen::Vector3d(1, 0, -1).normalized());
-  ASSERT_EQ(ends.size(), 1u);
-  EXPECT_EQ(open.walls[static_cast<size_t>(-2 - ends[0].surface)].plane_id, 11);
-}
-
 TEST(OverheadSurfaces, FromMapFitsTheGroundToTheWallsFeet) {
   MapPackage m;
   m.levels = {{0, 12.0, 0.5}, {1, 20.0, 0.5}};
@@ -352,9 +305,6 @@ TEST(OverheadSurfaces, FromMapFitsTheGroundToTheWallsFeet) {
   EXPECT_EQ(s.levels[0].z_m, 20.0);  // highest first
   EXPECT_EQ(s.levels[0].segments.size(), 1u);
   EXPECT_TRUE(s.has_ground);
-  ASSERT_EQ(s.walls.size(), 7u);  // every wall, with its plane
-  EXPECT_EQ(s.walls[6].plane_id, 6);
-  EXPECT_NEAR(s.walls[6].z_min_m, 12.0, 1e-12);
   EXPECT_TRUE(OverheadSurfaces::FromMap(MapPackage()).empty());
   // Roofs only (no ground): a ray outside every footprint ends nowhere.
   OverheadSurfaces roofs = QuadrantSurfaces(true);
@@ -394,43 +344,6 @@ TEST(NeighbourRegistration, OneNeighbourWithTheMapsSurfaces) {
   ASSERT_TRUE(off.result.localized) << off.result.reason;
   EXPECT_LT((off.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.2);
   EXPECT_LT(off.result.scores.at("surface_inliers"), reg.result.scores.at("surface_inliers"));
-}
-
-// Facades: the quadrant building's west and south walls (x = 0 and y = 0, 0-18 m) textured, seen from one localized
-// photo. Without the walls in the surfaces their keypoints are cast onto the ground (outliers); with them they end
-// on the facade (inliers, the wall's position a source of its own, 5 cm).
-TEST(NeighbourRegistration, FacadePointsEndOnTheirWalls) {
-  KnownScene s;
-  std::mt19937 rng(21);
-  std::uniform_real_distribution<double> along(1, 39), up(0.5, 17.5);
-  std::uniform_int_distribution<int> byte(0, 255);
-  Scene scene = s.scene;
-  for (int i = 0; i < 1500; ++i) {
-    scene.points.push_back(i % 2 ? Eigen::Vector3d(0, along(rng), up(rng)) : Eigen::Vector3d(along(rng), 0, up(rng)));
-    std::array<std::uint8_t, 128> d{};
-    for (auto& b : d) b = static_cast<std::uint8_t>(byte(rng));
-    scene.descriptors.push_back(d);
-  }
-  // The neighbour and the photo to the south-west of the building, 45 m up: both see the two facades.
-  const Rigid3d neighbour_pose = NadirCamFromMap({-14, -12, 45}, 10), truth = NadirCamFromMap({-10, -16, 45.5}, 12, 1.0);
-  const ImageFeatures neighbour_features = Observe(scene, s.camera, neighbour_pose, 0.3, 31), photo = Observe(scene, s.camera, truth, 0.3, 32);
-  const std::vector<LocalizedOverheadPhoto> one = {{"n.jpg", s.camera, neighbour_pose, s.localized[0].covariance, &neighbour_features, {}}};
-  OverheadPrior prior = s.prior;
-  prior.camera_z_m = 45.4;
-  prior.position_xy = Eigen::Vector2d(-10, -16);
-  prior.map_from_cam_attitude = truth.rotation.conjugate().toRotationMatrix();
-  OverheadSurfaces surfaces = QuadrantSurfaces(true);
-  const auto without = RegisterFromLocalizedNeighbours(photo, s.camera, prior, one, NeighbourRegistrationOptions(), surfaces);
-  surfaces.walls.push_back({7, {0, 40}, {0, 0}, {-1, 0}, 0.0, 0.0, 18.0, true});
-  surfaces.walls.push_back({8, {0, 0}, {40, 0}, {0, -1}, 0.0, 0.0, 18.0, true});
-  const auto with = RegisterFromLocalizedNeighbours(photo, s.camera, prior, one, NeighbourRegistrationOptions(), surfaces);
-  ASSERT_TRUE(with.result.localized) << with.result.reason;
-  EXPECT_LT((with.result.CameraCentre() - truth.InverseTranslation()).norm(), 0.15);
-  std::set<std::string> ids;
-  for (const PoseErrorSource& k : with.sources) ids.insert(k.id);
-  EXPECT_TRUE(ids.count("wall 7") && ids.count("wall 8")) << "the facades' positions are sources";
-  const double facade_inliers = with.result.scores.at("surface_inliers") - (without.result.scores.count("surface_inliers") ? without.result.scores.at("surface_inliers") : 0.0);
-  EXPECT_GT(facade_inliers, 200);  // measured: 1130 surface inliers without the walls, 1422 with them
 }
 
 // The centre covariance a registered pose inherits from the sources named `ids` (all but its own measurement: empty).
