@@ -133,7 +133,7 @@ struct OverheadLocalizerOptions {
   double map_sigma_m = 0.03;             // the map's own accuracy (wall tops, corners), metres: each image residual's variance in the covariance adds it at its depth
   bool jackknife_covariance = true;      // the centre covariance widened to the delete-one-correspondence jackknife's (each corner, each map line) where it is larger
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose
-  bool altitude_restart = true;          // a minimum refined onto fewer than min_corners corners is refined again from the altitude's height (the better of the two stands)
+  bool altitude_restart = false;         // a minimum refined onto fewer than min_corners corners is refined again from the altitude's height (the better of the two stands); off: mixed on the benchmarks (docs/benchmarks.md, session 24)
   bool facade_shift_retry = true;        // a refused pose whose facades in view (>= 400 px) the photo leaves unexplained is refined again from where each seen foot goes to its top's edge
   double min_facade_share = 0.15;        // facade lines in view (seen feet, vertical edges) that image edges must explain for a pose on < min_corners corners ...
   double min_facade_view_px = 400;       // ... when at least this long in view (detail px)

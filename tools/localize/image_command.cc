@@ -1443,9 +1443,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
                 "at its depth, whichever is more (the map corners' accuracy; 0: 3 px only)")->capture_default_str();
   c->add_option("--corner-end", v.corner_end_px, "overhead: an image corner must lie this close to an end of both its segments, px at the detail size")
       ->capture_default_str();
-  c->add_flag("--no-altitude-restart{false}", v.altitude_restart, "overhead: refine each chamfer minimum from its own height only (default: one that "
-              "refines onto fewer than --min-corners corners is refined again from the altitude's, both verified, the one on more corners standing "
-              "where they are one pose)");
+  c->add_flag("--altitude-restart", v.altitude_restart, "overhead: a chamfer minimum that refines onto fewer than --min-corners corners is refined "
+              "again from the altitude's height, both verified, the one on more corners standing where they are one pose (default: off; on the "
+              "benchmarks it fixed one pose and added two 0.5 m off, docs/benchmarks.md)");
   c->add_flag("--no-jackknife-covariance{false}", v.jackknife_covariance, "overhead: report the covariance of the adjustment's model alone (default: the "
               "centre's covariance widened to the delete-one jackknife's, the pose re-solved without each corner and each map line, where that is larger: "
               "one wrong correspondence that the rest fit shows in it; score jackknife_position_sigma_m)");
