@@ -414,6 +414,32 @@ TEST(NeighbourRegistration, TheInheritedCovarianceIsTheSpreadOfTheNeighboursErro
   }
 }
 
+// A repeated texture: 50 of the photo's keypoints copied elsewhere in it (the same descriptors 300 px away). Each
+// neighbour keypoint they match is then claimed twice and matches neither: the copies add no false match, the
+// originals are lost, and the pose is the same.
+TEST(NeighbourRegistration, ANeighbourKeypointClaimedTwiceMatchesNeither) {
+  KnownScene s;
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  ImageFeatures repeated = photo;
+  for (size_t i = 0; i < 50; ++i) {
+    Eigen::Vector4f k = photo.keypoints[i];
+    k.x() = std::fmod(k.x() + 300.f, static_cast<float>(kWidth));
+    repeated.keypoints.push_back(k);
+    repeated.descriptors.insert(repeated.descriptors.end(), photo.descriptors.begin() + 128 * static_cast<std::ptrdiff_t>(i),
+                                photo.descriptors.begin() + 128 * static_cast<std::ptrdiff_t>(i + 1));
+  }
+  const NeighbourRegistration a = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, s.localized, NeighbourRegistrationOptions());
+  const NeighbourRegistration b = RegisterFromLocalizedNeighbours(repeated, s.camera, s.prior, s.localized, NeighbourRegistrationOptions());
+  ASSERT_TRUE(a.result.localized && b.result.localized) << a.result.reason << " / " << b.result.reason;
+  int lost = 0;
+  for (size_t n = 0; n < s.localized.size(); ++n) {
+    EXPECT_LE(b.neighbours[n].matches, a.neighbours[n].matches) << "neighbour " << n;
+    lost += a.neighbours[n].matches - b.neighbours[n].matches;
+  }
+  EXPECT_GE(lost, 40);  // the originals that each neighbour matched (most of the 50, in view of most neighbours)
+  EXPECT_LT((b.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.1);
+}
+
 // A photo registered on a registered photo and on that photo's own neighbours inherits each of their errors once:
 // the sources by name, the registered photo's own measurement (unnamed in its registration) under its name.
 TEST(NeighbourRegistration, AChainOfRegistrationsInheritsEachSourceOnce) {
