@@ -340,12 +340,13 @@ NeighbourMatches MatchToNeighbours(const ImageFeatures& photo, const std::vector
       matcher.knnMatch(query, FloatDescriptors(f), knn, 2);
       // A neighbour keypoint that several of the photo's keypoints match (a repeated window, a facade's texture)
       // is no match for any of them.
+      const auto passes = [ratio](const std::vector<cv::DMatch>& m) { return m.size() >= 2 && m[0].distance < ratio * m[1].distance; };
       std::vector<int> claims(f.size(), 0);
       for (const auto& m : knn) {
-        if (m.size() >= 2 && m[0].distance < ratio * m[1].distance) ++claims[static_cast<size_t>(m[0].trainIdx)];
+        if (passes(m)) ++claims[static_cast<size_t>(m[0].trainIdx)];
       }
       for (const auto& m : knn) {
-        if (m.size() < 2 || !(m[0].distance < ratio * m[1].distance) || claims[static_cast<size_t>(m[0].trainIdx)] > 1) continue;
+        if (!passes(m) || claims[static_cast<size_t>(m[0].trainIdx)] > 1) continue;
         const Eigen::Vector4f& k = f.keypoints[static_cast<size_t>(m[0].trainIdx)];
         out.seen_in[static_cast<size_t>(m[0].queryIdx)].push_back({n, Eigen::Vector2d(k.x(), k.y())});
         ++count.matches;

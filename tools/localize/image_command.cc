@@ -551,23 +551,29 @@ nlohmann::ordered_json ErrorSourcesJson(const std::vector<PoseErrorSource>& sour
   return a;
 }
 
+// The 6x6 matrix `object[key]` of a result, 36 finite numbers row-major (`where`, `field` name it in errors).
+Eigen::Matrix<double, 6, 6> Matrix6OfJson(const nlohmann::json& object, const char* key, const std::string& where, const std::string& field) {
+  if (!object.contains(key) || !object[key].is_array() || object[key].size() != 36) {
+    throw InputError(where, field, object.contains(key) ? object[key].dump().substr(0, 40) : "missing", "36 numbers");
+  }
+  Eigen::Matrix<double, 6, 6> m;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) {
+      const nlohmann::json& x = object[key][static_cast<size_t>(6 * r + c)];
+      if (!x.is_number() || !std::isfinite(x.get<double>())) throw InputError(where, field, x.dump(), "finite numbers");
+      m(r, c) = x.get<double>();
+    }
+  }
+  return m;
+}
+
 // `pose.error_sources` of a result (`where` names it in errors): each source's 6x6 matrices finite, the covariances
 // symmetric, and their sum the pose's covariance (else the file was edited or mixed: an error, not a silent guess).
 std::vector<PoseErrorSource> ErrorSourcesOfJson(const nlohmann::json& pose, const Eigen::Matrix<double, 6, 6>& covariance, const std::string& where) {
   std::vector<PoseErrorSource> sources;
   if (!pose.contains("error_sources")) return sources;
   const auto matrix = [&](const nlohmann::json& k, const char* key, size_t i) {
-    const std::string field = "pose.error_sources[" + std::to_string(i) + "]." + key;
-    if (!k.contains(key) || !k[key].is_array() || k[key].size() != 36) throw InputError(where, field, k.contains(key) ? k[key].dump().substr(0, 40) : "missing", "36 numbers");
-    Eigen::Matrix<double, 6, 6> m;
-    for (int r = 0; r < 6; ++r) {
-      for (int c = 0; c < 6; ++c) {
-        const nlohmann::json& x = k[key][static_cast<size_t>(6 * r + c)];
-        if (!x.is_number() || !std::isfinite(x.get<double>())) throw InputError(where, field, x.dump(), "finite numbers");
-        m(r, c) = x.get<double>();
-      }
-    }
-    return m;
+    return Matrix6OfJson(k, key, where, "pose.error_sources[" + std::to_string(i) + "]." + key);
   };
   const nlohmann::json& a = pose["error_sources"];
   if (!a.is_array()) throw InputError(where, "pose.error_sources", a.dump().substr(0, 40), "an array");
@@ -615,12 +621,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
   const int min_neighbours = surfaces.empty() ? cli.neighbours.min_views : 1;
   size_t refused_without_position = 0;
   // A localized pose without a covariance (not computed) is not a neighbour: its errors would be unknown.
-  const auto CovarianceFromJson = [](const nlohmann::json& p) {
-    const std::vector<double> v = p.at("covariance_w_rad_centre_m").get<std::vector<double>>();
-    if (v.size() != 36) throw InputError("result", "covariance_w_rad_centre_m", std::to_string(v.size()) + " values", "36");
-    return Eigen::Matrix<double, 6, 6>(Eigen::Map<const Eigen::Matrix<double, 6, 6>>(v.data()));
-  };
-  const auto localized_from = [&CovarianceFromJson](Shot& s, const nlohmann::json& result) {
+  const auto localized_from = [](Shot& s, const nlohmann::json& result) {
     s.result = result;
     s.localized = true;
     const nlohmann::json& cam = s.result.at("camera");
@@ -630,7 +631,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     s.photo.camera.params = cam.at("params").get<std::vector<double>>();
     s.photo.camera.Check(s.path + " result camera");
     s.photo.cam_from_map = CamFromMapOfJson(s.result.at("pose"));
-    s.photo.covariance = CovarianceFromJson(s.result.at("pose"));
+    s.photo.covariance = Matrix6OfJson(s.result.at("pose"), "covariance_w_rad_centre_m", s.path + " result", "pose.covariance_w_rad_centre_m");
     s.photo.sources = ErrorSourcesOfJson(s.result.at("pose"), s.photo.covariance, s.path + " result");
     s.photo.name = fs::path(s.path).filename().string();
     s.centre_xy = s.photo.cam_from_map.InverseTranslation().head<2>();
