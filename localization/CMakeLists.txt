@@ -14,7 +14,7 @@ geoloc_add_library(NAME ground_localizer
   PRIVATE_DEPS Ceres::ceres opencv_calib3d opencv_features2d opencv_flann opencv_core)
 
 geoloc_add_library(NAME overhead_localizer
-  SRCS overhead/fdcm.cc overhead/hough_rotation.cc overhead/overhead_localizer.cc overhead/neighbour_registration.cc
-  HDRS overhead/fdcm.h overhead/hough_rotation.h overhead/overhead_localizer.h overhead/neighbour_registration.h
+  SRCS overhead/fdcm.cc overhead/hough_rotation.cc overhead/overhead_localizer.cc overhead/neighbour_registration.cc overhead/photo_retrieval.cc
+  HDRS overhead/fdcm.h overhead/hough_rotation.h overhead/overhead_localizer.h overhead/neighbour_registration.h overhead/photo_retrieval.h
   PUBLIC_DEPS geoloc::ground_localizer geoloc::map_package geoloc::camera geoloc::image_meta geoloc::flight_log
   PRIVATE_DEPS geoloc::features Ceres::ceres opencv_ximgproc opencv_calib3d opencv_features2d opencv_imgcodecs opencv_imgproc opencv_core)

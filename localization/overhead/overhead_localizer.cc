@@ -1022,7 +1022,10 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   const double shift = e.refinement_shift_m;
   if (shift > o.max_refine_shift_m) return refuse("refinement diverged: the camera moved " + Fmt(shift) + " m from the chamfer pose");
   // The sensors gate the pose: a corner of another building that fits the image lands the camera metres off the GPS
-  // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square).
+  // fix and the altitude (the Mahalanobis distance of the refined centre to the priors, chi-square). A pose refused
+  // by this gate alone (every image rule below passed too) is marked so: it still rivals the photo's other poses
+  // (ChooseVerifiedPose), since a GPS fix can be off by 3 sigmas where the image is not.
+  std::string prior_problem;
   if (o.prior_gate_probability > 0) {
     // A pose on no corner or one (decided by its facades or by the GPS fix) rests on the priors more than any
     // other: it must lie inside their few_corner_prior_gate_probability quantile (a single-scale pose on one corner
@@ -1032,12 +1035,14 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
                                         : o.prior_gate_probability;
     const double gate = ChiSquareQuantile(e.prior_dof, gate_probability);
     if (e.prior_chi2 > gate) {
-      return refuse("inconsistent with the sensor priors: the refined camera is " + (e.gps_offset_m ? Fmt(*e.gps_offset_m, 1) + " m from the GPS fix and " : std::string()) +
-                    Fmt(e.altitude_offset_m) + " m from the altitude (chi-square " + Fmt(e.prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(e.prior_dof) +
-                    " degrees of freedom)");
+      prior_problem = "inconsistent with the sensor priors: the refined camera is " + (e.gps_offset_m ? Fmt(*e.gps_offset_m, 1) + " m from the GPS fix and " : std::string()) +
+                      Fmt(e.altitude_offset_m) + " m from the altitude (chi-square " + Fmt(e.prior_chi2, 1) + " > " + Fmt(gate, 1) + ", " + std::to_string(e.prior_dof) +
+                      " degrees of freedom)";
     }
   }
-  if (e.reprojection_rms_px > o.max_rms_px * e.detail_px) return refuse("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high");
+  // From here the first failing rule's reason is the prior gate's when that failed.
+  const auto refuse_after_priors = [&](const std::string& reason) { return refuse(prior_problem.empty() ? reason : prior_problem); };
+  if (e.reprojection_rms_px > o.max_rms_px * e.detail_px) return refuse_after_priors("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high");
   // Accepted on 1-3 corners and lines: the weaker the geometry, the better the fit must be, unless the facades in
   // view confirm the pose (LoD2 wall tops are their outline's median top: right Rotterdam poses on one corner
   // with 43-79 % of their facades explained ended at 1.2-1.8 px).
@@ -1048,11 +1053,15 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
   const double few_corners_rms = std::max(facades_confirm ? o.max_rms_facades_confirm_px * e.detail_px : o.max_rms_few_corners_px * e.detail_px,
                                           corner_depth > 0 ? o.max_rms_few_corners_m * e.focal_px / corner_depth : 0.0);
   if (e.corner_inliers < o.min_corners && e.reprojection_rms_px > few_corners_rms) {
-    return refuse("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(e.corner_inliers) + " corners");
+    return refuse_after_priors("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(e.corner_inliers) + " corners");
   }
-  if (!e.has_covariance) return refuse("degenerate: the pose covariance is rank-deficient");
+  if (!e.has_covariance) return refuse_after_priors("degenerate: the pose covariance is rank-deficient");
   if (e.position_sigma_m > o.max_position_sigma_m) {
-    return refuse("poorly constrained: position sigma " + Fmt(e.position_sigma_m) + " m (at most " + Fmt(o.max_position_sigma_m) + ")");
+    return refuse_after_priors("poorly constrained: position sigma " + Fmt(e.position_sigma_m) + " m (at most " + Fmt(o.max_position_sigma_m) + ")");
+  }
+  if (!prior_problem.empty()) {
+    d.refused_by_priors_only = true;
+    return refuse(prior_problem);
   }
   d.accepted = true;
   return d;
@@ -2159,6 +2168,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     const OverheadPoseDecision decision = DecideOverheadPose(ev, options_);
     if (decision.single_corner_with_facades) res.scores["single_corner_with_facades"] = 1;
     if (decision.decided_by_gps) res.scores["decided_by_gps"] = 1;
+    if (decision.refused_by_priors_only) res.scores["refused_by_priors_only"] = 1;
     if (!decision.accepted) return Fail(res, decision.reason);
     res.localized = true;
     res.status = "localized";
@@ -2249,22 +2259,25 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
 
 LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& o) {
   if (verified.empty()) throw std::invalid_argument("ChooseVerifiedPose: no hypothesis");
-  int chosen = -1, same_pose = 0, outranked = 0, outranked_by_priors = 0;
+  int chosen = -1, same_poses = 0, outranked = 0, outranked_by_priors = 0;
+  // Two minima (more than ambiguity_distance_m apart) can refine to one pose: within 4 sigmas of their position
+  // covariances (chi-square 3 dof, 0.999) and 1 deg, they are that pose, not an ambiguity (a campus photo without
+  // GPS: two minima refined 0.1 m apart on the same 5 corners were "ambiguous").
+  const auto same_pose = [](const LocalizationResult& a, const LocalizationResult& b) {
+    const double d3 = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).norm();
+    const double sigma = std::hypot(a.MaxPositionSigmaM(), b.MaxPositionSigmaM());
+    const double angle_deg = a.cam_from_map.rotation.angularDistance(b.cam_from_map.rotation) * 180 / kPi;
+    return std::isfinite(sigma) && d3 <= 4 * sigma && angle_deg <= 1.0;
+  };
   for (int i = 0; i < static_cast<int>(verified.size()); ++i) {
     if (!verified[static_cast<size_t>(i)].localized) continue;
     if (chosen >= 0) {
       const LocalizationResult& a = verified[static_cast<size_t>(chosen)];
       const LocalizationResult& b = verified[static_cast<size_t>(i)];
       const double d = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).head<2>().norm();
-      // Two chamfer minima (more than ambiguity_distance_m apart) can refine to one pose: within 4 sigmas of their
-      // position covariances (chi-square 3 dof, 0.999) and 1 deg, they are that pose, not an ambiguity (a campus
-      // photo without GPS: two minima refined 0.1 m apart on the same 5 corners were "ambiguous"). The one on more
-      // corners stands, else the better chamfer minimum.
-      const double d3 = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).norm();
-      const double sigma = std::hypot(a.MaxPositionSigmaM(), b.MaxPositionSigmaM());
-      const double angle_deg = a.cam_from_map.rotation.angularDistance(b.cam_from_map.rotation) * 180 / kPi;
-      if (std::isfinite(sigma) && d3 <= 4 * sigma && angle_deg <= 1.0) {
-        ++same_pose;
+      // One pose: the one on more corners stands, else the better chamfer minimum.
+      if (same_pose(a, b)) {
+        ++same_poses;
         if (b.scores.at("corner_inliers") > a.scores.at("corner_inliers")) chosen = i;
         continue;
       }
@@ -2308,9 +2321,34 @@ LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, 
     }
     chosen = i;
   }
+  // A pose on fewer than min_corners corners that the sensors admitted (GPS window, facades) against a pose
+  // elsewhere that fits the photo better (more corners, or as many at a lower chamfer cost) and that the sensor-prior
+  // gate alone refused: the photo and the sensors disagree, and a GPS fix can be 3 sigmas off where a corner is not
+  // (low survey photo 59: the truth on 1 corner, 96 % of its facades explained, refused 2.9 GPS sigmas from its
+  // fix; a pose 4.3 m off on no corner, 1.45 sigmas from it, reported with a 0.1 m sigma). Neither is reported.
+  if (chosen >= 0 && o.rivals_refused_by_priors) {
+    const LocalizationResult& a = verified[static_cast<size_t>(chosen)];
+    const double ca = a.scores.at("corner_inliers");
+    for (const LocalizationResult& b : verified) {
+      if (ca >= o.min_corners || b.localized || !b.has_pose || !b.scores.count("refused_by_priors_only") || same_pose(a, b)) continue;
+      const double cb = b.scores.at("corner_inliers");
+      const double cost_a = a.scores.at("chamfer_mean_px"), cost_b = b.scores.at("chamfer_mean_px");
+      if (!(cb > ca || (cb == ca && cost_b < cost_a))) continue;
+      const double d = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).head<2>().norm();
+      LocalizationResult out = a;
+      out.scores["rival_distance_m"] = d;
+      out.scores["rival_corner_inliers"] = cb;
+      out.scores["rival_chamfer_mean_px"] = cost_b;
+      out.scores["verified_hypotheses"] = static_cast<double>(verified.size());
+      out.localized = false;
+      out.num_inliers = 0;
+      return Fail(out, "ambiguous: the pose on " + Fmt(ca, 0) + " corners (chamfer " + Fmt(cost_a) + " px) lies " + Fmt(d, 1) + " m from one on " + Fmt(cb, 0) +
+                           " corners that fits the photo better (chamfer " + Fmt(cost_b) + " px) but is " + b.reason);
+    }
+  }
   LocalizationResult& out = verified[static_cast<size_t>(chosen >= 0 ? chosen : 0)];
   out.scores["verified_hypotheses"] = static_cast<double>(verified.size());
-  if (same_pose > 0) out.scores["same_pose_hypotheses"] = same_pose;
+  if (same_poses > 0) out.scores["same_pose_hypotheses"] = same_poses;
   if (outranked > 0) out.scores["outranked_hypotheses"] = outranked;
   if (outranked_by_priors > 0) out.scores["outranked_by_priors_hypotheses"] = outranked_by_priors;
   return out;

@@ -112,6 +112,8 @@ struct OverheadLocalizerOptions {
                                          // < min_corners, stands: no ambiguity (0: any two are ambiguous)
   double outrank_prior_chi2 = 9.21;      // ... and of two the sensors tell apart (GPS, altitude and gimbal tilt chi-square lower by this, 2 ln 100:
                                          // odds of 100 to 1), the one they favour (0: never)
+  bool rivals_refused_by_priors = true;  // a pose on < min_corners corners is refused as ambiguous against a verified pose elsewhere that fits the
+                                         // photo better (more corners, or as many at a lower chamfer cost) and that the prior gate alone refused
   int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
   int verify_hypotheses_no_gps = 10;     // ... without a GPS fix (look-alikes abound over a whole map: the truth verified too makes a wrong pose "ambiguous")
   double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best ...
@@ -211,6 +213,7 @@ struct OverheadPoseDecision {
   bool facades_confirm = false;             // the facades in view are explained as well as a single-corner pose needs
   bool single_corner_with_facades = false;  // one corner admitted by its facades (inside a GPS window)
   bool decided_by_gps = false;              // no corner or one, admitted by the GPS fix
+  bool refused_by_priors_only = false;      // refused by the sensor-prior gate, every other rule passed
 };
 
 // The acceptance rules of a refined overhead pose, in order (the first that fails is the reason): enough corners
@@ -223,7 +226,9 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& evidence, co
 // 1 deg), the one on more corners (score same_pose_hypotheses); of one on >= min_corners corners and one on fewer and
 // at most 1 / outrank_corner_ratio of them, the first (outranked_hypotheses); of two whose sensor chi-square (scores
 // prior_chi2 and tilt_from_gimbal_deg) differ by outrank_prior_chi2, the lower (outranked_by_priors_hypotheses); any
-// other two: "ambiguous". None localized: the first (the best chamfer minimum's result). Throws
+// other two: "ambiguous". A kept pose on < min_corners corners against a hypothesis refused by the prior gate alone
+// (score refused_by_priors_only) that fits the photo better: "ambiguous" (rivals_refused_by_priors; scores
+// rival_*). None localized: the first (the best chamfer minimum's result). Throws
 // std::invalid_argument when `verified` is empty.
 LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, const OverheadLocalizerOptions& options);
 

@@ -144,7 +144,7 @@ sv_batch() {  # results file, images list, options...
   "$loc" --log-level warning batch --mode overhead --map "$dir/sv.gpkg" --camera "$dir/sv.in/drone_cameras.txt" --images "$list" --out "$out" --workers 2 "$@"
 }
 sv_batch "$dir/sv.sqlite" "$dir/sv_one.txt" 2>/dev/null | grep -q "1 localized now by 2 workers: 1 localized" || fail "survey: the first photo"
-cp "$dir/sv.sqlite" "$dir/sv_step.sqlite"
+cp "$dir/sv.sqlite" "$dir/sv_step.sqlite"; cp "$dir/sv.sqlite" "$dir/sv_nogps.sqlite"
 sv_batch "$dir/sv.sqlite" "$dir/sv_all.txt" --max-chamfer 0.01 --register-from-neighbours > "$dir/sv.txt" 2>&1 || true
 grep -q "^registered from neighbours, round 2: [0-9]* refused photos tried, [1-9]" "$dir/sv.txt" || { cat "$dir/sv.txt"; fail "survey: no second round"; }
 for step in 1 2 3 4; do
@@ -186,6 +186,16 @@ sv_batch "$dir/sv_bad.sqlite" "$dir/sv_all.txt" --register-from-neighbours > "$d
 grep -q "drone_001.jpg: left out of the registration from neighbours (.*pose.error_sources" "$dir/sv_bad.txt" || { cat "$dir/sv_bad.txt"; fail "survey: edited sources"; }
 "$loc" eval --results "$dir/sv.sqlite" --ground-truth "$dir/sv.in/drone_poses.txt" --map "$dir/sv.gpkg" > "$dir/sv_eval.txt"
 awk '$2 == "localized" { n++; if ($3 > 0.6 || $4 > 2) bad++ } END { exit !(n == 8 && bad == 0) }' "$dir/sv_eval.txt" || { cat "$dir/sv_eval.txt"; fail "survey: right poses"; }
+
+# Without GPS fixes (--no-gps) the candidates come from retrieval (the localized photos sharing the most SIFT
+# descriptors; no capture time needed): the same 7 registered, every one right.
+sv_batch "$dir/sv_nogps.sqlite" "$dir/sv_all.txt" --no-gps --max-chamfer 0.01 --register-from-neighbours > "$dir/sv_nogps.txt" 2>&1 || true
+grep -q "^registration from neighbours: [0-9]* tries, 7 photos localized" "$dir/sv_nogps.txt" || { cat "$dir/sv_nogps.txt"; fail "survey without GPS: 7 registered"; }
+[ "$(sqlite3 "$dir/sv_nogps.sqlite" "SELECT count(*) FROM geoloc_results WHERE json_extract(json, '\$.registered_from.candidates_by') = 'retrieval'")" = 7 ] ||
+  fail "survey without GPS: candidates by retrieval"
+"$loc" eval --results "$dir/sv_nogps.sqlite" --ground-truth "$dir/sv.in/drone_poses.txt" --map "$dir/sv.gpkg" > "$dir/sv_nogps_eval.txt"
+awk '$2 == "localized" { n++; if ($3 > 0.6 || $4 > 2) bad++ } END { exit !(n == 8 && bad == 0) }' "$dir/sv_nogps_eval.txt" || { cat "$dir/sv_nogps_eval.txt"; fail "survey without GPS: right poses"; }
+expect 1 "neighbour-candidates" -- "$loc" batch --mode overhead --map "$dir/sv.gpkg" --images "$dir/sv_all.txt" --out "$dir/sv_x.sqlite" --register-from-neighbours --neighbour-candidates nearest
 
 # Honest failure: the same photos against the map of another campus (same place on Earth) are never localized.
 "$synth" --log-level warning --out "$dir/other" --seed 5 --buildings 4 --stations 10 --drone-images 0 --street-priors 0 --street-queries 0 >/dev/null

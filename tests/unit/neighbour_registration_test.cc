@@ -12,6 +12,7 @@
 #include "formats/core/error.h"
 #include "formats/geometry/angles.h"
 #include "localization/overhead/neighbour_registration.h"
+#include "localization/overhead/photo_retrieval.h"
 
 namespace geoloc {
 namespace {
@@ -468,5 +469,65 @@ TEST(NeighbourRegistration, AChainOfRegistrationsInheritsEachSourceOnce) {
   EXPECT_LT((sum - second.result.covariance).norm(), 1e-9 * second.result.covariance.norm());
 }
 
+
+// Retrieval of overlapping photos by descriptor votes: a strip of nadir photos 30 m apart at 30 m over flat ground
+// (footprints 43 x 32 m); a query between two of them shares most of its points with those two, less with the next
+// ones out, none with the far end. Descriptors are observed with noise (+-4 levels per byte).
+TEST(PhotoRetrieval, RanksThePhotosThatShareTheQuerysPoints) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> x(-110, 110), y(-25, 25);
+  std::uniform_int_distribution<int> byte(0, 255), jitter(-4, 4);
+  Scene s;
+  for (int i = 0; i < 5000; ++i) {
+    s.points.emplace_back(x(rng), y(rng), 0);
+    std::array<std::uint8_t, 128> d{};
+    for (auto& b : d) b = static_cast<std::uint8_t>(byte(rng));
+    s.descriptors.push_back(d);
+  }
+  const Camera camera = Camera::Create(CameraModelId::kSimplePinhole, kFocal, kWidth, kHeight);
+  const auto observe = [&](double cx, std::uint32_t seed) {
+    ImageFeatures f = Observe(s, camera, NadirCamFromMap({cx, 0, 30}, 0), 0.3, seed);
+    std::mt19937 r(seed);
+    for (auto& b : f.descriptors) b = static_cast<std::uint8_t>(std::clamp(b + jitter(r), 0, 255));
+    return f;
+  };
+  std::vector<ImageFeatures> strip;
+  for (const double cx : {-75.0, -45.0, -15.0, 15.0, 45.0, 75.0}) strip.push_back(observe(cx, 200 + static_cast<std::uint32_t>(strip.size())));
+  strip.push_back(ImageFeatures{});  // a photo without features: never ranked
+  const ImageFeatures query = observe(3, 300);
+  std::vector<const ImageFeatures*> photos;
+  for (const ImageFeatures& f : strip) photos.push_back(&f);
+  const PhotoRetrieval retrieval(photos, PhotoRetrievalOptions());
+  EXPECT_EQ(retrieval.indexed_descriptors(), [&] { size_t n = 0; for (const auto& f : strip) n += f.size(); return n; }());
+  const std::vector<RetrievedPhoto> ranked = retrieval.Rank(query);
+  ASSERT_GE(ranked.size(), 2u);
+  // The two photos 12 and 18 m away (overlaps 72 % and 58 % of the width) first, the nearer one on top.
+  EXPECT_EQ(ranked[0].index, 3);
+  EXPECT_EQ(ranked[1].index, 2);
+  EXPECT_GT(ranked[1].votes, 200);
+  for (size_t i = 2; i < ranked.size(); ++i) EXPECT_LT(ranked[i].votes, ranked[1].votes / 2) << ranked[i].index;
+  for (const RetrievedPhoto& r : ranked) {
+    EXPECT_NE(r.index, 0) << "75 m from the query: no shared point";
+    EXPECT_NE(r.index, 5);
+    EXPECT_NE(r.index, 6);
+  }
+  // The query among the indexed photos: it never ranks itself, and its neighbours still do.
+  photos.push_back(&query);
+  const PhotoRetrieval with_query(photos, PhotoRetrievalOptions());
+  const std::vector<RetrievedPhoto> again = with_query.Rank(query, static_cast<int>(photos.size()) - 1);
+  ASSERT_GE(again.size(), 2u);
+  EXPECT_EQ(again[0].index, 3);
+  EXPECT_EQ(again[1].index, 2);
+  for (const RetrievedPhoto& r : again) EXPECT_NE(r.index, static_cast<int>(photos.size()) - 1);
+  // Bad options name their field.
+  PhotoRetrievalOptions bad;
+  bad.tie_ratio = 1.5;
+  try {
+    PhotoRetrieval r(photos, bad);
+    FAIL() << "accepted tie_ratio 1.5";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("tie_ratio"), std::string::npos) << e.what();
+  }
+}
 }  // namespace
 }  // namespace geoloc

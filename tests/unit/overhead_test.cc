@@ -414,6 +414,19 @@ TEST(DecideOverheadPose, EachRuleOnItsOwnEvidence) {
   e = good;
   e.position_sigma_m = 0.6;
   EXPECT_TRUE(starts(reason(e), "poorly constrained")) << reason(e);
+  // Refused by the prior gate alone: marked, so that it rivals the photo's other poses; refused by the prior gate
+  // and a later rule too: the prior gate's reason (the first that fails), not marked.
+  e = good;
+  e.prior_chi2 = 17;
+  OverheadPoseDecision priors_only = DecideOverheadPose(e, o);
+  EXPECT_FALSE(priors_only.accepted);
+  EXPECT_TRUE(priors_only.refused_by_priors_only);
+  EXPECT_TRUE(starts(priors_only.reason, "inconsistent with the sensor priors")) << priors_only.reason;
+  e.position_sigma_m = 0.6;
+  priors_only = DecideOverheadPose(e, o);
+  EXPECT_FALSE(priors_only.refused_by_priors_only);
+  EXPECT_TRUE(starts(priors_only.reason, "inconsistent with the sensor priors")) << priors_only.reason;
+  EXPECT_FALSE(DecideOverheadPose(good, o).refused_by_priors_only);
 }
 
 // The choice among a photo's verified hypotheses: nadir poses at given camera centres, on given corners, with a
@@ -480,6 +493,46 @@ TEST(ChooseVerifiedPose, OnePoseOutranksOrAmbiguity) {
   EXPECT_TRUE(r.localized);
   EXPECT_EQ(r.scores.at("corner_inliers"), 5);
   EXPECT_EQ(r.scores.at("same_pose_hypotheses"), 1);
+  // A pose on no corner that the sensors admitted, against one 4.4 m away on one corner at a lower chamfer cost that
+  // the prior gate alone refused (low survey photo 59: that one the truth, its GPS fix 2.9 sigmas off): ambiguous.
+  const Eigen::Vector3d near(14.4, 20, 60);
+  const auto rival = [&](int corners, double chamfer_px, bool by_priors_only) {
+    LocalizationResult h = hypothesis(near, corners, false);
+    h.reason = "inconsistent with the sensor priors: the refined camera is 8.7 m from the GPS fix";
+    h.scores["chamfer_mean_px"] = chamfer_px;
+    if (by_priors_only) h.scores["refused_by_priors_only"] = 1;
+    return h;
+  };
+  LocalizationResult weak = hypothesis(here, 0, true);
+  weak.scores["chamfer_mean_px"] = 3.1;
+  for (const bool rival_first : {true, false}) {
+    r = ChooseVerifiedPose(rival_first ? std::vector<LocalizationResult>{rival(1, 1.5, true), weak} : std::vector<LocalizationResult>{weak, rival(1, 1.5, true)}, o);
+    EXPECT_FALSE(r.localized);
+    EXPECT_EQ(r.reason.rfind("ambiguous: the pose on 0 corners (chamfer 3.10 px) lies 4.4 m from one on 1 corners that fits the photo better (chamfer 1.50 px) but "
+                             "is inconsistent with the sensor priors",
+                             0),
+              0u)
+        << r.reason;
+    EXPECT_LT((r.CameraCentre() - here).norm(), 1e-9);  // the rejected pose is the one the sensors admitted
+    EXPECT_NEAR(r.scores.at("rival_distance_m"), 4.4, 1e-9);
+  }
+  // The rival refused by another rule too, fitting worse (as many corners at a higher cost, or fewer), the kept pose
+  // on min_corners corners, the rule off, or the rival the same pose (within 4 sigmas): the sensors' pose stands.
+  EXPECT_TRUE(ChooseVerifiedPose({weak, rival(1, 1.5, false)}, o).localized);
+  EXPECT_TRUE(ChooseVerifiedPose({weak, rival(0, 3.5, true)}, o).localized);
+  EXPECT_FALSE(ChooseVerifiedPose({weak, rival(0, 2.5, true)}, o).localized);
+  LocalizationResult one_corner = weak;
+  one_corner.scores["corner_inliers"] = 1;
+  EXPECT_TRUE(ChooseVerifiedPose({one_corner, rival(0, 1.0, true)}, o).localized);
+  LocalizationResult strong = hypothesis(here, 4, true);
+  strong.scores["chamfer_mean_px"] = 3.1;
+  EXPECT_TRUE(ChooseVerifiedPose({strong, rival(5, 1.5, true)}, o).localized);
+  OverheadLocalizerOptions sensors_decide;
+  sensors_decide.rivals_refused_by_priors = false;
+  EXPECT_TRUE(ChooseVerifiedPose({weak, rival(1, 1.5, true)}, sensors_decide).localized);
+  LocalizationResult same = rival(1, 1.5, true);
+  same.cam_from_map = weak.cam_from_map * Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.1, 0, 0));
+  EXPECT_TRUE(ChooseVerifiedPose({weak, same}, o).localized);
   // None verifies: the first is reported.
   r = ChooseVerifiedPose({hypothesis(here, 1, false), hypothesis(there, 0, false)}, o);
   EXPECT_FALSE(r.localized);

@@ -33,6 +33,7 @@
 #include "localization/ground/ground_localizer.h"
 #include "localization/overhead/neighbour_registration.h"
 #include "localization/overhead/overhead_localizer.h"
+#include "localization/overhead/photo_retrieval.h"
 #include "tools/common/cli.h"
 #include "tools/localize/plots.h"
 
@@ -62,6 +63,7 @@ struct ImageCliOptions {
   bool register_from_neighbours = false;  // batch, overhead: refused photos registered from overlapping localized ones
   NeighbourRegistrationOptions neighbours;
   int neighbour_max_photos = 6;           // localized photos tried per refused photo, the nearest
+  std::string neighbour_candidates = "auto";  // auto: around the GPS fix, else by retrieval; gps-time: ... else by capture time; retrieval
   int neighbour_rounds = 3;               // passes (photos registered in one are neighbours in the next)
   bool neighbour_map_surfaces = true;     // where triangulation fails: matched keypoints ended on the map's ground and roofs
 };
@@ -70,7 +72,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
   if (c.mode == "overhead") {
     const OverheadLocalizerOptions& o = c.overhead;
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px}, {"map_sigma_m", o.map_sigma_m},
-            {"jackknife_covariance", o.jackknife_covariance}, {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
+            {"jackknife_covariance", o.jackknife_covariance}, {"rivals_refused_by_priors", o.rivals_refused_by_priors}, {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"min_template_px", o.min_template_px}, {"min_template_alt_px", o.min_template_alt_px}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners},
             {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"facade_shift_retry", o.facade_shift_retry}, {"altitude_restart", o.altitude_restart}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
@@ -85,7 +87,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
             {"photo_utc_offset_h", std::isfinite(c.photo_utc_offset_h) ? nlohmann::ordered_json(c.photo_utc_offset_h) : nlohmann::ordered_json()},
             {"flight_log_gps_sigma_m", c.log_match.gps_sigma_m}, {"flight_log_clock_sigma_s", c.log_match.clock_sigma_s},
             {"flight_log_photo_events", c.log_match.use_photo_events}, {"gps_correlation_s", c.gps_correlation_s},
-            {"register_from_neighbours", c.register_from_neighbours}, {"neighbour_min_inliers", c.neighbours.min_inliers}, {"neighbour_max_photos", c.neighbour_max_photos},
+            {"register_from_neighbours", c.register_from_neighbours}, {"neighbour_min_inliers", c.neighbours.min_inliers}, {"neighbour_max_photos", c.neighbour_max_photos}, {"neighbour_candidates", c.neighbour_candidates},
             {"neighbour_rounds", c.neighbour_rounds}, {"neighbour_map_surfaces", c.neighbour_map_surfaces}};
   }
   const GroundLocalizerOptions& o = c.loc;
@@ -348,6 +350,9 @@ std::unique_ptr<LoadedMap> LoadForLocalization(ImageCliOptions& o) {
     o.neighbours.Check();
     if (o.neighbour_max_photos < o.neighbours.min_views) throw InputError("--neighbour-max-photos", "value", std::to_string(o.neighbour_max_photos), ">= 2");
     if (o.neighbour_rounds < 1) throw InputError("--neighbour-rounds", "value", std::to_string(o.neighbour_rounds), ">= 1");
+    if (o.neighbour_candidates != "auto" && o.neighbour_candidates != "gps-time" && o.neighbour_candidates != "retrieval") {
+      throw InputError("--neighbour-candidates", "value", o.neighbour_candidates, "auto, gps-time or retrieval");
+    }
   }
   auto lm = std::make_unique<LoadedMap>();
   const auto t_load = Clock::now();
@@ -522,7 +527,10 @@ void RetryWithNeighbourGps(const BatchOptions& o, const LoadedMap& lm, ResultsSt
 // Batch, --register-from-neighbours: each photo the shape matcher refused is registered from the localized photos
 // that overlap it (RegisterFromLocalizedNeighbours: SIFT matches, points triangulated from two or more of them, PnP,
 // the sensor priors' gate). Candidates: the localized photos whose centres lie within the refused photo's ground
-// footprint diagonal (plus 3 GPS sigmas) of its GPS fix, nearest first; without a fix, the nearest in capture time.
+// footprint diagonal (plus 3 GPS sigmas) of its GPS fix, nearest first; without a fix, those that share the most
+// SIFT descriptors with it (PhotoRetrieval over every localized photo: no capture time needed, and the survey's
+// neighbouring strips found too); --neighbour-candidates gps-time: without a fix, the nearest in capture time (as
+// before session 25); retrieval: by retrieval for every photo.
 // Photos registered in one round are neighbours in the next (at most neighbour_rounds). A photo whose candidates
 // have not changed since its last try is not tried again. The result replaces the refused one, which is kept in it
 // under "shape_matching"; a failed try is recorded in the refused result under "neighbour_registration".
@@ -649,7 +657,7 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
       const OverheadPrior prior = OverheadPriorOfFile(s.path, lm.ctx, &tags, &log_match);
       s.time_s = CaptureClockTime(tags, s.path, lm.ctx);
       if (prior.position_xy) s.fix_xy = *prior.position_xy, s.fix_sigma_m = prior.position_sigma_m;
-      if (!s.localized && !s.fix_xy && !s.time_s) ++refused_without_position;
+      if (!s.localized && cli.neighbour_candidates == "gps-time" && !s.fix_xy && !s.time_s) ++refused_without_position;
       if (prior.camera_z_m && lm.ctx.file_camera) {
         const Camera& c = *lm.ctx.file_camera;
         s.footprint_m = std::max(0.0, *prior.camera_z_m - ground_z) * std::hypot(c.width, c.height) / c.MeanFocalLength();
@@ -836,11 +844,45 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
     struct Try {
       Shot* shot;
       std::vector<const Shot*> neighbours;
+      std::string by;  // how the candidates were found: "gps", "time" or "retrieval"
     };
+    // Retrieval, where it ranks the candidates: one index over every localized photo's descriptors this round.
+    const auto by_retrieval = [&](const Shot& s) { return cli.neighbour_candidates == "retrieval" || (cli.neighbour_candidates == "auto" && !s.fix_xy); };
+    std::unique_ptr<PhotoRetrieval> retrieval;
+    std::vector<const Shot*> indexed;  // retrieval's photo index -> shot
+    if (std::any_of(shots.begin(), shots.end(), [&](const Shot& s) { return !s.localized && by_retrieval(s); })) {
+      std::vector<std::string> need;
+      for (const Shot& s : shots) {
+        if (s.localized || by_retrieval(s)) need.push_back(s.path);
+      }
+      ensure_features(need);
+      std::vector<const ImageFeatures*> indexed_features;
+      for (const Shot& s : shots) {
+        if (!s.localized) continue;
+        indexed.push_back(&s);
+        indexed_features.push_back(features.at(s.path).get());
+      }
+      retrieval = std::make_unique<PhotoRetrieval>(indexed_features, PhotoRetrievalOptions());
+    }
     std::vector<Try> tries;
     for (Shot& s : shots) {
-      if (s.localized || (!s.fix_xy && !s.time_s)) continue;
-      Try t{&s, s.fix_xy ? nearest_localized(*s.fix_xy, s.footprint_m + 3 * s.fix_sigma_m, &s) : nearest_in_time(*s.time_s, &s)};
+      if (s.localized) continue;
+      Try t{&s, {}, ""};
+      if (by_retrieval(s)) {
+        t.by = "retrieval";
+        for (const RetrievedPhoto& r : retrieval->Rank(*features.at(s.path))) {
+          if (static_cast<int>(t.neighbours.size()) == cli.neighbour_max_photos) break;
+          t.neighbours.push_back(indexed[static_cast<size_t>(r.index)]);
+        }
+      } else if (s.fix_xy) {
+        t.by = "gps";
+        t.neighbours = nearest_localized(*s.fix_xy, s.footprint_m + 3 * s.fix_sigma_m, &s);
+      } else if (s.time_s) {
+        t.by = "time";
+        t.neighbours = nearest_in_time(*s.time_s, &s);
+      } else {
+        continue;  // gps-time, neither known (counted)
+      }
       if (static_cast<int>(t.neighbours.size()) < min_neighbours) continue;
       std::vector<std::string> names;
       for (const Shot* n : t.neighbours) names.push_back(n->photo.name);
@@ -886,10 +928,12 @@ void RegisterFromNeighbours(const BatchOptions& o, const LoadedMap& lm, ResultsS
           if (reg.result.localized) {
             // (its own measurement under the name localized_from gives it)
             j = registered_json(reg, NamedSources(reg, fs::path(s.path).filename().string()), s, camera, round + 1, {{"status", s.result.value("status", std::string())}, {"reason", s.result.value("reason", std::string())}});
+            j["registered_from"]["candidates_by"] = tries[i].by;
             ok = true;
           } else {
             j = s.result;
-            j["neighbour_registration"] = {{"reason", reg.result.reason}, {"points", reg.num_points}, {"round", round + 1}, {"neighbours", NeighboursJson(reg)}, {"tried_with", names}};
+            j["neighbour_registration"] = {{"reason", reg.result.reason}, {"points", reg.num_points}, {"round", round + 1}, {"neighbours", NeighboursJson(reg)}, {"tried_with", names},
+                                           {"candidates_by", tries[i].by}};
             if (!reg.result.scores.empty()) j["neighbour_registration"]["scores"] = reg.result.scores;
             if (reg.result.has_pose) {  // for diagnosis, as a refused shape-matching pose is kept
               j["neighbour_registration"]["rejected_pose"] = {{"cam_from_map", CamFromMapJson(reg.result.cam_from_map)}};
@@ -1447,6 +1491,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_flag("--altitude-restart", v.altitude_restart, "overhead: a chamfer minimum that refines onto fewer than --min-corners corners is refined "
               "again from the altitude's height, both verified, the one on more corners standing where they are one pose (default: off; on the "
               "benchmarks it fixed one pose and added two 0.5 m off, docs/benchmarks.md)");
+  c->add_flag("--no-prior-refused-rivals{false}", v.rivals_refused_by_priors, "overhead: let the sensors decide a pose on fewer than --min-corners corners "
+              "even where a pose elsewhere fits the photo better and only the prior gate refused it (default: neither is reported, \"ambiguous\")");
   c->add_flag("--no-jackknife-covariance{false}", v.jackknife_covariance, "overhead: report the covariance of the adjustment's model alone (default: the "
               "centre's covariance widened to the delete-one jackknife's, the pose re-solved without each corner and each map line, where that is larger: "
               "one wrong correspondence that the rest fit shows in it; score jackknife_position_sigma_m)");
@@ -1524,7 +1570,12 @@ void AddBatchCommand(CLI::App& app) {
               "registered from its neighbours too, and replaced (or refused) where the two disagree by 3 sigmas and 1 m");
   c->add_option("--neighbour-min-inliers", o->image.neighbours.min_inliers, "With --register-from-neighbours: PnP inliers a registered pose needs")->capture_default_str();
   c->add_option("--neighbour-max-photos", o->image.neighbour_max_photos, "With --register-from-neighbours: localized photos tried per refused photo, "
-                "the nearest to its GPS fix (within its footprint diagonal + 3 GPS sigmas) or in capture time")->capture_default_str();
+                "the nearest to its GPS fix (within its footprint diagonal + 3 GPS sigmas), the best retrieved or the nearest in capture time "
+                "(--neighbour-candidates)")->capture_default_str();
+  c->add_option("--neighbour-candidates", o->image.neighbour_candidates, "With --register-from-neighbours: where a refused photo's candidates "
+                "come from: auto = around its GPS fix, and without a fix the localized photos sharing the most SIFT descriptors with it "
+                "(retrieval: votes of its 1500 largest-scale keypoints' nearest neighbours); gps-time = without a fix, the nearest in capture "
+                "time (photos with neither are not tried); retrieval = by retrieval for every photo")->capture_default_str();
   c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds (photos registered in one are neighbours "
                 "in the next)")->capture_default_str();
   c->add_option("--neighbour-map-surfaces", o->image.neighbour_map_surfaces, "With --register-from-neighbours: a keypoint seen in one localized "
