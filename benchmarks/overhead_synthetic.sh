@@ -7,7 +7,9 @@
 #      A2. the same on two more campuses (seeds 21 and 31), not the scenes the defaults were first set on;
 #   B. multi-level vs single-scale at 30-50 m over buildings of 15-25 m; B2. two more such scenes (seeds 22, 32);
 #      B3. B's photos with GPS errors correlated in time, corrected by localized neighbours (and wrongly assumed so);
-#   C. real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over (seed 13; and seed 23);
+#      B4. B's scenes with the registration from localized neighbours (--register-from-neighbours);
+#   C. surveys (a low one with GPS and without, the campus without) by shape matching alone and with the registration;
+#      real buildings from CityJSON (Rotterdam LoD2), ground-scanned and flown over (seed 13; and seed 23);
 #   D. speed: 4000 x 2250 photos, 3 levels, no GPS, a 200 x 200 m search window, one core;
 #   E. FDCM vs brute-force chamfer matching on the same search (Google Benchmark kernel).
 # The drone gimbals of every scene report their tilt (pitch, roll) with a 0.1 deg error per axis, as a real
@@ -15,7 +17,7 @@
 # so give another WORK_DIR for another value). The localizer's --tilt-sigma stays at its default, 0.2 deg. Every run
 # states the altitude's accuracy as the scenes' XMP RelativeAltitude has it, 0.3 m (ALTITUDE_SIGMA; the localizer's
 # default, for a drone whose barometer and take-off height nobody stated, is 1 m).
-# Usage: [GIMBAL_TILT_SIGMA=0.1] [ALTITUDE_SIGMA=0.3] benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 15 minutes on 2 cores)
+# Usage: [GIMBAL_TILT_SIGMA=0.1] [ALTITUDE_SIGMA=0.3] benchmarks/overhead_synthetic.sh BUILD_DIR [WORK_DIR]   (about 30 minutes on 2 cores)
 set -euo pipefail
 build=${1:-build}; work=${2:-$(mktemp -d)}
 gimbal_tilt_sigma=${GIMBAL_TILT_SIGMA:-0.1}  # degrees
@@ -113,12 +115,16 @@ for s in low low22 low32; do
   run $s neighbours --strategy multi-level --register-from-neighbours
 done
 # C. Surveys (--drone-survey 0.7,0.6: parallel strips, 70 % forward and 60 % side overlap, one altitude): the low
-# scene of B flown as a survey at 42.5 m (60 photos, with GPS), and the campus of A at 90 m without GPS (40 photos;
-# the registration's candidates are then the photos nearest in capture time, the strip's neighbours); each by
-# shape matching alone and with --register-from-neighbours.
+# scene of B flown as a survey at 42.5 m (60 photos, with GPS and without), and the campus of A at 90 m without GPS
+# (40 photos); each by shape matching alone and with --register-from-neighbours. Without GPS the registration's
+# candidates come from retrieval (the localized photos sharing the most SIFT descriptors); on the low survey also
+# from the capture times (--neighbour-candidates gps-time: the photos before and after, the pass before session 25).
 scene low_sv --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 60 --drone-altitude 35,50 --drone-tilt 5 --drone-survey 0.7,0.6
 run low_sv gps --strategy multi-level
 run low_sv gps-neighbours --strategy multi-level --register-from-neighbours
+run low_sv nogps --strategy multi-level --no-gps
+run low_sv nogps-neighbours --strategy multi-level --no-gps --register-from-neighbours
+run low_sv nogps-neighbours-time --strategy multi-level --no-gps --register-from-neighbours --neighbour-candidates gps-time
 scene campus_sv --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5 --drone-survey 0.7,0.6
 run campus_sv nogps --no-gps
 run campus_sv nogps-neighbours --no-gps --register-from-neighbours

@@ -2322,7 +2322,7 @@ LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, 
     chosen = i;
   }
   // A pose on fewer than min_corners corners that the sensors admitted (GPS window, facades) against a pose
-  // elsewhere that fits the photo better (more corners, or as many at a lower chamfer cost) and that the sensor-prior
+  // elsewhere that fits the photo better (as many corners or more, at a lower chamfer cost) and that the sensor-prior
   // gate alone refused: the photo and the sensors disagree, and a GPS fix can be 3 sigmas off where a corner is not
   // (low survey photo 59: the truth on 1 corner, 96 % of its facades explained, refused 2.9 GPS sigmas from its
   // fix; a pose 4.3 m off on no corner, 1.45 sigmas from it, reported with a 0.1 m sigma). Neither is reported.
@@ -2333,7 +2333,9 @@ LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, 
       if (ca >= o.min_corners || b.localized || !b.has_pose || !b.scores.count("refused_by_priors_only") || same_pose(a, b)) continue;
       const double cb = b.scores.at("corner_inliers");
       const double cost_a = a.scores.at("chamfer_mean_px"), cost_b = b.scores.at("chamfer_mean_px");
-      if (!(cb > ca || (cb == ca && cost_b < cost_a))) continue;
+      // Better on both counts: a rival on more corners at a higher chamfer cost (low seed 12 photo 20 with a GPS
+      // bias: the truth on 1 corner at 2.85 px, a pose 13.6 m off on 2 at 3.94 px and 4.6 GPS sigmas) is no rival.
+      if (!(cb >= ca && cost_b < cost_a)) continue;
       const double d = (a.cam_from_map.InverseTranslation() - b.cam_from_map.InverseTranslation()).head<2>().norm();
       LocalizationResult out = a;
       out.scores["rival_distance_m"] = d;

@@ -113,7 +113,7 @@ struct OverheadLocalizerOptions {
   double outrank_prior_chi2 = 9.21;      // ... and of two the sensors tell apart (GPS, altitude and gimbal tilt chi-square lower by this, 2 ln 100:
                                          // odds of 100 to 1), the one they favour (0: never)
   bool rivals_refused_by_priors = true;  // a pose on < min_corners corners is refused as ambiguous against a verified pose elsewhere that fits the
-                                         // photo better (more corners, or as many at a lower chamfer cost) and that the prior gate alone refused
+                                         // photo better (as many corners or more, at a lower chamfer cost) and that the prior gate alone refused
   int verify_hypotheses = 3;             // distinct chamfer minima (this far apart) refined in 6-DoF and verified; the verified one is kept
   int verify_hypotheses_no_gps = 10;     // ... without a GPS fix (look-alikes abound over a whole map: the truth verified too makes a wrong pose "ambiguous")
   double verify_cost_margin = 0.5;       // ... among those within this relative chamfer cost of the best ...

@@ -516,10 +516,12 @@ TEST(ChooseVerifiedPose, OnePoseOutranksOrAmbiguity) {
     EXPECT_LT((r.CameraCentre() - here).norm(), 1e-9);  // the rejected pose is the one the sensors admitted
     EXPECT_NEAR(r.scores.at("rival_distance_m"), 4.4, 1e-9);
   }
-  // The rival refused by another rule too, fitting worse (as many corners at a higher cost, or fewer), the kept pose
+  // The rival refused by another rule too, fitting worse (as many corners or more at a higher cost, or fewer at a
+  // lower one: low seed 12 photo 20, the truth on 1 corner at 2.85 px, a rival on 2 at 3.94 px), the kept pose
   // on min_corners corners, the rule off, or the rival the same pose (within 4 sigmas): the sensors' pose stands.
   EXPECT_TRUE(ChooseVerifiedPose({weak, rival(1, 1.5, false)}, o).localized);
   EXPECT_TRUE(ChooseVerifiedPose({weak, rival(0, 3.5, true)}, o).localized);
+  EXPECT_TRUE(ChooseVerifiedPose({weak, rival(2, 3.5, true)}, o).localized);
   EXPECT_FALSE(ChooseVerifiedPose({weak, rival(0, 2.5, true)}, o).localized);
   LocalizationResult one_corner = weak;
   one_corner.scores["corner_inliers"] = 1;

@@ -64,7 +64,7 @@ struct ImageCliOptions {
   NeighbourRegistrationOptions neighbours;
   int neighbour_max_photos = 6;           // localized photos tried per refused photo, the nearest
   std::string neighbour_candidates = "auto";  // auto: around the GPS fix, else by retrieval; gps-time: ... else by capture time; retrieval
-  int neighbour_rounds = 3;               // passes (photos registered in one are neighbours in the next)
+  int neighbour_rounds = 10;              // passes (photos registered in one are neighbours in the next; it stops at a round that registers none)
   bool neighbour_map_surfaces = true;     // where triangulation fails: matched keypoints ended on the map's ground and roofs
 };
 
@@ -1576,8 +1576,8 @@ void AddBatchCommand(CLI::App& app) {
                 "come from: auto = around its GPS fix, and without a fix the localized photos sharing the most SIFT descriptors with it "
                 "(retrieval: votes of its 1500 largest-scale keypoints' nearest neighbours); gps-time = without a fix, the nearest in capture "
                 "time (photos with neither are not tried); retrieval = by retrieval for every photo")->capture_default_str();
-  c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds (photos registered in one are neighbours "
-                "in the next)")->capture_default_str();
+  c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds at most (photos registered in one are "
+                "neighbours in the next; the pass stops at a round that registers none)")->capture_default_str();
   c->add_option("--neighbour-map-surfaces", o->image.neighbour_map_surfaces, "With --register-from-neighbours: a keypoint seen in one localized "
                 "photo ends on the map's surfaces (that photo's ray down to the first height level whose closed footprints hold it, "
                 "else the ground plane fitted to the walls' feet) where the triangulated points cannot register the photo (too few, or "
