@@ -54,6 +54,7 @@ EOF
 scene campus --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
 run campus gps
 run campus nogps --no-gps
+run campus nogps-neighbours --no-gps --register-from-neighbours  # the refused photos registered from overlapping localized ones (candidates by retrieval)
 scene campus_gps5 --seed 11 --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5 --drone-gps-sigma 5
 gps_errors() {  # scene: the horizontal errors of its photos' EXIF GPS fixes against their true positions
   python3 - "$work/$1/scene.json" <<'PY'
@@ -91,6 +92,7 @@ for seed in 21 31; do
   scene campus$seed --seed $seed --buildings 10 --stations 40 --drone-images 40 --drone-tilt 5
   run campus$seed gps
   run campus$seed nogps --no-gps
+  run campus$seed nogps-neighbours --no-gps --register-from-neighbours
 done
 scene low --seed 12 --buildings 10 --stations 40 --levels 15,20,25 --drone-images 30 --drone-altitude 35,50 --drone-tilt 5
 run low multi-level --strategy multi-level
