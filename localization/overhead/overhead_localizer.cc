@@ -463,6 +463,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(outrank_corner_ratio == 0 || outrank_corner_ratio >= 1)) bad("outrank_corner_ratio", outrank_corner_ratio, "expected 0 (off) or >= 1");
   if (!(outrank_prior_chi2 >= 0)) bad("outrank_prior_chi2", outrank_prior_chi2, "expected >= 0 (0: off)");
   if (!(map_sigma_m >= 0 && map_sigma_m <= 10)) bad("map_sigma_m", map_sigma_m, "expected [0, 10] m");
+  if (!(max_position_sigma_m >= 0)) bad("max_position_sigma_m", max_position_sigma_m, "expected >= 0 m (0: no limit)");
   if (!(extend_segments_px >= 0 && extend_segments_px <= 1000)) bad("extend_segments_px", extend_segments_px, "expected [0, 1000]");
   if (!(prior_gate_probability >= 0 && prior_gate_probability < 1)) bad("prior_gate_probability", prior_gate_probability, "expected [0, 1)");
   if (!(few_corner_prior_gate_probability >= 0 && few_corner_prior_gate_probability < 1)) {
@@ -1056,7 +1057,7 @@ OverheadPoseDecision DecideOverheadPose(const OverheadPoseEvidence& e, const Ove
     return refuse_after_priors("reprojection RMS " + Fmt(e.reprojection_rms_px) + " px is too high for a pose on " + std::to_string(e.corner_inliers) + " corners");
   }
   if (!e.has_covariance) return refuse_after_priors("degenerate: the pose covariance is rank-deficient");
-  if (e.position_sigma_m > o.max_position_sigma_m) {
+  if (o.max_position_sigma_m > 0 && e.position_sigma_m > o.max_position_sigma_m) {
     return refuse_after_priors("poorly constrained: position sigma " + Fmt(e.position_sigma_m) + " m (at most " + Fmt(o.max_position_sigma_m) + ")");
   }
   if (!prior_problem.empty()) {

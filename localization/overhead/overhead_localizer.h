@@ -131,7 +131,7 @@ struct OverheadLocalizerOptions {
   double line_sample_px = 25;            // image segments give a line residual every this many px (detail px)
   double tilt_sigma_deg = 0.2;           // 1-sigma of the gimbal tilt prior in the adjustment (stabilized gimbal: ~0.1-0.3 deg)
   bool refine_focal = false;             // also adjust the focal length (a factor on the camera's)
-  double max_position_sigma_m = 0.5;     // pose covariance: larger position sigma means not localized
+  double max_position_sigma_m = 0.75;    // pose covariance: larger RMS position sigma per axis means not localized, metres (0: no limit)
   double map_sigma_m = 0.03;             // the map's own accuracy (wall tops, corners), metres: each image residual's variance in the covariance adds it at its depth
   bool jackknife_covariance = true;      // the centre covariance widened to the delete-one-correspondence jackknife's (each corner, each map line) where it is larger
   double min_explained_share = 0.6;      // wall tops in view (by length) that image edges must explain at the final pose

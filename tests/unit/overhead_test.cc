@@ -412,8 +412,14 @@ TEST(DecideOverheadPose, EachRuleOnItsOwnEvidence) {
   e.has_covariance = false;
   EXPECT_TRUE(starts(reason(e), "degenerate")) << reason(e);
   e = good;
+  e.position_sigma_m = 0.8;  // above 0.75 m
+  EXPECT_TRUE(starts(reason(e), "poorly constrained: position sigma 0.80 m (at most 0.75)")) << reason(e);
   e.position_sigma_m = 0.6;
-  EXPECT_TRUE(starts(reason(e), "poorly constrained")) << reason(e);
+  EXPECT_TRUE(DecideOverheadPose(e, o).accepted) << reason(e);
+  OverheadLocalizerOptions no_limit;
+  no_limit.max_position_sigma_m = 0;
+  e.position_sigma_m = 5;
+  EXPECT_TRUE(DecideOverheadPose(e, no_limit).accepted) << DecideOverheadPose(e, no_limit).reason;
   // Refused by the prior gate alone: marked, so that it rivals the photo's other poses; refused by the prior gate
   // and a later rule too: the prior gate's reason (the first that fails), not marked.
   e = good;
@@ -422,7 +428,7 @@ TEST(DecideOverheadPose, EachRuleOnItsOwnEvidence) {
   EXPECT_FALSE(priors_only.accepted);
   EXPECT_TRUE(priors_only.refused_by_priors_only);
   EXPECT_TRUE(starts(priors_only.reason, "inconsistent with the sensor priors")) << priors_only.reason;
-  e.position_sigma_m = 0.6;
+  e.position_sigma_m = 0.8;
   priors_only = DecideOverheadPose(e, o);
   EXPECT_FALSE(priors_only.refused_by_priors_only);
   EXPECT_TRUE(starts(priors_only.reason, "inconsistent with the sensor priors")) << priors_only.reason;
