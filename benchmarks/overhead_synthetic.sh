@@ -133,8 +133,10 @@ run campus_sv nogps-neighbours --no-gps --register-from-neighbours
 if [ -f "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" ]; then
   scene rotterdam --seed 13 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
   run rotterdam gps
+  run rotterdam gps-neighbours --register-from-neighbours
   scene rotterdam23 --seed 23 --cityjson "$data/cityjson-lod2/tests/data/rotterdam/rotterdam_subset.json" --stations 40 --drone-images 30 --drone-tilt 5
   run rotterdam23 gps
+  run rotterdam23 gps-neighbours --register-from-neighbours
 fi
 scene speed --seed 14 --buildings 10 --stations 30 --levels 6,14,24 --drone-images 5 --drone-width 4000 --drone-height 2250 --drone-tilt 3
 run speed nogps-200m --no-gps --search-radius 100
