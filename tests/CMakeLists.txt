@@ -55,6 +55,8 @@ geoloc_add_test(NAME cityjson_test SRCS integration/cityjson_test.cc DEPS geoloc
 target_compile_definitions(cityjson_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
 geoloc_add_test(NAME flight_log_chia_test SRCS integration/flight_log_chia_test.cc DEPS geoloc::flight_log geoloc::geometry geoloc::image_meta geoloc::text LABELS integration)
 target_compile_definitions(flight_log_chia_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
+geoloc_add_test(NAME photo_retrieval_chia_test SRCS integration/photo_retrieval_chia_test.cc DEPS geoloc::overhead_localizer geoloc::features geoloc::geometry geoloc::text LABELS integration)
+target_compile_definitions(photo_retrieval_chia_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
 geoloc_add_test(NAME delft_georef_test SRCS integration/delft_georef_test.cc DEPS geoloc::geodesy nlohmann_json::nlohmann_json LABELS integration)
 target_compile_definitions(delft_georef_test PRIVATE GEOLOC_SHARED_DATA_DIR="${GEOLOC_SHARED_DATA_DIR}")
 

@@ -32,8 +32,8 @@ std::vector<std::uint8_t> DescriptorsOf(const ImageFeatures& f, const std::vecto
 
 void PhotoRetrievalOptions::Check() const {
   if (keypoints_per_photo < 1) throw InputError("photo retrieval options", "keypoints_per_photo", std::to_string(keypoints_per_photo), "expected >= 1");
-  if (nearest < 1 || nearest > 64) throw InputError("photo retrieval options", "nearest", std::to_string(nearest), "expected 1-64");
-  if (!(tie_ratio > 0 && tie_ratio <= 1)) throw InputError("photo retrieval options", "tie_ratio", std::to_string(tie_ratio), "expected in (0, 1]");
+  if (nearest < 2 || nearest > 64) throw InputError("photo retrieval options", "nearest", std::to_string(nearest), "expected 2-64");
+  if (!(ratio > 0 && ratio < 1)) throw InputError("photo retrieval options", "ratio", std::to_string(ratio), "expected in (0, 1)");
   if (min_votes < 1) throw InputError("photo retrieval options", "min_votes", std::to_string(min_votes), "expected >= 1");
 }
 
@@ -69,19 +69,23 @@ std::vector<RetrievedPhoto> PhotoRetrieval::Rank(const ImageFeatures& query, int
   const int k = options_.nearest + (exclude >= 0 ? 1 : 0);
   const std::vector<std::vector<DescriptorMatch>> found = index_->Search(d.data(), rows.size(), k);
   std::vector<int> votes;
-  const double tie_sq = 1.0 / (options_.tie_ratio * options_.tie_ratio);
+  const double ratio_sq = options_.ratio * options_.ratio;
   std::vector<int> voted;
+  std::vector<const DescriptorMatch*> others;
   for (const std::vector<DescriptorMatch>& matches : found) {
-    voted.clear();
-    double nearest_sq = -1;
+    others.clear();
     for (const DescriptorMatch& m : matches) {
-      if (m.image_id < 0 || m.image_id == exclude) continue;
-      if (nearest_sq < 0) nearest_sq = m.distance_sq;
-      if (m.distance_sq > nearest_sq * tie_sq) break;  // nearest first: the rest are farther still
-      if (std::find(voted.begin(), voted.end(), m.image_id) != voted.end()) continue;
-      voted.push_back(m.image_id);
-      if (static_cast<size_t>(m.image_id) >= votes.size()) votes.resize(static_cast<size_t>(m.image_id) + 1, 0);
-      ++votes[static_cast<size_t>(m.image_id)];
+      if (m.image_id >= 0 && m.image_id != exclude) others.push_back(&m);
+    }
+    if (others.size() < static_cast<size_t>(options_.nearest)) continue;  // too few indexed descriptors for a background
+    const double background_sq = others.back()->distance_sq;
+    voted.clear();
+    for (const DescriptorMatch* m : others) {  // nearest first
+      if (m->distance_sq > ratio_sq * background_sq) break;
+      if (std::find(voted.begin(), voted.end(), m->image_id) != voted.end()) continue;
+      voted.push_back(m->image_id);
+      if (static_cast<size_t>(m->image_id) >= votes.size()) votes.resize(static_cast<size_t>(m->image_id) + 1, 0);
+      ++votes[static_cast<size_t>(m->image_id)];
     }
   }
   for (size_t i = 0; i < votes.size(); ++i) {

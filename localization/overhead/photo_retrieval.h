@@ -2,9 +2,12 @@
 // Which photos of a set overlap a query photo, from their SIFT descriptors alone: the image-retrieval step of
 // incremental SfM (COLMAP's vocabulary-tree matching, Schoenberger et al. 2016) done by voting over one FLANN
 // forest of every photo's descriptors (the map's DescriptorIndex, Muja & Lowe 2009). Each of the query's
-// descriptors votes for the photo that holds its nearest descriptor, and for every other photo whose nearest
-// descriptor is nearly as near (a scene point seen in several overlapping photos has a near-twin in each). The
-// registration from neighbours ranks its candidates so where a photo has no GPS fix and no capture time.
+// descriptors looks at its `nearest` nearest indexed descriptors; the farthest of them is the background (a scene
+// point is seen in a few photos, not in that many), and every photo whose nearest descriptor among them lies within
+// `ratio` x the background distance gets a vote: Lowe's ratio test against the background rather than the second
+// nearest, which in overlapping photos is often the same point's twin. (Votes for the nearest descriptor's photo
+// alone, and its near-ties, gave every photo of the real Chia flight 300-570 votes, overlapping or not.) The
+// registration from neighbours ranks its candidates so where a photo has no GPS fix.
 #include <memory>
 #include <string>
 #include <vector>
@@ -17,8 +20,8 @@ class DescriptorIndex;
 
 struct PhotoRetrievalOptions {
   int keypoints_per_photo = 1500;  // the largest-scale keypoints of each photo indexed (and of the query searched)
-  int nearest = 5;                 // nearest indexed descriptors looked at per query descriptor
-  double tie_ratio = 0.8;          // a photo's nearest among them votes when within distance(nearest) / tie_ratio
+  int nearest = 8;                 // nearest indexed descriptors looked at per query descriptor; the farthest is the background
+  double ratio = 0.7;              // a photo votes when its nearest among them is within ratio x the background distance
   int min_votes = 15;              // a photo ranks with this many votes at least
   void Check() const;              // throws InputError naming the bad field
 };

@@ -521,12 +521,12 @@ TEST(PhotoRetrieval, RanksThePhotosThatShareTheQuerysPoints) {
   for (const RetrievedPhoto& r : again) EXPECT_NE(r.index, static_cast<int>(photos.size()) - 1);
   // Bad options name their field.
   PhotoRetrievalOptions bad;
-  bad.tie_ratio = 1.5;
+  bad.ratio = 1.5;
   try {
     PhotoRetrieval r(photos, bad);
-    FAIL() << "accepted tie_ratio 1.5";
+    FAIL() << "accepted ratio 1.5";
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("tie_ratio"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("ratio"), std::string::npos) << e.what();
   }
 }
 }  // namespace

@@ -1576,7 +1576,7 @@ void AddBatchCommand(CLI::App& app) {
                 "(--neighbour-candidates)")->capture_default_str();
   c->add_option("--neighbour-candidates", o->image.neighbour_candidates, "With --register-from-neighbours: where a refused photo's candidates "
                 "come from: auto = around its GPS fix, and without a fix the localized photos sharing the most SIFT descriptors with it "
-                "(retrieval: votes of its 1500 largest-scale keypoints' nearest neighbours); gps-time = without a fix, the nearest in capture "
+                "(retrieval: its 1500 largest-scale keypoints vote for the photos holding a descriptor within 0.7 x the distance of their 8th nearest); gps-time = without a fix, the nearest in capture "
                 "time (photos with neither are not tried); retrieval = by retrieval for every photo")->capture_default_str();
   c->add_option("--neighbour-rounds", o->image.neighbour_rounds, "With --register-from-neighbours: rounds at most (photos registered in one are "
                 "neighbours in the next; the pass stops at a round that registers none)")->capture_default_str();
