@@ -17,15 +17,12 @@
 #include "formats/geometry/angles.h"
 #include "formats/image/exif.h"
 #include "formats/text/csv.h"
-
-#ifndef GEOLOC_SHARED_DATA_DIR
-#error "GEOLOC_SHARED_DATA_DIR must point to ../shared/data"
-#endif
+#include "tests/integration/shared_data.h"
 
 namespace geoloc {
 namespace {
 
-const std::string kDir = std::string(GEOLOC_SHARED_DATA_DIR) + "/chia-nadir-drone";
+const std::string kDir = SharedDataset("chia-nadir-drone");
 constexpr double kUtcOffsetH = -5.0;  // Colombia
 
 // "YYYY:MM:DD HH:MM:SS" local -> the middle of that second in UTC, through the library's own reading.

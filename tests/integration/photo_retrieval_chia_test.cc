@@ -17,15 +17,12 @@
 #include "formats/geometry/polygon2.h"
 #include "formats/text/csv.h"
 #include "localization/overhead/photo_retrieval.h"
-
-#ifndef GEOLOC_SHARED_DATA_DIR
-#error "GEOLOC_SHARED_DATA_DIR must point to ../shared/data"
-#endif
+#include "tests/integration/shared_data.h"
 
 namespace geoloc {
 namespace {
 
-const std::string kDir = std::string(GEOLOC_SHARED_DATA_DIR) + "/chia-nadir-drone";
+const std::string kDir = SharedDataset("chia-nadir-drone");
 
 struct Footprint {
   std::string name;
