@@ -2327,11 +2327,11 @@ LocalizationResult ChooseVerifiedPose(std::vector<LocalizationResult> verified, 
   // gate alone refused: the photo and the sensors disagree, and a GPS fix can be 3 sigmas off where a corner is not
   // (low survey photo 59: the truth on 1 corner, 96 % of its facades explained, refused 2.9 GPS sigmas from its
   // fix; a pose 4.3 m off on no corner, 1.45 sigmas from it, reported with a 0.1 m sigma). Neither is reported.
-  if (chosen >= 0 && o.rivals_refused_by_priors) {
+  if (chosen >= 0 && o.rivals_refused_by_priors && verified[static_cast<size_t>(chosen)].scores.at("corner_inliers") < o.min_corners) {
     const LocalizationResult& a = verified[static_cast<size_t>(chosen)];
     const double ca = a.scores.at("corner_inliers");
     for (const LocalizationResult& b : verified) {
-      if (ca >= o.min_corners || b.localized || !b.has_pose || !b.scores.count("refused_by_priors_only") || same_pose(a, b)) continue;
+      if (b.localized || !b.has_pose || !b.scores.count("refused_by_priors_only") || same_pose(a, b)) continue;
       const double cb = b.scores.at("corner_inliers");
       const double cost_a = a.scores.at("chamfer_mean_px"), cost_b = b.scores.at("chamfer_mean_px");
       // Better on both counts: a rival on more corners at a higher chamfer cost (low seed 12 photo 20 with a GPS

@@ -75,10 +75,10 @@ std::vector<RetrievedPhoto> PhotoRetrieval::Rank(const ImageFeatures& query, int
   for (const std::vector<DescriptorMatch>& matches : found) {
     others.clear();
     for (const DescriptorMatch& m : matches) {
-      if (m.image_id >= 0 && m.image_id != exclude) others.push_back(&m);
+      if (m.image_id >= 0 && m.image_id != exclude && others.size() < static_cast<size_t>(options_.nearest)) others.push_back(&m);
     }
     if (others.size() < static_cast<size_t>(options_.nearest)) continue;  // too few indexed descriptors for a background
-    const double background_sq = others.back()->distance_sq;
+    const double background_sq = others.back()->distance_sq;  // the nearest-th of the other photos' descriptors
     voted.clear();
     for (const DescriptorMatch* m : others) {  // nearest first
       if (m->distance_sq > ratio_sq * background_sq) break;
