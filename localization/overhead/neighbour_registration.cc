@@ -265,6 +265,8 @@ void NeighbourRegistrationOptions::Check() const {
     throw InputError("neighbour registration options", field, Fmt(v, 4), expected);
   };
   if (!(ratio > 0 && ratio <= 1)) bad("ratio", ratio, "in (0, 1]");
+  if (!(two_view_threshold_px >= 0)) bad("two_view_threshold_px", two_view_threshold_px, ">= 0 px (0: no two-view verification)");
+  if (min_two_view_inliers < 5) bad("min_two_view_inliers", min_two_view_inliers, ">= 5 (the essential matrix's minimal sample)");
   if (min_views < 2) bad("min_views", min_views, ">= 2 (a point is triangulated from two localized photos at least)");
   if (!(min_triangulation_angle_deg > 0 && min_triangulation_angle_deg < 90)) bad("min_triangulation_angle_deg", min_triangulation_angle_deg, "in (0, 90) degrees");
   if (!(max_triangulation_error_px > 0)) bad("max_triangulation_error_px", max_triangulation_error_px, "> 0 px");
@@ -326,11 +328,40 @@ struct NeighbourMatches {
   int total = 0;
 };
 
-NeighbourMatches MatchToNeighbours(const ImageFeatures& photo, const std::vector<LocalizedOverheadPhoto>& localized, double ratio) {
+// The matches of one image pair consistent with one relative pose: RANSAC of the essential matrix on normalized
+// coordinates (the distortion removed), inliers within `threshold_px` of their epipolar lines (in the photo's
+// pixels). Returns a mask parallel to the matches (empty: no consistent pose).
+std::vector<char> TwoViewInliers(const Camera& camera_a, const std::vector<Eigen::Vector2d>& xy_a, const Camera& camera_b,
+                                 const std::vector<Eigen::Vector2d>& xy_b, double threshold_px) {
+  std::vector<cv::Point2d> na, nb;
+  std::vector<size_t> index;
+  for (size_t i = 0; i < xy_a.size(); ++i) {
+    const auto ua = camera_a.CamFromImg(xy_a[i]), ub = camera_b.CamFromImg(xy_b[i]);
+    if (!ua || !ub) continue;
+    na.emplace_back(ua->x(), ua->y());
+    nb.emplace_back(ub->x(), ub->y());
+    index.push_back(i);
+  }
+  std::vector<char> keep(xy_a.size(), 0);
+  if (na.size() < 5) return {};
+  const double f = std::sqrt(camera_a.MeanFocalLength() * camera_b.MeanFocalLength());
+  cv::Mat mask;
+  // USAC (OpenCV's, with SPRT verification: a photo that does not overlap, all its matches wrong, is given up
+  // early; plain RANSAC ran its 10000 iterations on each and took the low scene's pass from 31 to 51 s), 10000
+  // iterations at most: a 20 % inlier share needs about 2000 for a 0.999 chance of one clean sample.
+  const cv::Mat e = cv::findEssentialMat(na, nb, cv::Mat::eye(3, 3, CV_64F), cv::USAC_DEFAULT, 0.999, threshold_px / f, 10000, mask);
+  if (e.empty() || mask.empty()) return {};
+  for (size_t k = 0; k < index.size(); ++k) keep[index[k]] = mask.at<uchar>(static_cast<int>(k)) != 0;
+  return keep;
+}
+
+NeighbourMatches MatchToNeighbours(const ImageFeatures& photo, const Camera& camera, const std::vector<LocalizedOverheadPhoto>& localized,
+                                   const NeighbourRegistrationOptions& o) {
   NeighbourMatches out;
   out.seen_in.resize(photo.size());
   const cv::Mat query = FloatDescriptors(photo);
   cv::BFMatcher matcher(cv::NORM_L2);
+  const double ratio = o.ratio;
   for (size_t n = 0; n < localized.size(); ++n) {
     const ImageFeatures& f = *localized[n].features;
     NeighbourMatchCount count;
@@ -345,15 +376,37 @@ NeighbourMatches MatchToNeighbours(const ImageFeatures& photo, const std::vector
       for (const auto& m : knn) {
         if (passes(m)) ++claims[static_cast<size_t>(m[0].trainIdx)];
       }
+      std::vector<std::pair<size_t, Eigen::Vector2d>> pair;  // photo keypoint, the neighbour's keypoint
       for (const auto& m : knn) {
         if (!passes(m) || claims[static_cast<size_t>(m[0].trainIdx)] > 1) continue;
         const Eigen::Vector4f& k = f.keypoints[static_cast<size_t>(m[0].trainIdx)];
-        out.seen_in[static_cast<size_t>(m[0].queryIdx)].push_back({n, Eigen::Vector2d(k.x(), k.y())});
-        ++count.matches;
+        pair.emplace_back(static_cast<size_t>(m[0].queryIdx), Eigen::Vector2d(k.x(), k.y()));
+      }
+      count.matches = static_cast<int>(pair.size());
+      // The pair verified, its matches are all kept: the essential matrix of points in a narrow band of the photo
+      // is barely determined, and its inliers can leave out the right matches at the band's ends that fix the
+      // pose (a test's band: 4 of 118 dropped took the position sigma from 0.14 to 1.7 m). Its wrong matches are
+      // PnP's outliers, as before.
+      bool verified = true;
+      if (o.two_view_threshold_px > 0) {
+        std::vector<Eigen::Vector2d> xy_photo, xy_neighbour;
+        for (const auto& [q, xy] : pair) {
+          xy_photo.emplace_back(photo.keypoints[q].x(), photo.keypoints[q].y());
+          xy_neighbour.push_back(xy);
+        }
+        const std::vector<char> keep = TwoViewInliers(camera, xy_photo, localized[n].camera, xy_neighbour, o.two_view_threshold_px);
+        count.verified = static_cast<int>(std::count(keep.begin(), keep.end(), 1));
+        verified = count.verified >= o.min_two_view_inliers;
+      } else {
+        count.verified = count.matches;
+      }
+      if (verified) {
+        for (const auto& [q, xy] : pair) out.seen_in[q].push_back({n, xy});
+        count.used = count.matches;
       }
     }
     out.counts.push_back(count);
-    out.total += count.matches;
+    out.total += count.used;
   }
   return out;
 }
@@ -701,7 +754,7 @@ NeighbourRegistration RegisterFromLocalizedNeighbours(const ImageFeatures& photo
     return refused("too few localized neighbours: " + std::to_string(localized.size()) + " (at least " + std::to_string(cast ? 1 : o.min_views) + ")");
   }
   if (photo.size() < static_cast<size_t>(o.min_inliers)) return refused("too few features: " + std::to_string(photo.size()));
-  const NeighbourMatches matches = MatchToNeighbours(photo, localized, o.ratio);
+  const NeighbourMatches matches = MatchToNeighbours(photo, camera, localized, o);
   std::optional<NeighbourRegistration> triangulated;
   if (static_cast<int>(localized.size()) >= o.min_views) {
     triangulated = Solve(photo, camera, prior, localized, o, surfaces, matches, false, t0);

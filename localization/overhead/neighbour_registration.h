@@ -13,7 +13,10 @@
 // (OverheadSurfaces), a second try adds the matched keypoints that do not triangulate, ended on the surfaces: a
 // localized photo's ray, going down, stops at the first height level whose closed footprints contain it (a flat
 // roof) or at the ground plane; where a footprint is open both are candidates. Points on pitched roofs, on facades
-// or wrongly matched are PnP outliers.
+// or wrongly matched are PnP outliers. Before either, each localized photo's matches are verified as an image pair:
+// a photo with too few matches consistent with one essential matrix does not overlap the photo (a shared texture,
+// repeated facades: every match wrong) and gives none; beside such photos the right matches of the overlapping
+// ones can be too few a share for RANSAC to find.
 // The pose's covariance is the reprojection covariance of the refinement plus the covariances of the localized photos
 // whose points are inliers, weighted by their shares of the inlier observations: their pose errors move and turn the
 // points they triangulate together, and the photo registered on them inherits those errors (on the low synthetic
@@ -64,6 +67,12 @@ struct OverheadSurfaces {
 
 struct NeighbourRegistrationOptions {
   double ratio = 0.8;                        // Lowe's ratio test of the SIFT matches of the photo to each localized one
+  // Two-view geometric verification of each localized photo's matches (as COLMAP verifies image pairs before it
+  // registers an image): the essential matrix by RANSAC on the normalized coordinates, its inliers within this
+  // many pixels of their epipolar lines kept; a localized photo with fewer inliers than min_two_view_inliers gives
+  // no match at all (0: the matches kept unverified).
+  double two_view_threshold_px = 4.0;
+  int min_two_view_inliers = 15;
   int min_views = 2;                         // localized photos a 3D point is triangulated from, at least
   double min_triangulation_angle_deg = 3.0;  // the widest angle between its rays, at least (degrees)
   double max_triangulation_error_px = 2.0;   // its reprojection error in each of those photos, at most (px)
@@ -107,6 +116,8 @@ struct LocalizedOverheadPhoto {
 struct NeighbourMatchCount {
   std::string name;
   int matches = 0;      // ratio-test matches with the photo
+  int verified = 0;     // of them, consistent with one relative pose (two-view geometric verification)
+  int used = 0;         // given to the registration: all the matches of a verified pair, none of another
   int inliers = 0;      // of them, observations of PnP inliers
 };
 

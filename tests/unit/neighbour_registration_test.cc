@@ -441,6 +441,69 @@ TEST(NeighbourRegistration, ANeighbourKeypointClaimedTwiceMatchesNeither) {
   EXPECT_LT((b.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.1);
 }
 
+// A photo that overlaps its one true neighbour in a strip only (low survey photo 11 of the benchmark: 63 right
+// matches among 428), beside four localized photos that do not overlap it but share its texture (every match
+// wrong: the photo's descriptors at random places in them). Without the two-view verification the right points
+// are 7 % of those PnP sees and RANSAC finds no pose; with it the four give no match and the strip registers the
+// photo on the map's surfaces.
+TEST(NeighbourRegistration, TwoViewVerificationDropsTheMatchesOfPhotosThatDoNotOverlap) {
+  KnownScene s;
+  const ImageFeatures photo = Observe(s.scene, s.camera, s.truth, 0.3, 5);
+  Scene strip;  // the scene points of the strip x < -30 m
+  for (size_t i = 0; i < s.scene.points.size(); ++i) {
+    if (s.scene.points[i].x() >= -30) continue;
+    strip.points.push_back(s.scene.points[i]);
+    strip.descriptors.push_back(s.scene.descriptors[i]);
+  }
+  const Rigid3d strip_pose = NadirCamFromMap({-45, -5, 60}, 10);
+  const ImageFeatures strip_features = Observe(strip, s.camera, strip_pose, 0.3, 200);
+  std::vector<ImageFeatures> junk(4);
+  std::mt19937 rng(33);
+  std::uniform_real_distribution<float> u(0, kWidth), v(0, kHeight);
+  std::uniform_int_distribution<size_t> pick(0, photo.size() - 1);
+  std::vector<LocalizedOverheadPhoto> localized;
+  for (size_t j = 0; j < junk.size(); ++j) {
+    junk[j].width = kWidth;
+    junk[j].height = kHeight;
+    std::set<size_t> used;
+    while (used.size() < 500) used.insert(pick(rng));
+    for (const size_t q : used) {
+      junk[j].keypoints.emplace_back(u(rng), v(rng), 2.f, 0.f);
+      junk[j].descriptors.insert(junk[j].descriptors.end(), photo.descriptors.begin() + 128 * static_cast<std::ptrdiff_t>(q),
+                                 photo.descriptors.begin() + 128 * static_cast<std::ptrdiff_t>(q + 1));
+    }
+  }
+  const Eigen::Matrix<double, 6, 6> cov = s.localized[0].covariance;
+  localized.push_back({"strip.jpg", s.camera, strip_pose, cov, &strip_features, {}});
+  for (size_t j = 0; j < junk.size(); ++j) {
+    localized.push_back({"junk" + std::to_string(j) + ".jpg", s.camera, NadirCamFromMap({60.0 + 20 * j, 60, 60}, 30), cov, &junk[j], {}});
+  }
+  NeighbourRegistrationOptions o;
+  const NeighbourRegistration reg = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, localized, o, QuadrantSurfaces(true));
+  ASSERT_TRUE(reg.result.localized) << reg.result.reason;
+  EXPECT_LT((reg.result.CameraCentre() - s.truth.InverseTranslation()).norm(), 0.1);
+  ASSERT_EQ(reg.neighbours.size(), 5u);
+  EXPECT_GT(reg.neighbours[0].matches, 60);
+  EXPECT_GE(reg.neighbours[0].verified, reg.neighbours[0].matches - 5);  // the strip's matches are right: nearly all consistent
+  EXPECT_EQ(reg.neighbours[0].used, reg.neighbours[0].matches);
+  for (size_t j = 1; j < reg.neighbours.size(); ++j) {
+    EXPECT_EQ(reg.neighbours[j].matches, 500) << reg.neighbours[j].name;
+    EXPECT_LT(reg.neighbours[j].verified, o.min_two_view_inliers) << reg.neighbours[j].name;
+    EXPECT_EQ(reg.neighbours[j].used, 0) << reg.neighbours[j].name;
+    EXPECT_EQ(reg.neighbours[j].inliers, 0) << reg.neighbours[j].name;
+  }
+  o.two_view_threshold_px = 0;  // unverified
+  const NeighbourRegistration unverified = RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, localized, o, QuadrantSurfaces(true));
+  EXPECT_FALSE(unverified.result.localized);
+  EXPECT_EQ(unverified.neighbours[1].used, 500);
+  // Bad options name their field.
+  o.min_two_view_inliers = 4;
+  EXPECT_THROW(RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, localized, o), InputError);
+  o.min_two_view_inliers = 15;
+  o.two_view_threshold_px = -1;
+  EXPECT_THROW(RegisterFromLocalizedNeighbours(photo, s.camera, s.prior, localized, o), InputError);
+}
+
 // A photo registered on a registered photo and on that photo's own neighbours inherits each of their errors once:
 // the sources by name, the registered photo's own measurement (unnamed in its registration) under its name.
 TEST(NeighbourRegistration, AChainOfRegistrationsInheritsEachSourceOnce) {

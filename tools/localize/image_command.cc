@@ -603,7 +603,7 @@ std::vector<PoseErrorSource> ErrorSourcesOfJson(const nlohmann::json& pose, cons
 // Per localized photo a registration tried: its matches and inlier points.
 nlohmann::ordered_json NeighboursJson(const NeighbourRegistration& reg) {
   nlohmann::ordered_json tried = nlohmann::ordered_json::array();
-  for (const NeighbourMatchCount& n : reg.neighbours) tried.push_back({{"image", n.name}, {"matches", n.matches}, {"inlier_points", n.inliers}});
+  for (const NeighbourMatchCount& n : reg.neighbours) tried.push_back({{"image", n.name}, {"matches", n.matches}, {"verified_matches", n.verified}, {"used", n.used > 0}, {"inlier_points", n.inliers}});
   return tried;
 }
 
