@@ -1672,6 +1672,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     std::vector<UnmatchedCorner> unmatched;
     std::vector<std::vector<int>> taken_segs;  // per map line: the image segments its line residuals came from
     const auto associate = [&](double radius) {
+      const Camera cam_now = WithFocalFactor(camera, focal_factor);  // with refine_focal, the focal of the last round
       obs = BaObservations();
       unmatched.clear();
       line_is_facade.clear();
@@ -1679,7 +1680,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       foot_junctions.clear();
       const Eigen::Vector3d camera_centre = pose.InverseTranslation();
       for (const MapCorner& c : corners) {
-        const auto q = camera.Project(pose * c.p);
+        const auto q = cam_now.Project(pose * c.p);
         if (!q || q->x() < -radius || q->y() < -radius || q->x() > lines.width + radius || q->y() > lines.height + radius) continue;
         // The pairs of directions whose image segments meet at it: a top corner's two walls; at a foot corner the
         // feet of the seen walls and the vertical edge (up).
@@ -1691,7 +1692,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         if (!c.foot) {
           junctions.push_back({c.dir_a, c.dir_b, c.through_a, c.through_b});
         } else {
-          const auto top = camera.Project(pose * Eigen::Vector3d(c.p.x(), c.p.y(), c.top_z));
+          const auto top = cam_now.Project(pose * Eigen::Vector3d(c.p.x(), c.p.y(), c.top_z));
           if (!top || (*top - *q).norm() < kFacadeMinPx * k) continue;
           const bool seen_a = FaceSeen(c.out_a, c.p.head<2>(), camera_centre.head<2>()), seen_b = FaceSeen(c.out_b, c.p.head<2>(), camera_centre.head<2>());
           const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
@@ -1703,7 +1704,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         double best_d = radius;
         std::optional<Eigen::Vector2d> best_x;
         for (const Junction& jn : junctions) {
-          const auto qa = camera.Project(pose * (c.p + 2.0 * jn.dir_a)), qb = camera.Project(pose * (c.p + 2.0 * jn.dir_b));
+          const auto qa = cam_now.Project(pose * (c.p + 2.0 * jn.dir_a)), qb = cam_now.Project(pose * (c.p + 2.0 * jn.dir_b));
           if (!qa || !qb) continue;
           const Eigen::Vector2d da = (*qa - *q).normalized(), db = (*qb - *q).normalized();
           std::vector<int> along_a, along_b;
@@ -1759,7 +1760,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> projected(map_lines.size());
       std::vector<bool> visible(map_lines.size(), false);
       for (size_t m = 0; m < map_lines.size(); ++m) {
-        const auto pa = camera.Project(pose * map_lines[m].a), pb = camera.Project(pose * map_lines[m].b);
+        const auto pa = cam_now.Project(pose * map_lines[m].a), pb = cam_now.Project(pose * map_lines[m].b);
         if (!pa || !pb || (*pb - *pa).norm() < 4) continue;
         if (!facade_seen(map_lines[m], camera_centre, pose, camera)) continue;
         projected[m] = {*pa, *pb};
@@ -1866,7 +1867,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
         if ((x - q).norm() >= search_px) return std::nullopt;
         // Both walls' edges end at it: a segment on each fitted line with an end near it, running away along its wall.
         const auto ends_at = [&](const Fit& f, const Eigen::Vector3d& wall_dir, bool through) {
-          const auto qw = camera.Project(pose * (c.p + 2.0 * wall_dir));
+          const auto qw = cam_now.Project(pose * (c.p + 2.0 * wall_dir));
           if (!qw) return false;
           const Eigen::Vector2d away = (*qw - q).normalized();
           const Eigen::Vector2d nrm(-f.dir.y(), f.dir.x());
@@ -2041,7 +2042,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       res.reprojection_rms_px = std::sqrt(sq / static_cast<double>(std::max<size_t>(1, in.corner_xy.size() + n_top_lines)));
       if (facade_points > 0) res.scores["facade_rms_px"] = std::sqrt(sq_facade / facade_points);
       if (!in.corner_xy.empty()) res.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
-      if (options_.refine_focal) res.scores["focal_factor"] = focal_factor;
+      if (options_.refine_focal) {
+        res.scores["focal_factor"] = focal_factor;
+        res.estimated_camera = fin;
+      }
     }
     res.scores["refinement_shift_m"] = (pose.InverseTranslation() - centre0).norm();
     // With --debug-dir and a known pose (as for the drawings): the corners and line residuals at both, on stderr.

@@ -572,6 +572,39 @@ TEST(OverheadLocalizer, RecoversAKnownPoseFromProjectedWallTops) {
   }
 }
 
+// A camera file whose focal length is 3 % short (1358 px for 1400): the wall tops at 12 and 24 m lie at different
+// depths, so the bundle adjustment tells the focal from the height. With refine_focal the focal comes back within
+// 0.3 % and the pose within 0.1 m, the result carrying the adjusted camera (the corners associated with the focal
+// of the round before: with the camera file's, none associated); with it fixed the camera lands 1.8 m low, refused
+// by the altitude's prior gate.
+TEST(OverheadLocalizer, RefineFocalRecoversAFocalLengthAFewPerCentOff) {
+  constexpr double kFocalShare = 0.97;
+  const Scene s = MakeScene(35, 2);
+  std::mt19937 rng(11);
+  const ImageLines lines = ProjectLines(s, rng);
+  const Camera short_focal = Camera::Create(CameraModelId::kSimplePinhole, 1400 * kFocalShare, 2000, 1500);
+  OverheadPrior prior = MakePrior(s, 80.1, Eigen::Vector2d(1, 2), 2);
+  prior.camera_z_sigma_m = 0.3;
+  OverheadLocalizerOptions o;
+  o.refine_focal = true;
+  const LocalizationResult r = OverheadLocalizer(s.map, o).Localize(lines, short_focal, prior);
+  ASSERT_TRUE(r.localized) << r.reason;
+  ASSERT_TRUE(r.estimated_camera.has_value());
+  EXPECT_NEAR(r.estimated_camera->MeanFocalLength(), 1400, 0.003 * 1400);
+  EXPECT_NEAR(r.scores.at("focal_factor"), 1 / kFocalShare, 0.003);
+  ExpectAtTruth(r, s, Eigen::Vector3d(-2, 3, 80));
+  EXPECT_LT(r.reprojection_rms_px, 1.0);
+  const LocalizationResult fixed = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, short_focal, prior);
+  EXPECT_FALSE(fixed.estimated_camera.has_value());
+  EXPECT_EQ(fixed.scores.count("focal_factor"), 0u);
+  EXPECT_FALSE(fixed.localized);
+  EXPECT_GT((fixed.CameraCentre() - Eigen::Vector3d(-2, 3, 80)).norm(), 1.0);
+  // The right focal refines to itself.
+  const LocalizationResult right = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
+  ASSERT_TRUE(right.localized) << right.reason;
+  EXPECT_NEAR(right.scores.at("focal_factor"), 1.0, 0.003);
+}
+
 // The altitude prior keeps its own sigma in the reported covariance: the height's precision with it is the image's
 // alone plus 1 / sigma^2 (exact for a prior on the height only), whatever the image residuals' RMS in px. (The whole
 // covariance scaled by the residual variance scaled the prior too: 0.3 m held the height as 0.3 m x RMS px.)
