@@ -603,6 +603,12 @@ TEST(OverheadLocalizer, RefineFocalRecoversAFocalLengthAFewPerCentOff) {
   const LocalizationResult right = OverheadLocalizer(s.map, o).Localize(lines, s.camera, prior);
   ASSERT_TRUE(right.localized) << right.reason;
   EXPECT_NEAR(right.scores.at("focal_factor"), 1.0, 0.003);
+  // 1 % short (fixed, the prior gate admits a pose 0.6 m low with a 6 cm sigma: the covariance knows nothing of the
+  // focal's error, the README's limits): refined, at the truth.
+  const Camera one_per_cent = Camera::Create(CameraModelId::kSimplePinhole, 1400 * 0.99, 2000, 1500);
+  const LocalizationResult refined = OverheadLocalizer(s.map, o).Localize(lines, one_per_cent, prior);
+  ASSERT_TRUE(refined.localized) << refined.reason;
+  ExpectAtTruth(refined, s, Eigen::Vector3d(-2, 3, 80));
 }
 
 // The altitude prior keeps its own sigma in the reported covariance: the height's precision with it is the image's
