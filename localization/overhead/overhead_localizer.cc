@@ -262,6 +262,17 @@ struct HeightPrior {
   double z_m = 0, sigma_m = 1;
 };
 
+// The camera's focal length as known beforehand: the factor on it is 1 with this relative 1-sigma.
+struct FocalPriorCost {
+  explicit FocalPriorCost(double sigma) : sigma_(sigma) {}
+  template <typename T>
+  bool operator()(const T* f, T* residual) const {
+    residual[0] = (f[0] - T(1.0)) / T(sigma_);
+    return true;
+  }
+  double sigma_;
+};
+
 struct BaObservations {
   std::vector<Eigen::Vector2d> corner_xy;
   std::vector<Eigen::Vector3d> corner_x;
@@ -275,7 +286,8 @@ struct BaObservations {
 bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const std::optional<Eigen::Matrix3d>& attitude_prior,
                         bool prior_has_yaw, double tilt_sigma_rad, double yaw_sigma_rad, const HeightPrior& height_prior, double loss_px,
                         bool refine_focal, Rigid3d* cam_from_map, double* focal_factor, Eigen::Matrix<double, 6, 6>* covariance,
-                        bool* has_covariance, double map_sigma_m = 0, Eigen::Matrix3d* jackknife_centre_cov = nullptr) {
+                        bool* has_covariance, double map_sigma_m = 0, Eigen::Matrix3d* jackknife_centre_cov = nullptr,
+                        double focal_prior_sigma = 0, double* focal_sigma = nullptr) {
   if (has_covariance) *has_covariance = false;
   const Eigen::Matrix3d r0 = cam_from_map->rotation.toRotationMatrix();
   double w[3] = {0, 0, 0};
@@ -309,7 +321,11 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
                           nullptr, pw);
     }
     p->AddResidualBlock(new ceres::AutoDiffCostFunction<HeightPriorCost, 1, 3>(new HeightPriorCost(height_prior.z_m, height_prior.sigma_m)), nullptr, pc);
-    if (!refine_focal) p->SetParameterBlockConstant(pf);
+    if (!refine_focal) {
+      p->SetParameterBlockConstant(pf);
+    } else if (focal_prior_sigma > 0) {
+      p->AddResidualBlock(new ceres::AutoDiffCostFunction<FocalPriorCost, 1, 1>(new FocalPriorCost(focal_prior_sigma)), nullptr, pf);
+    }
   };
   const auto add_residuals = [&](ceres::Problem* p, const std::function<double(size_t)>& corner_weight, const std::function<double(size_t)>& line_weight) {
     add_residuals_to(p, corner_weight, line_weight, w, c, f);
@@ -375,6 +391,15 @@ bool AdjustOverheadPose(const Camera& camera, const BaObservations& obs, const s
   copt.algorithm_type = ceres::DENSE_SVD;
   if (!internal::ComputePoseCovariance(&cov_problem, w, c, 1.0, copt, covariance)) return true;
   *has_covariance = true;
+  // (With the focal free the pose's covariance above is its marginal over the focal: Ceres inverts the whole
+  // information matrix.) The focal factor's own sigma:
+  if (focal_sigma != nullptr && refine_focal) {
+    ceres::Covariance focal_cov(copt);
+    const std::vector<std::pair<const double*, const double*>> block = {{f, f}};
+    double variance = std::numeric_limits<double>::quiet_NaN();
+    if (focal_cov.Compute(block, &cov_problem)) focal_cov.GetCovarianceBlock(f, f, &variance);
+    *focal_sigma = std::sqrt(variance);
+  }
   if (jackknife_centre_cov != nullptr) {
     // The delete-one-group jackknife of the centre (Efron & Tibshirani 1993, ch. 11): the pose re-solved without
     // each corner and without each map line (all its points: they share its errors), from the solution. Where one
@@ -430,6 +455,7 @@ void OverheadLocalizerOptions::Check() const {
   if (!(min_segment_px >= 2)) bad("min_segment_px", min_segment_px, "expected >= 2");
   if (min_image_segments < 1) bad("min_image_segments", min_image_segments, "expected >= 1");
   if (verify_hypotheses < 1) bad("verify_hypotheses", verify_hypotheses, "expected >= 1");
+  if (!(focal_sigma >= 0 && focal_sigma < 0.5)) bad("focal_sigma", focal_sigma, "expected a relative sigma in [0, 0.5) (0: the camera's focal is exact unless refine_focal)");
   if (verify_hypotheses_no_gps < 1) bad("verify_hypotheses_no_gps", verify_hypotheses_no_gps, "expected >= 1");
   if (!(verify_cost_margin >= 0)) bad("verify_cost_margin", verify_cost_margin, "expected >= 0");
   if (!(verify_cost_margin_px >= 0)) bad("verify_cost_margin_px", verify_cost_margin_px, "expected >= 0");
@@ -1647,6 +1673,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.
     Rigid3d pose = res.cam_from_map;
     double focal_factor = 1.0;
+    const bool refine_focal = options_.refine_focal || options_.focal_sigma > 0;  // the focal adjusted (with a prior: focal_sigma)
     BaObservations obs;
     bool has_cov = false;
     const double radii[] = {options_.corner_radius_px * k, 0.5 * options_.corner_radius_px * k, 3 * options_.corner_inlier_px * k,
@@ -1904,8 +1931,8 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // While the association radius is wide, wrong matches could trade tilt for translation: the first rounds
       // hold the tilt at the gimbal's (0.05 deg), the later ones give it its own sigma.
       const double round_tilt_sigma = round < 2 ? std::min(tilt_sigma, 0.05 * kPi / 180) : tilt_sigma;
-      if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, height_prior, options_.corner_inlier_px * k, options_.refine_focal && round >= 2,
-                              &refined, &f, nullptr, nullptr)) {
+      if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, height_prior, options_.corner_inlier_px * k, refine_focal && round >= 2,
+                              &refined, &f, nullptr, nullptr, 0, nullptr, options_.focal_sigma)) {
         break;
       }
       pose = refined;
@@ -2011,8 +2038,10 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // say how far it got.)
     if (in.corner_xy.size() * 2 + in.line_e.size() < 8) return Fail(res, corner_problem.empty() ? "too few correspondences" : corner_problem);
     Eigen::Matrix3d jackknife = Eigen::Matrix3d::Zero();
-    if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, height_prior, inlier_px, options_.refine_focal, &pose, &focal_factor,
-                            &res.covariance, &has_cov, options_.map_sigma_m, options_.jackknife_covariance ? &jackknife : nullptr)) {
+    double focal_sigma = std::numeric_limits<double>::quiet_NaN();
+    if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, height_prior, inlier_px, refine_focal, &pose, &focal_factor,
+                            &res.covariance, &has_cov, options_.map_sigma_m, options_.jackknife_covariance ? &jackknife : nullptr, options_.focal_sigma,
+                            &focal_sigma)) {
       return Fail(res, "refinement diverged (Ceres)");
     }
     res.has_covariance = has_cov;
@@ -2042,8 +2071,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       res.reprojection_rms_px = std::sqrt(sq / static_cast<double>(std::max<size_t>(1, in.corner_xy.size() + n_top_lines)));
       if (facade_points > 0) res.scores["facade_rms_px"] = std::sqrt(sq_facade / facade_points);
       if (!in.corner_xy.empty()) res.scores["corner_rms_px"] = std::sqrt(sq_corner / static_cast<double>(in.corner_xy.size()));
-      if (options_.refine_focal) {
+      if (refine_focal) {
         res.scores["focal_factor"] = focal_factor;
+        if (std::isfinite(focal_sigma)) res.scores["focal_sigma_rel"] = focal_sigma;
         res.estimated_camera = fin;
       }
     }

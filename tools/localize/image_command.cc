@@ -72,7 +72,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
   if (c.mode == "overhead") {
     const OverheadLocalizerOptions& o = c.overhead;
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px}, {"map_sigma_m", o.map_sigma_m},
-            {"jackknife_covariance", o.jackknife_covariance}, {"refine_focal", o.refine_focal}, {"rivals_refused_by_priors", o.rivals_refused_by_priors}, {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
+            {"jackknife_covariance", o.jackknife_covariance}, {"refine_focal", o.refine_focal}, {"focal_sigma", o.focal_sigma}, {"rivals_refused_by_priors", o.rivals_refused_by_priors}, {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"min_template_px", o.min_template_px}, {"min_template_alt_px", o.min_template_alt_px}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners}, {"overhead_max_position_sigma_m", o.max_position_sigma_m},
             {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"facade_shift_retry", o.facade_shift_retry}, {"altitude_restart", o.altitude_restart}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
@@ -200,7 +200,10 @@ Camera CameraOfImage(const std::string& path, int width, int height, const Image
     const double f_px = *tags.focal_length_35mm / 36.0 * std::max(width, height);
     *camera_source = "EXIF FocalLengthIn35mmFilm (no distortion known)";
     GEOLOC_LOG(kWarning) << path << ": intrinsics from EXIF (35 mm equivalent focal length " << *tags.focal_length_35mm
-                         << " mm -> " << f_px << " px), principal point at the centre, no distortion";
+                         << " mm -> " << f_px << " px), principal point at the centre, no distortion"
+                         << (ctx.cli.mode == "overhead" && !(ctx.cli.overhead.focal_sigma > 0) && !ctx.cli.overhead.refine_focal
+                                 ? "; held exact: give --focal-sigma (e.g. 0.02) so that the pose's covariance knows its error"
+                                 : "");
     return Camera::Create(CameraModelId::kSimpleRadial, f_px, width, height);
   }
   if (ctx.cli.mode == "ground" && ctx.cli.loc.estimate_focal) {
@@ -1493,6 +1496,9 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
               "benchmarks it fixed one pose and added two 0.5 m off, docs/benchmarks.md)");
   c->add_option("--overhead-max-position-sigma", v.max_position_sigma_m, "overhead: largest RMS position sigma per axis of a localized pose, metres "
                 "(above it: \"poorly constrained\"; 0: no limit)")->capture_default_str();
+  c->add_option("--focal-sigma", v.focal_sigma, "overhead: the camera's focal length known to this relative 1-sigma (e.g. 0.02 for EXIF 35 mm "
+                "equivalent intrinsics): adjusted with that prior in the final bundle adjustment, the pose's covariance its marginal over the focal "
+                "(scores focal_factor, focal_sigma_rel; the result's camera holds the estimate); 0: exact, unless --refine-focal")->capture_default_str();
   c->add_flag("--refine-focal", v.refine_focal, "overhead: also adjust the focal length in the final bundle adjustment (from the camera file's or "
               "EXIF's; for a focal a few per cent off: the chamfer search needs it close, its scale is focal / height; the result's camera and score "
               "focal_factor carry the estimate; default: the focal is fixed; ground mode: --estimate-focal)");
