@@ -455,7 +455,6 @@ void OverheadLocalizerOptions::Check() const {
   if (!(min_segment_px >= 2)) bad("min_segment_px", min_segment_px, "expected >= 2");
   if (min_image_segments < 1) bad("min_image_segments", min_image_segments, "expected >= 1");
   if (verify_hypotheses < 1) bad("verify_hypotheses", verify_hypotheses, "expected >= 1");
-  if (!(focal_sigma >= 0 && focal_sigma < 0.5)) bad("focal_sigma", focal_sigma, "expected a relative sigma in [0, 0.5) (0: the camera's focal is exact unless refine_focal)");
   if (verify_hypotheses_no_gps < 1) bad("verify_hypotheses_no_gps", verify_hypotheses_no_gps, "expected >= 1");
   if (!(verify_cost_margin >= 0)) bad("verify_cost_margin", verify_cost_margin, "expected >= 0");
   if (!(verify_cost_margin_px >= 0)) bad("verify_cost_margin_px", verify_cost_margin_px, "expected >= 0");
@@ -1114,6 +1113,9 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     return Fail(r, "no edges: " + std::to_string(r.num_features) + " line segments of " + Fmt(edge_length / std::max(1.0, long_side), 2) +
                        " x the long image side in all (fog, water, blur or an empty field?)");
   }
+  if (!(prior.focal_sigma_rel >= 0 && prior.focal_sigma_rel < 0.5)) {
+    throw InputError("overhead prior", "focal_sigma_rel", Fmt(prior.focal_sigma_rel, 4), "a relative sigma in [0, 0.5) (0: the camera's focal is exact)");
+  }
   if (!prior.camera_z_m || !std::isfinite(*prior.camera_z_m)) return Fail(r, "no altitude: no --altitude, XMP RelativeAltitude or GPS height");
   const double z0 = *prior.camera_z_m;
   if (z0 - max_level_z_ < options_.min_clearance_m) {
@@ -1673,7 +1675,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     // 5. Corners: map corners projected with the current pose, matched to intersections of image segments.
     Rigid3d pose = res.cam_from_map;
     double focal_factor = 1.0;
-    const bool refine_focal = options_.refine_focal || options_.focal_sigma > 0;  // the focal adjusted (with a prior: focal_sigma)
+    const bool refine_focal = options_.refine_focal || prior.focal_sigma_rel > 0;  // the focal adjusted (with a prior: focal_sigma_rel)
     BaObservations obs;
     bool has_cov = false;
     const double radii[] = {options_.corner_radius_px * k, 0.5 * options_.corner_radius_px * k, 3 * options_.corner_inlier_px * k,
@@ -1932,7 +1934,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       // hold the tilt at the gimbal's (0.05 deg), the later ones give it its own sigma.
       const double round_tilt_sigma = round < 2 ? std::min(tilt_sigma, 0.05 * kPi / 180) : tilt_sigma;
       if (!AdjustOverheadPose(camera, obs, attitude, yaw_known, round_tilt_sigma, yaw_sigma, height_prior, options_.corner_inlier_px * k, refine_focal && round >= 2,
-                              &refined, &f, nullptr, nullptr, 0, nullptr, options_.focal_sigma)) {
+                              &refined, &f, nullptr, nullptr, 0, nullptr, prior.focal_sigma_rel)) {
         break;
       }
       pose = refined;
@@ -2040,7 +2042,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
     Eigen::Matrix3d jackknife = Eigen::Matrix3d::Zero();
     double focal_sigma = std::numeric_limits<double>::quiet_NaN();
     if (!AdjustOverheadPose(camera, in, attitude, yaw_known, tilt_sigma, yaw_sigma, height_prior, inlier_px, refine_focal, &pose, &focal_factor,
-                            &res.covariance, &has_cov, options_.map_sigma_m, options_.jackknife_covariance ? &jackknife : nullptr, options_.focal_sigma,
+                            &res.covariance, &has_cov, options_.map_sigma_m, options_.jackknife_covariance ? &jackknife : nullptr, prior.focal_sigma_rel,
                             &focal_sigma)) {
       return Fail(res, "refinement diverged (Ceres)");
     }

@@ -46,6 +46,9 @@ struct OverheadPrior {
   std::optional<Eigen::Matrix3d> map_from_cam_attitude;
   bool has_yaw = false;
   double yaw_sigma_deg = 5.0;
+  // The camera's focal length known to this relative 1-sigma (0: exact, unless refine_focal): adjusted with that
+  // prior, the pose's covariance its marginal over the focal (scores focal_factor, focal_sigma_rel).
+  double focal_sigma_rel = 0;
   std::vector<std::string> warnings;            // what was assumed (e.g. the take-off height)
 };
 
@@ -131,9 +134,6 @@ struct OverheadLocalizerOptions {
   double line_sample_px = 25;            // image segments give a line residual every this many px (detail px)
   double tilt_sigma_deg = 0.2;           // 1-sigma of the gimbal tilt prior in the adjustment (stabilized gimbal: ~0.1-0.3 deg)
   bool refine_focal = false;             // also adjust the focal length (a factor on the camera's; score focal_factor, result estimated_camera)
-  // The camera's focal length known to this relative 1-sigma (0: exact, unless refine_focal): adjusted with that
-  // prior, the pose's covariance its marginal over the focal (scores focal_factor, focal_sigma_rel).
-  double focal_sigma = 0;
   double max_position_sigma_m = 0.75;    // pose covariance: larger RMS position sigma per axis means not localized, metres (0: no limit)
   double map_sigma_m = 0.03;             // the map's own accuracy (wall tops, corners), metres: each image residual's variance in the covariance adds it at its depth
   bool jackknife_covariance = true;      // the centre covariance widened to the delete-one-correspondence jackknife's (each corner, each map line) where it is larger

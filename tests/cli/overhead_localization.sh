@@ -54,6 +54,17 @@ if grep -Eq "^localized [1-9]" "$dir/eval.txt"; then
   grep -Eq "^position error / reported sigma \(worst axis\): median [0-9.]+, 90 % [0-9.]+; beyond 3 sigmas [0-9]+ of [1-9]" "$dir/eval.txt" ||
     fail "covariance line of eval"
 fi
+# Without a camera file the intrinsics come from the EXIF 35 mm equivalent focal length (26 mm: 1.1 % longer than
+# the scene's camera, the millimetre's rounding), taken as known to 2 % and adjusted: every localized pose right
+# (held exact, --focal-sigma 0, the heights were 0.4-1.5 m off at 8-12 reported sigmas).
+"$loc" --log-level error image --mode overhead --map "$dir/map.gpkg" --image "$dir"/s/drone/*.jpg --out-dir "$dir/exif" >/dev/null 2>&1 || true
+check_eval "$dir/exif" 1
+fe=$(ls "$dir"/exif/*.json | head -1)
+grep -q '"focal_sigma_rel": 0.02' "$fe" || fail "EXIF intrinsics: focal_sigma_rel 0.02 missing in $fe"
+if grep -q '"status": "localized"' "$fe"; then
+  grep -q '"focal_factor"' "$fe" && grep -q 'focal length estimated by the localizer' "$fe" || fail "EXIF intrinsics: the adjusted focal not reported in $fe"
+fi
+expect 1 "focal-sigma" -- "$loc" image --mode overhead --map "$dir/map.gpkg" --image "$dir"/s/drone/drone_000.jpg --focal-sigma -0.1
 f=$(ls "$dir"/res/*.json | head -1)
 for key in status reason map_revision scores altitude_source chamfer_mean_px corner_inliers seconds; do grep -q "\"$key\"" "$f" || fail "$key missing in $f"; done
 grep -q '"method": "overhead-multi-level"' "$f" || fail "method in $f"

@@ -609,22 +609,23 @@ TEST(OverheadLocalizer, RefineFocalRecoversAFocalLengthAFewPerCentOff) {
   const LocalizationResult refined = OverheadLocalizer(s.map, o).Localize(lines, one_per_cent, prior);
   ASSERT_TRUE(refined.localized) << refined.reason;
   ExpectAtTruth(refined, s, Eigen::Vector3d(-2, 3, 80));
-  // The focal known to 2 % (focal_sigma): adjusted with that prior, the same; with the right focal the height's
-  // variance grows, its marginal over the focal, against the focal held exact.
-  OverheadLocalizerOptions known;
-  known.focal_sigma = 0.02;
-  const LocalizationResult with_prior = OverheadLocalizer(s.map, known).Localize(lines, one_per_cent, prior);
+  // The focal known to 2 % (the prior's focal_sigma_rel): adjusted with that prior, the same; with the right focal
+  // the height's variance grows, its marginal over the focal, against the focal held exact.
+  OverheadPrior known = prior;
+  known.focal_sigma_rel = 0.02;
+  const OverheadLocalizerOptions defaults;
+  const LocalizationResult with_prior = OverheadLocalizer(s.map, defaults).Localize(lines, one_per_cent, known);
   ASSERT_TRUE(with_prior.localized) << with_prior.reason;
   ExpectAtTruth(with_prior, s, Eigen::Vector3d(-2, 3, 80));
   EXPECT_NEAR(with_prior.scores.at("focal_factor"), 1 / 0.99, 0.003);
   EXPECT_GT(with_prior.scores.at("focal_sigma_rel"), 0);
   EXPECT_LT(with_prior.scores.at("focal_sigma_rel"), 0.01);
   const LocalizationResult exact = OverheadLocalizer(s.map, OverheadLocalizerOptions()).Localize(lines, s.camera, prior);
-  const LocalizationResult marginal = OverheadLocalizer(s.map, known).Localize(lines, s.camera, prior);
+  const LocalizationResult marginal = OverheadLocalizer(s.map, defaults).Localize(lines, s.camera, known);
   ASSERT_TRUE(exact.localized && marginal.localized) << exact.reason << " / " << marginal.reason;
   EXPECT_GT(marginal.covariance(5, 5), 1.5 * exact.covariance(5, 5));
-  known.focal_sigma = -0.1;
-  EXPECT_THROW(known.Check(), InputError);
+  known.focal_sigma_rel = -0.1;
+  EXPECT_THROW(OverheadLocalizer(s.map, defaults).Localize(lines, s.camera, known), InputError);
 }
 
 // The altitude prior keeps its own sigma in the reported covariance: the height's precision with it is the image's

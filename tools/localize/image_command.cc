@@ -45,6 +45,10 @@ using Clock = std::chrono::steady_clock;
 
 std::string Fmt(double v, int decimals) { return FormatFixed(v, decimals); }
 
+// The 35 mm equivalent focal length of EXIF is rounded to a millimetre (24 mm: 2 %) and assumes the sensor's crop
+// factor: such a focal is known to a few per cent.
+constexpr double kExifFocalSigma = 0.02;
+
 struct ImageCliOptions {
   std::string map, camera, out_dir;
   std::vector<std::string> images;
@@ -55,6 +59,9 @@ struct ImageCliOptions {
   GroundLocalizerOptions loc;
   OverheadLocalizerOptions overhead;
   OverheadPriorOptions prior;
+  // Overhead: the camera's focal length known to this relative 1-sigma (--focal-sigma; < 0, auto: exact for a camera
+  // file, kExifFocalSigma for intrinsics from the EXIF 35 mm equivalent focal length).
+  double focal_sigma = -1;
   double altitude_m = std::nan(""), takeoff_z_m = std::nan("");
   std::string flight_log;          // overhead: a flight-log CSV giving photos without position tags their prior
   double photo_utc_offset_h = std::nan("");  // camera clock minus UTC, hours (NaN: the photos' OffsetTimeOriginal)
@@ -72,7 +79,7 @@ nlohmann::ordered_json OptionsJson(const ImageCliOptions& c) {
   if (c.mode == "overhead") {
     const OverheadLocalizerOptions& o = c.overhead;
     return {{"mode", "overhead"}, {"strategy", o.strategy}, {"working_size_px", o.working_size_px}, {"detail_size_px", o.detail_size_px}, {"extend_segments_px", o.extend_segments_px}, {"map_sigma_m", o.map_sigma_m},
-            {"jackknife_covariance", o.jackknife_covariance}, {"refine_focal", o.refine_focal}, {"focal_sigma", o.focal_sigma}, {"rivals_refused_by_priors", o.rivals_refused_by_priors}, {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
+            {"jackknife_covariance", o.jackknife_covariance}, {"refine_focal", o.refine_focal}, {"focal_sigma", c.focal_sigma < 0 ? nlohmann::ordered_json("auto") : nlohmann::ordered_json(c.focal_sigma)}, {"rivals_refused_by_priors", o.rivals_refused_by_priors}, {"fdcm_orientations", o.fdcm.num_orientations}, {"fdcm_truncation_px", o.fdcm.truncation_px},
             {"search_sigmas", o.search_sigmas}, {"min_template_px", o.min_template_px}, {"min_template_alt_px", o.min_template_alt_px}, {"max_chamfer_px", o.max_chamfer_px}, {"min_corners", o.min_corners}, {"overhead_max_position_sigma_m", o.max_position_sigma_m},
             {"corner_end_px", o.corner_end_px}, {"fitted_line_corners", o.fitted_line_corners}, {"facade_shift_retry", o.facade_shift_retry}, {"altitude_restart", o.altitude_restart}, {"spread_points_per_wall", o.spread_points_per_wall},
             {"corner_inlier_px", o.corner_inlier_px}, {"corner_inlier_m", o.corner_inlier_m}, {"facades", o.facades}, {"wall_top_heights", o.wall_top_heights}, {"search_wall_top_heights", o.search_wall_top_heights},
@@ -201,9 +208,11 @@ Camera CameraOfImage(const std::string& path, int width, int height, const Image
     *camera_source = "EXIF FocalLengthIn35mmFilm (no distortion known)";
     GEOLOC_LOG(kWarning) << path << ": intrinsics from EXIF (35 mm equivalent focal length " << *tags.focal_length_35mm
                          << " mm -> " << f_px << " px), principal point at the centre, no distortion"
-                         << (ctx.cli.mode == "overhead" && !(ctx.cli.overhead.focal_sigma > 0) && !ctx.cli.overhead.refine_focal
-                                 ? "; held exact: give --focal-sigma (e.g. 0.02) so that the pose's covariance knows its error"
-                                 : "");
+                         << (ctx.cli.mode == "overhead" && ctx.cli.focal_sigma < 0 && !ctx.cli.overhead.refine_focal
+                                 ? "; its focal taken as known to " + Fmt(100 * kExifFocalSigma, 0) + " % (--focal-sigma): adjusted, the pose's covariance includes it"
+                                 : ctx.cli.mode == "overhead" && ctx.cli.focal_sigma == 0 && !ctx.cli.overhead.refine_focal
+                                       ? "; its focal held exact (--focal-sigma 0): a focal 1 % off moves the camera's height by 1 % of its depth unseen by the covariance"
+                                       : "");
     return Camera::Create(CameraModelId::kSimpleRadial, f_px, width, height);
   }
   if (ctx.cli.mode == "ground" && ctx.cli.loc.estimate_focal) {
@@ -250,6 +259,7 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   OverheadPrior prior = OverheadPriorOfFile(path, ctx, &tags, &log_match);
   std::string camera_source;
   const Camera camera = CameraOfImage(path, lines.width, lines.height, tags, ctx, &camera_source, 8);
+  prior.focal_sigma_rel = ctx.cli.focal_sigma >= 0 ? ctx.cli.focal_sigma : ctx.file_camera ? 0.0 : kExifFocalSigma;
   std::optional<double> capture_s;
   if (neighbour) {
     capture_s = CaptureClockTime(tags, path, ctx);
@@ -268,6 +278,7 @@ nlohmann::ordered_json LocalizeOverheadFile(const std::string& path, const Local
   r->seconds["total"] = std::chrono::duration<double>(Clock::now() - t0).count();
   nlohmann::ordered_json j = ResultJson(*r, *ctx.map, path, camera, camera_source, OptionsJson(ctx.cli));
   j["altitude_source"] = prior.altitude_source;
+  j["focal_sigma_rel"] = prior.focal_sigma_rel;
   j["prior_camera_z_m"] = *prior.camera_z_m;
   j["gps_prior_used"] = prior.position_xy.has_value();
   j["attitude_prior_used"] = prior.map_from_cam_attitude.has_value();
@@ -1496,9 +1507,11 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
               "benchmarks it fixed one pose and added two 0.5 m off, docs/benchmarks.md)");
   c->add_option("--overhead-max-position-sigma", v.max_position_sigma_m, "overhead: largest RMS position sigma per axis of a localized pose, metres "
                 "(above it: \"poorly constrained\"; 0: no limit)")->capture_default_str();
-  c->add_option("--focal-sigma", v.focal_sigma, "overhead: the camera's focal length known to this relative 1-sigma (e.g. 0.02 for EXIF 35 mm "
-                "equivalent intrinsics): adjusted with that prior in the final bundle adjustment, the pose's covariance its marginal over the focal "
-                "(scores focal_factor, focal_sigma_rel; the result's camera holds the estimate); 0: exact, unless --refine-focal")->capture_default_str();
+  c->add_option("--focal-sigma", o.focal_sigma, "overhead: the camera's focal length known to this relative 1-sigma (0.02: 2 %): adjusted with "
+                "that prior in the final bundle adjustment, the pose's covariance its marginal over the focal (scores focal_factor, focal_sigma_rel; "
+                "the result's camera holds the estimate); 0: exact, unless --refine-focal (default: exact for a --camera file, 0.02 for intrinsics "
+                "from the EXIF 35 mm equivalent focal length)")
+      ->check(CLI::Range(0.0, 0.49));
   c->add_flag("--refine-focal", v.refine_focal, "overhead: also adjust the focal length in the final bundle adjustment (from the camera file's or "
               "EXIF's; for a focal a few per cent off: the chamfer search needs it close, its scale is focal / height; the result's camera and score "
               "focal_factor carry the estimate; default: the focal is fixed; ground mode: --estimate-focal)");
