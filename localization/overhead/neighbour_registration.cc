@@ -342,7 +342,6 @@ std::vector<char> TwoViewInliers(const Camera& camera_a, const std::vector<Eigen
     nb.emplace_back(ub->x(), ub->y());
     index.push_back(i);
   }
-  std::vector<char> keep(xy_a.size(), 0);
   if (na.size() < 5) return {};
   const double f = std::sqrt(camera_a.MeanFocalLength() * camera_b.MeanFocalLength());
   cv::Mat mask;
@@ -351,6 +350,7 @@ std::vector<char> TwoViewInliers(const Camera& camera_a, const std::vector<Eigen
   // iterations at most: a 20 % inlier share needs about 2000 for a 0.999 chance of one clean sample.
   const cv::Mat e = cv::findEssentialMat(na, nb, cv::Mat::eye(3, 3, CV_64F), cv::USAC_DEFAULT, 0.999, threshold_px / f, 10000, mask);
   if (e.empty() || mask.empty()) return {};
+  std::vector<char> keep(xy_a.size(), 0);
   for (size_t k = 0; k < index.size(); ++k) keep[index[k]] = mask.at<uchar>(static_cast<int>(k)) != 0;
   return keep;
 }

@@ -68,9 +68,10 @@ struct OverheadSurfaces {
 struct NeighbourRegistrationOptions {
   double ratio = 0.8;                        // Lowe's ratio test of the SIFT matches of the photo to each localized one
   // Two-view geometric verification of each localized photo's matches (as COLMAP verifies image pairs before it
-  // registers an image): the essential matrix by RANSAC on the normalized coordinates, its inliers within this
-  // many pixels of their epipolar lines kept; a localized photo with fewer inliers than min_two_view_inliers gives
-  // no match at all (0: the matches kept unverified).
+  // registers an image): the essential matrix by RANSAC (OpenCV's USAC) on the normalized coordinates, inliers
+  // within this many pixels of their epipolar lines; a localized photo with fewer inliers than
+  // min_two_view_inliers does not overlap the photo and gives no match, a verified one all its matches (0: no
+  // verification).
   double two_view_threshold_px = 4.0;
   int min_two_view_inliers = 15;
   int min_views = 2;                         // localized photos a 3D point is triangulated from, at least

@@ -1791,7 +1791,7 @@ LocalizationResult OverheadLocalizer::Localize(const ImageLines& lines, const Ca
       for (size_t m = 0; m < map_lines.size(); ++m) {
         const auto pa = cam_now.Project(pose * map_lines[m].a), pb = cam_now.Project(pose * map_lines[m].b);
         if (!pa || !pb || (*pb - *pa).norm() < 4) continue;
-        if (!facade_seen(map_lines[m], camera_centre, pose, camera)) continue;
+        if (!facade_seen(map_lines[m], camera_centre, pose, cam_now)) continue;
         projected[m] = {*pa, *pb};
         visible[m] = true;
       }

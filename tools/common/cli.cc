@@ -15,6 +15,10 @@ namespace {
 int g_exit_code = kExitOk;
 }  // namespace
 
+CLI::Option* AddFalseFlag(CLI::App* command, const std::string& name, bool* target, const std::string& help) {
+  return command->add_flag_callback(name, [target] { *target = false; }, help);
+}
+
 void SetRun(CLI::App* command, std::function<int()> run) {
   command->callback([run = std::move(run)] { g_exit_code = run(); });
 }

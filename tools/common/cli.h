@@ -23,6 +23,10 @@ void AddCommonOptions(CLI::App& app, const std::string& tool_name);
 // CLI parse errors and InputError -> 1, InternalError and other exceptions -> 3. --help/--version -> 0.
 int RunApp(CLI::App& app, int argc, char** argv);
 
+// A flag that turns `*target` off (--no-...). (CLI11 2.1's own "--no-x{false}" and "!--no-x" forms print that
+// default spec in --help.)
+CLI::Option* AddFalseFlag(CLI::App* command, const std::string& name, bool* target, const std::string& help);
+
 // Makes `run` the action of subcommand `command`; its return value becomes the tool's exit code.
 void SetRun(CLI::App* command, std::function<int()> run);
 

@@ -495,7 +495,7 @@ void AddKittiCommand(CLI::App& app) {
   c->add_option("--heading-offset", o->heading_offset,
                  "Added to the OXTS yaw (a heading bias of the INS), degrees; auto: fitted so that velodyne scans about 6 m apart agree")
       ->capture_default_str();
-  c->add_flag_callback("--no-deskew", [p = &o->deskew] { *p = false; }, "Place every point of a velodyne scan at the scan's forward time (default: each point at the time its azimuth was measured)");
+  cli::AddFalseFlag(c, "--no-deskew", &o->deskew, "Place every point of a velodyne scan at the scan's forward time (default: each point at the time its azimuth was measured)");
   cli::SetRun(c, [o] { return RunKitti(*o); });
 }
 

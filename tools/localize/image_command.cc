@@ -1445,8 +1445,8 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--flight-log-max-gap", o.log_match.max_gap_s, "overhead, --flight-log: longest gap between log samples to interpolate across, seconds")->capture_default_str();
   c->add_option("--altitude-sigma", o.prior.altitude_sigma_m, "overhead: 1-sigma error of the altitude, metres (the search spans 3 sigma)")->capture_default_str();
   c->add_option("--yaw-sigma", o.prior.yaw_sigma_deg, "overhead: 1-sigma error of the gimbal yaw, degrees")->capture_default_str();
-  c->add_flag_callback("--no-gps", [p = &o.prior.use_gps] { *p = false; }, "overhead: ignore the EXIF GPS position (search the whole map, or --search-radius)");
-  c->add_flag_callback("--no-attitude", [p = &o.prior.use_attitude] { *p = false; }, "overhead: ignore the XMP gimbal attitude (assume nadir, search every yaw)");
+  cli::AddFalseFlag(c, "--no-gps", &o.prior.use_gps, "overhead: ignore the EXIF GPS position (search the whole map, or --search-radius)");
+  cli::AddFalseFlag(c, "--no-attitude", &o.prior.use_attitude, "overhead: ignore the XMP gimbal attitude (assume nadir, search every yaw)");
   c->add_option("--search-radius", v.search_radius_m, "overhead, without GPS: half-size of the search window around the map centre, metres (0 = the whole map)")->capture_default_str();
   c->add_option("--working-size", v.working_size_px, "overhead: long side of the chamfer-matching image, px")->capture_default_str();
   c->add_option("--min-template", v.min_template_px, "overhead: a chamfer placement with less map line in view than this times the working long "
@@ -1454,7 +1454,7 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_option("--min-template-alt", v.min_template_alt_px, "overhead: the chamfer minima under this longer padding (same units) are verified "
                 "too, those farther than --hypothesis-distance from the others (0 = off)")->capture_default_str();
   c->add_option("--detail-size", v.detail_size_px, "overhead: long side at which line segments are detected, px")->capture_default_str();
-  c->add_flag_callback("--no-colour-edges", [p = &v.colour_edges] { *p = false; }, "overhead: detect line segments on the luminance only (default: also on the "
+  cli::AddFalseFlag(c, "--no-colour-edges", &v.colour_edges, "overhead: detect line segments on the luminance only (default: also on the "
                                                          "Lab chroma channels, for roofs as bright as the ground around them)");
   c->add_option("--map-sigma", v.map_sigma_m, "overhead: the map's own accuracy (wall tops, corners), metres: the reported covariance adds it to "
                 "every image residual at its depth (0 = image residuals only)")
@@ -1465,15 +1465,15 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
       ->capture_default_str();
   c->add_option("--chroma-gain", v.chroma_gain, "overhead: contrast stretch of the Lab chroma channels about 128 before their line detection (1 = none)")
       ->capture_default_str();
-  c->add_flag_callback("--no-wall-top-heights", [p = &v.wall_top_heights] { *p = false; }, "overhead: refine with wall tops and corners at their levels' heights (default: "
+  cli::AddFalseFlag(c, "--no-wall-top-heights", &v.wall_top_heights, "overhead: refine with wall tops and corners at their levels' heights (default: "
                                                                  "at each wall's own top from its outline when that is more than 0.15 m from its level)");
-  c->add_flag_callback("--no-search-wall-top-heights", [p = &v.search_wall_top_heights] { *p = false; }, "overhead: place the chamfer search's templates at their levels' "
+  cli::AddFalseFlag(c, "--no-search-wall-top-heights", &v.search_wall_top_heights, "overhead: place the chamfer search's templates at their levels' "
               "heights, one scale per level as seed 000 has it (default: each wall top at its own top's scale, as the refinement)");
-  c->add_flag_callback("--no-facades", [p = &v.facades] { *p = false; }, "overhead: refine with the wall tops only (default: also the feet of the walls, the vertical "
+  cli::AddFalseFlag(c, "--no-facades", &v.facades, "overhead: refine with the wall tops only (default: also the feet of the walls, the vertical "
                                                "building edges and their foot corners where a facade faces the camera, as low views show them)");
   c->add_option("--prior-gate", v.prior_gate_probability, "overhead: a refined camera outside this chi-square quantile of the GPS and altitude "
                                                         "priors (their sigmas) is not localized; 0 turns the gate off")->capture_default_str();
-  c->add_flag_callback("--no-gps-few-corners-without-facades", [p = &v.no_gps_few_corners_need_facades] { *p = false; }, "overhead, without GPS: localize on 2-3 corners with "
+  cli::AddFalseFlag(c, "--no-gps-few-corners-without-facades", &v.no_gps_few_corners_need_facades, "overhead, without GPS: localize on 2-3 corners with "
               "no facades in view too (default: at least 400 px of facades in view explained by the photo's edges, or 4 corners: look-alike roofs)");
   c->add_option("--few-corner-prior-gate", v.few_corner_prior_gate_probability, "overhead: the same for a pose on no corner or one (decided by its facades "
                 "or the GPS fix, resting on the priors most): a tighter quantile; 0: --prior-gate")->capture_default_str();
@@ -1515,15 +1515,15 @@ void AddOverheadOptions(CLI::App* c, ImageCliOptions& o) {
   c->add_flag("--refine-focal", v.refine_focal, "overhead: also adjust the focal length in the final bundle adjustment (from the camera file's or "
               "EXIF's; for a focal a few per cent off: the chamfer search needs it close, its scale is focal / height; the result's camera and score "
               "focal_factor carry the estimate; default: the focal is fixed; ground mode: --estimate-focal)");
-  c->add_flag_callback("--no-prior-refused-rivals", [p = &v.rivals_refused_by_priors] { *p = false; }, "overhead: let the sensors decide a pose on fewer than --min-corners corners "
+  cli::AddFalseFlag(c, "--no-prior-refused-rivals", &v.rivals_refused_by_priors, "overhead: let the sensors decide a pose on fewer than --min-corners corners "
               "even where a pose elsewhere fits the photo better and only the prior gate refused it (default: neither is reported, \"ambiguous\")");
-  c->add_flag_callback("--no-jackknife-covariance", [p = &v.jackknife_covariance] { *p = false; }, "overhead: report the covariance of the adjustment's model alone (default: the "
+  cli::AddFalseFlag(c, "--no-jackknife-covariance", &v.jackknife_covariance, "overhead: report the covariance of the adjustment's model alone (default: the "
               "centre's covariance widened to the delete-one jackknife's, the pose re-solved without each corner and each map line, where that is larger: "
               "one wrong correspondence that the rest fit shows in it; score jackknife_position_sigma_m)");
-  c->add_flag_callback("--no-facade-shift-retry", [p = &v.facade_shift_retry] { *p = false; }, "overhead: refine each chamfer minimum once (default: a refused pose whose "
+  cli::AddFalseFlag(c, "--no-facade-shift-retry", &v.facade_shift_retry, "overhead: refine each chamfer minimum once (default: a refused pose whose "
               "facades in view, >= 400 px at the detail size, the photo leaves unexplained is refined again from where each seen wall's foot goes to "
               "its top's edge: a low view's wall top can settle on its own facade's foot, a parallel edge a few px away)");
-  c->add_flag_callback("--no-fitted-line-corners", [p = &v.fitted_line_corners] { *p = false; }, "overhead: seek an image corner only where two of its walls' image segments "
+  cli::AddFalseFlag(c, "--no-fitted-line-corners", &v.fitted_line_corners, "overhead: seek an image corner only where two of its walls' image segments "
               "meet (default: also where the lines fitted to all of each wall's segments meet, a segment of each ending there)");
   c->add_option("--verify-hypotheses", v.verify_hypotheses, "overhead: distinct chamfer minima (within 50 % or 1.5 working px of the best cost) refined in 6-DoF and "
                                                            "verified; the verified one is kept, two verified: ambiguous")->capture_default_str();

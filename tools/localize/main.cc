@@ -10,9 +10,9 @@ int main(int argc, char** argv) {
   CLI::App app{"geoloc-localize: compute the 6-DoF pose and Earth position of images against a geoloc map.\n"
                "Available in this version: image (ground images against prior images), batch (archives, resumable, "
                "sharded), eval (against ground truth), "
-               "export (GeoJSON, KML, GPKG, CSV), geopose (Earth pose of a given cam_from_map pose), image/batch --mode "
-               "overhead (nadir drone photos against the map's wall tops), align-pair (overlapping nadir photos), merge "
-               "(shards). The photogrammetry exports and EXIF write-back are not implemented yet."};
+               "export (GeoJSON, KML, GPKG, Shapefile, CSV; COLMAP, kapture, OPK; EXIF/XMP write-back), geopose (Earth pose "
+               "of a given cam_from_map pose), image/batch --mode overhead (nadir drone photos against the map's wall tops), "
+               "align-pair (overlapping nadir photos), merge (shards)."};
   geoloc::cli::AddCommonOptions(app, "geoloc-localize");
   geoloc::tools::AddGeoposeCommand(app);
   geoloc::tools::AddImageCommand(app);

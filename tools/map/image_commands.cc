@@ -714,13 +714,13 @@ void AddImageCommands(CLI::App& app) {
   c->add_option("--contrast-threshold", f.contrast_threshold, "SIFT DoG contrast threshold")->capture_default_str();
   c->add_option("--max-range", o->mapping.max_range_m, "Longest ray, metres")->capture_default_str();
   c->add_option("--max-incidence", o->mapping.max_incidence_deg, "Largest angle between a ray and the surface normal, degrees")->capture_default_str();
-  c->add_flag_callback("--no-rough-surfaces", [p = &o->mapping.accept_rough_surfaces] { *p = false; }, "Drop keypoints on surfaces that are no plane (vegetation) instead of taking the laser points' median depth");
+  cli::AddFalseFlag(c, "--no-rough-surfaces", &o->mapping.accept_rough_surfaces, "Drop keypoints on surfaces that are no plane (vegetation) instead of taking the laser points' median depth");
   c->add_option("--max-plane-rms", o->mapping.max_plane_rms_m, "Largest RMS of the local surface around a hit, metres")->capture_default_str();
   c->add_option("--probe-offset", o->mapping.probe_offset_px, "Offset of the depth-edge probe rays, px")->capture_default_str();
   c->add_option("--max-probe-error", o->mapping.max_probe_depth_error, "Largest probe depth deviation from the local plane, share of the depth")->capture_default_str();
   c->add_option("--max-lateral", o->mapping.max_lateral_px, "A cloud point must lie this close to a keypoint's ray, px at its depth")->capture_default_str();
   c->add_option("--rim-skips", o->mapping.max_rim_skips, "Foreground discs a ray may pass behind when it only grazes their rim (their point beyond --max-lateral)")->capture_default_str();
-  c->add_flag_callback("--no-triangulate", [p = &o->mapping.triangulate] { *p = false; }, "Keypoints the laser gives no point (above the scanner's view, depth edges) keep none "
+  cli::AddFalseFlag(c, "--no-triangulate", &o->mapping.triangulate, "Keypoints the laser gives no point (above the scanner's view, depth edges) keep none "
                                                           "(default: they take one triangulated from their matches in the nearest prior images, known poses)");
   c->add_option("--tri-neighbours", o->mapping.triangulate_neighbours, "Nearest prior images searched for a keypoint's matches to triangulate")->capture_default_str();
   c->add_option("--tri-min-views", o->mapping.triangulate_min_views, "With --triangulate: fewest views of a triangulated point (its own included)")->capture_default_str();
@@ -776,7 +776,7 @@ void AddImageCommands(CLI::App& app) {
   fp->add_option("--from", fo->from, "Keypoint map of the same images, poses and features (build-sfm)")->required()->check(CLI::ExistingFile);
   fp->add_option("--out", fo->out, "Package to write (default: --map, replaced atomically; the new revision records the old as parent)");
   fp->add_option("--max-disagreement", fo->max_depth_disagreement, "Largest depth difference of a keypoint's two points, share of the depth")->capture_default_str();
-  fp->add_flag_callback("--keep-disagreeing", [p = &fo->drop_disagreeing] { *p = false; }, "Keep this map's point where the two disagree (default: drop it)");
+  cli::AddFalseFlag(fp, "--keep-disagreeing", &fo->drop_disagreeing, "Keep this map's point where the two disagree (default: drop it)");
   fp->add_option("--index-trees", fo->index_trees, "Store the descriptor index with this many kd-trees (0 = none)")->capture_default_str()->check(CLI::Range(0, 64));
   cli::SetRun(fp, [fo] { return RunFillPoints(*fo); });
 

@@ -12,8 +12,9 @@
 int main(int argc, char** argv) {
   CLI::App app{"geoloc-map: build, georeference and inspect geoloc map packages.\n"
                "Available in this version: crs (coordinate conversion), import-synthetic, info, validate, upgrade, "
-               "export, georef, diff, render, build (from laser scans; first version), eval-scan-map, add-images (posed prior images ray-cast into a laser cloud). SfM map building "
-               "(build-sfm) is not implemented yet."};
+               "export, georef, diff, render, build (from laser scans), eval-scan-map, eval-normals, eval-footprints, add-images "
+               "(posed prior images ray-cast into a laser cloud), index, fill-points, eval-keypoints, build-sfm (through COLMAP: "
+               "known poses, an imported workspace, or free SfM, which is not reliable yet: README)."};
   geoloc::cli::AddCommonOptions(app, "geoloc-map");
   geoloc::tools::SetCommandLine(argc, argv);
   geoloc::tools::AddCrsCommands(app);

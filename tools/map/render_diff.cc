@@ -248,7 +248,7 @@ void AddRenderDiffCommands(CLI::App& app) {
   render->add_option("map", o->map, "Map package (.gpkg)")->required()->check(CLI::ExistingFile);
   render->add_option("--out", o->out, "Output .png or .svg, written atomically")->required();
   render->add_option("--width", o->width_px, "Image width, pixels (the height follows the map's extent)")->capture_default_str()->check(CLI::Range(200, 20000));
-  render->add_flag_callback("--no-cameras", [p = &o->show_cameras] { *p = false; }, "Leave out the prior cameras");
+  cli::AddFalseFlag(render, "--no-cameras", &o->show_cameras, "Leave out the prior cameras");
   cli::SetRun(render, [o] { return RunRender(*o); });
 
   auto a = std::make_shared<std::string>(), b = std::make_shared<std::string>();
